@@ -1,0 +1,39 @@
+# armlab: `make run` runs the main job on the simulated arm, `make test` runs every test.
+# Both install what they need on first use (.venv from PyPI, then a colcon build).
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.armlab-deps
+BUILD_STAMP := install/.armlab-built
+SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.xml' -o -name '*.cfg' -o -name '*.yaml' -o -name '*.urdf' \) -not -path '*/test/*' 2>/dev/null)
+ROSENV := source tools/ros_env.sh && source install/setup.bash && export PATH="$(CURDIR)/$(VENV)/bin:$$PATH"
+ARGS ?=
+
+.PHONY: run test build venv bench clean lint
+
+run: $(BUILD_STAMP)
+	@$(ROSENV) && ros2 run arm_supervisor graph $(ARGS)
+
+test: $(BUILD_STAMP)
+	@$(ROSENV) && tools/in_netns.sh tools/run_tests.sh $(ARGS)
+
+bench: $(BUILD_STAMP)
+	@$(ROSENV) && tools/in_netns.sh $(PY) bench/run_all.py $(ARGS)
+
+venv: $(STAMP)
+
+build: $(BUILD_STAMP)
+
+$(STAMP): requirements.txt constraints.txt tools/bootstrap.sh tools/ros2
+	@tools/bootstrap.sh
+	@touch $@
+
+$(BUILD_STAMP): $(STAMP) $(SOURCES)
+	@echo "armlab: colcon build"; mkdir -p log
+	@source $(VENV)/bin/activate && flock $(VENV)/.colcon.lock colcon --log-base log build --base-paths src \
+	  --build-base build --install-base install --event-handlers console_cohesion- summary- \
+	  > log/colcon-build.txt 2>&1 || { cat log/colcon-build.txt; exit 1; }
+	@touch $@
+
+clean:
+	rm -rf build install log

@@ -1,0 +1,129 @@
+"""Test harness shared by every package's tests.
+
+The network rule (DESIGN.md section 3) is enforced here: no test may start a ROS process or an
+rclpy context unless ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of its
+own are set. Tests that need ROS use the fixtures below, which refuse otherwise:
+
+* ``ros_env``: the checked environment (dict) for child processes.
+* ``ros_process``: start a child process (``Popen``) with that environment; every child is
+  terminated (SIGINT, then SIGKILL) at the end of the test.
+* ``rclpy_context``: an initialised rclpy context for in-process nodes, shut down afterwards.
+* ``ros2_exe``: path of an installed executable (ament index), like ``ros2 run`` would find it.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent
+sys.path.insert(0, str(ROOT / "src" / "arm_description"))
+
+from arm_description.rosenv import network_env_problem  # noqa: E402
+
+
+def _checked_env() -> dict[str, str]:
+    env = dict(os.environ)
+    problem = network_env_problem(env)
+    if problem is not None:
+        pytest.fail(f"refusing to start a ROS process: {problem}", pytrace=False)
+    return env
+
+
+@pytest.fixture
+def ros_env() -> dict[str, str]:
+    """Environment for ROS child processes; fails the test if the network rule is broken."""
+    return _checked_env()
+
+
+@pytest.fixture
+def ros2_exe() -> Callable[[str, str], str]:
+    """Resolve ``<pkg> <exe>`` through AMENT_PREFIX_PATH exactly like ``ros2 run``."""
+
+    def find(pkg: str, exe: str) -> str:
+        for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+            if not prefix:
+                continue
+            marker = Path(prefix) / "share" / "ament_index" / "resource_index" / "packages" / pkg
+            path = Path(prefix) / "lib" / pkg / exe
+            if marker.is_file() and path.is_file():
+                return str(path)
+        pytest.fail(f"executable {exe!r} of package {pkg!r} not found on AMENT_PREFIX_PATH "
+                    "(run the tests through `make test`, which builds and sources the workspace)",
+                    pytrace=False)
+
+    return find
+
+
+@pytest.fixture
+def ros_process(ros_env: dict[str, str]) -> Iterator[Callable[..., subprocess.Popen[Any]]]:
+    """Start ROS child processes under the network rule; all are stopped after the test."""
+    procs: list[subprocess.Popen[Any]] = []
+
+    def start(args: list[str], env: dict[str, str] | None = None, **kw: Any) -> subprocess.Popen[Any]:
+        full = dict(ros_env)
+        if env:
+            full.update(env)
+        problem = network_env_problem(full)
+        if problem is not None:
+            pytest.fail(f"refusing to start a ROS process: {problem}", pytrace=False)
+        kw.setdefault("stdout", subprocess.PIPE)
+        kw.setdefault("stderr", subprocess.STDOUT)
+        kw.setdefault("text", True)
+        proc = subprocess.Popen(args, env=full, start_new_session=True, **kw)
+        procs.append(proc)
+        return proc
+
+    yield start
+    for proc in procs:
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+    for proc in procs:
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            proc.wait(timeout=5)
+
+
+@pytest.fixture
+def rclpy_context() -> Iterator[Any]:
+    """An rclpy context for in-process nodes (network rule checked first)."""
+    _checked_env()
+    import rclpy
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        yield ctx
+    finally:
+        try:
+            rclpy.shutdown(context=ctx)
+        except Exception:  # already shut down by the test
+            pass
+
+
+def pytest_report_header(config: pytest.Config) -> list[str]:
+    problem = network_env_problem(dict(os.environ))
+    netns = os.environ.get("ARMLAB_IN_NETNS") == "1"
+    return [
+        f"armlab: ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '<unset>')} "
+        f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '<unset>')} "
+        f"private-netns={'yes' if netns else 'no'}"
+        + (f" (ROS tests will refuse: {problem})" if problem else ""),
+        f"armlab: colcon={'found' if shutil.which('colcon') else 'missing'}",
+    ]

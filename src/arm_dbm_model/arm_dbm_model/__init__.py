@@ -1,0 +1,1 @@
+"""Data-based models: SRIV, structure search, SDP models, inversion and the DBM feedforward node."""
