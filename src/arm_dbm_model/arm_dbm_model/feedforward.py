@@ -1,0 +1,245 @@
+"""DBM feedforward: the input u that the inverted DBM predicts for a planned move (section 6).
+
+Shared by the ``dbm_feedforward`` node and offline tools (the supervisor's comparison).
+
+Timing rule (documented in docs/DBM.md). u_k acts on y_{k+d}, so the input of a sample must know
+the plan d samples ahead. The supervisor holds the start (references equal to the plan's first
+point with ``time_from_start`` 0), streams the plan, then holds the goal (``time_from_start`` =
+duration). Plan sample 0 cannot be told apart from the start hold, so plan sample 0 gets the
+input that holds the start, and from plan sample 1 on the inverse makes the model reach
+``plan[k+d]``: the target is the plan with samples 1..d clamped to the start (the model output
+then equals the plan from sample d+1 on). The inverse runs past the plan's end with the goal
+held, so repeated goal-hold references walk on through that tail to the input that holds the
+goal (0 for an integrator).
+
+Per joint the exact inverse is used when the model is minimum-phase and the result stays within
++/-100; otherwise the bounded least-squares inverse (:func:`inversion.bounded_inverse`).
+
+This module knows nothing of ROS.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .inversion import U_LIMIT, bounded_inverse, invert_linear, invert_sdp
+from .models_io import ModelSet, load_models
+from .sdp import SDPModel
+from .tf import ModelError, TransferFunction
+
+FloatArray = NDArray[np.float64]
+
+#: Extra samples the inverse runs past the end of the plan (the goal-hold tail).
+TAIL = 25
+
+
+def clamp_start(target: FloatArray, d: int, s0: int = 0) -> FloatArray:
+    """``target`` with samples s0+1..s0+d set to target[s0] (no anticipation before s0+1)."""
+    t = np.array(target, dtype=np.float64)
+    t[s0 + 1 : s0 + 1 + d] = t[s0]
+    return t
+
+
+def invert_joint(model: TransferFunction | SDPModel, target: ArrayLike) -> tuple[FloatArray, str]:
+    """Inverse of one joint's model on ``target`` (deg), history at rest at target[0].
+
+    Returns (u, method); method names which inverse was used (exact / bounded).
+    """
+    tgt = np.asarray(target, dtype=np.float64)
+    if isinstance(model, TransferFunction):
+        if model.is_minimum_phase():
+            u = invert_linear(model, tgt)
+            if np.all(np.abs(u) <= U_LIMIT):
+                return u, "exact"
+        return bounded_inverse(model, tgt).u, "bounded"
+    res = invert_sdp(model, tgt)
+    if not res.saturated.any() and np.all(np.isfinite(res.u)):
+        return res.u, "sdp-exact"
+    return bounded_inverse(model, tgt).u, "sdp-bounded"
+
+
+@dataclass
+class PlanTable:
+    """Feedforward inputs of one plan: ``u[k, j]`` for plan samples k = 0..N-1+TAIL."""
+
+    joints: tuple[str, ...]
+    times: FloatArray  # time_from_start of the plan samples, s
+    positions_deg: FloatArray  # [N, J]
+    u: FloatArray  # [N + TAIL, J]
+    methods: dict[str, str]
+
+
+@dataclass
+class FeedforwardPlanner:
+    """Looks up the feedforward for each reference sample (see the module docstring)."""
+
+    models: ModelSet
+    kind: str = "linear"
+    joints: tuple[str, ...] = ()
+    position_tol_deg: float = 0.05
+    plan: PlanTable | None = None
+    last_index: int = -1
+    _models: dict[str, TransferFunction | SDPModel] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        """Pick the models of the requested kind."""
+        if self.kind not in ("linear", "sdp"):
+            raise ModelError(f"model: expected 'linear' or 'sdp', got {self.kind!r}")
+        names = self.joints or tuple(self.models.joints)
+        self.joints = tuple(names)
+        for j in self.joints:
+            try:
+                self._models[j] = self.models.model(j, self.kind)
+            except KeyError as exc:
+                raise ModelError(str(exc.args[0])) from None
+
+    @property
+    def dt(self) -> float:
+        """Sample time of the models."""
+        return self.models.sample_time
+
+    def set_plan(self, joint_names: Sequence[str], times: ArrayLike, positions_rad: ArrayLike) -> PlanTable:
+        """Compute the table for a plan (positions in rad, converted to degrees here)."""
+        t = np.asarray(times, dtype=np.float64).ravel()
+        q = np.asarray(positions_rad, dtype=np.float64)
+        if q.ndim != 2 or q.shape[0] != t.size or q.shape[1] != len(joint_names):
+            raise ModelError(
+                f"plan: positions shape {q.shape} does not match {t.size} samples x {len(joint_names)} joints"
+            )
+        if t.size < 2:
+            raise ModelError(f"plan: needs at least 2 samples, got {t.size}")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(q))):
+            raise ModelError("plan: contains NaN or infinite values")
+        steps = np.diff(t)
+        if np.max(np.abs(steps - self.dt)) > 0.25 * self.dt:
+            raise ModelError(
+                f"plan: samples are not spaced by the models' sample time {self.dt:g} s "
+                f"(steps {steps.min():.4g}..{steps.max():.4g} s)"
+            )
+        missing = [j for j in self.joints if j not in joint_names]
+        if missing:
+            raise ModelError(f"plan: joints {missing} missing (plan has {list(joint_names)})")
+        deg = np.degrees(q[:, [list(joint_names).index(j) for j in self.joints]])
+        N = t.size
+        u = np.zeros((N + TAIL, len(self.joints)))
+        methods = {}
+        for c, j in enumerate(self.joints):
+            mdl = self._models[j]
+            target = np.concatenate([deg[:, c], np.full(TAIL, deg[-1, c])])
+            target = clamp_start(target, mdl.structure[2])
+            u[:, c], methods[j] = invert_joint(mdl, target)
+        self.plan = PlanTable(self.joints, t, deg, np.clip(u, -U_LIMIT, U_LIMIT), methods)
+        self.last_index = -1
+        return self.plan
+
+    def hold_input(self, positions_deg: FloatArray) -> FloatArray:
+        """The constant inputs that hold the given positions."""
+        out = np.zeros(len(self.joints))
+        for c, j in enumerate(self.joints):
+            mdl = self._models[j]
+            lin = mdl.linearised() if isinstance(mdl, SDPModel) else mdl
+            out[c] = lin.steady_input(float(positions_deg[c])) if not lin.is_integrator() else 0.0
+            if isinstance(mdl, SDPModel):
+                u_full, _ = invert_joint(mdl, np.full(mdl.start + 4, float(positions_deg[c])))
+                out[c] = float(u_full[-1])
+        return np.clip(out, -U_LIMIT, U_LIMIT)
+
+    def lookup(
+        self,
+        joint_names: Sequence[str],
+        time_from_start: float,
+        positions_rad: Sequence[float],
+        velocities: Sequence[float] = (),
+    ) -> tuple[FloatArray | None, str]:
+        """Feedforward of one reference sample: (u for :attr:`joints`, '') or (None, reason)."""
+        names = list(joint_names)
+        missing = [j for j in self.joints if j not in names]
+        if missing:
+            return None, f"reference lacks joints {missing} (has {names})"
+        pos = (
+            np.array([float(positions_rad[names.index(j)]) for j in self.joints])
+            if len(positions_rad) == len(names)
+            else None
+        )
+        if pos is None:
+            return None, f"reference has {len(positions_rad)} positions for {len(names)} joint names"
+        if not np.all(np.isfinite(pos)) or not math.isfinite(time_from_start):
+            return None, "reference contains NaN or infinite values"
+        deg = np.degrees(pos)
+        vel = (
+            np.array([float(velocities[names.index(j)]) for j in self.joints])
+            if len(velocities) == len(names)
+            else np.zeros(len(self.joints))
+        )
+        if not np.all(np.isfinite(vel)):
+            return None, "reference velocities contain NaN or infinite values"
+        if self.plan is None:
+            if np.all(np.abs(vel) < 1e-9):
+                return self.hold_input(deg), ""
+            return None, "no planned trajectory received yet and the reference is moving"
+        p = self.plan
+        N = p.times.size
+        i = round((time_from_start - p.times[0]) / self.dt)
+        if i < 0 or i >= N or abs(time_from_start - p.times[i]) > 0.25 * self.dt:
+            return None, (
+                f"time_from_start {time_from_start:.4f} s is not a sample of the planned trajectory "
+                f"({p.times[0]:.3f}..{p.times[-1]:.3f} s every {self.dt:g} s)"
+            )
+        err = np.abs(deg - p.positions_deg[i])
+        if np.max(err) > self.position_tol_deg:
+            c = int(np.argmax(err))
+            return None, (
+                f"reference does not match the plan at t = {p.times[i]:.3f} s: joint "
+                f"{self.joints[c]!r} is {deg[c]:.4f} deg, the plan has {p.positions_deg[i, c]:.4f} deg"
+            )
+        if i == N - 1 and self.last_index >= N - 1:
+            i = min(self.last_index + 1, p.u.shape[0] - 1)  # goal hold: walk on through the tail
+        elif i == 0:
+            i = 0  # start hold (or plan sample 0): the input that holds the start
+        self.last_index = i
+        return p.u[i].copy(), ""
+
+
+def feedforward_sequence(
+    ref_deg: ArrayLike,
+    models_file: str | Path | None = None,
+    dt: float = 0.04,
+    model: str = "linear",
+    joints: Sequence[str] | None = None,
+    anticipate: bool = False,
+) -> tuple[FloatArray, dict[str, Any]]:
+    """Offline DBM inputs for a reference sequence ``ref_deg`` [N, J] (degrees, joint order ``joints``).
+
+    With ``anticipate=False`` (default) this reproduces the node: no input before the first
+    moving sample knows the move is coming (samples s0+1..s0+d of the target are clamped to the
+    start, s0 the last sample before the reference first moves).
+    """
+    ms = load_models(models_file)
+    ref = np.asarray(ref_deg, dtype=np.float64)
+    names = tuple(joints) if joints is not None else tuple(ms.joints)[: ref.shape[1]]
+    if ref.ndim != 2 or ref.shape[1] != len(names):
+        raise ModelError(f"ref_deg: expected shape [N, {len(names)}], got {ref.shape}")
+    if abs(dt - ms.sample_time) > 0.25 * ms.sample_time:
+        raise ModelError(f"dt {dt:g} s differs from the models' sample time {ms.sample_time:g} s")
+    moving = np.flatnonzero(np.any(np.abs(ref - ref[0]) > 1e-9, axis=1))
+    s0 = int(moving[0]) - 1 if moving.size else ref.shape[0]
+    u = np.zeros_like(ref)
+    methods = {}
+    for c, j in enumerate(names):
+        mdl = ms.model(j, model)
+        target = ref[:, c] if anticipate or not moving.size else clamp_start(ref[:, c], mdl.structure[2], s0)
+        u[:, c], methods[j] = invert_joint(mdl, target)
+    return np.clip(u, -U_LIMIT, U_LIMIT), {
+        "model": model,
+        "methods": methods,
+        "joints": list(names),
+        "models_file": str(models_file) if models_file else "table2 (default)",
+        "move_start_index": s0 + 1 if moving.size else None,
+    }

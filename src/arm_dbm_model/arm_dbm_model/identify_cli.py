@@ -1,0 +1,351 @@
+"""``ros2 run arm_dbm_model dbm_identify DATA --out models.yaml``: identify DBM models from data.
+
+DATA is either
+
+* a rosbag2 directory (or a single ``.mcap`` file) with ``/joint_states``: y = position in
+  degrees, u = effort (the applied normalized input). Per the runtime protocol the effort of the
+  message stamped t_k is the input applied during the previous interval [t_{k-1}, t_k), so
+  u_k = effort of message k+1 (``--effort-timing previous``, default); ``current`` takes the
+  effort of message k as u_k;
+* a CSV file whose header has ``u_<joint>`` and ``y_<joint>`` columns (y in degrees, one row per
+  sample; other columns such as ``t`` are ignored).
+
+For each joint it runs the SRIV structure search (or ``--structure n m d``), prints the ranked
+table, optionally fits the SDP model (``--sdp``: the state terms of Table 2's model of that
+joint, structure from Table 2), writes the models file (``--out``) and a Fig. 7-style figure
+(``--figure``: data, simulated model, input).
+
+Exit status: 0 success; 2 usage or data error (``error: ...`` on stderr, nothing written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+from collections.abc import Sequence
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .models_io import JointModels, ModelSet, load_models, save_models
+from .sdp import SDPResult, SDPTermSpec, sdp_fit
+from .search import candidates, structure_search
+from .sriv import DataError, SrivResult, sriv
+from .tf import ModelError
+
+JOINT_NAMES = ("slew", "shoulder", "elbow", "wrist")
+MIN_SAMPLES = 50
+
+
+class UsageError(Exception):
+    """Bad arguments or data; printed as ``error: ...`` with exit status 2."""
+
+
+def read_csv(path: Path, joints: Sequence[str] | None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``{joint: (u, y)}`` from a CSV with u_<joint>, y_<joint> columns."""
+    try:
+        with path.open(newline="") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"{path}: cannot read CSV ({exc})") from None
+    if not rows:
+        raise UsageError(f"{path}: empty file")
+    header = [h.strip() for h in rows[0]]
+    avail = sorted({h[2:] for h in header if h.startswith(("u_", "y_"))})
+    want = list(joints) if joints else [j for j in avail if f"u_{j}" in header and f"y_{j}" in header]
+    if not want:
+        raise UsageError(f"{path}: no u_<joint>/y_<joint> column pairs in the header {header}")
+    out = {}
+    body = rows[1:]
+    for j in want:
+        cols = []
+        for c in (f"u_{j}", f"y_{j}"):
+            if c not in header:
+                raise UsageError(f"{path}: missing column {c!r} (header: {header})")
+            idx = header.index(c)
+            vals = []
+            for r, row in enumerate(body, 2):
+                try:
+                    vals.append(float(row[idx]))
+                except (ValueError, IndexError):
+                    raise UsageError(
+                        f"{path}: line {r}, column {c!r}: not a number: "
+                        f"{row[idx] if idx < len(row) else '<missing>'!r}"
+                    ) from None
+            cols.append(np.array(vals))
+        out[j] = (cols[0], cols[1])
+    return out
+
+
+def read_bag(
+    path: Path, joints: Sequence[str] | None, effort_timing: str
+) -> tuple[dict[str, tuple[np.ndarray, np.ndarray]], float | None]:
+    """``{joint: (u, y)}`` from /joint_states of a rosbag2 directory, and the median stamp step."""
+    try:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError as exc:  # pragma: no cover
+        raise UsageError(f"reading bags needs the 'rosbags' package: {exc}") from None
+    store = get_typestore(Stores.ROS2_JAZZY)
+    names: list[str] | None = None
+    pos: list[list[float]] = []
+    eff: list[list[float]] = []
+    stamps: list[int] = []
+    try:
+        with AnyReader([path], default_typestore=store) as reader:
+            conns = [c for c in reader.connections if c.topic == "/joint_states"]
+            if not conns:
+                topics = sorted({c.topic for c in reader.connections})
+                raise UsageError(f"{path}: no /joint_states topic in the bag (topics: {topics})")
+            for conn, _t, raw in reader.messages(connections=conns):
+                msg: Any = reader.deserialize(raw, conn.msgtype)
+                if names is None:
+                    names = list(msg.name)
+                if list(msg.name) != names:
+                    raise UsageError(
+                        f"{path}: /joint_states joint names change from {names} to {list(msg.name)}"
+                    )
+                if len(msg.position) != len(names) or len(msg.effort) != len(names):
+                    raise UsageError(
+                        f"{path}: a /joint_states message lacks position or effort for {names} "
+                        "(effort must carry the applied input u)"
+                    )
+                pos.append([float(v) for v in msg.position])
+                eff.append([float(v) for v in msg.effort])
+                stamps.append(int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec))
+    except UsageError:
+        raise
+    except Exception as exc:  # rosbags raises several types for unreadable or truncated bags
+        raise UsageError(f"{path}: cannot read the bag ({type(exc).__name__}: {exc})") from None
+    if names is None:
+        raise UsageError(f"{path}: /joint_states has no messages")
+    P = np.degrees(np.array(pos))
+    E = np.array(eff)
+    if effort_timing == "previous":
+        P, E = P[:-1], E[1:]
+    want = list(joints) if joints else names
+    out = {}
+    for j in want:
+        if j not in names:
+            raise UsageError(f"{path}: joint {j!r} not in /joint_states (has {names})")
+        c = names.index(j)
+        out[j] = (E[:, c], P[:, c])
+    step = float(np.median(np.diff(stamps))) * 1e-9 if len(stamps) > 1 else None
+    return out, step
+
+
+def check_series(joint: str, u: np.ndarray, y: np.ndarray) -> None:
+    """Precise errors for unusable series."""
+    if u.size < MIN_SAMPLES:
+        raise UsageError(f"joint {joint!r}: too short: {u.size} samples (need at least {MIN_SAMPLES})")
+    for name, arr in (("u", u), ("y", y)):
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            raise UsageError(
+                f"joint {joint!r}: {name} is NaN or infinite at sample {int(bad[0])} ({bad.size} bad samples)"
+            )
+    if np.ptp(u) == 0:
+        raise UsageError(
+            f"joint {joint!r}: constant input (u = {u[0]:g} in every sample): nothing to identify"
+        )
+    if np.ptp(y) == 0:
+        raise UsageError(f"joint {joint!r}: constant output (y = {y[0]:g} deg in every sample)")
+
+
+def sdp_terms_for(joint: str) -> tuple[tuple[int, int, int], list[SDPTermSpec], list[SDPTermSpec]]:
+    """The SDP layout (structure and state terms) of Table 2's model of ``joint``."""
+    table = load_models()
+    if joint not in table.joints or table.joints[joint].sdp is None:
+        raise UsageError(
+            f"--sdp: no SDP layout known for joint {joint!r} (Table 2 has {sorted(table.joints)})"
+        )
+    mdl = table.joints[joint].sdp
+    assert mdl is not None
+    a = [SDPTermSpec(p.state, p.powers) for p in mdl.a]
+    b = [SDPTermSpec(p.state, p.powers) for p in mdl.b]
+    return mdl.structure, a, b
+
+
+def _figure(
+    path: Path, results: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, str]], dt: float
+) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    J = len(results)
+    fig, axes = plt.subplots(
+        2, J, figsize=(5 * J, 5), squeeze=False, sharex="col", gridspec_kw={"height_ratios": [3, 1]}
+    )
+    for c, (j, (u, y, xh, label)) in enumerate(results.items()):
+        t = np.arange(y.size) * dt
+        ax = axes[0, c]
+        ax.plot(t, y, ".", ms=2, color="k", label="data")
+        ax.plot(t, xh, "-", lw=1, color="C3", label=label)
+        ax.set_title(j)
+        ax.set_ylabel("joint angle (deg)")
+        ax.legend(loc="best", fontsize=8)
+        axes[1, c].step(t, u, where="post", lw=0.8)
+        axes[1, c].set_ylabel("u (normalized)")
+        axes[1, c].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line."""
+    ap = argparse.ArgumentParser(prog="dbm_identify", description=__doc__.split("\n\n")[0])
+    ap.add_argument(
+        "data", metavar="DATA", help="rosbag2 directory / .mcap file, or CSV with u_<joint>, y_<joint>"
+    )
+    ap.add_argument("--out", required=True, metavar="MODELS.yaml", help="models file to write")
+    ap.add_argument("--dt", type=float, default=0.04, help="sample time, s (default 0.04)")
+    ap.add_argument("--joints", help="comma-separated joints (default: all in the data)")
+    ap.add_argument("--structure", nargs=3, type=int, metavar=("N", "M", "D"), help="fix [n m d] (no search)")
+    ap.add_argument("--max-n", type=int, default=3, help="search: largest n (default 3)")
+    ap.add_argument("--max-m", type=int, default=3, help="search: largest m (default 3)")
+    ap.add_argument("--max-delay", type=int, default=6, help="search: largest delay (default 6)")
+    ap.add_argument("--rt2-tol", type=float, default=0.002, help="selection rule tolerance (default 0.002)")
+    ap.add_argument("--sdp", action="store_true", help="also fit SDP models (Table 2's state terms)")
+    ap.add_argument("--figure", metavar="PATH", help="write a Fig. 7-style figure (PNG/PDF/SVG)")
+    ap.add_argument(
+        "--effort-timing",
+        choices=("previous", "current"),
+        default="previous",
+        help="bags: effort of message k is u_{k-1} (previous, default) or u_k (current)",
+    )
+    ap.add_argument("--top", type=int, default=10, help="rows of the ranked table to print (default 10)")
+    return ap
+
+
+def run(argv: Sequence[str] | None = None) -> int:
+    """Parse, identify, write; raises UsageError for bad input."""
+    args = build_parser().parse_args(argv)
+    if not (math.isfinite(args.dt) and args.dt > 0):
+        raise UsageError(f"--dt: must be > 0, got {args.dt}")
+    joints = [j.strip() for j in args.joints.split(",") if j.strip()] if args.joints else None
+    data = Path(args.data)
+    if not data.exists():
+        raise UsageError(f"{data}: no such file or directory")
+    if data.is_dir() or data.suffix == ".mcap":
+        series, step = read_bag(data, joints, args.effort_timing)
+        if step is not None and abs(step - args.dt) > 0.1 * args.dt:
+            print(
+                f"warning: the bag's stamps are {step:.4g} s apart but --dt is {args.dt:g} s", file=sys.stderr
+            )
+        source = f"rosbag2 {data.name} (/joint_states, effort timing {args.effort_timing})"
+    else:
+        series = read_csv(data, joints)
+        source = f"CSV {data.name}"
+    for j, (u, y) in series.items():
+        check_series(j, u, y)
+    if args.structure is not None:
+        n, m, d = args.structure
+        if n < 0 or m < 1 or d < 0:
+            raise UsageError(f"--structure: need n >= 0, m >= 1, d >= 0, got {args.structure}")
+    joint_models: dict[str, JointModels] = {}
+    figs = {}
+    for j, (u, y) in series.items():
+        print(f"== {j}: {u.size} samples")
+        try:
+            if args.structure is not None:
+                res: SrivResult = sriv(u, y, tuple(args.structure), sample_time=args.dt)
+                print(
+                    f"fixed structure {list(res.structure)}: R_T^2 {res.rt2:.4f}  YIC {res.yic:.3f}  "
+                    f"AIC {res.aic:.3f}  theta {np.round(res.model.theta, 6).tolist()}  se {res.se.tolist()}"
+                )
+            else:
+                cands = candidates(
+                    range(1, args.max_n + 1), range(1, args.max_m + 1), range(0, args.max_delay + 1)
+                )
+                sr = structure_search(u, y, cands, sample_time=args.dt, rt2_tol=args.rt2_tol)
+                print(sr.table(args.top))
+                res = sr.best
+                print(
+                    f"chosen: {list(res.structure)} (R_T^2 within {args.rt2_tol:g} of the best, then most "
+                    "negative YIC)"
+                )
+        except (DataError, ModelError) as exc:
+            raise UsageError(f"joint {j!r}: {exc}") from None
+        jm = JointModels(
+            linear=res.model,
+            linear_stats={
+                "rt2": round(res.rt2, 6),
+                "yic": round(res.yic, 4),
+                "aic": round(res.aic, 4),
+                "a_se": res.a_se,
+                "b_se": res.b_se,
+                "sigma2": res.sigma2,
+                "n_samples": res.n_samples,
+                "method": "sriv",
+            },
+        )
+        xh = res.model.simulate_data(u, y)
+        label = f"linear {list(res.structure)}, R_T^2 = {res.rt2:.3f}"
+        if args.sdp:
+            structure, a_t, b_t = sdp_terms_for(j)
+            try:
+                sres: SDPResult = sdp_fit(u, y, structure, a_t, b_t, sample_time=args.dt)
+            except (DataError, ModelError) as exc:
+                raise UsageError(f"joint {j!r}: SDP: {exc}") from None
+            for w in sres.warnings:
+                print(f"warning: joint {j!r}: SDP: {w}", file=sys.stderr)
+            jm.sdp = sres.model
+            jm.sdp_stats = {
+                "rt2": round(sres.rt2, 6),
+                "se": sres.se.tolist(),
+                "condition": sres.condition,
+                "sigma2": sres.sigma2,
+                "n_samples": sres.n_samples,
+                "method": "ls-iv-oe",
+            }
+            print(
+                f"SDP {list(structure)}: R_T^2 {sres.rt2:.4f}, condition {sres.condition:.3g}, coefficients "
+                f"{np.array2string(sres.model.coeff_vector, precision=4)}"
+            )
+            xh = sres.model.simulate_data(u, y)
+            label = f"SDP {list(structure)}, R_T^2 = {sres.rt2:.3f}"
+        joint_models[j] = jm
+        figs[j] = (u, y, xh, label)
+    ms = ModelSet(
+        joint_models,
+        args.dt,
+        provenance={
+            "source": source,
+            "tool": "dbm_identify (arm_dbm_model)",
+            "created": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        },
+    )
+    try:
+        save_models(ms, args.out)
+    except OSError as exc:
+        raise UsageError(f"--out {args.out}: cannot write ({exc.strerror or exc})") from None
+    print(f"wrote {args.out}")
+    if args.figure:
+        try:
+            _figure(Path(args.figure), figs, args.dt)
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"--figure {args.figure}: cannot write ({exc})") from None
+        print(f"wrote {args.figure}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point: ``error: ...`` and exit status 2 on bad input."""
+    try:
+        return run(argv if argv is not None else sys.argv[1:])
+    except UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

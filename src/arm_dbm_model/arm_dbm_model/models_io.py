@@ -1,0 +1,327 @@
+"""Read and write DBM model files (DESIGN.md section 2; keys documented in docs/DBM.md).
+
+The linear part is fixed by DESIGN.md::
+
+    joints:
+      <joint>:
+        linear: {structure: [n, m, d], a: [a1..an], b: [b1..bm], rt2: R_T^2}
+
+with ``y_k = -a1 y_{k-1} - ... + b1 u_{k-d} + ... + bm u_{k-d-m+1}``. The keys this module adds:
+
+* top level: ``format`` (``armlab-dbm-models/1``), ``sample_time`` (s, default 0.04),
+  ``units`` (``{y: deg, u: normalized}``), ``provenance`` (free mapping: source, tool,
+  created, data, notes);
+* in ``linear``: ``yic``, ``aic``, ``a_se``/``b_se`` (standard errors), ``sigma2`` (response
+  error variance, deg^2), ``n_samples``, ``method`` (sriv / arx / table);
+* ``sdp``: the eq. (16) model: ``structure``, ``a``/``b`` lists of parameters, each either a
+  number (a constant) or ``{state: "u[k-1]", powers: [0, 2], coeffs: [c0, c2]}`` meaning
+  ``c0 + c2 u_{k-1}^2``; optional ``rt2``, ``se`` (standard errors of the coefficients in
+  file order), ``condition`` (identifiability condition number), ``sigma2``, ``n_samples``.
+
+Unknown keys inside a joint are refused (a typo must not silently drop a model). Errors
+raise :class:`ModelFileError` naming the file and the key path.
+
+This module knows nothing of ROS.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .sdp import SDPModel, SDPParam, State
+from .tf import ModelError, TransferFunction
+
+FORMAT = "armlab-dbm-models/1"
+LINEAR_KEYS = {"structure", "a", "b", "rt2", "yic", "aic", "a_se", "b_se", "sigma2", "n_samples", "method"}
+SDP_KEYS = {"structure", "a", "b", "rt2", "se", "condition", "sigma2", "n_samples", "method"}
+TOP_KEYS = {"format", "sample_time", "units", "provenance", "joints"}
+
+
+class ModelFileError(ValueError):
+    """A model file is malformed; the message names the file and the key path."""
+
+
+@dataclass
+class JointModels:
+    """The linear and/or SDP model of one joint, with their statistics."""
+
+    linear: TransferFunction | None = None
+    sdp: SDPModel | None = None
+    linear_stats: dict[str, Any] = field(default_factory=dict)
+    sdp_stats: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class ModelSet:
+    """All joints' models of one file."""
+
+    joints: dict[str, JointModels]
+    sample_time: float = 0.04
+    units: dict[str, str] = field(default_factory=lambda: {"y": "deg", "u": "normalized"})
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    def model(self, joint: str, kind: str = "linear") -> TransferFunction | SDPModel:
+        """The ``kind`` ('linear' | 'sdp') model of ``joint``; KeyError with a clear message."""
+        if joint not in self.joints:
+            raise KeyError(f"no models for joint {joint!r} (have {sorted(self.joints)})")
+        jm = self.joints[joint]
+        mdl = jm.linear if kind == "linear" else jm.sdp if kind == "sdp" else None
+        if kind not in ("linear", "sdp"):
+            raise KeyError(f"model kind must be 'linear' or 'sdp', got {kind!r}")
+        if mdl is None:
+            raise KeyError(f"joint {joint!r} has no {kind} model")
+        return mdl
+
+
+def default_models_path() -> Path:
+    """The shipped Table 2 file (installed with the package)."""
+    return Path(str(resources.files("arm_dbm_model") / "config" / "table2.yaml"))
+
+
+def _num(v: Any, where: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ModelFileError(f"{where}: expected a number, got {v!r}")
+    f = float(v)
+    if not math.isfinite(f):
+        raise ModelFileError(f"{where}: must be finite, got {v!r}")
+    return f
+
+
+def _numlist(v: Any, where: str) -> list[float]:
+    if not isinstance(v, list) or not v:
+        raise ModelFileError(f"{where}: expected a non-empty list of numbers, got {v!r}")
+    return [_num(x, f"{where}[{i}]") for i, x in enumerate(v)]
+
+
+def _structure(v: Any, where: str) -> tuple[int, int, int]:
+    if (
+        not isinstance(v, list)
+        or len(v) != 3
+        or not all(isinstance(x, int) and not isinstance(x, bool) for x in v)
+    ):
+        raise ModelFileError(f"{where}: expected [n, m, d] (three integers), got {v!r}")
+    n, m, d = v
+    if n < 0 or m < 1 or d < 0:
+        raise ModelFileError(f"{where}: need n >= 0, m >= 1, d >= 0, got {v!r}")
+    return n, m, d
+
+
+def _check_keys(d: Mapping[str, Any], allowed: set[str], where: str) -> None:
+    extra = sorted(set(d) - allowed)
+    if extra:
+        raise ModelFileError(f"{where}: unknown key(s) {extra} (allowed: {sorted(allowed)})")
+
+
+def _linear_from(d: Any, where: str, dt: float) -> tuple[TransferFunction, dict[str, Any]]:
+    if not isinstance(d, dict):
+        raise ModelFileError(f"{where}: expected a mapping, got {d!r}")
+    _check_keys(d, LINEAR_KEYS, where)
+    for k in ("structure", "a", "b"):
+        if k not in d:
+            raise ModelFileError(f"{where}: missing key {k!r}")
+    n, m, dl = _structure(d["structure"], f"{where}.structure")
+    a = (
+        _numlist(d["a"], f"{where}.a")
+        if n
+        else ([] if d["a"] in ([], None) else _numlist(d["a"], f"{where}.a"))
+    )
+    b = _numlist(d["b"], f"{where}.b")
+    if len(a) != n or len(b) != m:
+        raise ModelFileError(
+            f"{where}: structure {[n, m, dl]} needs {n} a and {m} b values, got {len(a)} and {len(b)}"
+        )
+    stats: dict[str, Any] = {}
+    for k in ("rt2", "yic", "aic", "sigma2"):
+        if k in d and d[k] is not None:
+            stats[k] = (
+                _num(d[k], f"{where}.{k}") if not (isinstance(d[k], float) and math.isinf(d[k])) else d[k]
+            )
+    for k in ("a_se", "b_se"):
+        if k in d and d[k] is not None:
+            stats[k] = [float(x) for x in d[k]]
+    if "n_samples" in d:
+        stats["n_samples"] = int(d["n_samples"])
+    if "method" in d:
+        stats["method"] = str(d["method"])
+    try:
+        return TransferFunction(tuple(a), tuple(b), dl, dt), stats
+    except ModelError as exc:
+        raise ModelFileError(f"{where}: {exc}") from None
+
+
+def _param_from(v: Any, where: str) -> SDPParam:
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return SDPParam((_num(v, where),))
+    if not isinstance(v, dict):
+        raise ModelFileError(f"{where}: expected a number or {{state, powers, coeffs}}, got {v!r}")
+    _check_keys(v, {"state", "powers", "coeffs"}, where)
+    if "coeffs" not in v:
+        raise ModelFileError(f"{where}: missing key 'coeffs'")
+    coeffs = _numlist(v["coeffs"], f"{where}.coeffs")
+    powers = v.get("powers", [0] if len(coeffs) == 1 else list(range(len(coeffs))))
+    if not isinstance(powers, list) or not all(
+        isinstance(p, int) and not isinstance(p, bool) for p in powers
+    ):
+        raise ModelFileError(f"{where}.powers: expected a list of integers, got {powers!r}")
+    try:
+        state = State.parse(v["state"]) if v.get("state") is not None else None
+        return SDPParam(tuple(coeffs), tuple(powers), state)
+    except ModelError as exc:
+        raise ModelFileError(f"{where}: {exc}") from None
+
+
+def _sdp_from(d: Any, where: str, dt: float) -> tuple[SDPModel, dict[str, Any]]:
+    if not isinstance(d, dict):
+        raise ModelFileError(f"{where}: expected a mapping, got {d!r}")
+    _check_keys(d, SDP_KEYS, where)
+    for k in ("structure", "a", "b"):
+        if k not in d:
+            raise ModelFileError(f"{where}: missing key {k!r}")
+    n, m, dl = _structure(d["structure"], f"{where}.structure")
+    for k, cnt in (("a", n), ("b", m)):
+        if not isinstance(d[k], list) or len(d[k]) != cnt:
+            raise ModelFileError(
+                f"{where}.{k}: structure {[n, m, dl]} needs a list of {cnt} parameters, got {d[k]!r}"
+            )
+    a = tuple(_param_from(v, f"{where}.a[{i}]") for i, v in enumerate(d["a"]))
+    b = tuple(_param_from(v, f"{where}.b[{i}]") for i, v in enumerate(d["b"]))
+    stats: dict[str, Any] = {}
+    for k in ("rt2", "condition", "sigma2"):
+        if k in d and d[k] is not None:
+            stats[k] = float(d[k])
+    if "se" in d and d["se"] is not None:
+        stats["se"] = [float(x) for x in d["se"]]
+    if "n_samples" in d:
+        stats["n_samples"] = int(d["n_samples"])
+    if "method" in d:
+        stats["method"] = str(d["method"])
+    try:
+        return SDPModel(a, b, dl, dt), stats
+    except ModelError as exc:
+        raise ModelFileError(f"{where}: {exc}") from None
+
+
+def models_from_dict(data: Any, source: str = "<dict>") -> ModelSet:
+    """Validate a parsed model file."""
+    if not isinstance(data, dict):
+        raise ModelFileError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
+    _check_keys(data, TOP_KEYS, source)
+    fmt = data.get("format", FORMAT)
+    if fmt != FORMAT:
+        raise ModelFileError(f"{source}: format: expected {FORMAT!r}, got {fmt!r}")
+    dt = _num(data.get("sample_time", 0.04), f"{source}: sample_time")
+    if dt <= 0:
+        raise ModelFileError(f"{source}: sample_time: must be > 0, got {dt}")
+    joints_raw = data.get("joints")
+    if not isinstance(joints_raw, dict) or not joints_raw:
+        raise ModelFileError(f"{source}: joints: expected a non-empty mapping of joint name -> models")
+    joints: dict[str, JointModels] = {}
+    for name, jd in joints_raw.items():
+        where = f"{source}: joints.{name}"
+        if not isinstance(jd, dict):
+            raise ModelFileError(f"{where}: expected a mapping with 'linear' and/or 'sdp'")
+        _check_keys(jd, {"linear", "sdp"}, where)
+        if not jd:
+            raise ModelFileError(f"{where}: neither 'linear' nor 'sdp' given")
+        jm = JointModels()
+        if jd.get("linear") is not None:
+            jm.linear, jm.linear_stats = _linear_from(jd["linear"], f"{where}.linear", dt)
+        if jd.get("sdp") is not None:
+            jm.sdp, jm.sdp_stats = _sdp_from(jd["sdp"], f"{where}.sdp", dt)
+        joints[str(name)] = jm
+    units = data.get("units") or {"y": "deg", "u": "normalized"}
+    if not isinstance(units, dict):
+        raise ModelFileError(f"{source}: units: expected a mapping, got {units!r}")
+    if str(units.get("y", "deg")) != "deg":
+        raise ModelFileError(
+            f"{source}: units.y: only 'deg' is supported (the paper's unit), got {units['y']!r}"
+        )
+    prov = data.get("provenance") or {}
+    if not isinstance(prov, dict):
+        raise ModelFileError(f"{source}: provenance: expected a mapping, got {prov!r}")
+    return ModelSet(joints, dt, {str(k): str(v) for k, v in units.items()}, dict(prov))
+
+
+def load_models(path: str | Path | None = None) -> ModelSet:
+    """Read a model file (default: the shipped Table 2 file)."""
+    p = Path(path) if path is not None else default_models_path()
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ModelFileError(f"{p}: cannot read model file ({exc.strerror or exc})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ModelFileError(f"{p}: not valid YAML ({exc})") from None
+    return models_from_dict(data, str(p))
+
+
+def _flow_list(v: list[float]) -> list[float]:
+    return [float(x) for x in v]
+
+
+def _param_to(p: SDPParam) -> Any:
+    if p.state is None and p.powers == (0,):
+        return float(p.coeffs[0])
+    return {"state": str(p.state), "powers": list(p.powers), "coeffs": _flow_list(list(p.coeffs))}
+
+
+def models_to_dict(ms: ModelSet) -> dict[str, Any]:
+    """The YAML-ready mapping of a :class:`ModelSet`."""
+    joints: dict[str, Any] = {}
+    for name, jm in ms.joints.items():
+        jd: dict[str, Any] = {}
+        if jm.linear is not None:
+            lin: dict[str, Any] = {
+                "structure": list(jm.linear.structure),
+                "a": list(jm.linear.a),
+                "b": list(jm.linear.b),
+            }
+            for k in ("rt2", "yic", "aic", "a_se", "b_se", "sigma2", "n_samples", "method"):
+                if k in jm.linear_stats:
+                    lin[k] = jm.linear_stats[k]
+            jd["linear"] = lin
+        if jm.sdp is not None:
+            sd: dict[str, Any] = {
+                "structure": list(jm.sdp.structure),
+                "a": [_param_to(p) for p in jm.sdp.a],
+                "b": [_param_to(p) for p in jm.sdp.b],
+            }
+            for k in ("rt2", "se", "condition", "sigma2", "n_samples", "method"):
+                if k in jm.sdp_stats:
+                    sd[k] = jm.sdp_stats[k]
+            jd["sdp"] = sd
+        joints[name] = jd
+    return {
+        "format": FORMAT,
+        "sample_time": ms.sample_time,
+        "units": dict(ms.units),
+        "provenance": dict(ms.provenance),
+        "joints": joints,
+    }
+
+
+class _Dumper(yaml.SafeDumper):
+    """Flow style for lists of scalars (one model per line, as in DESIGN.md)."""
+
+
+def _repr_list(dumper: yaml.SafeDumper, data: list[Any]) -> yaml.Node:
+    flow = all(isinstance(x, (int, float, str)) for x in data)
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow)
+
+
+_Dumper.add_representer(list, _repr_list)
+
+
+def save_models(ms: ModelSet, path: str | Path) -> None:
+    """Write a model file (round-trips through :func:`load_models`)."""
+    text = yaml.dump(models_to_dict(ms), Dumper=_Dumper, sort_keys=False, width=110)
+    models_from_dict(yaml.safe_load(text), str(path))  # never write what we cannot read back
+    Path(path).write_text(text)

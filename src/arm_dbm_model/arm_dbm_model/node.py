@@ -1,0 +1,115 @@
+"""``dbm_feedforward``: the inverted DBM as a feedforward node (thin shell around feedforward.py).
+
+Parameters: ``models_file`` (default: the shipped Table 2 file), ``model`` (``linear`` | ``sdp``),
+``position_tolerance_deg`` (0.05: how far a reference may be from the plan).
+
+Subscribes ``/arm/planned_trajectory`` (latched; positions converted from rad to degrees, the
+models' unit) and ``/arm/reference``; publishes ``/arm/dbm/feedforward`` (sensor_msgs/JointState,
+``effort`` = u, ``position``/``velocity`` = the reference, ``header.stamp`` = the reference's
+stamp) for every valid reference sample. A reference that does not match the plan (by
+time_from_start and position) or carries NaN is rejected with a logged reason and gets no
+output. See :mod:`arm_dbm_model.feedforward` for the timing rule.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from arm_description.interfaces import DBM_FEEDFORWARD, PLANNED_TRAJECTORY, REFERENCE
+from arm_description.ros_common import control_qos, latched_qos
+
+from .feedforward import FeedforwardPlanner
+from .models_io import ModelFileError, default_models_path, load_models
+from .tf import ModelError
+
+
+def _dur(d: object) -> float:
+    return float(getattr(d, "sec", 0)) + float(getattr(d, "nanosec", 0)) * 1e-9
+
+
+class DbmFeedforwardNode(Node):
+    """Publishes the DBM feedforward for each /arm/reference sample."""
+
+    def __init__(self, **kw: object) -> None:
+        """Load the models and set up the topics."""
+        super().__init__("dbm_feedforward", **kw)  # type: ignore[arg-type]
+        self.declare_parameter("models_file", "")
+        self.declare_parameter("model", "linear")
+        self.declare_parameter("position_tolerance_deg", 0.05)
+        path = str(self.get_parameter("models_file").value) or str(default_models_path())
+        kind = str(self.get_parameter("model").value)
+        tol = float(self.get_parameter("position_tolerance_deg").value)
+        models = load_models(path)
+        self.planner = FeedforwardPlanner(models, kind, position_tol_deg=tol)
+        self.get_logger().info(f"models {path} ({kind}), joints {list(self.planner.joints)}")
+        self.pub = self.create_publisher(JointState, DBM_FEEDFORWARD, control_qos())
+        self.create_subscription(JointTrajectory, PLANNED_TRAJECTORY, self.on_plan, latched_qos())
+        self.create_subscription(JointTrajectory, REFERENCE, self.on_reference, control_qos())
+        self.rejected = 0
+
+    def on_plan(self, msg: JointTrajectory) -> None:
+        """Invert the models over a new plan."""
+        try:
+            times = [_dur(p.time_from_start) for p in msg.points]
+            pos = [list(p.positions) for p in msg.points]
+            table = self.planner.set_plan(list(msg.joint_names), times, pos)
+        except (ModelError, ValueError) as exc:
+            self.planner.plan = None
+            self.get_logger().error(f"planned trajectory rejected: {exc}")
+            return
+        self.get_logger().info(f"plan of {len(times)} samples inverted ({table.methods})")
+
+    def on_reference(self, msg: JointTrajectory) -> None:
+        """One reference sample -> one feedforward message (or a logged rejection)."""
+        if len(msg.points) != 1:
+            self._reject(f"a reference must have exactly one point, got {len(msg.points)}")
+            return
+        pt = msg.points[0]
+        u, reason = self.planner.lookup(
+            list(msg.joint_names), _dur(pt.time_from_start), list(pt.positions), list(pt.velocities)
+        )
+        if u is None:
+            self._reject(reason)
+            return
+        out = JointState()
+        out.header.stamp = msg.header.stamp
+        out.name = list(self.planner.joints)
+        names = list(msg.joint_names)
+        out.position = [float(pt.positions[names.index(j)]) for j in self.planner.joints]
+        if len(pt.velocities) == len(names):
+            out.velocity = [float(pt.velocities[names.index(j)]) for j in self.planner.joints]
+        out.effort = [float(v) for v in u]
+        self.pub.publish(out)
+
+    def _reject(self, reason: str) -> None:
+        self.rejected += 1
+        self.get_logger().warning(f"reference rejected: {reason}", throttle_duration_sec=1.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until SIGINT/SIGTERM."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = DbmFeedforwardNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ModelFileError, ModelError) as exc:
+        print(f"error: dbm_feedforward: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

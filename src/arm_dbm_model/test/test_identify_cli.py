@@ -1,0 +1,167 @@
+"""dbm_identify on CSV and on a real MCAP rosbag2 written here with rosbags; bad-data errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from arm_dbm_model.identify_cli import main
+from arm_dbm_model.models_io import load_models
+from arm_dbm_model.synthetic import simulate, table2
+
+MODELS = table2()
+
+
+def write_csv(path: Path, series: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
+    names = list(series)
+    n = len(next(iter(series.values()))[0])
+    lines = ["t," + ",".join(f"u_{j},y_{j}" for j in names)]
+    for k in range(n):
+        lines.append(
+            f"{0.04 * k:.2f},"
+            + ",".join(f"{float(series[j][0][k])!r},{float(series[j][1][k])!r}" for j in names)
+        )
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_csv_fixed_and_search(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    u1, y1, _ = simulate(MODELS["slew"])
+    u2, y2, _ = simulate(MODELS["shoulder"])
+    csv = tmp_path / "data.csv"
+    write_csv(csv, {"slew": (u1, y1), "shoulder": (u2, y2)})
+    out = tmp_path / "m.yaml"
+    fig = tmp_path / "fig7.png"
+    assert (
+        main(
+            [
+                str(csv),
+                "--out",
+                str(out),
+                "--structure",
+                "2",
+                "1",
+                "1",
+                "--joints",
+                "slew",
+                "--figure",
+                str(fig),
+            ]
+        )
+        == 0
+    )
+    ms = load_models(out)
+    est = ms.joints["slew"].linear
+    assert est is not None and np.max(np.abs(est.theta - MODELS["slew"].theta) / 0.0107) < 0.05
+    assert fig.stat().st_size > 10_000
+    assert main([str(csv), "--out", str(out), "--joints", "shoulder", "--max-n", "2", "--max-m", "2"]) == 0
+    text = capsys.readouterr().out
+    assert "chosen: [1, 1, 4]" in text and "R_T^2" in text
+    assert load_models(out).joints["shoulder"].linear.structure == (1, 1, 4)  # type: ignore[union-attr]
+
+
+def write_bag(path: Path, u: np.ndarray, y_deg: np.ndarray) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    JointState = ts.types["sensor_msgs/msg/JointState"]
+    Header = ts.types["std_msgs/msg/Header"]
+    Time = ts.types["builtin_interfaces/msg/Time"]
+    names = ["slew", "shoulder", "elbow", "wrist"]
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/joint_states", JointState.__msgtype__, typestore=ts)
+        for k in range(u.size + 1):
+            ns = 1_000_000_000 + 40_000_000 * k
+            # effort of message k = the input applied during the previous interval (u_{k-1})
+            eff = u[k - 1] if k > 0 else 0.0
+            pos = np.radians(y_deg[k]) if k < y_deg.size else np.radians(y_deg[-1])
+            msg = JointState(
+                header=Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id=""),
+                name=names,
+                position=np.array([pos, 0.0, 0.0, 0.0]),
+                velocity=np.zeros(4),
+                effort=np.array([eff, 0.0, 0.0, 0.0]),
+            )
+            w.write(conn, ns, ts.serialize_cdr(msg, JointState.__msgtype__))
+
+
+def test_mcap_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    true = MODELS["slew"]
+    u, y, _ = simulate(true)
+    bag = tmp_path / "run"
+    write_bag(bag, u, y)
+    assert (bag / "metadata.yaml").is_file() and list(bag.glob("*.mcap"))
+    out = tmp_path / "m.yaml"
+    assert main([str(bag), "--out", str(out), "--joints", "slew", "--structure", "2", "1", "1"]) == 0
+    est = load_models(out).joints["slew"].linear
+    assert est is not None
+    assert np.max(np.abs(est.theta - true.theta) / np.abs(true.theta)) < 0.02
+    # the other joints are constant: a precise error, and nothing written
+    out2 = tmp_path / "m2.yaml"
+    assert main([str(bag), "--out", str(out2)]) == 2
+    assert "constant input" in capsys.readouterr().err and not out2.exists()
+
+
+@pytest.mark.parametrize(
+    "case, match",
+    [
+        ("short", "too short: 20 samples"),
+        ("nan", "y is NaN or infinite at sample 7"),
+        ("constant", "constant input"),
+        ("missing", "missing column 'y_slew'"),
+        ("text", "not a number"),
+    ],
+)
+def test_bad_csv(tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str, match: str) -> None:
+    u = np.r_[np.ones(100), -np.ones(100)]
+    y = np.cumsum(u)
+    p = tmp_path / "d.csv"
+    if case == "short":
+        write_csv(p, {"slew": (u[:20], y[:20])})
+    elif case == "nan":
+        y[7] = np.nan
+        write_csv(p, {"slew": (u, y)})
+    elif case == "constant":
+        write_csv(p, {"slew": (np.ones(200), y)})
+    elif case == "missing":
+        p.write_text("u_slew,y_shoulder\n1,2\n")
+    else:
+        p.write_text("u_slew,y_slew\n1,abc\n")
+    args = [str(p), "--out", str(tmp_path / "o.yaml")] + (["--joints", "slew"] if case == "missing" else [])
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and match in err
+
+
+def test_unreadable_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = tmp_path / "broken"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {version: 9}\n")
+    assert main([str(bag), "--out", str(tmp_path / "o.yaml")]) == 2
+    assert "cannot read the bag" in capsys.readouterr().err
+    assert main([str(tmp_path / "nope"), "--out", str(tmp_path / "o.yaml")]) == 2
+
+
+def test_csv_sdp(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from arm_dbm_model.prbs import prbs_multilevel
+
+    true = load_models().joints["slew"].sdp
+    assert true is not None
+    u = prbs_multilevel(1500, clock=3, seed=4)
+    x = true.simulate(u)
+    y = x + 0.05 * np.std(x) * np.random.default_rng(4).standard_normal(x.size)
+    csv = tmp_path / "ml.csv"
+    write_csv(csv, {"slew": (u, y)})
+    out = tmp_path / "m.yaml"
+    assert main([str(csv), "--out", str(out), "--structure", "2", "1", "1", "--sdp"]) == 0
+    est = load_models(out).joints["slew"]
+    assert est.sdp is not None and est.sdp_stats["rt2"] > 0.99
+    assert est.sdp.b[0].coeffs[1] == pytest.approx(-5.18e-7, rel=0.2)
+    # binary PRBS: the SDP is refused with the reason
+    ub, yb, _ = simulate(MODELS["slew"])
+    write_csv(csv, {"slew": (ub, yb)})
+    assert main([str(csv), "--out", str(tmp_path / "b.yaml"), "--structure", "2", "1", "1", "--sdp"]) == 2
+    err = capsys.readouterr().err
+    assert "condition number" in err and "binary PRBS" in err and not (tmp_path / "b.yaml").exists()

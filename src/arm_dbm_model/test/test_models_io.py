@@ -1,0 +1,78 @@
+"""Model files: the shipped Table 2 file, round trips, precise errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from arm_dbm_model.models_io import ModelFileError, load_models, models_from_dict, save_models
+
+
+def test_table2_file() -> None:
+    ms = load_models()
+    assert list(ms.joints) == ["slew", "shoulder", "elbow", "wrist"]
+    slew = ms.joints["slew"]
+    assert slew.linear is not None and slew.linear.structure == (2, 1, 1)
+    assert slew.linear.a == (-1.808, 0.808) and slew.linear_stats["rt2"] == 0.83
+    assert ms.joints["shoulder"].linear.structure == (1, 1, 4)  # type: ignore[union-attr]
+    sdp = slew.sdp
+    assert sdp is not None and sdp.a[0].value(10.0) == pytest.approx(-1.81 + 2.9e-7 * 100)
+    assert ms.joints["elbow"].sdp.structure == (2, 1, 2)  # type: ignore[union-attr]
+    # the installed-file path exists (setup.py package_data + share/config)
+    assert ms.sample_time == 0.04
+
+
+def test_round_trip(tmp_path: Path) -> None:
+    ms = load_models()
+    ms.joints["slew"].linear_stats.update({"yic": -16.1, "a_se": [0.002, 0.002], "b_se": [1e-4]})
+    p = tmp_path / "m.yaml"
+    save_models(ms, p)
+    back = load_models(p)
+    assert back == ms
+    raw = yaml.safe_load(p.read_text())
+    assert raw["joints"]["slew"]["linear"]["structure"] == [2, 1, 1]
+    assert "structure: [2, 1, 1]" in p.read_text()  # one flow list per line, like DESIGN.md
+
+
+@pytest.mark.parametrize(
+    "data, match",
+    [
+        ({"joints": {}}, "joints: expected a non-empty mapping"),
+        (
+            {"joints": {"slew": {"linear": {"structure": [2, 1], "a": [1, 2], "b": [1]}}}},
+            "structure: expected",
+        ),
+        ({"joints": {"slew": {"linear": {"structure": [2, 1, 1], "a": [1], "b": [1]}}}}, "needs 2 a and 1 b"),
+        ({"joints": {"slew": {"linear": {"structure": [1, 1, 1], "a": ["x"], "b": [1]}}}}, r"linear.a\[0\]"),
+        ({"joints": {"slew": {"lineer": {}}}}, "unknown key"),
+        (
+            {
+                "joints": {
+                    "slew": {
+                        "sdp": {
+                            "structure": [1, 1, 1],
+                            "a": [{"state": "q[k-1]", "coeffs": [1, 2]}],
+                            "b": [0.1],
+                        }
+                    }
+                }
+            },
+            "state: expected",
+        ),
+        ({"format": "other/2", "joints": {"slew": {}}}, "format"),
+    ],
+)
+def test_bad_files(data: dict, match: str) -> None:
+    with pytest.raises(ModelFileError, match=match):
+        models_from_dict(data, "f.yaml")
+
+
+def test_unreadable(tmp_path: Path) -> None:
+    with pytest.raises(ModelFileError, match="cannot read"):
+        load_models(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("joints: [unclosed")
+    with pytest.raises(ModelFileError, match="not valid YAML"):
+        load_models(bad)
