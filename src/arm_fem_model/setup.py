@@ -18,7 +18,8 @@ setup(
     zip_safe=True,
     maintainer='armlab developers',
     maintainer_email='armlab@example.org',
-    description='Finite-element inverse dynamics (section 4, corrected), motor model eq. 18-19 and the FEM feedforward node.',
+    description=('Finite-element inverse dynamics (section 4, corrected), motor model eq. 18-19 '
+                 'and the FEM feedforward node.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
