@@ -347,7 +347,7 @@ def load_arm(path: str | Path | None = None) -> ArmParams:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ParameterError(f"arm file not found: {p}") from None
-    except OSError as exc:
+    except (OSError, UnicodeDecodeError) as exc:
         raise ParameterError(f"arm file {p} cannot be read: {exc}") from None
     try:
         data = yaml.safe_load(text)
