@@ -13,13 +13,15 @@ own are set. Tests that need ROS use the fixtures below, which refuse otherwise:
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
 import subprocess
 import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
 
 import pytest
 
@@ -84,18 +86,14 @@ def ros_process(ros_env: dict[str, str]) -> Iterator[Callable[..., subprocess.Po
     yield start
     for proc in procs:
         if proc.poll() is None:
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.killpg(proc.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
     for proc in procs:
         try:
             proc.wait(timeout=5)
         except subprocess.TimeoutExpired:
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
             proc.wait(timeout=5)
 
 
@@ -111,10 +109,8 @@ def rclpy_context() -> Iterator[Any]:
     try:
         yield ctx
     finally:
-        try:
+        with contextlib.suppress(Exception):  # already shut down by the test
             rclpy.shutdown(context=ctx)
-        except Exception:  # already shut down by the test
-            pass
 
 
 def pytest_report_header(config: pytest.Config) -> list[str]:

@@ -57,12 +57,13 @@ def main(argv: list[str] | None = None) -> int:
             failed += 1
             print(proc.stderr[-4000:], file=sys.stderr)
         sections.append(
-            f"## {script.stem}\n\nCommand: `{' '.join(['.venv/bin/python', str(script.relative_to(ROOT))])}` "
+            f"## {script.stem}\n\nCommand: `.venv/bin/python {script.relative_to(ROOT)}` "
             f"({dt:.0f} s, exit {proc.returncode})\n\n```\n{proc.stdout.strip()}\n```\n"
         )
+    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     header = (
         "# Performance\n\n"
-        f"Written by `make bench` (bench/run_all.py) on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.\n\n"
+        f"Written by `make bench` (bench/run_all.py) on {when}.\n\n"
         f"Machine: {machine()}.\n\n"
         "Every figure below was printed by the command named above it, in that run.\n\n"
     )

@@ -19,7 +19,10 @@ setup(
     zip_safe=True,
     maintainer='armlab developers',
     maintainer_email='armlab@example.org',
-    description='Parameters, URDF, kinematics and trajectory planning of the armlab 4-DOF arm (Sayed et al. 2018).',
+    description=(
+        'Parameters, URDF, kinematics and trajectory planning of the '
+        'armlab 4-DOF arm (Sayed et al. 2018).'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
