@@ -18,7 +18,8 @@ setup(
     zip_safe=True,
     maintainer='armlab developers',
     maintainer_email='armlab@example.org',
-    description='DAQ bridge for the arm: simulated (MuJoCo / Table 2) and real (LabJack UE9, NI-DAQmx) backends with safety.',
+    description=('DAQ bridge for the arm: simulated (MuJoCo / Table 2) and real (LabJack UE9, NI-DAQmx) '
+                 'backends with safety.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

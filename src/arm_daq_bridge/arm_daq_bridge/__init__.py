@@ -1,1 +1,1 @@
-"""DAQ bridge for the arm: simulated (MuJoCo / Table 2) and real (LabJack UE9, NI-DAQmx) backends with safety."""
+"""DAQ bridge of the arm: simulated (MuJoCo / Table 2) and real (UE9, NI-DAQmx) backends with safety."""

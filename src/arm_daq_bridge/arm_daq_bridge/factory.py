@@ -1,0 +1,179 @@
+"""Build a bridge from plain settings (no ROS): used by the node, the tests and the bench."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from arm_description.params import ArmParams, ParameterError, load_arm
+
+from .backend import Backend, BackendConfigError
+from .bridge import Bridge
+from .calibration import Calibration, load_calibration, parse_calibration
+from .safety import SafetyConfig
+from .sim_physics import PhysicsConfig, PhysicsSim
+from .simcommon import PotModel
+
+BACKENDS = ("sim", "labjack_ue9", "nidaqmx", "composite")
+PLANTS = ("physics", "table2")
+TIMINGS = ("realtime", "lockstep")
+#: the paper move's start pose theta (deg), DESIGN.md section 4
+PAPER_START_DEG = (0.0, -5.79, -62.46, -19.25)
+
+
+@dataclass
+class Settings:
+    """Every knob of the bridge, with the node's defaults."""
+
+    backend: str = "sim"
+    plant: str = "physics"
+    table2_model: str = "sdp"
+    timing: str = "realtime"
+    rate: float = 25.0
+    seed: int = 0
+    arm_file: str = ""
+    channel_map_file: str = ""
+    calibration_file: str = ""
+    initial_positions: tuple[float, ...] = PAPER_START_DEG
+    torque_constant: str = ""
+    supply_voltage: float = 0.0
+    pot_noise_volts: float = 0.0007
+    coulomb: tuple[float, ...] = PhysicsConfig.coulomb
+    dead_zone: tuple[float, ...] = PhysicsConfig.dead_zone
+    driver_tau: tuple[float, ...] = PhysicsConfig.driver_tau
+    input_delay: tuple[int, ...] = PhysicsConfig.input_delay
+    physics_dt: float = 0.001
+    watchdog_samples: int = 2
+    overrun_limit: int = 3
+    limit_margin_deg: float = 2.0
+    stop_time: tuple[float, ...] = SafetyConfig.stop_time
+    lockstep_timeout: float = 1.0
+    labjack_ip: str = ""
+    nidaqmx_device: str = "Dev1"
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _choice(key: str, value: str, options: tuple[str, ...]) -> str:
+    if value not in options:
+        raise BackendConfigError(f"{key}: must be one of {list(options)}, got {value!r}")
+    return value
+
+
+def _vec(key: str, value: Any, n: int = 4) -> tuple[float, ...]:
+    vals = tuple(float(v) for v in value)
+    if len(vals) != n or not all(math.isfinite(v) for v in vals):
+        raise BackendConfigError(f"{key}: need {n} finite numbers, got {list(value)}")
+    return vals
+
+
+def load_arm_for(s: Settings) -> ArmParams:
+    """The arm with the chosen torque constant, supply voltage and sample time."""
+    try:
+        arm = load_arm(s.arm_file or None)
+        if s.torque_constant:
+            arm = arm.with_torque_constant(s.torque_constant)
+        if s.supply_voltage:
+            arm = arm.with_supply_voltage(s.supply_voltage)
+    except ParameterError as exc:
+        raise BackendConfigError(str(exc)) from None
+    if not (math.isfinite(s.rate) and s.rate > 0):
+        raise BackendConfigError(f"rate: must be > 0, got {s.rate!r}")
+    return replace(arm, sample_time=1.0 / s.rate)
+
+
+def check(s: Settings) -> None:
+    """Validate the choices (raises BackendConfigError naming the key)."""
+    _choice("backend", s.backend, BACKENDS)
+    _choice("plant", s.plant, PLANTS)
+    _choice("timing", s.timing, TIMINGS)
+    _vec("initial_positions", s.initial_positions)
+    for key in ("coulomb", "dead_zone", "driver_tau", "stop_time"):
+        if any(v < 0 for v in _vec(key, getattr(s, key))):
+            raise BackendConfigError(f"{key}: values must be >= 0, got {list(getattr(s, key))}")
+    if any(int(v) != v or v < 0 for v in _vec("input_delay", s.input_delay)):
+        raise BackendConfigError(
+            f"input_delay: need 4 whole numbers of samples >= 0, got {list(s.input_delay)}")
+    if s.timing == "lockstep" and s.backend != "sim":
+        raise BackendConfigError(f"timing: lockstep needs the simulated backend, got backend {s.backend!r}")
+    if not (math.isfinite(s.lockstep_timeout) and s.lockstep_timeout > 0):
+        raise BackendConfigError(f"lockstep_timeout: must be > 0 s, got {s.lockstep_timeout!r}")
+    if s.watchdog_samples < 1 or s.overrun_limit < 1:
+        raise BackendConfigError("watchdog_samples and overrun_limit must be >= 1")
+    if not (math.isfinite(s.pot_noise_volts) and s.pot_noise_volts >= 0):
+        raise BackendConfigError(f"pot_noise_volts: must be >= 0, got {s.pot_noise_volts!r}")
+
+
+def make_backend(s: Settings, arm: ArmParams) -> tuple[Backend, PotModel | None]:
+    """The backend object (not yet opened) and, for simulations, its pot model."""
+    theta0 = np.radians(np.asarray(s.initial_positions, dtype=float))
+    if s.backend == "sim":
+        pot = PotModel(noise_volts=s.pot_noise_volts)
+        if s.plant == "physics":
+            cfg = PhysicsConfig(physics_dt=s.physics_dt, coulomb=tuple(s.coulomb),
+                                dead_zone=tuple(s.dead_zone),
+                                driver_tau=tuple(s.driver_tau),
+                                input_delay=tuple(int(v) for v in s.input_delay), pot=pot)
+            return PhysicsSim(arm, theta0, seed=s.seed, cfg=cfg), pot
+        from .sim_table2 import Table2Sim, find_table2_file, load_linear_file
+
+        path = find_table2_file()
+        linear = load_linear_file(path) if path else None
+        return Table2Sim(arm, theta0, seed=s.seed, model=s.table2_model, pot=pot, linear=linear), pot
+    from .composite import ChannelMap, CompositeBackend, default_channel_map, load_channel_map
+
+    if s.channel_map_file:
+        cmap = load_channel_map(s.channel_map_file)
+    elif s.backend == "composite":
+        raise BackendConfigError("channel_map_file: required for backend 'composite'")
+    else:
+        cmap = default_channel_map(s.backend)
+    cmap = ChannelMap(cmap.joints, labjack_ip=s.labjack_ip or cmap.labjack_ip,
+                      nidaqmx_device=s.nidaqmx_device or cmap.nidaqmx_device,
+                      supply_channel=cmap.supply_channel,
+                      labjack_immediate_writes=cmap.labjack_immediate_writes)
+    if s.backend != "composite":
+        devices = {j.device for j in cmap.joints}
+        if devices != {s.backend}:
+            raise BackendConfigError(
+                f"channel map routes joints to {sorted(devices)}, but backend is {s.backend!r}; "
+                "use backend 'composite' for more than one board")
+    return CompositeBackend(cmap), None
+
+
+def make_calibration(s: Settings, pot: PotModel | None) -> Calibration:
+    """Calibration file if given; the simulated pots' exact calibration for the sim; else an error."""
+    if s.calibration_file:
+        return load_calibration(s.calibration_file)
+    if pot is not None:
+        return parse_calibration({"joints": pot.calibration()}, "<simulated pots>")
+    return load_calibration(nominal_calibration_path())
+
+
+def nominal_calibration_path() -> str:
+    """The shipped nominal calibration (350 deg pots centred at 2.5 V); calibrate the rig instead."""
+    cand = Path(__file__).resolve().parent / "config" / "calibration_nominal.yaml"
+    if cand.is_file():
+        return str(cand)
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        share = Path(get_package_share_directory("arm_daq_bridge"))
+        return str(share / "config" / "calibration_nominal.yaml")
+    except Exception:
+        raise BackendConfigError(
+            "calibration_file: not given and the nominal calibration is not installed") from None
+
+
+def make_bridge(s: Settings) -> Bridge:
+    """Validate the settings and build the (unopened) bridge."""
+    check(s)
+    arm = load_arm_for(s)
+    backend, pot = make_backend(s, arm)
+    cal = make_calibration(s, pot)
+    safety = SafetyConfig(watchdog_samples=int(s.watchdog_samples), overrun_limit=int(s.overrun_limit),
+                          limit_margin=math.radians(s.limit_margin_deg), stop_time=tuple(s.stop_time))
+    return Bridge(backend, cal, arm, safety)

@@ -1,0 +1,311 @@
+"""``daq_bridge``: the node that owns the arm (thin shell around :mod:`arm_daq_bridge.bridge`).
+
+Publishes /joint_states, /arm/status (diagnostic_msgs/DiagnosticArray) and, in lockstep, /clock;
+subscribes /arm/command; services /arm/activate, /arm/deactivate, /arm/estop, /arm/reset
+(std_srvs/Trigger). Parameters: see :class:`arm_daq_bridge.factory.Settings` and docs/DAQ.md.
+
+Timing ``realtime``: a sample every 1/rate s of wall clock (absolute deadlines); after
+publishing sample k the bridge waits for the command stamped t_k until ``command_deadline``
+(fraction of the period), else applies the newest valid one (watchdog counting).
+Timing ``lockstep`` (simulated backend only): /clock = t_k, then /joint_states(t_k); while
+active it waits for the command stamped t_k (wall-clock ``lockstep_timeout``, a timeout is a
+watchdog: neutral, state watchdog) and then steps at once; inactive, it free-runs at wall pace.
+
+Exit status: 0 normal shutdown; 2 bad parameters (message on stderr); 3 the backend could not be
+opened (missing driver, library or device: the node ran inactive, reporting the error).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import threading
+import time
+from collections import deque
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from arm_description import interfaces as ifc
+from arm_description.ros_common import clock_qos, control_qos, joint_state, ns_to_time, time_to_ns
+
+from .backend import BackendError, BackendUnavailable
+from .bridge import Bridge
+from .factory import Settings, make_bridge
+from .safety import State
+
+EXIT_BAD_PARAMS = 2
+EXIT_BACKEND_UNAVAILABLE = 3
+LOCKSTEP_T0_NS = 1_000_000_000  # lockstep time starts at 1 s (0 means "unset" to sim-time clocks)
+
+
+class DaqBridgeNode(Node):
+    """ROS shell: parameters, topics, services, the sample loop thread."""
+
+    def __init__(self, **kw: Any) -> None:
+        """Declare parameters, build the bridge, open the backend (errors leave it inactive)."""
+        super().__init__("daq_bridge", **kw)
+        d = Settings()
+        p = self.declare_parameter
+        self.settings = Settings(
+            backend=p("backend", d.backend).value, plant=p("plant", d.plant).value,
+            table2_model=p("table2_model", d.table2_model).value, timing=p("timing", d.timing).value,
+            rate=float(p("rate", d.rate).value), seed=int(p("seed", d.seed).value),
+            arm_file=p("arm_file", d.arm_file).value, channel_map_file=p("channel_map_file", "").value,
+            calibration_file=p("calibration_file", "").value,
+            initial_positions=tuple(p("initial_positions", list(d.initial_positions)).value),
+            torque_constant=p("torque_constant", "").value,
+            supply_voltage=float(p("supply_voltage", 0.0).value),
+            pot_noise_volts=float(p("pot_noise_volts", d.pot_noise_volts).value),
+            coulomb=tuple(p("coulomb", list(d.coulomb)).value),
+            dead_zone=tuple(p("dead_zone", list(d.dead_zone)).value),
+            driver_tau=tuple(p("driver_tau", list(d.driver_tau)).value),
+            input_delay=tuple(p("input_delay", list(d.input_delay)).value),
+            physics_dt=float(p("physics_dt", d.physics_dt).value),
+            watchdog_samples=int(p("watchdog_samples", d.watchdog_samples).value),
+            overrun_limit=int(p("overrun_limit", d.overrun_limit).value),
+            limit_margin_deg=float(p("limit_margin_deg", d.limit_margin_deg).value),
+            stop_time=tuple(p("stop_time", list(d.stop_time)).value),
+            lockstep_timeout=float(p("lockstep_timeout", d.lockstep_timeout).value),
+            labjack_ip=p("labjack_ip", "").value, nidaqmx_device=p("nidaqmx_device", d.nidaqmx_device).value,
+        )
+        self.command_deadline = float(p("command_deadline", 0.5).value)
+        self.max_samples = int(p("max_samples", 0).value)
+        self.status_every = int(p("status_every", 25).value)
+        self.start_active = bool(p("start_active", False).value)
+        self.bridge: Bridge = make_bridge(self.settings)  # raises BackendConfigError on bad params
+        self.lockstep = self.settings.timing == "lockstep"
+        self.period_ns = round(1e9 / self.settings.rate)
+        self.open_error = ""
+        try:
+            self.bridge.open()
+        except BackendError as exc:
+            self.open_error = str(exc)
+            self.get_logger().error(f"backend {self.settings.backend!r} unavailable, staying inactive: {exc}")
+        self.lock = threading.RLock()
+        self.cmd_event = threading.Event()
+        self.wait_stamp = -1
+        self.periods: deque[float] = deque(maxlen=1000)
+        self.io_times: deque[float] = deque(maxlen=1000)
+        self.overruns = 0
+        self.k = 0
+        qos = control_qos()
+        self.pub_js = self.create_publisher(JointState, ifc.JOINT_STATES, qos)
+        self.pub_status = self.create_publisher(DiagnosticArray, ifc.STATUS, qos)
+        self.pub_clock = self.create_publisher(Clock, ifc.CLOCK, clock_qos()) if self.lockstep else None
+        self.create_subscription(JointState, ifc.COMMAND, self._on_command, qos)
+        for name, fn in ((ifc.SRV_ACTIVATE, self.bridge.activate),
+                         (ifc.SRV_DEACTIVATE, self.bridge.deactivate),
+                         (ifc.SRV_ESTOP, self.bridge.estop), (ifc.SRV_RESET, self.bridge.reset)):
+            self.create_service(Trigger, name, self._service(fn))
+        self.running = True
+        self.thread = threading.Thread(target=self._loop, name="daq_bridge_loop", daemon=True)
+        self.get_logger().info(
+            f"daq_bridge: backend {self.bridge.backend.describe()}, timing {self.settings.timing}, "
+            f"rate {self.settings.rate} Hz, K_m {self.bridge.arm.torque_constant}, "
+            f"V_s {self.bridge.arm.supply_voltage} V")
+        self.thread.start()
+
+    # ------------------------------------------------------------------ callbacks
+    def _service(self, fn: Any) -> Any:
+        def handle(req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+            with self.lock:
+                if self.open_error and fn == self.bridge.activate:
+                    ok, msg = False, f"backend unavailable: {self.open_error}"
+                else:
+                    ok, msg = fn()
+            resp.success, resp.message = bool(ok), str(msg)
+            self._publish_status()
+            self.cmd_event.set()  # wake a waiting lockstep loop so the state change takes effect
+            return resp
+        return handle
+
+    def _on_command(self, msg: JointState) -> None:
+        stamp = time_to_ns(msg.header.stamp)
+        with self.lock:
+            self.bridge.submit(list(msg.name), list(msg.effort), stamp)
+            if self.bridge.command_for(self.wait_stamp) or self.bridge.state == State.ESTOP:
+                self.cmd_event.set()
+
+    # ------------------------------------------------------------------ loop
+    def _stamp(self, k: int, t0_ns: int) -> int:
+        return (LOCKSTEP_T0_NS if self.lockstep else t0_ns) + k * self.period_ns
+
+    def _wait_for_graph(self, timeout: float = 30.0) -> None:
+        """start_active: wait for a /joint_states subscriber and an /arm/command publisher, activate."""
+        end = time.monotonic() + timeout
+        while self.running and time.monotonic() < end:
+            if self.count_subscribers(ifc.JOINT_STATES) > 0 and self.count_publishers(ifc.COMMAND) > 0:
+                break
+            time.sleep(0.02)
+        time.sleep(0.2)  # let the matched endpoints finish their handshake
+        with self.lock:
+            _ok, msg = self.bridge.activate()
+        self.get_logger().info(f"start_active: {msg}")
+
+    def _loop(self) -> None:
+        if self.start_active and not self.open_error:
+            self._wait_for_graph()
+        t0 = time.monotonic_ns()
+        t0_wall = time.time_ns()
+        last_start = None
+        try:
+            while self.running and rclpy.ok(context=self.context):
+                deadline = t0 + self.k * self.period_ns
+                now = time.monotonic_ns()
+                waiting_active = self.lockstep and self.bridge.state == State.ACTIVE
+                if not waiting_active and now < deadline:
+                    time.sleep((deadline - now) / 1e9)
+                elif waiting_active:
+                    t0 = time.monotonic_ns() - self.k * self.period_ns  # lockstep: wall pace restarts
+                start = time.monotonic_ns()
+                overrun = (not self.lockstep) and start - deadline > self.period_ns // 2
+                if overrun:
+                    self.overruns += 1
+                if last_start is not None:
+                    self.periods.append((start - last_start) / 1e6)
+                last_start = start
+                self._one_sample(self._stamp(self.k, t0_wall), overrun)
+                self.k += 1
+                if self.max_samples and self.k >= self.max_samples:
+                    break
+        except Exception as exc:
+            self.get_logger().error(f"sample loop failed: {exc!r}")
+            with self.lock:
+                self.bridge.estop(f"sample loop failed: {exc!r}")
+        finally:
+            with self.lock:
+                self.bridge.deactivate()
+
+    def _one_sample(self, stamp: int, overrun: bool) -> None:
+        before = self.bridge.state
+        t_io = time.perf_counter()
+        with self.lock:
+            self.cmd_event.clear()
+            self.wait_stamp = stamp
+            sample = self.bridge.sense(stamp) if not self.open_error else None
+        io = time.perf_counter() - t_io
+        if self.pub_clock is not None:
+            self.pub_clock.publish(Clock(clock=ns_to_time(stamp)))
+        if sample is not None:
+            self.pub_js.publish(joint_state(ifc.JOINT_NAMES, stamp, sample.position.tolist(),
+                                            sample.velocity.tolist(), sample.effort.tolist()))
+        timeout = False
+        if not self.open_error:
+            state = self.bridge.state
+            if self.lockstep and state == State.ACTIVE:
+                got = self.cmd_event.wait(self.settings.lockstep_timeout)
+                with self.lock:
+                    timeout = not got and not self.bridge.command_for(stamp)
+            elif self.lockstep and state == State.WATCHDOG:
+                self.cmd_event.wait(self.period_ns / 1e9)
+            elif not self.lockstep and state in (State.ACTIVE, State.WATCHDOG):
+                self.cmd_event.wait(self.command_deadline * self.period_ns / 1e9)
+            t_io = time.perf_counter()
+            with self.lock:
+                if self.bridge.state == State.ACTIVE and timeout:
+                    self.bridge.actuate(timeout=True, overrun=overrun)
+                else:
+                    self.bridge.actuate(overrun=overrun)
+            io += time.perf_counter() - t_io
+        self.io_times.append(io * 1e3)
+        changed = self.bridge.state != before
+        if changed:
+            self.get_logger().warning(
+                f"state {before.value} -> {self.bridge.state.value}: {self.bridge.safety.reason}")
+        if changed or (self.status_every > 0 and self.k % self.status_every == 0):
+            self._publish_status()
+
+    def _publish_status(self) -> None:
+        with self.lock:
+            b = self.bridge
+            state = b.state
+            c = b.counters
+            reason = b.safety.reason
+        per = np.asarray(self.periods) if self.periods else np.zeros(1)
+        io = np.asarray(self.io_times) if self.io_times else np.zeros(1)
+        st = DiagnosticStatus()
+        st.name = "arm_daq_bridge"
+        st.hardware_id = b.backend.describe()
+        if self.open_error:
+            st.level, st.message = DiagnosticStatus.ERROR, f"inactive: {self.open_error}"
+        elif state == State.ESTOP:
+            st.level, st.message = DiagnosticStatus.ERROR, f"estop: {reason}"
+        elif state == State.WATCHDOG:
+            st.level, st.message = DiagnosticStatus.WARN, f"watchdog: {reason}"
+        else:
+            st.level, st.message = DiagnosticStatus.OK, state.value
+        values = {
+            "state": state.value, "reason": reason, "backend": b.backend.describe(),
+            "timing": self.settings.timing, "rate_hz": f"{self.settings.rate:g}",
+            "torque_constant": b.arm.torque_constant, "supply_voltage": f"{b.arm.supply_voltage:g}",
+            "period_p99_ms": f"{np.percentile(per, 99):.3f}", "period_max_ms": f"{per.max():.3f}",
+            "io_mean_ms": f"{io.mean():.3f}", "io_max_ms": f"{io.max():.3f}",
+            "overruns": str(self.overruns), "samples": str(c.samples), "commands": str(c.commands),
+            "bad_commands": str(c.bad_commands), "ignored_commands": str(c.ignored_commands),
+            "watchdog_misses": str(c.watchdog_misses), "limit_clamps": str(c.limit_clamps),
+            "io_errors": str(c.io_errors), "limits": ",".join(c.last_limits), "error": self.open_error,
+        }
+        st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        msg = DiagnosticArray()
+        msg.header.stamp = ns_to_time(b.stamp_ns)
+        msg.status = [st]
+        with contextlib.suppress(Exception):
+            self.pub_status.publish(msg)
+
+    def shutdown(self) -> None:
+        """Stop the loop and leave the outputs neutral."""
+        self.running = False
+        self.cmd_event.set()
+        if self.thread.is_alive():
+            self.thread.join(timeout=5.0)
+        with self.lock:
+            state = self.bridge.state.value
+            try:
+                self.bridge.deactivate()
+            finally:
+                self.bridge.close()
+        print(f"daq_bridge: outputs neutral, backend closed (state was {state})", flush=True)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``daq_bridge``."""
+    rclpy.init(args=args)
+    node = None
+    status = 0
+    try:
+        try:
+            node = DaqBridgeNode()
+        except (BackendError, ValueError, TypeError) as exc:
+            if isinstance(exc, BackendUnavailable):
+                raise
+            print(f"error: {exc}", file=sys.stderr)
+            status = EXIT_BAD_PARAMS
+            return status
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and node.thread.is_alive():
+            executor.spin_once(timeout_sec=0.1)
+        if node.thread.is_alive() is False and node.max_samples:
+            executor.spin_once(timeout_sec=0.2)  # flush the last messages
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.shutdown()
+            if node.open_error:
+                status = EXIT_BACKEND_UNAVAILABLE
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

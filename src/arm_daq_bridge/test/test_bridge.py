@@ -1,0 +1,247 @@
+"""Every state change and safety path of the ROS-free bridge cycle, on the physics simulation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from arm_daq_bridge.backend import BackendIOError
+from arm_daq_bridge.bridge import Bridge
+from arm_daq_bridge.factory import Settings, make_bridge
+from arm_daq_bridge.safety import SafetyConfig, State, limit_clamp
+
+NAMES = ["slew", "shoulder", "elbow", "wrist"]
+T = 40_000_000
+
+
+def make(**kw: object) -> Bridge:
+    s = Settings(**kw)  # type: ignore[arg-type]
+    b = make_bridge(s)
+    b.open()
+    return b
+
+
+def run(b: Bridge, k: int, u: list[float] | None) -> None:
+    """Sample k with the command u stamped t_k (None: no command)."""
+    b.sense(k * T)
+    if u is not None:
+        b.submit(NAMES, u, k * T)
+    b.actuate()
+
+
+def test_inactive_never_moves_and_active_moves() -> None:
+    b = make()
+    start = b.backend.theta().copy()  # type: ignore[attr-defined]
+    for k in range(10):
+        run(b, k, [50, 50, 50, 50])
+    assert b.state == State.INACTIVE
+    assert np.allclose(b.backend.theta(), start, atol=1e-4)  # type: ignore[attr-defined]
+    assert b.activate()[0] and b.state == State.ACTIVE
+    for k in range(10, 20):
+        run(b, k, [50, 0, 0, 0])
+    assert b.backend.theta()[0] - start[0] > math.radians(5)  # type: ignore[attr-defined]
+    s = b.sense(20 * T)
+    assert s is not None and s.effort[0] == 50.0  # effort = u applied in the previous interval
+
+
+def test_watchdog_after_two_missed_samples_and_resume() -> None:
+    b = make()
+    b.activate()
+    run(b, 0, [20, 0, 0, 0])
+    run(b, 1, None)  # one miss: the last command is held
+    assert b.state == State.ACTIVE and b.applied[0] == 20
+    run(b, 2, None)  # second miss: neutral, watchdog
+    assert b.state == State.WATCHDOG and not np.any(b.applied)
+    run(b, 3, None)
+    assert b.state == State.WATCHDOG and not np.any(b.applied)
+    run(b, 4, [10, 0, 0, 0])  # a fresh command resumes
+    assert b.state == State.ACTIVE and b.applied[0] == 10
+
+
+def test_lockstep_timeout_is_immediate_watchdog() -> None:
+    b = make()
+    b.activate()
+    run(b, 0, [20, 0, 0, 0])
+    b.sense(T)
+    b.actuate(timeout=True)
+    assert b.state == State.WATCHDOG and not np.any(b.applied)
+
+
+@pytest.mark.parametrize("names,u", [
+    (NAMES, [math.nan, 0, 0, 0]),
+    (NAMES, [0, math.inf, 0, 0]),
+    (NAMES, [0, 0, 100.5, 0]),
+    (["slew", "shoulder", "elbow", "hand"], [0, 0, 0, 0]),
+    (NAMES, [0, 0, 0]),
+    (["slew", "slew", "elbow", "wrist"], [0, 0, 0, 0]),
+])
+def test_bad_command_latches_estop_in_any_state(names: list[str], u: list[float]) -> None:
+    for active in (False, True):
+        b = make()
+        if active:
+            b.activate()
+        run(b, 0, [30, 0, 0, 0])
+        b.sense(T)
+        assert not b.submit(names, u, T)
+        b.actuate()
+        assert b.state == State.ESTOP and "bad command" in b.safety.reason
+        assert not np.any(b.applied)
+
+
+def test_estop_latched_reset_needs_zero_command_then_inactive() -> None:
+    b = make()
+    b.activate()
+    run(b, 0, [30, 0, 0, 0])
+    assert b.estop()[0] and b.state == State.ESTOP and not np.any(b.applied)
+    assert not b.activate()[0]  # latched
+    assert not b.deactivate()[0] and b.state == State.ESTOP
+    run(b, 1, [30, 0, 0, 0])
+    assert not np.any(b.applied)  # e-stop never moves
+    ok, msg = b.reset()
+    assert not ok and "not zero" in msg
+    run(b, 2, [0, 0, 0, 0])
+    ok, msg = b.reset()
+    assert ok and b.state == State.INACTIVE
+    assert not b.reset()[0]  # nothing to reset
+    assert b.activate()[0] and b.state == State.ACTIVE
+    assert b.deactivate()[0] and b.state == State.INACTIVE
+
+
+def test_reset_without_any_command_since_latch() -> None:
+    b = make()
+    b.estop()
+    assert b.reset()[0]
+
+
+class FaultyPots:
+    """Wraps the real sim backend and injects hardware faults (open wiper, I/O errors)."""
+
+    def __init__(self, inner: object) -> None:
+        self.inner = inner
+        self.open_wiper: int | None = None
+        self.fail_read = False
+        self.fail_write = False
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.inner, name)
+
+    def read(self) -> np.ndarray:
+        if self.fail_read:
+            raise BackendIOError("AIN read timed out")
+        v = self.inner.read()  # type: ignore[attr-defined]
+        if self.open_wiper is not None:
+            v[self.open_wiper] = 5.0  # an open wiper floats to the rail
+        return v
+
+    def write(self, u: object) -> None:
+        if self.fail_write:
+            raise BackendIOError("DAC write failed")
+        self.inner.write(u)  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("fault", ["open_wiper", "fail_read", "fail_write"])
+def test_hardware_faults_latch_estop(fault: str) -> None:
+    b = make()
+    wrapped = FaultyPots(b.backend)
+    b.backend = wrapped  # type: ignore[assignment]
+    b.activate()
+    run(b, 0, [30, 0, 0, 0])
+    if fault == "open_wiper":
+        wrapped.open_wiper = 2
+    else:
+        setattr(wrapped, fault, True)
+    s = b.sense(T)
+    b.submit(NAMES, [30, 0, 0, 0], T)
+    b.actuate()
+    assert b.state == State.ESTOP
+    if fault == "open_wiper":
+        assert "elbow pot at a rail" in b.safety.reason
+        assert s is not None and np.all(np.isfinite(s.position))
+        b.submit(NAMES, [0, 0, 0, 0], T)
+        assert not b.reset()[0]  # the fault is still there
+        wrapped.open_wiper = None
+        b.sense(2 * T)
+        b.submit(NAMES, [0, 0, 0, 0], 2 * T)
+        assert b.reset()[0]
+    elif fault == "fail_read":
+        assert s is None and "I/O error on read" in b.safety.reason
+    else:
+        assert "I/O error on write" in b.safety.reason
+
+
+def test_repeated_overruns_latch_only_when_active() -> None:
+    b = make(overrun_limit=3)
+    for k in range(5):
+        b.sense(k * T)
+        b.actuate(overrun=True)
+    assert b.state == State.INACTIVE
+    b.activate()
+    for k in range(5, 7):
+        b.sense(k * T)
+        b.submit(NAMES, [0, 0, 0, 0], k * T)
+        b.actuate(overrun=True)
+    assert b.state == State.ACTIVE
+    b.sense(6 * T)
+    b.actuate(overrun=False)  # an on-time sample resets the count
+    for k in range(7, 9):
+        b.sense(k * T)
+        b.submit(NAMES, [0, 0, 0, 0], k * T)
+        b.actuate(overrun=True)
+    assert b.state == State.ACTIVE
+    b.sense(9 * T)
+    b.actuate(overrun=True)
+    assert b.state == State.ESTOP and "overruns" in b.safety.reason
+
+
+def test_stale_and_future_commands_are_ignored() -> None:
+    b = make()
+    b.activate()
+    run(b, 5, [10, 0, 0, 0])
+    b.sense(6 * T)
+    assert not b.submit(NAMES, [20, 0, 0, 0], 5 * T)  # already applied stamp
+    assert not b.submit(NAMES, [20, 0, 0, 0], 7 * T)  # from the future
+    assert b.counters.ignored_commands == 2
+
+
+def test_soft_limit_full_speed_slew_stops_inside_the_limit() -> None:
+    """Full slew speed towards the upper limit: the stopping-distance margin prevents overrun."""
+    b = make(initial_positions=(120.0, 90.0, 0.0, 0.0), pot_noise_volts=0.0)
+    b.activate()
+    upper = b.upper[0]
+    peak = -math.inf
+    for k in range(60):
+        run(b, k, [100, 0, 0, 0])
+        peak = max(peak, float(b.backend.theta()[0]))  # type: ignore[attr-defined]
+    assert peak <= upper
+    assert b.counters.limit_clamps > 0
+    # motion away from the limit is still allowed (one-sided)
+    th = float(b.backend.theta()[0])  # type: ignore[attr-defined]
+    for k in range(60, 70):
+        run(b, k, [-50, 0, 0, 0])
+    assert float(b.backend.theta()[0]) < th - math.radians(5)  # type: ignore[attr-defined]
+
+
+def test_fixed_margin_without_stopping_distance_overruns() -> None:
+    """The same run with stop_time 0 (a fixed margin only) does overrun: the margin matters."""
+    b = make(initial_positions=(120.0, 90.0, 0.0, 0.0), pot_noise_volts=0.0, stop_time=(0.0,) * 4,
+             driver_tau=(0.3, 0.0, 0.0, 0.05))
+    b.activate()
+    peak = -math.inf
+    for k in range(60):
+        run(b, k, [100, 0, 0, 0])
+        peak = max(peak, float(b.backend.theta()[0]))  # type: ignore[attr-defined]
+    assert peak > b.upper[0]
+
+
+def test_limit_clamp_couples_absolute_motor_angles() -> None:
+    """theta3 = q3 - q2: near theta3's upper limit u3 <= 0 and u2 >= 0."""
+    lower = np.radians([-170, -30, -150, -120])
+    upper = np.radians([170, 150, 150, 120])
+    theta = np.radians([0, 60, 149, 0])
+    u, hits = limit_clamp(np.array([10.0, -50, 50, 50]), theta, np.zeros(4), lower, upper, SafetyConfig())
+    assert hits == ["elbow:upper"]
+    assert u.tolist() == [10.0, 0.0, 0.0, 50.0]
+    u, _ = limit_clamp(np.array([10.0, 50, -50, 50]), theta, np.zeros(4), lower, upper, SafetyConfig())
+    assert u.tolist() == [10.0, 50.0, -50.0, 50.0]
