@@ -11,14 +11,18 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob(package_name + '/config/*.yaml') + glob('config/*.yaml')),
+        ('share/' + package_name + '/config', glob(package_name + '/config/*.yaml') + glob('config/*.yaml')
+         + glob('config/*.xml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='armlab developers',
     maintainer_email='armlab@example.org',
-    description='Open-loop supervisor, joint servo, recorder, replay, echo and the FEM-vs-DBM comparison report.',
+    description=(
+        'Open-loop supervisor, joint servo, recorder, replay, echo '
+        'and the FEM-vs-DBM comparison report.'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

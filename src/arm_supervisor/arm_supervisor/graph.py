@@ -1,0 +1,291 @@
+"""``ros2 run arm_supervisor graph`` (the README's ``make run``): the whole graph with one command.
+
+Starts every node as its own process with its parameters (:mod:`arm_supervisor.procman`), in
+this order: ``recorder`` (first, so it records everything), ``daq_bridge`` (simulated arm,
+lockstep by default), ``fem_feedforward``, ``dbm_feedforward``, ``servo``, then the supervisor
+``move``; forwards their output prefixed with the node's name; tears everything down (SIGINT,
+SIGTERM, SIGKILL) when ``move`` ends, on Ctrl-C, or when any node fails; then prints where the
+bag is and, if the comparison (``arm_supervisor.compare_cli``) is available, writes the report and
+prints where it is.
+
+Usage::
+
+    graph [--plant physics|table2] [--feedforward none|fem|dbm] [--timing lockstep|realtime]
+          [--out DIR] [--models FILE] [--no-compare] [--domain-check-only] [-- MOVE ARGS...]
+
+Unknown options and everything after ``--`` go to ``move`` (``--duration 4``, ``--goal X Y Z`` ...).
+Every node reads its defaults from ``config/<node>.yaml`` of this package (the same files the
+``launch/move.launch.py`` of a full ROS install uses); the options above override them.
+
+Fast DDS discovery timing: unless ``FASTRTPS_DEFAULT_PROFILES_FILE`` is set, the children get
+``config/fastdds_discovery.xml`` (announcements every 0.5 s instead of 3 s; the discovery range stays
+LOCALHOST), so that every node matches every other before the move starts.
+
+Output folder (default ``runs/<UTC timestamp>/``): ``bag/`` (the rosbag2 recording),
+``summary.json`` (the move's summary), ``logs/<node>.log``, ``graph.json`` (what ran), and
+``report/`` (the comparison report).
+
+Exit status: 0 when the move succeeded and no node failed; 1 when a node failed or the move did
+not succeed; 2 for usage errors, including an environment that breaks the network rule
+(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of its own are required);
+130 on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import importlib
+import importlib.util
+import json
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from arm_description.rosenv import network_env_problem
+
+from .procman import ProcessManager, ProcessSpec
+
+PACKAGE = "arm_supervisor"
+PLANTS = ("physics", "table2")
+TIMINGS = ("lockstep", "realtime")
+FEEDFORWARDS = ("none", "fem", "dbm")
+
+#: node name -> (package, executable); the order is the start order.
+NODES: dict[str, tuple[str, str]] = {
+    "recorder": ("arm_supervisor", "recorder"),
+    "daq_bridge": ("arm_daq_bridge", "daq_bridge"),
+    "fem_feedforward": ("arm_fem_model", "fem_feedforward"),
+    "dbm_feedforward": ("arm_dbm_model", "dbm_feedforward"),
+    "servo": ("arm_supervisor", "servo"),
+    "move": ("arm_supervisor", "move"),
+}
+
+
+class GraphError(RuntimeError):
+    """The graph cannot be started (exit 2); the message says why."""
+
+
+def find_executable(pkg: str, exe: str, env: dict[str, str] | None = None) -> str:
+    """``<prefix>/lib/<pkg>/<exe>`` for the first ament prefix that has ``pkg`` (as ``ros2 run``)."""
+    env = dict(os.environ) if env is None else env
+    for prefix in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if not prefix:
+            continue
+        marker = Path(prefix) / "share" / "ament_index" / "resource_index" / "packages" / pkg
+        path = Path(prefix) / "lib" / pkg / exe
+        if marker.is_file() and path.is_file():
+            return str(path)
+    raise GraphError(f"executable {exe!r} of package {pkg!r} not found on AMENT_PREFIX_PATH "
+                     "(build with `make build` and `source install/setup.bash`)")
+
+
+def share_file(pkg: str, rel: str, env: dict[str, str] | None = None) -> Path | None:
+    """A file of ``pkg``'s share directory (the first prefix that has the package), else None.
+
+    Only when no ament prefix has ``pkg`` at all is the source tree searched (running from source).
+    """
+    env = dict(os.environ) if env is None else env
+    for prefix in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix and (Path(prefix) / "share" / pkg).is_dir():
+            cand = Path(prefix) / "share" / pkg / rel
+            return cand if cand.is_file() else None
+    spec = importlib.util.find_spec(pkg)
+    if spec is not None and spec.origin:
+        here = Path(spec.origin).resolve().parent
+        for cand in (here / rel, here.parent / rel):
+            if cand.is_file():
+                return cand
+    return None
+
+
+def config_file(node: str, env: dict[str, str] | None = None) -> Path | None:
+    """This package's default parameter file of ``node`` (``config/<node>.yaml``)."""
+    return share_file(PACKAGE, f"config/{node}.yaml", env)
+
+
+def dbm_models_file(plant: str, env: dict[str, str] | None = None) -> tuple[Path | None, str]:
+    """The DBM models file for ``plant`` and a note saying where it comes from.
+
+    table2 plant -> Table 2 of the paper (arm_dbm_model's ``config/table2.yaml``); physics plant ->
+    the models identified from the physics sim (``config/physics_models.yaml`` of this package,
+    regenerated by ``identify``), falling back to Table 2 (with a note) while it does not exist.
+    """
+    table2 = share_file("arm_dbm_model", "config/table2.yaml", env)
+    if plant == "physics":
+        ident = share_file(PACKAGE, "config/physics_models.yaml", env)
+        if ident is not None:
+            return ident, f"models identified from the physics sim ({ident})"
+        return table2, (f"no models identified from the physics sim yet (config/physics_models.yaml); "
+                        f"using Table 2 of the paper ({table2})")
+    return table2, f"Table 2 of the paper ({table2})"
+
+
+def default_out_dir(now: _dt.datetime | None = None) -> Path:
+    """``runs/<UTC timestamp>/`` under the current directory."""
+    now = now or _dt.datetime.now(_dt.UTC)
+    return Path("runs") / now.strftime("%Y%m%dT%H%M%SZ")
+
+
+def argument_parser() -> argparse.ArgumentParser:
+    """The graph's options; anything unknown goes to ``move``."""
+    ap = argparse.ArgumentParser(
+        prog="graph", description="Run the whole armlab graph (bridge, FEM, DBM, servo, recorder, move), "
+        "each node its own process; unknown options and everything after -- go to move.")
+    ap.add_argument("--plant", choices=PLANTS, default="physics", help="simulated plant (default physics)")
+    ap.add_argument("--feedforward", choices=FEEDFORWARDS, default="none",
+                    help="feedforward the servo adds to its PI (default none: model-free input)")
+    ap.add_argument("--timing", choices=TIMINGS, default="lockstep", help="bridge timing (default lockstep)")
+    ap.add_argument("--out", metavar="DIR", help="output folder (default runs/<UTC timestamp>/)")
+    ap.add_argument("--models", metavar="FILE", help="DBM models file (default: depends on --plant)")
+    ap.add_argument("--seed", type=int, default=None, help="simulation seed of the bridge")
+    ap.add_argument("--no-compare", action="store_true", help="do not write the comparison report")
+    ap.add_argument("--wait-timeout", type=float, default=60.0, metavar="S",
+                    help="how long move waits for the graph (s, default 60)")
+    return ap
+
+
+def _ros_args(node: str, env: dict[str, str], params: dict[str, Any]) -> list[str]:
+    args = ["--ros-args", "-r", f"__node:={node}"]
+    cfg = config_file(node, env)
+    if cfg is not None:
+        args += ["--params-file", str(cfg)]
+    for key, value in params.items():
+        args += ["-p", f"{key}:={_param_text(value)}"]
+    return args
+
+
+def _param_text(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_param_text(v) for v in value) + "]"
+    if isinstance(value, str):
+        return value if value else "''"
+    return repr(value)
+
+
+def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env: dict[str, str]
+                ) -> tuple[list[ProcessSpec], dict[str, Any]]:
+    """The process list of the graph and a description of it (for graph.json)."""
+    models: Path | None
+    if ns.models:
+        given = Path(ns.models)
+        if not given.is_file():
+            raise GraphError(f"--models {ns.models}: no such file")
+        models, models_note = given, f"models file given on the command line ({given})"
+    else:
+        models, models_note = dbm_models_file(ns.plant, env)
+    if models is None:
+        raise GraphError("the DBM models file (arm_dbm_model config/table2.yaml) was not found; build first")
+    params: dict[str, dict[str, Any]] = {
+        "recorder": {"output": str((out / "bag").resolve())},
+        "daq_bridge": {"backend": "sim", "plant": ns.plant, "timing": ns.timing},
+        "fem_feedforward": {},
+        "dbm_feedforward": {"models_file": str(models)},
+        "servo": {"feedforward": ns.feedforward},
+        "move": {"summary_file": str((out / "summary.json").resolve()), "wait_for_recorder": True,
+                 "models": ["fem", "dbm"], "wait_timeout": float(ns.wait_timeout),
+                 "pace_models": ns.timing == "lockstep"},
+    }
+    if ns.seed is not None:
+        params["daq_bridge"]["seed"] = int(ns.seed)
+    specs = []
+    for node, (pkg, exe) in NODES.items():
+        argv = [find_executable(pkg, exe, env)]
+        if node == "move":
+            argv += list(move_args)
+        argv += _ros_args(node, env, params[node])
+        specs.append(ProcessSpec(node, tuple(argv), kind="task" if node == "move" else "daemon"))
+    info = {"plant": ns.plant, "feedforward": ns.feedforward, "timing": ns.timing,
+            "dbm_models": str(models), "dbm_models_note": models_note, "move_args": list(move_args),
+            "processes": {s.name: list(s.argv) for s in specs}}
+    return specs, info
+
+
+def run_compare(bag: Path, report: Path) -> tuple[Path | None, str]:
+    """Write the comparison report with ``arm_supervisor.compare_cli`` if it exists; (report.md, note)."""
+    try:
+        cli = importlib.import_module(f"{PACKAGE}.compare_cli")
+    except ImportError as exc:
+        return None, f"comparison not available ({exc}); skipped"
+    if not hasattr(cli, "build_parser") or not hasattr(cli, "run_compare"):
+        return None, "comparison not available (arm_supervisor.compare_cli lacks run_compare); skipped"
+    try:
+        args = cli.build_parser().parse_args([str(bag), "--out", str(report)])
+        md, text = cli.run_compare(args)
+    except Exception as exc:  # a report failure must not hide where the bag is
+        return None, f"comparison failed: {exc}"
+    return Path(md), str(text)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``graph``; returns (and exits with) the status."""
+    argv = list(sys.argv[1:] if args is None else args)
+    if "--ros-args" in argv:  # tolerate `ros2 run` style ROS arguments; they mean nothing here
+        argv = argv[:argv.index("--ros-args")]
+    move_args: list[str] = []
+    if "--" in argv:
+        i = argv.index("--")
+        argv, move_args = argv[:i], argv[i + 1:]
+    ap = argument_parser()
+    ns, unknown = ap.parse_known_args(argv)
+    move_args = unknown + move_args
+    env = dict(os.environ)
+    problem = network_env_problem(env)
+    if problem is not None:
+        print(f"error: graph: refusing to start ROS processes: {problem}", file=sys.stderr)
+        return _exit(2, args)
+    out = Path(ns.out) if ns.out else default_out_dir()
+    if (out / "bag").exists():
+        print(f"error: graph: {out / 'bag'} already exists; choose another --out", file=sys.stderr)
+        return _exit(2, args)
+    try:
+        specs, info = build_specs(ns, move_args, out, env)
+    except GraphError as exc:
+        print(f"error: graph: {exc}", file=sys.stderr)
+        return _exit(2, args)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "graph.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
+    child_env = dict(env)
+    profile = share_file(PACKAGE, "config/fastdds_discovery.xml", env)
+    if profile is not None and "FASTRTPS_DEFAULT_PROFILES_FILE" not in env \
+            and env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp":
+        child_env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+    pm = ProcessManager(specs, env=child_env, log_dir=out / "logs", drain_time=1.0,
+                        task_grace=5.0)
+    pm.say(f"plant {ns.plant}, timing {ns.timing}, feedforward {ns.feedforward}; output {out}")
+    pm.say(f"DBM models: {info['dbm_models_note']}")
+    result = pm.run()
+    bag = out / "bag"
+    if (bag / "metadata.yaml").is_file():
+        pm.say(f"bag: {bag}")
+    elif bag.exists():
+        pm.say(f"bag: {bag} (not finalised: repair it with `ros2 bag reindex {bag}`)")
+    else:
+        pm.say("no bag was written")
+    if (out / "summary.json").is_file():
+        pm.say(f"summary: {out / 'summary.json'}")
+    if result.returncode == 0 and not ns.no_compare and (bag / "metadata.yaml").is_file():
+        md, note = run_compare(bag, out / "report")
+        if md is not None:
+            for line in note.strip().splitlines():
+                pm.say(line)
+            pm.say(f"report: {md}")
+        else:
+            pm.say(note)
+    pm.say("done" if result.returncode == 0 else f"FAILED ({result.reason or 'see above'}), exit "
+           f"{result.returncode}")
+    return _exit(result.returncode, args)
+
+
+def _exit(code: int, args: Sequence[str] | None) -> int:
+    if args is None:
+        sys.exit(code)
+    return code
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,276 @@
+"""The joint servo's maths: per-joint PI tracking plus optional model feedforward.
+
+For every sample k the servo computes, per joint (motor) j,
+
+    e_k  = T (r_k - theta_k)                     (tracking error of the angle motor j drives, rad)
+    I_k  = I_{k-1} + e_k dt                      (integral of the error, rad s)
+    u_k  = clip(ff_k + Kp e_k + Ki I_k, -100, 100)
+
+where r and theta are the reference and measured DH angles of eq. (1) and T maps them onto the
+absolute link angles q = T theta = [th1, th2, th2+th3, th2+th3+th4] that the motors really drive
+(belt drives from the base, DESIGN.md section 2), so motor j's loop sees exactly the error of the
+angle it moves and the loops do not fight each other (``coordinates="dh"`` uses r - theta instead).
+``ff_k`` is the chosen model's feedforward input (``none`` -> 0, or the FEM input of eq. (19),
+or the inverted DBM), all in the paper's normalised input units (u in [-100, 100]). Kp is in
+u/rad, Ki in u/(rad s).
+
+Anti-windup (both rules apply):
+
+* the integral term Ki I is kept within +-100 (it alone can never ask for more than full input);
+* conditional integration: when the unclipped output is saturated and the new error would push it
+  further into saturation, the integral is not advanced in that sample.
+
+:class:`StampJoiner` pairs the reference, the measured joint state and the feedforward of the
+same sample by their header stamp (DESIGN.md section 2: every message computed for a sample
+carries exactly that sample's stamp). It never produces a pair from different samples, drops
+samples older than the newest complete one, and rejects malformed or non-finite data with a
+reason, so the node never commands on stale, mismatched or NaN data.
+
+This module knows nothing of ROS.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+U_LIMIT = 100.0
+FEEDFORWARD_CHOICES = ("none", "fem", "dbm")
+COORDINATE_CHOICES = ("motor", "dh")
+
+#: q = T theta: the absolute link angles the motors drive (belt drives from the base, DESIGN.md section 2).
+MOTOR_TRANSMISSION = np.array(
+    [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 1.0, 1.0, 0.0], [0.0, 1.0, 1.0, 1.0]]
+)
+
+FloatArray = NDArray[np.float64]
+
+
+class ServoError(ValueError):
+    """Malformed servo parameters or data; the message names the offending key or value."""
+
+
+@dataclass(frozen=True)
+class ServoGains:
+    """Per-joint PI gains: ``kp`` in u/rad, ``ki`` in u/(rad s)."""
+
+    kp: tuple[float, ...]
+    ki: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        """Check lengths, finiteness and signs."""
+        if len(self.kp) != len(self.ki) or not self.kp:
+            raise ServoError(f"kp and ki need one entry per joint, got {len(self.kp)} and {len(self.ki)}")
+        for name, values in (("kp", self.kp), ("ki", self.ki)):
+            for i, v in enumerate(values):
+                if not math.isfinite(v) or v < 0.0:
+                    raise ServoError(f"{name}[{i}]: must be a finite number >= 0, got {v!r}")
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return len(self.kp)
+
+
+#: Gains (motor coordinates) tuned on the physics sim of arm_daq_bridge (docs/RUNNING.md): each motor
+#: is close to an integrator (steady speed per unit input from eq. 19 at V_s = 12 V) behind the
+#: driver's lag and delay (slew 0.15 s lag, shoulder 3 samples delay, wrist 0.13 s lag), so the
+#: crossover is kept at ~4-9 rad/s; the integral removes the gravity offset during the goal hold
+#: and stays stable with one extra sample of delay (real-time mode).
+DEFAULT_KP: tuple[float, ...] = (300.0, 300.0, 600.0, 120.0)
+DEFAULT_KI: tuple[float, ...] = (400.0, 400.0, 1200.0, 200.0)
+
+
+def validate_feedforward(choice: str) -> str:
+    """Return ``choice`` if it is one of none|fem|dbm, else raise :class:`ServoError`."""
+    if choice not in FEEDFORWARD_CHOICES:
+        raise ServoError(f"feedforward: must be one of {'|'.join(FEEDFORWARD_CHOICES)}, got {choice!r}")
+    return choice
+
+
+@dataclass
+class PIServo:
+    """Per-joint PI tracking with anti-windup and output clipping at +-``u_limit``."""
+
+    gains: ServoGains
+    dt: float
+    u_limit: float = U_LIMIT
+    coordinates: str = "motor"
+    integral: FloatArray = field(init=False)
+
+    def __post_init__(self) -> None:
+        """Check the sample time and zero the integrators."""
+        if not math.isfinite(self.dt) or self.dt <= 0.0:
+            raise ServoError(f"sample_time: must be > 0, got {self.dt!r}")
+        if not math.isfinite(self.u_limit) or self.u_limit <= 0.0:
+            raise ServoError(f"u_limit: must be > 0, got {self.u_limit!r}")
+        if self.coordinates not in COORDINATE_CHOICES:
+            raise ServoError(f"coordinates: must be one of {'|'.join(COORDINATE_CHOICES)}, "
+                             f"got {self.coordinates!r}")
+        if self.coordinates == "motor" and self.gains.n != MOTOR_TRANSMISSION.shape[0]:
+            raise ServoError(f"coordinates=motor needs {MOTOR_TRANSMISSION.shape[0]} joints, "
+                             f"got {self.gains.n}")
+        self.integral = np.zeros(self.gains.n)
+
+    def reset(self) -> None:
+        """Forget the integrated error (new run, bridge reset, stream gap)."""
+        self.integral[:] = 0.0
+
+    def error(self, reference: FloatArray, measured: FloatArray) -> FloatArray:
+        """Tracking error per motor: T (r - theta) in ``motor`` coordinates, r - theta in ``dh``."""
+        e: FloatArray = np.asarray(reference, dtype=float) - np.asarray(measured, dtype=float)
+        if self.coordinates == "motor":
+            return np.asarray(MOTOR_TRANSMISSION @ e, dtype=float)
+        return e
+
+    def step(self, reference: Sequence[float], measured: Sequence[float],
+             feedforward: Sequence[float] | None = None, dt: float | None = None) -> FloatArray:
+        """One sample: the clipped input u for ``reference`` and ``measured`` angles (rad).
+
+        ``dt`` overrides the nominal sample time for this sample (the stamp difference); it is
+        clamped to [0, 5 dt] so that a gap in the stream never dumps a large integral step.
+        """
+        r = np.asarray(reference, dtype=float)
+        y = np.asarray(measured, dtype=float)
+        n = self.gains.n
+        ff = np.zeros(n) if feedforward is None else np.asarray(feedforward, dtype=float)
+        for name, arr in (("reference", r), ("measured", y), ("feedforward", ff)):
+            if arr.shape != (n,):
+                raise ServoError(f"{name}: expected {n} values, got shape {arr.shape}")
+            if not np.all(np.isfinite(arr)):
+                raise ServoError(f"{name}: non-finite value in {arr.tolist()}")
+        h = self.dt if dt is None else min(max(float(dt), 0.0), 5.0 * self.dt)
+        kp = np.asarray(self.gains.kp)
+        ki = np.asarray(self.gains.ki)
+        e = self.error(r, y)
+        candidate = self.integral + e * h
+        # Integral term alone within +-u_limit.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bound = np.where(ki > 0.0, self.u_limit / np.where(ki > 0.0, ki, 1.0), np.inf)
+        candidate = np.clip(candidate, -bound, bound)
+        u_raw = ff + kp * e + ki * candidate
+        # Conditional integration: do not integrate further into saturation.
+        pushing = ((u_raw > self.u_limit) & (e > 0.0)) | ((u_raw < -self.u_limit) & (e < 0.0))
+        self.integral = np.where(pushing, self.integral, candidate)
+        u = ff + kp * e + ki * self.integral
+        return np.asarray(np.clip(u, -self.u_limit, self.u_limit), dtype=float)
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One stream's data for one sample: the values in joint order (rad or u)."""
+
+    stamp_ns: int
+    values: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Joined:
+    """A complete sample: reference, measured angles and feedforward of one stamp."""
+
+    stamp_ns: int
+    reference: tuple[float, ...]
+    measured: tuple[float, ...]
+    feedforward: tuple[float, ...] | None
+
+
+def reorder(names: Sequence[str], values: Sequence[float], joint_names: Sequence[str],
+            what: str) -> tuple[float, ...]:
+    """``values`` (given for ``names``) in ``joint_names`` order; raise :class:`ServoError` if unusable.
+
+    An empty ``names`` means the values are already in joint order (a trajectory point has no names).
+    """
+    if names:
+        if len(names) != len(values):
+            raise ServoError(f"{what}: {len(names)} names but {len(values)} values")
+        index = {n: i for i, n in enumerate(names)}
+        missing = [j for j in joint_names if j not in index]
+        if missing:
+            raise ServoError(f"{what}: joint(s) {missing} missing (got {list(names)})")
+        out = tuple(float(values[index[j]]) for j in joint_names)
+    else:
+        if len(values) != len(joint_names):
+            raise ServoError(f"{what}: expected {len(joint_names)} values, got {len(values)}")
+        out = tuple(float(v) for v in values)
+    bad = [j for j, v in zip(joint_names, out) if not math.isfinite(v)]
+    if bad:
+        raise ServoError(f"{what}: non-finite value for joint(s) {bad}")
+    return out
+
+
+class StampJoiner:
+    """Join reference, joint state and (optionally) feedforward samples by header stamp.
+
+    Streams are ``"reference"``, ``"state"`` and, when ``need_feedforward``, ``"feedforward"``.
+    :meth:`add` stores one stream's sample and returns the :class:`Joined` sample as soon as all
+    streams have that stamp. A sample is emitted at most once; stamps at or before the last
+    emitted one are stale and refused; partial samples older than ``max_pending`` samples
+    behind the newest are discarded.
+    """
+
+    STREAMS = ("reference", "state", "feedforward")
+
+    def __init__(self, need_feedforward: bool, max_pending: int = 20) -> None:
+        """Start empty."""
+        self.need_feedforward = need_feedforward
+        self.max_pending = max_pending
+        self.pending: dict[int, dict[str, tuple[float, ...]]] = {}
+        self.last_emitted_ns: int | None = None
+        self.stale_count = 0
+
+    @property
+    def required(self) -> tuple[str, ...]:
+        """The streams a sample needs before it is complete."""
+        return self.STREAMS if self.need_feedforward else self.STREAMS[:2]
+
+    def reset(self) -> None:
+        """Forget everything (a new run, or the bridge's clock went backwards)."""
+        self.pending.clear()
+        self.last_emitted_ns = None
+
+    def add(self, stream: str, stamp_ns: int, values: tuple[float, ...]) -> Joined | None:
+        """Store one sample of ``stream``; return the joined sample once it is complete."""
+        if stream not in self.STREAMS:
+            raise ServoError(f"unknown stream {stream!r}")
+        if stream == "feedforward" and not self.need_feedforward:
+            return None
+        if self.last_emitted_ns is not None and stamp_ns <= self.last_emitted_ns:
+            self.stale_count += 1
+            return None
+        slot = self.pending.setdefault(stamp_ns, {})
+        slot[stream] = values
+        self._prune()
+        if all(s in slot for s in self.required):
+            del self.pending[stamp_ns]
+            # Anything older than an emitted sample can never be used.
+            for old in [s for s in self.pending if s < stamp_ns]:
+                del self.pending[old]
+            self.last_emitted_ns = stamp_ns
+            return Joined(stamp_ns, slot["reference"], slot["state"],
+                          slot.get("feedforward") if self.need_feedforward else None)
+        return None
+
+    def _prune(self) -> None:
+        if len(self.pending) > self.max_pending:
+            for old in sorted(self.pending)[: len(self.pending) - self.max_pending]:
+                del self.pending[old]
+
+
+def gains_from_parameters(params: Mapping[str, Sequence[float]], n: int) -> ServoGains:
+    """Build :class:`ServoGains` from a ``{"kp": [...], "ki": [...]}`` mapping with ``n`` joints."""
+    try:
+        kp = tuple(float(v) for v in params["kp"])
+        ki = tuple(float(v) for v in params["ki"])
+    except KeyError as exc:
+        raise ServoError(f"missing servo parameter {exc.args[0]!r}") from None
+    except (TypeError, ValueError) as exc:
+        raise ServoError(f"servo gains must be numbers: {exc}") from None
+    if len(kp) != n:
+        raise ServoError(f"kp: expected {n} values (one per joint), got {len(kp)}")
+    if len(ki) != n:
+        raise ServoError(f"ki: expected {n} values (one per joint), got {len(ki)}")
+    return ServoGains(kp, ki)

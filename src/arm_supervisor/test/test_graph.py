@@ -1,0 +1,201 @@
+"""The graph command (without starting ROS), its config files and the launch files."""
+
+from __future__ import annotations
+
+import ast
+import io
+import os
+import py_compile
+from contextlib import redirect_stderr
+from pathlib import Path
+
+import pytest
+import yaml
+
+from arm_supervisor import graph
+from arm_supervisor.move import PARAMETERS as MOVE_PARAMETERS
+from arm_supervisor.servo import DEFAULT_KI, DEFAULT_KP
+
+PKG = Path(__file__).resolve().parents[1]
+SRC = PKG.parent
+CONFIG = PKG / "config"
+LAUNCH = sorted((PKG / "launch").glob("*.launch.py"))
+NODE_SOURCES = {
+    "daq_bridge": SRC / "arm_daq_bridge" / "arm_daq_bridge" / "node.py",
+    "fem_feedforward": SRC / "arm_fem_model" / "arm_fem_model" / "node.py",
+    "dbm_feedforward": SRC / "arm_dbm_model" / "arm_dbm_model" / "node.py",
+    "recorder": PKG / "arm_supervisor" / "recorder_node.py",
+    "servo": PKG / "arm_supervisor" / "servo_node.py",
+}
+
+
+def load(node: str) -> dict[str, object]:
+    data = yaml.safe_load((CONFIG / f"{node}.yaml").read_text())
+    assert list(data) == [node], f"{node}.yaml must hold exactly the section {node}:"
+    params = data[node]["ros__parameters"]
+    assert isinstance(params, dict) and params
+    return params
+
+
+@pytest.mark.parametrize("node", list(graph.NODES))
+def test_every_node_of_the_graph_has_a_config_file(node: str) -> None:
+    load(node)
+
+
+@pytest.mark.parametrize("node", list(NODE_SOURCES))
+def test_config_keys_are_parameters_the_node_declares(node: str) -> None:
+    source = NODE_SOURCES[node]
+    if not source.is_file():
+        pytest.skip(f"{source.name} of {node} not written yet")
+    text = source.read_text()
+    if node == "daq_bridge":  # the bridge declares through a short alias: p("name", ...)
+        text += (source.parent / "factory.py").read_text()
+    for key in load(node):
+        assert f'"{key}"' in text or f"'{key}'" in text, f"{node}.yaml: {key!r} is not a parameter of {node}"
+
+
+def test_servo_config_matches_the_tuned_defaults() -> None:
+    p = load("servo")
+    assert tuple(p["kp"]) == DEFAULT_KP and tuple(p["ki"]) == DEFAULT_KI  # type: ignore[arg-type]
+    assert p["feedforward"] == "none"
+
+
+def test_move_config_matches_the_node_defaults() -> None:
+    p = load("move")
+    for key, value in p.items():
+        assert key in MOVE_PARAMETERS, f"move.yaml: unknown parameter {key!r}"
+        default = MOVE_PARAMETERS[key]
+        assert value == default, f"move.yaml: {key} = {value!r}, node default {default!r}"
+
+
+def test_bridge_config_is_the_lockstep_sim() -> None:
+    p = load("daq_bridge")
+    assert (p["backend"], p["plant"], p["timing"]) == ("sim", "physics", "lockstep")
+
+
+@pytest.mark.parametrize("path", LAUNCH, ids=[p.name for p in LAUNCH])
+def test_launch_files_compile_and_match_the_graph(path: Path, tmp_path: Path) -> None:
+    py_compile.compile(str(path), cfile=str(tmp_path / "x.pyc"), doraise=True)
+    tree = ast.parse(path.read_text())
+    nodes = {}
+    for call in ast.walk(tree):
+        if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "Node":
+            kw = {k.arg: k.value for k in call.keywords}
+            nodes[kw["name"].value] = (kw["package"].value, kw["executable"].value)  # type: ignore[attr-defined]
+    assert nodes == graph.NODES
+    assert "generate_launch_description" in path.read_text()
+
+
+def test_at_least_the_move_launch_file_exists() -> None:
+    assert "move.launch.py" in [p.name for p in LAUNCH]
+
+
+# ------------------------------------------------------------------ graph without ROS
+
+def fake_prefix(tmp_path: Path, with_physics_models: bool = False) -> dict[str, str]:
+    """An ament prefix with every executable of the graph (empty scripts) and the shared files."""
+    prefix = tmp_path / "install"
+    for pkg, exe in graph.NODES.values():
+        (prefix / "share" / "ament_index" / "resource_index" / "packages").mkdir(parents=True, exist_ok=True)
+        (prefix / "share" / "ament_index" / "resource_index" / "packages" / pkg).write_text("")
+        (prefix / "lib" / pkg).mkdir(parents=True, exist_ok=True)
+        (prefix / "lib" / pkg / exe).write_text("#!/bin/sh\n")
+    (prefix / "share" / "arm_dbm_model" / "config").mkdir(parents=True)
+    (prefix / "share" / "arm_dbm_model" / "config" / "table2.yaml").write_text("joints: {}\n")
+    cfg = prefix / "share" / "arm_supervisor" / "config"
+    cfg.mkdir(parents=True)
+    for f in CONFIG.glob("*.yaml"):
+        if f.name != "physics_models.yaml":
+            (cfg / f.name).write_text(f.read_text())
+    if with_physics_models:
+        (cfg / "physics_models.yaml").write_text("joints: {}\n")
+    return {"AMENT_PREFIX_PATH": str(prefix), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+            "ROS_DOMAIN_ID": "42"}
+
+
+def specs_for(tmp_path: Path, argv: list[str], physics_models: bool = False) -> tuple[list, dict]:  # type: ignore[type-arg]
+    env = fake_prefix(tmp_path, physics_models)
+    ns, unknown = graph.argument_parser().parse_known_args(argv)
+    return graph.build_specs(ns, unknown, tmp_path / "out", env)
+
+
+def test_specs_start_every_node_with_its_parameters(tmp_path: Path) -> None:
+    specs, info = specs_for(tmp_path, ["--duration", "4"])
+    assert [s.name for s in specs] == list(graph.NODES)
+    assert [s.kind for s in specs] == ["daemon"] * 5 + ["task"]
+    by = {s.name: list(s.argv) for s in specs}
+    for name, argv in by.items():
+        assert argv[0].endswith(f"/lib/{graph.NODES[name][0]}/{graph.NODES[name][1]}")
+        i = argv.index("--ros-args")
+        assert argv[i + 1: i + 3] == ["-r", f"__node:={name}"]
+        assert argv[argv.index("--params-file") + 1].endswith(f"config/{name}.yaml")
+    assert "timing:=lockstep" in by["daq_bridge"] and "plant:=physics" in by["daq_bridge"]
+    assert "feedforward:=none" in by["servo"]
+    assert by["move"][1:3] == ["--duration", "4"]  # move's own arguments come before --ros-args
+    assert "pace_models:=true" in by["move"] and "wait_for_recorder:=true" in by["move"]
+    assert f"output:={(tmp_path / 'out' / 'bag').resolve()}" in by["recorder"]
+    assert "using Table 2" in info["dbm_models_note"]  # no identified physics models in this prefix
+
+
+def test_options_reach_the_nodes(tmp_path: Path) -> None:
+    specs, info = specs_for(tmp_path, ["--plant", "table2", "--timing", "realtime", "--feedforward", "dbm",
+                                       "--seed", "7"])
+    by = {s.name: list(s.argv) for s in specs}
+    assert "plant:=table2" in by["daq_bridge"] and "timing:=realtime" in by["daq_bridge"]
+    assert "seed:=7" in by["daq_bridge"] and "feedforward:=dbm" in by["servo"]
+    assert "pace_models:=false" in by["move"]
+    assert info["dbm_models"].endswith("arm_dbm_model/config/table2.yaml")
+
+
+def test_physics_plant_uses_the_identified_models_when_shipped(tmp_path: Path) -> None:
+    _, info = specs_for(tmp_path, [], physics_models=True)
+    assert info["dbm_models"].endswith("arm_supervisor/config/physics_models.yaml")
+    assert "identified from the physics sim" in info["dbm_models_note"]
+
+
+def test_missing_executable_is_a_clear_error(tmp_path: Path) -> None:
+    env = fake_prefix(tmp_path)
+    os.remove(Path(env["AMENT_PREFIX_PATH"]) / "lib" / "arm_daq_bridge" / "daq_bridge")
+    ns, _ = graph.argument_parser().parse_known_args([])
+    with pytest.raises(graph.GraphError, match="'daq_bridge' of package 'arm_daq_bridge' not found"):
+        graph.build_specs(ns, [], tmp_path / "out", env)
+
+
+@pytest.mark.parametrize("env", [{}, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_DOMAIN_ID": "5"},
+                                 {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": "0"}])
+def test_graph_refuses_to_start_without_the_network_rule(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                         env: dict[str, str]) -> None:
+    for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID"):
+        monkeypatch.delenv(key, raising=False)
+    for key, value in env.items():
+        monkeypatch.setenv(key, value)
+    err = io.StringIO()
+    with redirect_stderr(err):
+        code = graph.main(["--out", str(tmp_path / "out")])
+    assert code == 2
+    assert "error: graph: refusing to start ROS processes" in err.getvalue()
+    assert not (tmp_path / "out").exists()
+
+
+def test_existing_bag_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", "42")
+    (tmp_path / "out" / "bag").mkdir(parents=True)
+    err = io.StringIO()
+    with redirect_stderr(err):
+        assert graph.main(["--out", str(tmp_path / "out")]) == 2
+    assert "already exists" in err.getvalue()
+
+
+def test_param_text() -> None:
+    assert graph._param_text(True) == "true"
+    assert graph._param_text(["fem", "dbm"]) == "[fem,dbm]"
+    assert graph._param_text("") == "''"
+    assert graph._param_text(60.0) == "60.0"
+
+
+def test_default_out_dir_is_a_utc_timestamp() -> None:
+    import datetime as dt
+
+    out = graph.default_out_dir(dt.datetime(2026, 1, 2, 3, 4, 5, tzinfo=dt.UTC))
+    assert out == Path("runs") / "20260102T030405Z"

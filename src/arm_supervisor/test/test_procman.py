@@ -1,0 +1,216 @@
+"""The process manager with plain dummy child processes (no ROS needed, but the network rule is)."""
+
+from __future__ import annotations
+
+import io
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from arm_description.rosenv import NetworkPolicyError
+from arm_supervisor.procman import EXIT_INTERRUPTED, ProcessManager, ProcessSpec
+
+PY = sys.executable
+GOOD_ENV = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": "42", "PATH": os.environ["PATH"]}
+
+# A daemon: prints, handles SIGINT by writing a marker file and exiting 0.
+DAEMON = textwrap.dedent("""
+    import signal, sys, time, pathlib
+    mark = pathlib.Path(sys.argv[1])
+    def stop(signum, frame):
+        mark.write_text(signal.Signals(signum).name)
+        print("clean stop", flush=True)
+        sys.exit(0)
+    signal.signal(signal.SIGINT, stop)
+    print("daemon up", flush=True)
+    while True:
+        time.sleep(0.05)
+""")
+# A daemon that ignores SIGINT and SIGTERM (must be SIGKILLed).
+STUBBORN = textwrap.dedent("""
+    import signal, time
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    print("stubborn up", flush=True)
+    while True:
+        time.sleep(0.05)
+""")
+
+
+def py(code: str, *args: str) -> tuple[str, ...]:
+    return (PY, "-c", code, *args)
+
+
+def manager(specs: list[ProcessSpec], **kw: object) -> tuple[ProcessManager, io.StringIO]:
+    out = io.StringIO()
+    kw.setdefault("env", GOOD_ENV)
+    pm = ProcessManager(specs, out=out, sigint_timeout=3.0, sigterm_timeout=2.0, task_grace=0.5,
+                        **kw)  # type: ignore[arg-type]
+    return pm, out
+
+
+def test_task_success_tears_down_daemons_cleanly(tmp_path: Path) -> None:
+    mark = tmp_path / "daemon.stopped"
+    pm, out = manager([
+        ProcessSpec("d", py(DAEMON, str(mark))),
+        ProcessSpec("t", py("import time; time.sleep(0.5); print('task done')"), kind="task"),
+    ], log_dir=tmp_path / "logs")
+    result = pm.run(install_signal_handlers=False)
+    text = out.getvalue()
+    assert result.returncode == 0, text
+    assert mark.read_text() == "SIGINT"
+    assert "[d] daemon up" in text and "[t] task done" in text and "[d] clean stop" in text
+    assert result.child("d").returncode == 0 and not result.child("d").failed
+    assert "task done" in (tmp_path / "logs" / "t.log").read_text()
+
+
+def test_a_failing_daemon_tears_down_the_rest_and_fails(tmp_path: Path) -> None:
+    mark = tmp_path / "other.stopped"
+    pm, out = manager([
+        ProcessSpec("other", py(DAEMON, str(mark))),
+        ProcessSpec("crash", py("import time, sys; time.sleep(0.7); print('boom'); sys.exit(3)")),
+        ProcessSpec("task", py("import time; time.sleep(30)"), kind="task"),
+    ])
+    t0 = time.monotonic()
+    result = pm.run(install_signal_handlers=False)
+    text = out.getvalue()
+    assert result.returncode == 1, text
+    assert time.monotonic() - t0 < 15
+    assert "crash exited with status 3" in result.reason
+    assert mark.read_text() == "SIGINT"  # the other daemon was stopped cleanly
+    assert result.child("crash").failed and result.child("task").failed
+    assert "FAILED" in text
+
+
+def test_a_failing_task_fails_the_run(tmp_path: Path) -> None:
+    mark = tmp_path / "d.stopped"
+    pm, _ = manager([
+        ProcessSpec("d", py(DAEMON, str(mark))),
+        ProcessSpec("t", py("import sys; sys.exit(2)"), kind="task"),
+    ])
+    result = pm.run(install_signal_handlers=False)
+    assert result.returncode == 1 and "t failed with exit status 2" in result.reason
+    assert mark.exists()
+
+
+def test_task_gets_a_grace_period_to_notice_a_daemon_failure() -> None:
+    # the task exits by itself 0.3 s after the daemon died (like move's watchdog); grace is 2 s
+    task = "import time, sys\ntime.sleep(1.0)\nprint('noticed', flush=True)\nsys.exit(1)"
+    pm, out = manager([
+        ProcessSpec("bridge", py("import time; time.sleep(0.7)")),
+        ProcessSpec("move", py(task), kind="task"),
+    ])
+    pm.task_grace = 2.0
+    result = pm.run(install_signal_handlers=False)
+    assert result.child("move").returncode == 1
+    assert not result.child("move").stopped_by_manager
+    assert "[move] noticed" in out.getvalue()
+
+
+def test_stubborn_child_gets_sigterm_then_sigkill() -> None:
+    pm, out = manager([
+        ProcessSpec("stubborn", py(STUBBORN)),
+        ProcessSpec("t", py("import time; time.sleep(0.8)"), kind="task"),
+    ])
+    pm.sigint_timeout, pm.sigterm_timeout = 0.5, 0.5
+    result = pm.run(install_signal_handlers=False)
+    assert result.child("stubborn").signal_used == "SIGKILL"
+    assert result.child("stubborn").returncode == -signal.SIGKILL
+    assert "sending SIGTERM" in out.getvalue() and "sending SIGKILL" in out.getvalue()
+
+
+def test_teardown_is_in_reverse_start_order(tmp_path: Path) -> None:
+    stops = tmp_path / "order.txt"
+    code = textwrap.dedent(f"""
+        import signal, sys, time
+        def stop(s, f):
+            with open({str(stops)!r}, 'a') as fh:
+                fh.write(sys.argv[1] + '\\n')
+            sys.exit(0)
+        signal.signal(signal.SIGINT, stop)
+        print('up', flush=True)
+        while True:
+            time.sleep(0.02)
+    """)
+    pm, _ = manager([ProcessSpec("first", py(code, "first")), ProcessSpec("second", py(code, "second")),
+                     ProcessSpec("t", py("import time; time.sleep(0.8)"), kind="task")])
+    assert pm.run(install_signal_handlers=False).returncode == 0
+    assert stops.read_text().split() == ["second", "first"]
+
+
+@pytest.mark.parametrize("env", [
+    {"ROS_DOMAIN_ID": "42"},
+    {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_DOMAIN_ID": "42"},
+    {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
+    {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": "0"},
+])
+def test_refuses_to_start_anything_without_the_network_rule(tmp_path: Path, env: dict[str, str]) -> None:
+    mark = tmp_path / "started"
+    pm, _ = manager([ProcessSpec("d", py(f"open({str(mark)!r}, 'w').write('x')"))],
+                    env={"PATH": os.environ["PATH"], **env})
+    with pytest.raises(NetworkPolicyError, match="refusing to start"):
+        pm.run(install_signal_handlers=False)
+    time.sleep(0.2)
+    assert not mark.exists()
+
+
+def test_a_child_env_that_breaks_the_rule_is_refused() -> None:
+    pm, _ = manager([ProcessSpec("d", py("pass"), env={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})])
+    with pytest.raises(NetworkPolicyError):
+        pm.run(install_signal_handlers=False)
+
+
+def test_spec_validation() -> None:
+    with pytest.raises(ValueError, match="kind"):
+        ProcessSpec("x", ("true",), kind="service")
+    with pytest.raises(ValueError, match="empty command"):
+        ProcessSpec("x", ())
+    with pytest.raises(ValueError, match="duplicate"):
+        ProcessManager([ProcessSpec("a", ("true",)), ProcessSpec("a", ("true",))])
+
+
+def test_missing_executable_fails_cleanly(tmp_path: Path) -> None:
+    mark = tmp_path / "d.stopped"
+    pm, _ = manager([ProcessSpec("d", py(DAEMON, str(mark))),
+                     ProcessSpec("nope", (str(tmp_path / "no-such-exe"),), kind="task", start_delay=1.0)])
+    result = pm.run(install_signal_handlers=False)
+    assert result.returncode == 1 and "cannot start nope" in result.reason
+    assert mark.exists()
+
+
+def test_ctrl_c_tears_everything_down_cleanly(tmp_path: Path) -> None:
+    """SIGINT to a manager process (as a terminal's Ctrl-C would): children stop cleanly, exit 130."""
+    marks = [tmp_path / "a.stopped", tmp_path / "b.stopped"]
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path[:0] = {sys.path!r}
+        from arm_supervisor.procman import ProcessManager, ProcessSpec
+        daemon = {DAEMON!r}
+        specs = [ProcessSpec("a", (sys.executable, "-c", daemon, {str(marks[0])!r})),
+                 ProcessSpec("b", (sys.executable, "-c", daemon, {str(marks[1])!r})),
+                 ProcessSpec("move", (sys.executable, "-c", "import time; time.sleep(60)"), kind="task")]
+        sys.exit(ProcessManager(specs).run().returncode)
+    """)
+    proc = subprocess.Popen([PY, "-c", script], env=GOOD_ENV, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    assert proc.stdout is not None
+    seen = []
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        seen.append(line)
+        if "started move" in line:
+            break
+    time.sleep(0.5)
+    os.killpg(proc.pid, signal.SIGINT)  # the whole foreground group, like a terminal
+    rest, _ = proc.communicate(timeout=30)
+    text = "".join(seen) + rest
+    assert proc.returncode == EXIT_INTERRUPTED, text
+    assert all(m.read_text() == "SIGINT" for m in marks), text
+    assert "SIGINT received" in text
