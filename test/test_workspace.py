@@ -98,3 +98,28 @@ def test_frontend_never_shadows_a_real_ros2cli(tmp_path: Path) -> None:
     out = frontend("pkg", "list", env=env)
     assert out.returncode == 7
     assert out.stdout.strip() == "real-ros2cli pkg list"
+
+
+def test_frontend_forwards_sigterm_to_the_executable_and_keeps_its_status(tmp_path: Path) -> None:
+    """`kill PID` on `ros2 run ...` must reach the node (not leave it running) and keep its exit code."""
+    import signal
+    import time
+
+    prefix = tmp_path / "ws"
+    (prefix / "share/ament_index/resource_index/packages").mkdir(parents=True)
+    (prefix / "share/ament_index/resource_index/packages/demo_pkg").write_text("")
+    exe = prefix / "lib" / "demo_pkg" / "sleeper"
+    exe.parent.mkdir(parents=True)
+    marker = tmp_path / "got-term"
+    exe.write_text(f"#!{sys.executable}\nimport signal, sys, time\n"
+                   f"def h(s, f):\n    open({str(marker)!r}, 'w').write('term')\n    sys.exit(5)\n"
+                   "signal.signal(signal.SIGTERM, h)\nprint('ready', flush=True)\ntime.sleep(60)\n")
+    exe.chmod(0o755)
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix))
+    proc = subprocess.Popen([sys.executable, str(FRONTEND), "run", "demo_pkg", "sleeper"], env=env,
+                            stdout=subprocess.PIPE, text=True, start_new_session=True)
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+    time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)  # only the front-end's PID, not its process group
+    assert proc.wait(timeout=20) == 5
+    assert marker.read_text() == "term"

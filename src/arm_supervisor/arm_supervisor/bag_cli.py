@@ -1,0 +1,262 @@
+"""``bag``: inspect, replay, record and repair rosbag2 bags (``ros2 bag ...`` through tools/ros2).
+
+Subcommands::
+
+    bag info BAG
+    bag play BAG [--rate F] [--clock [HZ]] [--topics T ...] [-l/--loop] [--delay S]
+                 [--wait-for-subscribers N] [--wait-timeout S]
+    bag record [-o DIR] [--all] [TOPIC ...]
+    bag reindex BAG [--no-backup]
+
+``play`` publishes every recorded payload as raw bytes (byte-identical to what was recorded) at
+the recorded receive timing divided by ``--rate``, with QoS adapted from the recorded offers;
+``--clock`` also publishes ``/clock`` (the bag time) at HZ (default 40, as rosbag2) and then
+skips a recorded ``/clock``. ``--wait-for-subscribers N`` (an armlab extension) holds playback
+until every played topic has N matched subscriptions (at most ``--wait-timeout`` s).
+At the end ``play`` waits until reliable subscribers acknowledged everything (≤ 2 s).
+
+Exit status: 0 success (also when stopped with Ctrl-C); 1 runtime failure; 2 usage error or a
+bag that is missing, truncated, damaged or stale (the message names the file and the fix).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from . import bagio
+
+EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        print(f"error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not v > 0 or v != v or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number > 0")
+    return v
+
+
+def _nonneg(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not v >= 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number >= 0")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``bag``."""
+    p = _Parser(prog="ros2 bag", description="Inspect, replay, record and repair rosbag2 (MCAP) bags.")
+    sub = p.add_subparsers(dest="verb", required=True, parser_class=_Parser)
+    i = sub.add_parser("info", help="print a summary of a bag")
+    i.add_argument("bag")
+    pl = sub.add_parser("play", help="replay a bag at its recorded timing")
+    pl.add_argument("bag")
+    pl.add_argument("-r", "--rate", type=_positive, default=1.0, help="playback rate factor (default 1)")
+    pl.add_argument("--clock", nargs="?", type=_positive, const=40.0, default=None, metavar="HZ",
+                    help="publish /clock from the bag time at HZ (default 40)")
+    pl.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="play only these topics")
+    pl.add_argument("-l", "--loop", action="store_true", help="replay until interrupted")
+    pl.add_argument("-d", "--delay", type=_nonneg, default=0.0, help="wait S seconds before playing")
+    pl.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
+                    help="wait until every played topic has N matched subscriptions")
+    pl.add_argument("--wait-timeout", type=_nonneg, default=10.0, metavar="S",
+                    help="give up waiting for subscribers after S seconds (default 10)")
+    r = sub.add_parser("record", help="record topics (runs the recorder node)")
+    r.add_argument("-o", "--output", default=None, help="bag directory to create (default runs/<time>/bag)")
+    r.add_argument("-a", "--all", action="store_true", help="record every topic in the graph")
+    r.add_argument("topics", nargs="*", help="topics (default: armlab's topics of DESIGN.md section 2)")
+    r.add_argument("--flush-interval", type=_positive, default=0.5, help="seconds between chunk flushes")
+    x = sub.add_parser("reindex", help="repair a bag whose recorder died (rewrites MCAP and metadata.yaml)")
+    x.add_argument("bag")
+    x.add_argument("--no-backup", action="store_true", help="do not keep the damaged original")
+    return p
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    """``bag info``."""
+    print(bagio.format_info(bagio.bag_info(args.bag)))
+    return EXIT_OK
+
+
+def cmd_reindex(args: argparse.Namespace) -> int:
+    """``bag reindex``."""
+    report = bagio.reindex(args.bag, keep_backup=not args.no_backup)
+    print(report.summary())
+    return EXIT_OK
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    """``bag record``: run the recorder node in this process."""
+    from . import recorder_node
+
+    ros_args = ["--ros-args"]
+    if args.output:
+        ros_args += ["-p", f"output:={args.output}"]
+    if args.topics:
+        for t in args.topics:
+            if not t.startswith("/") or "," in t or "]" in t:
+                print(f"error: topic {t!r} must be an absolute name", file=sys.stderr)
+                return EXIT_USAGE
+        ros_args += ["-p", f"topics:=[{','.join(repr(t) for t in args.topics)}]"]
+    if args.all:
+        ros_args += ["-p", "all:=true"]
+    ros_args += ["-p", f"flush_interval:={args.flush_interval}"]
+    return recorder_node.main(["bag-record", *ros_args])
+
+
+def _bag_time_msg(ns: int) -> Any:
+    from rosgraph_msgs.msg import Clock
+
+    m = Clock()
+    m.clock.sec, m.clock.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+    return m
+
+
+def cmd_play(args: argparse.Namespace) -> int:
+    """``bag play``."""
+    from .recorder_node import message_class, qos_from_profiles
+
+    topics = {t.name: t for t in bagio.bag_topics(args.bag)}
+    if args.topics:
+        missing = [t for t in args.topics if t not in topics]
+        if missing:
+            print(f"error: topics not in {args.bag}: {', '.join(missing)} (it has: "
+                  f"{', '.join(sorted(topics)) or 'none'})", file=sys.stderr)
+            return EXIT_USAGE
+        chosen = list(args.topics)
+    else:
+        chosen = list(topics)
+    if args.clock is not None and "/clock" in chosen:
+        print("bag play: --clock publishes /clock; the recorded /clock is not replayed", file=sys.stderr)
+        chosen.remove("/clock")
+    classes = {}
+    for t in chosen:
+        try:
+            classes[t] = message_class(topics[t].msgtype)
+        except bagio.BagError as exc:
+            print(f"bag play: skipping {t}: {exc}", file=sys.stderr)
+    msgs = [m for m in bagio.read_messages(args.bag, list(classes))]
+    if not msgs and not classes:
+        print(f"error: nothing to play in {args.bag}", file=sys.stderr)
+        return EXIT_USAGE
+
+    import rclpy
+    from rclpy.duration import Duration
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=["--ros-args"], signal_handler_options=SignalHandlerOptions.NO)
+
+    def on_term(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_term)
+    signal.signal(signal.SIGINT, on_term)
+    node = rclpy.create_node("bag_player")
+    try:
+        pubs = {t: node.create_publisher(classes[t], t, qos_from_profiles(topics[t].offered_qos_profiles))
+                for t in classes}
+        clock_pub = None
+        if args.clock is not None:
+            from rosgraph_msgs.msg import Clock
+
+            clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.VOLATILE))
+        if args.wait_for_subscribers > 0:
+            deadline = time.monotonic() + args.wait_timeout
+            while time.monotonic() < deadline:
+                lacking = [t for t, p in pubs.items()
+                           if p.get_subscription_count() < args.wait_for_subscribers]
+                if not lacking:
+                    break
+                time.sleep(0.05)
+            else:
+                print(f"bag play: waited {args.wait_timeout:.1f} s; still fewer than "
+                      f"{args.wait_for_subscribers} subscribers on {', '.join(lacking)}", file=sys.stderr)
+        if args.delay:
+            time.sleep(args.delay)
+        sent = 0
+        while True:
+            sent += _play_once(msgs, pubs, clock_pub, args.rate, args.clock)
+            if not args.loop:
+                break
+        for p in pubs.values():
+            if p.get_subscription_count():
+                p.wait_for_all_acked(Duration(seconds=2))
+        print(f"bag play: published {sent} messages", file=sys.stderr)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return EXIT_OK
+
+
+def _play_once(msgs: Sequence[bagio.RawMessage], pubs: dict[str, Any], clock_pub: Any, rate: float,
+               clock_hz: float | None) -> int:
+    if not msgs:
+        return 0
+    start = msgs[0].log_time
+    t0 = time.monotonic()
+    clock_period = 1.0 / clock_hz if clock_hz else None
+    next_clock = t0
+    n = 0
+
+    def bag_now() -> int:
+        return start + int((time.monotonic() - t0) * rate * 1e9)
+
+    for m in msgs:
+        target = t0 + (m.log_time - start) / 1e9 / rate
+        while True:
+            now = time.monotonic()
+            if clock_pub is not None and now >= next_clock:
+                clock_pub.publish(_bag_time_msg(min(bag_now(), m.log_time)))
+                next_clock += clock_period  # type: ignore[operator]
+                if next_clock < now:
+                    next_clock = now + clock_period  # type: ignore[operator]
+                continue
+            if now >= target:
+                break
+            wake = target if clock_pub is None else min(target, next_clock)
+            time.sleep(max(0.0, wake - now))
+        pubs[m.topic].publish(m.data)
+        n += 1
+    return n
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``bag`` executable."""
+    args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
+    handlers = {"info": cmd_info, "play": cmd_play, "record": cmd_record, "reindex": cmd_reindex}
+    try:
+        return handlers[args.verb](args)
+    except bagio.BagError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return EXIT_OK
+    except BrokenPipeError:
+        return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,340 @@
+"""The ``recorder`` node: record armlab's topics raw into a rosbag2 directory.
+
+Subscribes with ``raw=True`` (the CDR bytes as they came off the wire; DESIGN.md section 3) to
+every topic of DESIGN.md section 2, or to the topics given, and writes them with
+:class:`arm_supervisor.bagio.BagWriter`. The receive time reported by the middleware is the
+message's log time (what ``ros2 bag record`` stores), the source time its publish time. Each
+topic's channel carries the QoS profiles its publishers offered (from the ROS graph) and the
+type hash.
+
+Parameters (``--ros-args -p name:=value``):
+
+* ``output`` (string): the bag directory to create; default ``runs/<UTC timestamp>/bag``. It
+  must not exist.
+* ``topics`` (string array): topics to record; default: all of DESIGN.md section 2. Topics not
+  in that table are subscribed once a publisher appears (type and QoS from the graph).
+* ``all`` (bool, default false): also record every other topic that appears in the graph
+  (except ``/rosout`` and ``/parameter_events``).
+* ``flush_interval`` (double, default 0.5 s): at most this much wall time of messages is lost
+  when the recorder is killed with SIGKILL (``ros2 bag reindex`` recovers the rest).
+* ``queue_depth`` (int, default 1000): subscription history depth, so bursts are not dropped.
+
+The bag is finalised (summary, footer, metadata.yaml) on SIGINT and SIGTERM, after taking what
+the middleware still queued for the recorder (:func:`drain`, at most 3 s). The node prints
+``recording to DIR`` when it starts and ``bag written: DIR`` with the counts when it ends.
+Exit status: 0 after a clean finalisation, 2 for bad parameters (e.g. an existing output).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from arm_description.interfaces import TOPIC_TYPES
+
+from .bagio import BagError, BagWriter, QosProfile, message_definition
+
+IGNORED_BY_ALL = ("/rosout", "/parameter_events")
+BATCH_TAKE = 100  # messages taken from one subscription per callback when it has a backlog
+DRAIN_LIMIT = 3.0  # s spent at most taking queued messages after SIGINT/SIGTERM
+
+_HISTORY = {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"}
+_RELIABILITY = {0: "system_default", 1: "reliable", 2: "best_effort", 3: "unknown", 4: "best_available"}
+_DURABILITY = {0: "system_default", 1: "transient_local", 2: "volatile", 3: "unknown", 4: "best_available"}
+_LIVELINESS = {0: "system_default", 1: "automatic", 3: "manual_by_topic", 4: "unknown", 5: "best_available"}
+
+
+def message_class(msgtype: str) -> Any:
+    """The Python class of ``pkg/msg/Name`` (raises ``BagError`` with the reason if absent)."""
+    parts = msgtype.split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    if len(parts) != 3 or not all(parts):
+        raise BagError(f"message type {msgtype!r} is not of the form pkg/msg/Name")
+    try:
+        module = importlib.import_module(f"{parts[0]}.{parts[1]}")
+        return getattr(module, parts[2])
+    except (ImportError, AttributeError) as exc:
+        raise BagError(f"message type {msgtype!r} is not installed here ({exc})") from None
+
+
+def _duration_tuple(d: Any) -> tuple[int, int]:
+    ns = int(getattr(d, "nanoseconds", 0))
+    return ns // 1_000_000_000, ns % 1_000_000_000
+
+
+def profile_from_qos(qos: Any) -> QosProfile:
+    """rclpy ``QoSProfile`` -> the bag's :class:`QosProfile` (names as rosbag2 writes them)."""
+    return QosProfile(
+        history=_HISTORY.get(int(qos.history), "unknown"), depth=int(qos.depth),
+        reliability=_RELIABILITY.get(int(qos.reliability), "unknown"),
+        durability=_DURABILITY.get(int(qos.durability), "unknown"),
+        deadline=_duration_tuple(qos.deadline), lifespan=_duration_tuple(qos.lifespan),
+        liveliness=_LIVELINESS.get(int(qos.liveliness), "unknown"),
+        liveliness_lease_duration=_duration_tuple(qos.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions))
+
+
+def qos_from_profiles(profiles: Sequence[QosProfile], default_depth: int = 10) -> Any:
+    """The QoS to offer when replaying a topic recorded with ``profiles``.
+
+    Like rosbag2's ``adapt_offer_to_recorded_offers``: reliability and durability of the recorded
+    offers when they all agree (else reliable/volatile), keep-last history with the recorded depth
+    when known (the graph reports depth 0 / history unknown), else ``default_depth``.
+    """
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    rel = {p.reliability for p in profiles}
+    dur = {p.durability for p in profiles}
+    reliability = (ReliabilityPolicy.BEST_EFFORT if rel == {"best_effort"} else ReliabilityPolicy.RELIABLE)
+    durability = (DurabilityPolicy.TRANSIENT_LOCAL if dur == {"transient_local"}
+                  else DurabilityPolicy.VOLATILE)
+    depths = [p.depth for p in profiles if p.history == "keep_last" and p.depth > 0]
+    depth = max(depths) if depths else default_depth
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability,
+                      durability=durability)
+
+
+def qos_for_offers(infos: Sequence[Any], depth: int) -> Any:
+    """Subscription QoS compatible with every publisher offer (rosbag2's adapt_request_to_offers)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    profiles = [i.qos_profile for i in infos]
+    reliable = bool(profiles) and all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+    latched = bool(profiles) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def default_output(root: str | Path = "runs") -> Path:
+    """``runs/<UTC timestamp>/bag``."""
+    return Path(root) / time.strftime("%Y%m%dT%H%M%SZ", time.gmtime()) / "bag"
+
+
+def _make_node_class() -> type:
+    from rclpy.exceptions import ParameterUninitializedException
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from arm_description.ros_common import qos_for
+
+    class Recorder(Node):  # type: ignore[misc]
+        """Raw subscriptions -> BagWriter."""
+
+        def __init__(self, output: str | None = None, topics: Sequence[str] | None = None,
+                     record_all: bool | None = None, **kw: Any) -> None:
+            kw.setdefault("start_parameter_services", False)  # fewer entities per executor wait
+            super().__init__("recorder", **kw)
+            self.declare_parameter("output", "")
+            self.declare_parameter("topics", Parameter.Type.STRING_ARRAY)
+            self.declare_parameter("all", False)
+            self.declare_parameter("flush_interval", 0.5)
+            self.declare_parameter("queue_depth", 1000)
+            out = output or str(self.get_parameter("output").value or "") or str(default_output())
+            try:
+                wanted = topics if topics is not None else self.get_parameter("topics").value
+            except ParameterUninitializedException:
+                wanted = None
+            self.record_all = bool(self.get_parameter("all").value if record_all is None else record_all)
+            flush = float(self.get_parameter("flush_interval").value)
+            self.depth = int(self.get_parameter("queue_depth").value)
+            if self.depth < 1:
+                raise BagError(f"parameter queue_depth={self.depth}: must be >= 1")
+            self.wanted: list[str] = list(wanted) if wanted else list(TOPIC_TYPES)
+            for t in self.wanted:
+                if not t.startswith("/"):
+                    raise BagError(f"parameter topics: {t!r} is not an absolute topic name")
+            self.writer = BagWriter(out, flush_interval=flush)
+            self.output = self.writer.path
+            self._qos_for = qos_for
+            self.subscribed: dict[str, str] = {}
+            self.last_receive_ns = 0
+            self.batch_take = True
+            self.dropped_types: set[str] = set()
+            for topic in self.wanted:
+                if topic in TOPIC_TYPES:
+                    self._subscribe(topic, TOPIC_TYPES[topic][0])
+            self._discover()
+            self.create_timer(0.5, self._discover)
+            self.create_timer(max(0.05, flush / 2.0), self.writer.maybe_flush)
+            print(f"recording to {self.output}", flush=True)
+            self.get_logger().info(f"recording {len(self.wanted)} topics"
+                                   f"{' (and all others)' if self.record_all else ''} to {self.output}")
+
+        def _subscribe(self, topic: str, msgtype: str, qos: Any = None) -> None:
+            try:
+                cls = message_class(msgtype)
+            except BagError as exc:
+                if topic not in self.dropped_types:
+                    self.get_logger().warning(f"not recording {topic}: {exc}")
+                    self.dropped_types.add(topic)
+                return
+            if qos is None:
+                qos = self._qos_for(topic)
+                qos.depth = max(qos.depth, self.depth)
+            holder: list[Any] = []
+            callback: Any = self._callback(topic, msgtype, holder)  # (bytes, MessageInfo) callback
+            holder.append(self.create_subscription(cls, topic, callback, qos, raw=True))
+            self.subscribed[topic] = msgtype
+
+        def _discover(self) -> None:
+            """Subscribe to wanted (or, with all:=true, any) topics that have appeared."""
+            for name, types in self.get_topic_names_and_types():
+                if name in self.subscribed or name in self.dropped_types:
+                    continue
+                if not (name in self.wanted or (self.record_all and name not in IGNORED_BY_ALL)):
+                    continue
+                if len(types) != 1:
+                    self.get_logger().warning(f"not recording {name}: several types {types}")
+                    self.dropped_types.add(name)
+                    continue
+                infos = self.get_publishers_info_by_topic(name)
+                if not infos:
+                    continue
+                self._subscribe(name, types[0], qos_for_offers(infos, self.depth))
+
+        def _callback(self, topic: str, msgtype: str, holder: list[Any]) -> Callable[[bytes, Any], None]:
+            def record(data: bytes, info: Any) -> None:
+                log = int(info.get("received_timestamp") or 0) or time.time_ns()
+                pub = int(info.get("source_timestamp") or 0) or log
+                self.last_receive_ns = log
+                if not self.writer.has_topic(topic):
+                    self._add_topic(topic, msgtype)
+                self.writer.write(topic, log, data, pub)
+
+            def cb(data: bytes, info: Any) -> None:
+                record(data, info)
+                # Take what else is queued on this subscription now: one executor wait per batch
+                # instead of per message, so a recorder that fell behind catches up.
+                if not (holder and self.batch_take):
+                    return
+                sub = holder[0]
+                for _ in range(BATCH_TAKE):
+                    try:
+                        with sub.handle:
+                            taken = sub.handle.take_message(sub.msg_type, True)
+                    except Exception:  # an rclpy without this API: one message per wait
+                        self.batch_take = False
+                        break
+                    if taken is None:
+                        break
+                    record(taken[0], taken[1])
+
+            return cb
+
+        def _add_topic(self, topic: str, msgtype: str) -> None:
+            infos = [i for i in self.get_publishers_info_by_topic(topic) if i.topic_type == msgtype]
+            profiles = [profile_from_qos(i.qos_profile) for i in infos]
+            thash = ""
+            for i in infos:
+                h = str(i.topic_type_hash)
+                if h.startswith("RIHS01_"):
+                    thash = h
+                    break
+            try:
+                msgdef = message_definition(msgtype)
+            except BagError as exc:  # like rosbag2: record anyway, with an empty definition
+                self.get_logger().error(f"{topic}: {exc}; its schema is left empty")
+                msgdef = ("", "")
+            self.writer.add_topic(topic, msgtype, offered_qos_profiles=profiles,
+                                  type_description_hash=thash or None, msgdef=msgdef)
+
+        def finish(self) -> Path:
+            """Close the bag and report it."""
+            path = self.writer.close()
+            counts = ", ".join(f"{t.name} {t.message_count}" for t in self.writer.topics())
+            print(f"bag written: {path} ({self.writer.message_count} messages: {counts or 'none'})",
+                  flush=True)
+            return path
+
+    return Recorder
+
+
+def drain(executor: Any, node: Any, limit: float = DRAIN_LIMIT) -> tuple[int, float]:
+    """Take what the middleware still queues for us before closing (the recorder may lag under load).
+
+    Spins until caught up -- two waits in a row (10 ms each) brought no message, or the last
+    message taken was received less than 20 ms ago -- or ``limit`` seconds passed (publishers
+    may keep publishing while the graph is torn down).
+    """
+    t0 = time.monotonic()
+    n0 = node.writer.message_count
+    empty = 0
+    while time.monotonic() < t0 + limit and empty < 2:
+        before, t_spin = node.writer.message_count, time.monotonic()
+        try:
+            executor.spin_once(timeout_sec=0.01)
+        except Exception:  # context gone: nothing more to take
+            break
+        if node.writer.message_count == before:
+            # empty only if it really waited (an overdue timer returns at once)
+            empty += 1 if time.monotonic() - t_spin >= 0.008 else 0
+            continue
+        empty = 0
+        if time.time_ns() - node.last_receive_ns < 20_000_000:
+            break
+    return node.writer.message_count - n0, time.monotonic() - t0
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the recorder until SIGINT/SIGTERM, then finalise the bag."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+
+    def on_term(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    old_int = signal.signal(signal.SIGINT, on_term)
+    old_term = signal.signal(signal.SIGTERM, on_term)
+    node = None
+    executor = None
+    code = 0
+    try:
+        try:
+            node = _make_node_class()()
+        except BagError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        except Exception as exc:  # rclpy parameter type errors
+            print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        with contextlib.suppress(ExternalShutdownException):
+            executor.spin()
+    except KeyboardInterrupt:
+        pass
+    except Exception as exc:  # e.g. the disk is full: say so, still try to close the bag
+        print(f"error: recording failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        code = 1
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if node is not None:
+            if executor is not None:
+                n, dt = drain(executor, node)
+                node.get_logger().info(f"stop requested: took {n} queued messages in {dt:.2f} s")
+            try:
+                node.finish()
+            except (BagError, OSError) as exc:
+                print(f"error: finalising the bag: {exc}", file=sys.stderr)
+                code = 1
+            node.destroy_node()
+        rclpy.try_shutdown()
+        signal.signal(signal.SIGINT, old_int)
+        signal.signal(signal.SIGTERM, old_term)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

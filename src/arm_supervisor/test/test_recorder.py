@@ -1,0 +1,198 @@
+"""The recorder as a separate process: clean finalisation on SIGINT/SIGTERM, repair after SIGKILL."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from rostest_util import Lines, Spinner, wait_until
+
+pytestmark = pytest.mark.ros
+
+
+def _publisher_node(ctx: Any) -> tuple[Any, dict[str, Any], list[bytes]]:
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
+
+    from arm_description.ros_common import qos_for
+
+    node = rclpy.create_node("recorder_test_pub", context=ctx)
+    pubs = {"/joint_states": node.create_publisher(JointState, "/joint_states", qos_for("/joint_states")),
+            "/arm/planned_trajectory": node.create_publisher(
+                JointTrajectory, "/arm/planned_trajectory", qos_for("/arm/planned_trajectory")),
+            "/arm/status": node.create_publisher(DiagnosticArray, "/arm/status", qos_for("/arm/status"))}
+    wire: list[bytes] = []  # the bytes of /joint_states as any subscriber receives them
+    node.create_subscription(JointState, "/joint_states", wire.append, qos_for("/joint_states"), raw=True)
+    return node, pubs, wire
+
+
+def _joint_state(k: int) -> Any:
+    from sensor_msgs.msg import JointState
+
+    m = JointState()
+    m.header.stamp.sec, m.header.stamp.nanosec = 1000 + k // 25, (k % 25) * 40_000_000
+    m.name = ["slew", "shoulder", "elbow", "wrist"]
+    m.position = [0.01 * k, 0.2, -0.3, 0.4]
+    m.velocity = [1.0, 2.0, 3.0, 4.0]
+    m.effort = [float(k), 0.0, -1.0, 100.0]
+    return m
+
+
+def _start_recorder(ros_process: Any, ros2_exe: Any, out: Path, *extra: str) -> tuple[Any, Lines]:
+    proc = ros_process([ros2_exe("arm_supervisor", "recorder"), "--ros-args", "-p", f"output:={out}", *extra])
+    lines = Lines(proc)
+    assert lines.wait_for("recording to", 20), lines.text()
+    return proc, lines
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_recorder_finalises_on_signal(tmp_path: Path, ros_process: Any, ros2_exe: Any, rclpy_context: Any,
+                                      sig: int) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    out = tmp_path / "run" / "bag"
+    node, pubs, wire = _publisher_node(rclpy_context)
+    spin = Spinner(node, rclpy_context)
+    plan = JointTrajectory(joint_names=["slew"], points=[JointTrajectoryPoint(positions=[1.0])])
+    pubs["/arm/planned_trajectory"].publish(plan)  # latched: published before the recorder exists
+    proc, lines = _start_recorder(ros_process, ros2_exe, out)
+    try:
+        assert wait_until(lambda: pubs["/joint_states"].get_subscription_count() >= 2, 15)
+        assert wait_until(lambda: pubs["/arm/status"].get_subscription_count() >= 1, 15)
+        time.sleep(1.0)  # discovery is asymmetric: let the recorder's readers match our writers too
+        n = 60
+        for k in range(n):
+            pubs["/joint_states"].publish(_joint_state(k))
+            if k % 20 == 0:
+                status = DiagnosticStatus(level=b"\x01", name="x")
+                pubs["/arm/status"].publish(DiagnosticArray(status=[status]))
+            time.sleep(0.004)
+        assert wait_until(lambda: len(wire) == n, 5)
+        time.sleep(0.5)
+        os.killpg(proc.pid, sig)
+        assert proc.wait(timeout=15) == 0, lines.text()
+    finally:
+        spin.stop()
+    assert lines.wait_for("bag written:", 2), lines.text()
+    assert f"bag written: {out}" in lines.text()
+    with Reader(out) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        assert counts == {"/joint_states": n, "/arm/planned_trajectory": 1, "/arm/status": 3}
+        qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+        assert qos["/arm/planned_trajectory"][0].durability.name == "TRANSIENT_LOCAL"
+        assert qos["/joint_states"][0].reliability.name == "RELIABLE"
+        raw = [bytes(d) for c, _t, d in reader.messages() if c.topic == "/joint_states"]
+    assert raw == wire  # byte-identical to what was on the wire
+    with AnyReader([out]) as reader:  # every message deserialises (types from the bag's schemas)
+        stamps = []
+        for conn, t, data in reader.messages():
+            msg = reader.deserialize(data, conn.msgtype)
+            stamps.append(t)
+            if conn.topic == "/joint_states":
+                assert msg.name == ["slew", "shoulder", "elbow", "wrist"]
+        assert stamps == sorted(stamps)
+        js = [reader.deserialize(d, c.msgtype) for c, _t, d in reader.messages()
+              if c.topic == "/joint_states"]
+    assert [round(m.position[0] / 0.01) for m in js] == list(range(n))
+
+
+def test_sigkill_then_reindex_loses_at_most_the_last_second(tmp_path: Path, ros_process: Any, ros2_exe: Any,
+                                                           rclpy_context: Any) -> None:
+    out = tmp_path / "killed"
+    node, pubs, _wire = _publisher_node(rclpy_context)
+    spin = Spinner(node, rclpy_context)
+    proc, _lines = _start_recorder(ros_process, ros2_exe, out)
+    sent: list[float] = []
+    try:
+        assert wait_until(lambda: pubs["/joint_states"].get_subscription_count() >= 2, 15)
+        time.sleep(1.0)
+        for k in range(300):  # 100 Hz for 3 s
+            pubs["/joint_states"].publish(_joint_state(k))
+            sent.append(time.monotonic())
+            time.sleep(max(0.0, sent[0] + (k + 1) * 0.01 - time.monotonic()))
+        os.killpg(proc.pid, signal.SIGKILL)
+        killed = time.monotonic()
+        proc.wait(timeout=5)
+    finally:
+        spin.stop()
+    assert not (out / "metadata.yaml").exists()
+    bag = ros2_exe("arm_supervisor", "bag")
+    info = subprocess.run([bag, "info", str(out)], capture_output=True, text=True, timeout=60)
+    assert info.returncode == 2 and info.stderr.startswith("error: ") and "reindex" in info.stderr
+    assert "Traceback" not in info.stderr
+    rep = subprocess.run([bag, "reindex", str(out)], capture_output=True, text=True, timeout=60)
+    assert rep.returncode == 0, rep.stderr
+    assert "repaired" in rep.stdout
+    with Reader(out) as reader:
+        got = [round(reader_msg_pos(d)) for c, _t, d in reader.messages() if c.topic == "/joint_states"]
+    assert got == list(range(len(got)))  # a gap-free prefix of what was sent
+    must_have = sum(1 for t in sent if t < killed - 1.0)
+    assert len(got) >= must_have, f"recovered {len(got)} of {len(sent)}, needed {must_have}"
+    print(f"SIGKILL: recovered {len(got)}/{len(sent)} messages; lost the last "
+          f"{killed - sent[len(got) - 1] if got else float('nan'):.3f} s")
+
+
+_STORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+def reader_msg_pos(data: bytes) -> float:
+    """position[0] / 0.01 of a recorded JointState."""
+    msg = _STORE.deserialize_cdr(data, "sensor_msgs/msg/JointState")
+    return float(msg.position[0]) / 0.01
+
+
+def test_recorder_refuses_existing_output(tmp_path: Path, ros_process: Any, ros2_exe: Any) -> None:
+    (tmp_path / "bag").mkdir()
+    exe = ros2_exe("arm_supervisor", "recorder")
+    proc = ros_process([exe, "--ros-args", "-p", f"output:={tmp_path / 'bag'}"])
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 2
+    assert "error:" in out and "exists already" in out and "Traceback" not in out
+
+
+def test_drain_takes_the_backlog_before_closing(tmp_path: Path, rclpy_context: Any) -> None:
+    """A recorder that fell behind keeps what the middleware queued for it (in-process node)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import JointState
+
+    from arm_supervisor.recorder_node import _make_node_class, drain
+
+    rec = _make_node_class()(output=str(tmp_path / "bag"), topics=["/joint_states"], context=rclpy_context)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(rec)
+    node = rclpy.create_node("drain_test_pub", context=rclpy_context)
+    pub = node.create_publisher(JointState, "/joint_states", QoSProfile(depth=1000))
+    end = time.monotonic() + 15
+    while pub.get_subscription_count() < 1 and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    end = time.monotonic() + 1.0
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    for k in range(300):  # the recorder does not spin meanwhile: a backlog
+        pub.publish(_joint_state(k))
+    time.sleep(0.5)
+    assert rec.writer.message_count == 0
+    taken, seconds = drain(ex, rec)
+    assert taken == 300 and rec.writer.message_count == 300, (taken, seconds)
+    assert seconds < 3.0
+    path = rec.finish()
+    rec.destroy_node()
+    with Reader(path) as reader:
+        got = [round(reader_msg_pos(d)) for _c, _t, d in reader.messages()]
+    assert got == list(range(300))
