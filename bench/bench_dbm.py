@@ -23,6 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "arm_dbm_mo
 
 from arm_dbm_model.search import candidates, structure_search
 from arm_dbm_model.sriv import arx, sriv
+from arm_dbm_model.sriv_reference import sriv_reference
 from arm_dbm_model.synthetic import simulate, table2
 from arm_dbm_model.tf import ModelError, TransferFunction
 
@@ -53,70 +54,100 @@ def oe_fit(
 
 
 OE = "OE (least_squares)"
+SRIV_REF = "SRIV, reference"
 
 
-def timed(fn: Callable[[], TransferFunction], repeat: int) -> tuple[TransferFunction, float]:
-    ts = []
-    out = fn()
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        ts.append(time.perf_counter() - t0)
-    return out, float(np.median(ts))
+def _best_and_median(ts: list[float]) -> tuple[float, float]:
+    return float(np.min(ts)), float(np.median(ts))
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5, help="timed rounds (round-robin over methods and seeds)")
     ap.add_argument("--fig7", metavar="PNG", help="also write a Fig. 7-style figure of an SDP slew fit")
     args = ap.parse_args()
     models = table2()
     print(
         "armlab bench_dbm: 2000 samples, PRBS +/-50 clock 3, 5 % output noise;"
-        f" {args.seeds} noise realisations, median of {args.repeat} timings per fit"
+        f" {args.seeds} noise realisations; {args.repeat} timed rounds, round-robin (every round times"
+        " every method on every realisation in turn); per fit: best and median of the rounds;"
+        " table: median over realisations"
     )
-    summary = {}
     for joint in ("slew", "shoulder"):
         true = models[joint]
-        errs: dict[str, list[float]] = {"SRIV": [], "LS-ARX": [], OE: [], "OE, ICs from data": []}
-        times: dict[str, list[float]] = {k: [] for k in errs}
-        for seed in range(1, args.seeds + 1):
-            u, y, _ = simulate(true, seed=seed)
-            fits = {
-                "SRIV": lambda u=u, y=y, s=true.structure: sriv(u, y, s).model,
-                "LS-ARX": lambda u=u, y=y, s=true.structure: arx(u, y, s).model,
-                OE: lambda u=u, y=y, s=true.structure: oe_fit(u, y, s),
-                "OE, ICs from data": lambda u=u, y=y, s=true.structure: oe_fit(u, y, s, ic="data"),
-            }
-            for name, fn in fits.items():
-                mdl, t = timed(fn, args.repeat)
+        data = [simulate(true, seed=seed)[:2] for seed in range(1, args.seeds + 1)]
+        s = true.structure
+        fits: dict[str, Callable[[np.ndarray, np.ndarray], TransferFunction]] = {
+            "SRIV": lambda u, y, s=s: sriv(u, y, s).model,
+            SRIV_REF: lambda u, y, s=s: sriv_reference(u, y, s).model,
+            "LS-ARX": lambda u, y, s=s: arx(u, y, s).model,
+            OE: lambda u, y, s=s: oe_fit(u, y, s),
+            "OE, ICs from data": lambda u, y, s=s: oe_fit(u, y, s, ic="data"),
+        }
+        errs = {k: [] for k in fits}  # type: dict[str, list[float]]
+        times = {k: [[] for _ in data] for k in fits}  # type: dict[str, list[list[float]]]
+        for name, fn in fits.items():  # accuracy (and a warm-up call)
+            for u, y in data:
+                mdl = fn(u, y)
                 errs[name].append(float(np.max(np.abs(mdl.theta - true.theta) / np.abs(true.theta))))
-                times[name].append(t)
-        print(f"\n{joint} {list(true.structure)}")
-        print(f"  {'method':<20} {'max rel. parameter error: median / rms / max':>46} {'time per fit':>14}")
-        for name in errs:
+        for _ in range(args.repeat):
+            for i, (u, y) in enumerate(data):
+                for name, fn in fits.items():
+                    t0 = time.perf_counter()
+                    fn(u, y)
+                    times[name][i].append(time.perf_counter() - t0)
+        best = {k: np.array([_best_and_median(t)[0] for t in v]) for k, v in times.items()}
+        med = {k: np.array([_best_and_median(t)[1] for t in v]) for k, v in times.items()}
+        print(f"\n{joint} {list(s)}")
+        print(
+            f"  {'method':<20} {'max rel. parameter error: median / rms / max':>46}"
+            f" {'time per fit: best / median':>30}"
+        )
+        for name in fits:
             e = np.array(errs[name])
             rms = float(np.sqrt(np.mean(e**2)))
             print(
                 f"  {name:<20} {np.median(e):20.4f} / {rms:.4f} / {e.max():.4f} "
-                f"{1e3 * np.median(times[name]):11.2f} ms"
+                f"{1e3 * np.median(best[name]):13.2f} / {1e3 * np.median(med[name]):.2f} ms"
             )
-        ratio = np.median(times[OE]) / np.median(times["SRIV"])
+        for other in (OE, SRIV_REF):
+            r_best = float(np.median(best[other] / best["SRIV"]))
+            r_med = float(np.median(med[other] / med["SRIV"]))
+            print(
+                f"  {other} time / SRIV time (median over realisations): {r_best:.1f}x best, {r_med:.1f}x median"
+            )
         acc = np.sqrt(np.mean(np.square(errs["SRIV"]))) <= np.sqrt(np.mean(np.square(errs[OE])))
-        print(f"  {OE} time / SRIV time = {ratio:.1f}x; SRIV rms error <= OE rms error: {acc}")
-        summary[joint] = (ratio, acc)
-    u, y, _ = simulate(models["shoulder"], seed=1)
-    cands = candidates(range(1, 4), range(1, 4), range(1, 7))
-    t0 = time.perf_counter()
-    sr = structure_search(u, y, cands)
-    t = time.perf_counter() - t0
-    print(
-        f"\nstructure search (shoulder data): {len(cands)} candidates [n 1-3, m 1-3, d 1-6] in {t:.2f} s "
-        f"({1e3 * t / len(cands):.1f} ms per candidate incl. statistics); chosen {list(sr.best.structure)}"
-    )
+        print(f"  SRIV rms error <= OE rms error: {acc}")
+    search_bench(models, args.repeat)
     sdp_bench(args.fig7)
     return 0
+
+
+def search_bench(models: dict[str, TransferFunction], repeat: int) -> None:
+    """Structure search (54 candidates) with the fast SRIV and with the reference, round-robin."""
+    cands = candidates(range(1, 4), range(1, 4), range(1, 7))
+    for joint in ("shoulder", "slew"):
+        u, y, _ = simulate(models[joint], seed=1)
+        t_fast: list[float] = []
+        t_ref: list[float] = []
+        chosen = structure_search(u, y, cands).best.structure
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            structure_search(u, y, cands)
+            t_fast.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            for c in cands:  # what the search spends its time on, with the reference estimator
+                sriv_reference(u, y, c)
+            t_ref.append(time.perf_counter() - t0)
+        print(
+            f"\nstructure search ({joint} data): {len(cands)} candidates [n 1-3, m 1-3, d 1-6] in"
+            f" {min(t_fast):.3f} s best / {np.median(t_fast):.3f} s median"
+            f" ({1e3 * min(t_fast) / len(cands):.1f} ms per candidate incl. statistics);"
+            f" chosen {list(chosen)};"
+            f" with the reference SRIV {min(t_ref):.3f} s best / {np.median(t_ref):.3f} s median"
+            f" ({min(t_ref) / min(t_fast):.1f}x)"
+        )
 
 
 def sdp_bench(fig: str | None) -> None:

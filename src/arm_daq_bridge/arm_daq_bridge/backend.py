@@ -77,7 +77,7 @@ class Backend(ABC):
         return self.name
 
     def sim_time(self) -> float | None:
-        """Simulated time (s) for simulated backends, None for hardware."""
+        """Return the simulated time (s) for simulated backends, None for hardware."""
         return None
 
 

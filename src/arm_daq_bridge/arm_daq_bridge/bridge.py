@@ -126,7 +126,7 @@ class Bridge:
 
     @property
     def state(self) -> State:
-        """Current state."""
+        """Return the current state."""
         return self.safety.state
 
     # ------------------------------------------------------------------ cycle
@@ -166,7 +166,7 @@ class Bridge:
         return sample
 
     def submit(self, names: Sequence[str], effort: Sequence[float], stamp_ns: int) -> bool:
-        """A command message arrived; True if accepted. A bad command latches the e-stop."""
+        """Take a command message; return True if accepted. A bad command latches the e-stop."""
         try:
             cmd = validate_command(names, effort, stamp_ns)
         except CommandError as exc:
@@ -184,7 +184,7 @@ class Bridge:
         return True
 
     def command_for(self, stamp_ns: int) -> bool:
-        """True if the command stamped exactly ``stamp_ns`` is pending (lockstep handshake)."""
+        """Return True if the command stamped exactly ``stamp_ns`` is pending (lockstep handshake)."""
         return self.pending is not None and self.pending.stamp_ns == stamp_ns
 
     def actuate(self, timeout: bool = False, overrun: bool = False) -> np.ndarray:
@@ -226,7 +226,7 @@ class Bridge:
 
     def cycle(self, stamp_ns: int, command: tuple[Sequence[str], Sequence[float]] | None = None,
               overrun: bool = False) -> Sample | None:
-        """sense -> (submit the command stamped stamp_ns) -> actuate; for plain tests and benches."""
+        """Run sense -> (submit the command stamped stamp_ns) -> actuate; for plain tests and benches."""
         sample = self.sense(stamp_ns)
         if command is not None:
             self.submit(command[0], command[1], stamp_ns)

@@ -51,7 +51,7 @@ class JointCalibration:
         return (angle - self.offset) / self.gain
 
     def at_rail(self, volts: float) -> bool:
-        """True if the reading lies outside the usable travel (or is not finite)."""
+        """Return True if the reading lies outside the usable travel (or is not finite)."""
         return not (math.isfinite(volts) and self.travel[0] <= volts <= self.travel[1])
 
 
@@ -66,7 +66,7 @@ class Calibration:
         return np.array([c.angle(float(v)) for c, v in zip(self.joints, volts)])
 
     def rails(self, volts: Vector) -> list[int]:
-        """Indices of joints whose reading is at a rail."""
+        """Return the indices of the joints whose reading is at a rail."""
         return [i for i, (c, v) in enumerate(zip(self.joints, volts)) if c.at_rail(float(v))]
 
     def to_dict(self) -> dict[str, Any]:

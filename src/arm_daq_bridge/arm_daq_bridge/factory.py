@@ -71,7 +71,7 @@ def _vec(key: str, value: Any, n: int = 4) -> tuple[float, ...]:
 
 
 def load_arm_for(s: Settings) -> ArmParams:
-    """The arm with the chosen torque constant, supply voltage and sample time."""
+    """Return the arm with the chosen torque constant, supply voltage and sample time."""
     try:
         arm = load_arm(s.arm_file or None)
         if s.torque_constant:
@@ -108,7 +108,7 @@ def check(s: Settings) -> None:
 
 
 def make_backend(s: Settings, arm: ArmParams) -> tuple[Backend, PotModel | None]:
-    """The backend object (not yet opened) and, for simulations, its pot model."""
+    """Return the backend object (not yet opened) and, for simulations, its pot model."""
     theta0 = np.radians(np.asarray(s.initial_positions, dtype=float))
     if s.backend == "sim":
         pot = PotModel(noise_volts=s.pot_noise_volts)
@@ -154,7 +154,7 @@ def make_calibration(s: Settings, pot: PotModel | None) -> Calibration:
 
 
 def nominal_calibration_path() -> str:
-    """The shipped nominal calibration (350 deg pots centred at 2.5 V); calibrate the rig instead."""
+    """Return the shipped nominal calibration (350 deg pots centred at 2.5 V); calibrate the rig instead."""
     cand = Path(__file__).resolve().parent / "config" / "calibration_nominal.yaml"
     if cand.is_file():
         return str(cand)

@@ -13,11 +13,17 @@ watchdog: neutral, state watchdog) and then steps at once; inactive, it free-run
 
 Exit status: 0 normal shutdown; 2 bad parameters (message on stderr); 3 the backend could not be
 opened (missing driver, library or device: the node ran inactive, reporting the error).
+
+Shutdown (SIGINT, SIGTERM, ``max_samples``): the node owns the signals (rclpy's own handlers,
+which would invalidate the context under the running sample loop, are not installed). A signal
+only requests the stop; then, in this order: the state is noted, the sample loop ends (no further
+write), the outputs go neutral and the backend closes, the node is destroyed, rclpy shuts down.
 """
 
 from __future__ import annotations
 
 import contextlib
+import signal
 import sys
 import threading
 import time
@@ -29,6 +35,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -106,6 +113,9 @@ class DaqBridgeNode(Node):
                          (ifc.SRV_ESTOP, self.bridge.estop), (ifc.SRV_RESET, self.bridge.reset)):
             self.create_service(Trigger, name, self._service(fn))
         self.running = True
+        self.stopping = threading.Event()
+        self.stop_state: State | None = None  # the state when the stop was requested
+        self.loop_error = ""
         self.thread = threading.Thread(target=self._loop, name="daq_bridge_loop", daemon=True)
         self.get_logger().info(
             f"daq_bridge: backend {self.bridge.backend.describe()}, timing {self.settings.timing}, "
@@ -162,7 +172,8 @@ class DaqBridgeNode(Node):
                 now = time.monotonic_ns()
                 waiting_active = self.lockstep and self.bridge.state == State.ACTIVE
                 if not waiting_active and now < deadline:
-                    time.sleep((deadline - now) / 1e9)
+                    if self.stopping.wait((deadline - now) / 1e9):
+                        break  # shutdown requested: no further sample
                 elif waiting_active:
                     t0 = time.monotonic_ns() - self.k * self.period_ns  # lockstep: wall pace restarts
                 start = time.monotonic_ns()
@@ -177,11 +188,18 @@ class DaqBridgeNode(Node):
                 if self.max_samples and self.k >= self.max_samples:
                     break
         except Exception as exc:
-            self.get_logger().error(f"sample loop failed: {exc!r}")
-            with self.lock:
-                self.bridge.estop(f"sample loop failed: {exc!r}")
+            if self.stopping.is_set() or not self.context.ok():
+                # the process is shutting down (e.g. the context went away under a publish): not a fault
+                self.get_logger().info(f"sample loop stopped by shutdown ({type(exc).__name__})")
+            else:
+                self.loop_error = repr(exc)
+                self.get_logger().error(f"sample loop failed: {exc!r}")
+                with self.lock:
+                    self.bridge.estop(f"sample loop failed: {exc!r}")
         finally:
             with self.lock:
+                if self.stop_state is None:
+                    self.stop_state = self.bridge.state
                 self.bridge.deactivate()
 
     def _one_sample(self, stamp: int, overrun: bool) -> None:

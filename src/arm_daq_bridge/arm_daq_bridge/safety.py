@@ -134,7 +134,7 @@ class Safety:
 
     @property
     def moving_allowed(self) -> bool:
-        """True in active (a command may be applied)."""
+        """Return True in active (a command may be applied)."""
         return self.state == State.ACTIVE
 
     def activate(self) -> tuple[bool, str]:
@@ -184,7 +184,7 @@ class Safety:
             self.cmd_since_latch = cmd
 
     def fresh(self) -> None:
-        """A fresh valid command arrived for this sample."""
+        """Record that a fresh valid command arrived for this sample."""
         self.misses = 0
         if self.state == State.WATCHDOG:
             self._go(State.ACTIVE, "fresh command")

@@ -199,11 +199,11 @@ class PhysicsSim(SimBackend):
         self.model.tendon_frictionloss[:] = np.where(engaged, self.hold, self.coulomb)
 
     def theta(self) -> np.ndarray:
-        """True DH angles (rad)."""
+        """Return the true DH angles (rad)."""
         return np.array(self.data.qpos, dtype=float)
 
     def theta_dot(self) -> np.ndarray:
-        """True DH angle rates (rad/s)."""
+        """Return the true DH angle rates (rad/s)."""
         return np.array(self.data.qvel, dtype=float)
 
     def _step(self, u: np.ndarray) -> None:

@@ -16,6 +16,17 @@ Nonlinear SDP models (Table 2, "Nonlinear"), coded literally in :func:`sdp_step`
 If the DBM engineer's ``arm_dbm_model/config/table2.yaml`` (DESIGN.md section 2 format) is
 installed, the linear parts are read from it and checked against the coefficients above.
 The plant clamps y at the mechanical end stops (the soft limits of arm.yaml plus 8 deg).
+
+How the models are applied (docs/DAQ.md, "Simulated arm, Table 2 plant"):
+
+* brake: the rig's self-locking gearboxes hold a joint whose drive output is zero. When every
+  input that enters a joint's equation this sample is zero (e.g. u_{k-4} for the shoulder), the
+  joint holds its angle and its output history is reset to it (at rest), like the physics plant's
+  brake. Only shoulder, elbow and wrist need it: their models are not integrators at u = 0.
+* deviation form: while driven, Table 2's equations act on the deviation x = y - y_op from the
+  angle y_op at which the joint was released (the identification data were deviations about an
+  operating level), state-dependent parameters included: x_k = f_Table2(x_{k-1}, ..., u_{k-1}, ...),
+  y_k = y_op + x_k. Read as absolute angles the shoulder would relax towards 0 deg while driven.
 """
 
 from __future__ import annotations
@@ -51,6 +62,14 @@ TABLE2_LINEAR: dict[str, LinearTF] = {
 }
 
 HISTORY = 6  # samples of y and u kept (shoulder needs u_{k-4})
+
+#: Input taps of the SDP models (index i into the history u[i] = u_{k-1-i}): the drive output.
+SDP_INPUT_TAPS: dict[str, tuple[int, ...]] = {"slew": (0,), "shoulder": (3,), "elbow": (1,), "wrist": (0,)}
+
+
+def linear_input_taps(tf: LinearTF) -> tuple[int, ...]:
+    """History indices of the inputs u_{k-d}, ..., u_{k-d-m+1} that enter ``tf``."""
+    return tuple(range(tf.delay - 1, tf.delay - 1 + len(tf.b)))
 
 
 def linear_step(tf: LinearTF, y: Sequence[float], u: Sequence[float]) -> float:
@@ -149,30 +168,48 @@ class Table2Sim(SimBackend):
         y0 = np.degrees(self.theta0)
         self.y = np.tile(y0[:, None], (1, HISTORY))  # y[j, i] = y_{k-i}
         self.u = np.zeros((N_JOINTS, HISTORY))  # u[j, i] = u_{k-1-i}
+        self.op = y0.copy()  # operating point: the angle at which each joint was released
         self.rng = np.random.default_rng(self.seed)
         self.k = 0
 
     def theta(self) -> np.ndarray:
-        """Current angles (rad)."""
+        """Return the current angles (rad)."""
         return np.asarray(np.radians(self.y[:, 0]), dtype=float)
 
     def _step(self, u: np.ndarray) -> None:
         self.u = np.roll(self.u, 1, axis=1)
         self.u[:, 0] = u
         new = np.zeros(N_JOINTS)
+        held = np.zeros(N_JOINTS, dtype=bool)
         for j, name in enumerate(self.names):
+            if not np.any(self.u[j, list(self.input_taps(name))]):
+                held[j] = True  # drive output zero: the self-locking gearbox holds the joint
+                new[j] = self.y[j, 0]
+                continue
+            x = self.y[j] - self.op[j]  # deviation from the operating point where it was released
             if self.model == "sdp":
-                new[j] = sdp_step(name, self.y[j], self.u[j])
+                new[j] = self.op[j] + sdp_step(name, x, self.u[j])
             else:
-                new[j] = linear_step(self.linear[name], self.y[j], self.u[j])
+                new[j] = self.op[j] + linear_step(self.linear[name], x, self.u[j])
         self.y = np.roll(self.y, 1, axis=1)
         for j in range(N_JOINTS):
-            if not math.isfinite(new[j]) or new[j] < self.lo[j] or new[j] > self.hi[j]:
+            if held[j]:
+                self.y[j, :] = new[j]  # at rest at the held angle
+                self.op[j] = new[j]
+            elif not math.isfinite(new[j]) or new[j] < self.lo[j] or new[j] > self.hi[j]:
                 stop = self.lo[j] if (not math.isfinite(new[j]) or new[j] < self.lo[j]) else self.hi[j]
                 self.y[j, :] = stop  # at the end stop, at rest
+                self.op[j] = stop
             else:
                 self.y[j, 0] = new[j]
 
+    def input_taps(self, joint: str) -> tuple[int, ...]:
+        """History indices (``u[i] = u_{k-1-i}``) of the inputs that enter ``joint``'s equation."""
+        if self.model == "sdp":
+            return SDP_INPUT_TAPS[joint]
+        return linear_input_taps(self.linear[joint])
+
     def neutral(self) -> None:
-        """u = 0 from now on (the models keep their own dynamics)."""
+        """Set u = 0 now: inputs still queued in the delays are dropped, so every joint holds."""
         self.last_u = np.zeros(N_JOINTS)
+        self.u = np.zeros((N_JOINTS, HISTORY))

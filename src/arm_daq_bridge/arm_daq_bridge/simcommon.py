@@ -51,7 +51,7 @@ class PotModel:
         return np.asarray(v, dtype=float)
 
     def calibration(self) -> dict[str, dict[str, float | list[float]]]:
-        """The exact calibration of these pots (gain rad/V, offset rad, travel V) per joint."""
+        """Return the exact calibration of these pots (gain rad/V, offset rad, travel V) per joint."""
         out: dict[str, dict[str, float | list[float]]] = {}
         from arm_description.interfaces import JOINT_NAMES
 
@@ -127,16 +127,16 @@ class SimBackend(Backend):
         self.neutral()
 
     def close(self) -> None:
-        """Outputs neutral."""
+        """Set the outputs neutral."""
         self.neutral()
         self.is_open = False
 
     def sim_time(self) -> float:
-        """Simulated time of the current sample (s)."""
+        """Return the simulated time of the current sample (s)."""
         return self.k * self.sample_time
 
     def theta(self) -> np.ndarray:
-        """True DH joint angles (rad); implemented by the plant."""
+        """Return the true DH joint angles (rad); implemented by the plant."""
         raise NotImplementedError
 
     def read(self) -> np.ndarray:

@@ -143,7 +143,7 @@ class FakeUE9Server:
 
 
 def _fixed(x: float) -> bytes:
-    """The UE9's signed 32.32 fixed-point calibration format (LabJackPython.toDouble inverse)."""
+    """Encode x in the UE9's signed 32.32 fixed-point calibration format (LabJackPython.toDouble inverse)."""
     whole = int(np.floor(x))
     frac = round((x - whole) * 2**32) & 0xFFFFFFFF
     return struct.pack("<Ii", frac, whole)

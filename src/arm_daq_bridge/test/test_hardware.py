@@ -9,11 +9,11 @@ channel / LibraryInterpreter code runs down to the ctypes calls.
 from __future__ import annotations
 
 import random
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from fake_devices import FakeDAQmxLibrary, FakeUE9Server  # next to this file, see conftest.py
 
 from arm_daq_bridge.backend import BackendConfigError, BackendIOError, BackendUnavailable
 from arm_daq_bridge.bridge import Bridge
@@ -22,9 +22,6 @@ from arm_daq_bridge.factory import Settings, make_bridge
 from arm_daq_bridge.labjack_ue9 import UE9Board
 from arm_daq_bridge.nidaqmx_backend import NIDAQmxBoard
 from arm_daq_bridge.safety import State
-
-sys.path.insert(0, str(Path(__file__).parent))
-from fake_devices import FakeDAQmxLibrary, FakeUE9Server
 
 MAP = {
     "labjack_ip": "",

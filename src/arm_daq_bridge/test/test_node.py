@@ -95,8 +95,8 @@ def _run_lockstep(ros2_exe: Any, ros_process: Any, ctx: Any, seed: int, n: int) 
     return servo.raw, proc.returncode
 
 
-def test_lockstep_same_seed_gives_identical_recordings(ros2_exe: Any, ros_process: Any, rclpy_context: Any
-                                                      ) -> None:
+def test_lockstep_same_seed_gives_identical_recordings(ros2_exe: Any, ros_process: Any,
+                                                       rclpy_context: Any) -> None:
     a, rc_a = _run_lockstep(ros2_exe, ros_process, rclpy_context, seed=3, n=60)
     b, rc_b = _run_lockstep(ros2_exe, ros_process, rclpy_context, seed=3, n=60)
     c, _ = _run_lockstep(ros2_exe, ros_process, rclpy_context, seed=4, n=60)
@@ -202,15 +202,15 @@ def test_sigint_while_active_goes_neutral(ros2_exe: Any, ros_process: Any, rclpy
     assert "outputs neutral" in out
 
 
-def test_lockstep_timeout_is_watchdog_and_fresh_command_resumes(ros2_exe: Any, ros_process: Any,
-                                                                 rclpy_context: Any) -> None:
+def test_lockstep_timeout_is_watchdog_and_fresh_command_resumes(
+        ros2_exe: Any, ros_process: Any, rclpy_context: Any) -> None:
     from rclpy.executors import SingleThreadedExecutor
 
     servo = Servo(rclpy_context, target_deg=[40.0, 0.0, -60.0, -20.0])
     ex = SingleThreadedExecutor(context=rclpy_context)
     ex.add_node(servo.node)
     ros_process([ros2_exe("arm_daq_bridge", "daq_bridge"), "--ros-args", "-p", "timing:=lockstep",
-                        "-p", "start_active:=true", "-p", "lockstep_timeout:=0.3", "-p", "status_every:=1"])
+                 "-p", "start_active:=true", "-p", "lockstep_timeout:=0.3", "-p", "status_every:=1"])
     try:
         assert _spin_until(ex, lambda: len(servo.states) > 30, 30.0)
         t_fast = time.monotonic()

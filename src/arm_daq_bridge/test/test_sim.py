@@ -21,7 +21,7 @@ QUIET = PotModel(noise_volts=0.0, bits=0)
 
 
 def test_mass_matrix_is_rigid_body_plus_motor_inertia_on_absolute_angles() -> None:
-    """MuJoCo M(theta) == Pinocchio CRBA (from the URDF) + T^T diag(J_m r^2) T."""
+    """Check MuJoCo M(theta) == Pinocchio CRBA (from the URDF) + T^T diag(J_m r^2) T."""
     sim = PhysicsSim(ARM, np.zeros(4), cfg=PhysicsConfig(pot=QUIET))
     model = pin.buildModelFromXML(generate_urdf(ARM))
     data = model.createData()
@@ -129,9 +129,9 @@ def test_table2_shoulder_delay_is_four_samples() -> None:
     for _ in range(6):
         plant.write([0, 50, 0, 0])
         ys.append(math.degrees(plant.theta()[1]))
-    free = [90.0 * 0.995 ** (k + 1) for k in range(6)]
-    assert np.allclose(ys[:3], free[:3])  # y_1..y_3 do not see u_0
-    assert ys[3] == pytest.approx(0.995 * ys[2] + 0.0335 * 50)
+    assert ys[:3] == [90.0, 90.0, 90.0]  # y_1..y_3 do not see u_0 (drive output zero: held)
+    assert ys[3] == pytest.approx(90.0 + 0.0335 * 50)  # deviation form about the release angle
+    assert ys[4] == pytest.approx(90.0 + 0.995 * (ys[3] - 90.0) + 0.0335 * 50)
 
 
 def test_table2_sdp_plant_runs_and_differs_from_linear() -> None:
@@ -150,7 +150,7 @@ def test_linear_step_matches_table_entries() -> None:
 
 
 def test_transmission_agrees_with_arm_description() -> None:
-    """q = T theta and T_q = T^-T tau are arm_description.kinematics' motor_angles / motor_torques."""
+    """Check q = T theta and T_q = T^-T tau against arm_description.kinematics' motor_angles/_torques."""
     from arm_daq_bridge.safety import T_INV
     from arm_description.kinematics import motor_angles, motor_torques
 

@@ -135,22 +135,46 @@ def check_data(exps: Sequence[Experiment], structure: Sequence[int], min_rows: i
         raise DataError(f"constant output (y = {exps[0].y[0]:g} throughout): nothing to identify")
 
 
+def _roots_inside(a: list[float], radius: float) -> bool:
+    """Whether every root of ``z^n + a1 z^(n-1) + ... + an`` lies strictly inside ``radius``.
+
+    Schur-Cohn (step-down) test on the polynomial scaled to the unit circle: all roots are inside
+    iff every reflection coefficient has magnitude < 1. Plain floats, so much cheaper than
+    ``numpy.roots`` for the small orders here; :func:`stabilise` computes roots only when some
+    root has to move.
+    """
+    c = [v / radius ** (k + 1) for k, v in enumerate(a)]
+    while c:
+        k = c[-1]
+        if not abs(k) < 1.0:  # also False for nan
+            return False
+        scale = 1.0 - k * k
+        c = [(c[i] - k * c[-2 - i]) / scale for i in range(len(c) - 1)]
+    return True
+
+
 def stabilise(a: ArrayLike, radius: float = PREFILTER_RADIUS) -> FloatArray:
     """Denominator ``[1, a1..an]`` with every root moved inside ``radius`` (angle kept)."""
-    den = np.concatenate([[1.0], np.asarray(a, dtype=np.float64)])
-    if den.size == 1:
-        return den
-    if den.size == 2 and abs(den[1]) <= radius:
-        return den
-    if den.size == 3:  # quadratic: closed-form roots (the common case, and cheap)
-        disc = complex(den[1] * den[1] - 4.0 * den[2])
+    av = np.asarray(a, dtype=np.float64).ravel()
+    if av.size == 0:
+        return np.ones(1)
+    if av.size == 1:
+        a1 = float(av[0])
+        if abs(a1) <= radius:
+            return np.array([1.0, a1])
+    if av.size == 2:  # quadratic: closed-form roots (the common case, and cheap)
+        a1, a2 = float(av[0]), float(av[1])
+        disc = complex(a1 * a1 - 4.0 * a2)
         sq = disc**0.5
-        r1, r2 = (-den[1] + sq) / 2.0, (-den[1] - sq) / 2.0
+        r1, r2 = (-a1 + sq) / 2.0, (-a1 - sq) / 2.0
         if max(abs(r1), abs(r2)) <= radius:
-            return den
+            return np.array([1.0, a1, a2])
         r1 = r1 * (radius / abs(r1)) if abs(r1) > radius else r1
         r2 = r2 * (radius / abs(r2)) if abs(r2) > radius else r2
         return np.array([1.0, -(r1 + r2).real, (r1 * r2).real])
+    den = np.concatenate([[1.0], av])
+    if _roots_inside([float(v) for v in av], radius):
+        return den
     r = np.roots(den)
     mag = np.abs(r)
     if np.all(mag <= radius):
@@ -174,6 +198,12 @@ def _impulse(length: int) -> FloatArray:
     return imp
 
 
+def _variance(x: FloatArray) -> float:
+    """Population variance (as ``numpy.var``), with fewer temporaries."""
+    xc = x - float(x.sum()) / x.size
+    return float(xc @ xc) / x.size
+
+
 def _stats(
     model: TransferFunction, exps: Sequence[Experiment], info: FloatArray, ic: str = "fit"
 ) -> tuple[float, float, float, float, FloatArray, FloatArray, int]:
@@ -188,15 +218,17 @@ def _stats(
                 xh = np.full(e.y.size, math.inf)
         res.append((e.y - xh)[model.start :])
         ys.append(e.y[model.start :])
-    r = np.concatenate(res)
-    yy = np.concatenate(ys)
+    r = res[0] if len(res) == 1 else np.concatenate(res)
+    yy = ys[0] if len(ys) == 1 else np.concatenate(ys)
     N = r.size
-    if not np.all(np.isfinite(r)) or float(np.max(np.abs(r))) > 1e150:
+    with np.errstate(invalid="ignore"):
+        bounded = float(r.max()) <= 1e150 and float(r.min()) >= -1e150  # False for nan
+    if not bounded:
         # The simulated model diverges (a pole well outside the unit circle).
         inf = np.full(model.theta.size, math.inf)
         return math.inf, -math.inf, math.inf, math.inf, np.diag(inf), inf, N
-    sigma2 = float(np.var(r))
-    var_y = float(np.var(yy))
+    sigma2 = _variance(r)
+    var_y = _variance(yy)
     rt2 = 1.0 - sigma2 / var_y if var_y > 0 else math.nan
     try:
         cov = sigma2 * np.linalg.inv(info)
@@ -239,6 +271,15 @@ def _check_structure(n: int, m: int, d: int) -> None:
         raise ModelError(f"structure [n, m, d] needs n >= 0, m >= 1, d >= 0; got {[n, m, d]}")
 
 
+def _lag_rows(n: int, m: int, n_ic: int, n_exp: int) -> tuple[list[int], list[int], list[int]]:
+    """Row indices of the lag matrix ``Z`` used by :func:`sriv` (see there): phi, instrument, all."""
+    us = list(range(2 * n + 1, 2 * n + 1 + m))
+    ic = list(range(2 * n + 1 + m, 2 * n + 1 + m + n_ic * n_exp))
+    phi = list(range(1, n + 1)) + us + ic
+    ins = list(range(n + 1, 2 * n + 1)) + us + ic
+    return phi, ins, ic
+
+
 def sriv(
     u: ArrayLike | Sequence[ArrayLike],
     y: ArrayLike | Sequence[ArrayLike],
@@ -253,6 +294,15 @@ def sriv(
 
     ``u``/``y`` are arrays (one experiment) or equal-length lists of arrays (several).
     Raises :class:`DataError` for unusable data and :class:`ModelError` for a bad structure.
+
+    Implementation (the algorithm of the module docstring, arranged for speed; a test pins it to
+    the straightforward form): all experiments are filtered together, zero-padded to the longest
+    record (the filters are causal, so the padding changes nothing), by two ``lfilter`` calls per
+    iteration (``[y, u, impulse] / A`` and ``B/A u*``). Every regressor is a lagged copy of one of
+    the filtered signals, so one lag matrix ``Z`` with rows ``[y*, -y*_{k-i}, -x*_{k-i},
+    u*_{k-d-j}, initial-condition modes]`` and its Gram matrix ``Z Z^T`` give the IV normal
+    equations ``[sum phi-hat* phi*^T] theta = sum phi-hat* y*`` and the information matrix
+    ``sum phi-hat* phi-hat*^T`` in one product.
     """
     exps = as_experiments(u, y)
     n, m, d = (int(v) for v in structure)
@@ -261,65 +311,79 @@ def sriv(
     start = max(n, d + m - 1)
     nth = n + m
     n_ic = n if estimate_ic else 0
+    n_exp = len(exps)
+    lens = [e.y.size for e in exps]
+    max_len = max(lens)
+    offs = np.concatenate([[0], np.cumsum([N - start for N in lens])]).astype(int)
+    total = int(offs[-1])
 
-    # 1. LS-ARX start.
-    Phi0 = np.vstack([_regressors(e.y, e.u, n, m, d, start) for e in exps])
-    Y0 = np.concatenate([e.y[start:] for e in exps])
+    # 1. LS-ARX start (Gram matrix of [y, -y_{k-i}, u_{k-d-j}]).
+    Z0 = np.empty((1 + nth, total))
+    for ei, e in enumerate(exps):
+        N, sl = lens[ei], slice(offs[ei], offs[ei + 1])
+        Z0[0, sl] = e.y[start:]
+        for i in range(1, n + 1):
+            np.negative(e.y[start - i : N - i], out=Z0[i, sl])
+        for j in range(m):
+            Z0[n + 1 + j, sl] = e.u[start - d - j : N - d - j]
+    G0 = Z0 @ Z0.T
+    info = G0[1:, 1:]
+    theta: FloatArray
     try:
-        theta = np.linalg.solve(Phi0.T @ Phi0, Phi0.T @ Y0)
+        theta = np.asarray(np.linalg.solve(info, G0[1:, 0]), dtype=np.float64)
     except np.linalg.LinAlgError:
-        theta = np.linalg.lstsq(Phi0, Y0, rcond=None)[0]
-    history = [theta.copy()]
-    converged = n == 0
+        theta = np.asarray(np.linalg.lstsq(Z0[1:].T, Z0[0], rcond=None)[0], dtype=np.float64)
+    history: list[FloatArray] = [theta.copy()]
+    converged = n == 0  # FIR: no denominator, so IV = LS; the ARX estimate is already unbiased.
     it = 0
-    info = Phi0.T @ Phi0
-    last_ins: FloatArray | None = None
-    max_len = max(e.y.size for e in exps)
-    if n == 0:
-        # FIR: no denominator, so IV = LS; the ARX estimate is already unbiased.
-        converged = True
-    for it in range(1, max_iter + 1):  # noqa: B007 (it is reported after the loop)
-        if n == 0:
-            break
-        den = stabilise(theta[:n], radius)
-        num = np.concatenate([np.zeros(d), theta[n:]])
-        rows_phi, rows_ins, rows_y = [], [], []
-        n_exp = len(exps)
-        g = lfilter([1.0], den, _impulse(max_len + 1)) if n_ic else None
+    if n > 0:
+        phi_rows, ins_rows, ic_rows = _lag_rows(n, m, n_ic, n_exp)
+        phi_ix = np.ix_(ins_rows, phi_rows)
+        ins_ix = np.ix_(ins_rows, ins_rows)
+        ins_arr = np.array(ins_rows)
+        # Raw signals, one row each: y and u of every experiment, then the unit impulse.
+        sig = np.zeros((2 * n_exp + (1 if n_ic else 0), max_len + 1))
         for ei, e in enumerate(exps):
-            N = e.y.size
-            ys, us = lfilter([1.0], den, np.vstack([e.y, e.u]), axis=1)
+            sig[2 * ei, : lens[ei]] = e.y
+            sig[2 * ei + 1, : lens[ei]] = e.u
+        if n_ic:
+            sig[-1, 0] = 1.0
+        Z = np.zeros((2 * n + 1 + m + n_ic * n_exp, total))
+        gram: FloatArray | None = None
+        for it in range(1, max_iter + 1):  # noqa: B007 (it is reported after the loop)
+            den = stabilise(theta[:n], radius)
+            num = np.concatenate([np.zeros(d), theta[n:]])
+            filt = lfilter([1.0], den, sig, axis=1)
+            us_all = filt[1 : 2 * n_exp : 2]
             # x-hat* = 1/A (B/A u) = B/A (u/A): zero initial states commute.
-            xs = lfilter(num, den, us)
-            phi = _regressors(ys, us, n, m, d, start)
-            ins = _regressors(xs, us, n, m, d, start)
-            if n_ic:
-                assert g is not None
-                blk = np.zeros((N - start, n_ic * n_exp))
-                for c, i in enumerate(range(start - n, start)):
-                    blk[:, ei * n_ic + c] = g[start - i : N - i]
-                phi = np.hstack([phi, blk])
-                ins = np.hstack([ins, blk])
-            rows_phi.append(phi)
-            rows_ins.append(ins)
-            rows_y.append(ys[start:])
-        Phi = np.vstack(rows_phi)
-        Ins = np.vstack(rows_ins)
-        Ys = np.concatenate(rows_y)
-        try:
-            sol = np.linalg.solve(Ins.T @ Phi, Ins.T @ Ys)
-        except np.linalg.LinAlgError:
-            sol = np.linalg.lstsq(Ins.T @ Phi, Ins.T @ Ys, rcond=None)[0]
-        new = sol[:nth]
-        last_ins = Ins
-        change = float(np.linalg.norm(new - theta) / max(float(np.linalg.norm(theta)), 1e-300))
-        theta = new
-        history.append(theta.copy())
-        if change < tol:
-            converged = True
-            break
-    if last_ins is not None:
-        info = last_ins.T @ last_ins
+            xs_all = lfilter(num, den, us_all, axis=1)
+            g = filt[-1]
+            for ei in range(n_exp):
+                N, sl = lens[ei], slice(offs[ei], offs[ei + 1])
+                ys, us, xs = filt[2 * ei], us_all[ei], xs_all[ei]
+                Z[0, sl] = ys[start:N]
+                for i in range(1, n + 1):
+                    np.negative(ys[start - i : N - i], out=Z[i, sl])
+                    np.negative(xs[start - i : N - i], out=Z[n + i, sl])
+                for j in range(m):
+                    Z[2 * n + 1 + j, sl] = us[start - d - j : N - d - j]
+                for c, i in enumerate(range(start - n, start)[:n_ic]):
+                    Z[ic_rows[ei * n_ic + c], sl] = g[start - i : N - i]
+            gram = Z @ Z.T
+            try:
+                sol = np.linalg.solve(gram[phi_ix], gram[ins_arr, 0])
+            except np.linalg.LinAlgError:
+                sol = np.linalg.lstsq(gram[phi_ix], gram[ins_arr, 0], rcond=None)[0]
+            new = np.asarray(sol[:nth], dtype=np.float64)
+            step = new - theta
+            change = math.sqrt(float(step @ step)) / max(math.sqrt(float(theta @ theta)), 1e-300)
+            theta = new
+            history.append(theta.copy())
+            if change < tol:
+                converged = True
+                break
+        assert gram is not None
+        info = gram[ins_ix]
         if n_ic:
             # Information of theta with the nuisance initial-condition terms profiled out.
             # Schur complement A - B D^-1 B^T of the (theta, ic) blocks.

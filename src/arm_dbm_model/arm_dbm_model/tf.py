@@ -28,6 +28,9 @@ FloatArray = NDArray[np.float64]
 
 #: Poles closer to 1 than this count as integrators (steady gain infinite).
 INTEGRATOR_TOL = 1e-9
+#: Relative residual norm below which a free-response column counts as dependent on the others
+#: in :meth:`TransferFunction.simulate_data` (``numpy.linalg.lstsq`` on the basis is used then).
+BASIS_RANK_TOL = 1e-8
 
 
 class ModelError(ValueError):
@@ -51,6 +54,32 @@ def _history(hist: ArrayLike | None, length: int, name: str) -> FloatArray:
     if take.size:
         out[length - take.size :] = take
     return out
+
+
+def _project(cols: list[FloatArray], target: FloatArray) -> FloatArray | None:
+    """Least-squares fit of ``target`` by the few long columns ``cols`` (the fitted values).
+
+    Classical Gram-Schmidt with reorthogonalisation ("twice is enough") builds an orthonormal
+    basis Q and returns ``Q Q^T target``: accurate to rounding for any well-posed basis and
+    several times cheaper than ``numpy.linalg.lstsq`` on the N x n matrix. Returns ``None`` when
+    a column is (numerically) in the span of the others (relative residual norm below
+    :data:`BASIS_RANK_TOL`); the caller then uses lstsq.
+    """
+    qs: list[FloatArray] = []
+    for c in cols:
+        w = c
+        for _ in range(2):
+            for q in qs:
+                w = w - float(q @ w) * q
+        norm_c = math.sqrt(float(c @ c))
+        norm_w = math.sqrt(float(w @ w))
+        if not (math.isfinite(norm_w) and norm_w > BASIS_RANK_TOL * norm_c):
+            return None
+        qs.append(w / norm_w)
+    fit = float(qs[0] @ target) * qs[0]
+    for q in qs[1:]:
+        fit += float(q @ target) * q
+    return fit
 
 
 @dataclass(frozen=True)
@@ -168,30 +197,35 @@ class TransferFunction:
         if ic == "fit" and self.n > 0:
             from scipy.signal import lfilter
 
+            n = self.n
             num = np.concatenate([np.zeros(self.delay), np.asarray(self.b)])
             den = np.concatenate([[1.0], np.asarray(self.a)])
             N = yy.size
-            imp = np.zeros(N + self.n + 1)
-            imp[0] = 1.0
+            # Row 0: B u (forced response from rest at sample 0 after 1/A); row 1: a unit
+            # impulse, whose response g through 1/A gives the n free solutions g_{k+1+j} that
+            # absorb the unknown state at the record's start. One causal filter call for both
+            # (zero padding at the end changes nothing before it).
+            drive = np.zeros((2, N + n + 1))
+            drive[0, :N] = np.convolve(uu, num)[:N]
+            drive[1, 0] = 1.0
             with np.errstate(all="ignore"):
-                # Forced response from rest at sample 0, and n free solutions of A (shifted
-                # impulse responses of 1/A) that absorb the unknown state at the record's start.
-                both = lfilter([1.0], den, np.vstack([np.convolve(uu, num)[:N], imp[:N]]), axis=1)
-                g = lfilter([1.0], den, imp)
-            base = both[0]
-            basis = np.column_stack([g[1 + j : 1 + j + N] for j in range(self.n)])
-            if not (
-                np.all(np.isfinite(basis))
-                and np.all(np.isfinite(base))
-                and float(np.max(np.abs(basis))) < 1e150
-                and float(np.max(np.abs(base))) < 1e150
-            ):
+                both = lfilter([1.0], den, drive, axis=1)
+                head = both[:, : N + n]
+                finite = float(head.max()) < 1e150 and float(head.min()) > -1e150  # False for nan
+            if not finite:
                 raise ModelError(
                     f"simulation of structure {list(self.structure)} diverges "
                     f"(poles {np.round(self.poles(), 4).tolist()})"
                 )
-            coef, *_ = np.linalg.lstsq(basis[s:], yy[s:] - base[s:], rcond=None)
-            forced = base[s:] + basis[s:] @ coef
+            base = both[0, s:N]
+            g = both[1]
+            cols = [g[1 + j + s : 1 + j + N] for j in range(n)]
+            target = yy[s:] - base
+            fit = _project(cols, target)
+            if fit is None:
+                coef = np.linalg.lstsq(np.column_stack(cols), target, rcond=None)[0]
+                fit = np.column_stack(cols) @ coef
+            forced = base + fit
         elif ic == "data" or self.n == 0:
             forced = self.simulate(uu[s:], y_hist=yy[s - self.n : s] if self.n else None, u_hist=uu[:s])
         else:

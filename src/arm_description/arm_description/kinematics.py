@@ -169,7 +169,7 @@ def joint_positions(theta: ArrayLike, arm: ArmParams) -> FloatArray:
 
 
 def joint_axes(theta: ArrayLike) -> FloatArray:
-    """Unit axes [4, 3] of the four joints in the world frame (slew +Y, others [S1, 0, C1])."""
+    """Return the unit axes [4, 3] of the four joints in the world frame (slew +Y, others [S1, 0, C1])."""
     t1 = float(_theta4(theta)[0])
     z = (math.sin(t1), 0.0, math.cos(t1))
     return np.array([(0.0, 1.0, 0.0), z, z, z], dtype=np.float64)
@@ -493,5 +493,5 @@ def joint_torques_from_motor(torque_q: ArrayLike) -> FloatArray:
 
 
 def degrees(values: Sequence[float] | FloatArray) -> list[float]:
-    """Convert angles (rad) to a list of degrees (for messages and JSON)."""
+    """Convert angles (rad) to a list of degrees, for messages and JSON."""
     return [math.degrees(float(v)) for v in values]

@@ -1,11 +1,11 @@
-"""``ros2 run arm_description kinematics {fk,ik,plan} ...``: kinematics and planning as JSON.
+r"""``ros2 run arm_description kinematics {fk,ik,plan} ...``: kinematics and planning as JSON.
 
 Examples::
 
     kinematics fk --theta 0 -5.79 -62.46 -19.25
     kinematics ik --xyz 0.3 0.02 0 --pitch -87.5 [--elbow up|down]
     kinematics plan                                    # the paper's move, summary only
-    kinematics plan --start 0.3 0.02 0 -87.5 --goal 0 0.73 0.35 -4 --duration 3.2 \\
+    kinematics plan --start 0.3 0.02 0 -87.5 --goal 0 0.73 0.35 -4 --duration 3.2 \
         --dt 0.04 --space joint --law quintic --out planned.csv
 
 Angles on the command line and in the output are in degrees (``*_deg`` keys), positions in m;

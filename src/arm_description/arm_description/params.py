@@ -14,10 +14,11 @@ This module knows nothing of ROS.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 
@@ -77,7 +78,7 @@ class Motor:
 
     @property
     def damping(self) -> float:
-        """Reflected damping (B_m + K_b K_m / R) r^2 (N m s/rad), the q' coefficient of eq. (19)."""
+        """Reflected damping r^2 (B_m + K_b K_m / R) (N m s/rad), the q' coefficient of eq. (19)."""
         return (self.B_m + self.K_b * self.K_m / self.R) * self.r**2
 
     @property
@@ -123,7 +124,7 @@ class ArmParams:
         """(a2, a3, a4) in m."""
         return (self.a2, self.a3, self.a4)
 
-    def with_torque_constant(self, choice: str) -> "ArmParams":
+    def with_torque_constant(self, choice: str) -> ArmParams:
         """Return a copy using the ``printed`` or ``corrected`` K_m (K_m = K_b)."""
         if choice not in TORQUE_CONSTANT_CHOICES:
             raise ParameterError(
@@ -134,11 +135,11 @@ class ArmParams:
         )
         return replace(self, torque_constant=choice, motors=motors)
 
-    def with_supply_voltage(self, volts: float) -> "ArmParams":
+    def with_supply_voltage(self, volts: float) -> ArmParams:
         """Return a copy with another supply voltage V_s."""
         return replace(self, supply_voltage=_positive("motors.supply_voltage", volts))
 
-    def with_payload(self, mass: float) -> "ArmParams":
+    def with_payload(self, mass: float) -> ArmParams:
         """Return a copy with another payload mass (kg, >= 0)."""
         return replace(self, payload_mass=_nonnegative("payload.mass", mass))
 

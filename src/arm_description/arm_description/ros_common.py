@@ -5,7 +5,7 @@ This is the only module of arm_description that imports rclpy; the maths modules
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 from builtin_interfaces.msg import Time
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -33,7 +33,7 @@ def clock_qos() -> QoSProfile:
 
 
 def qos_for(topic: str) -> QoSProfile:
-    """The QoS profile of one of armlab's topics."""
+    """Return the QoS profile of one of armlab's topics."""
     kind = TOPIC_TYPES[topic][1]
     return {"control": control_qos, "latched": latched_qos, "clock": clock_qos}[kind]()
 

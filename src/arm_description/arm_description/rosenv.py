@@ -12,7 +12,7 @@ This module knows nothing of ROS.
 from __future__ import annotations
 
 import os
-from typing import Mapping, MutableMapping
+from collections.abc import Mapping, MutableMapping
 
 ALLOWED_RANGES = ("LOCALHOST", "OFF")
 

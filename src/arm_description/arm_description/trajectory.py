@@ -207,12 +207,12 @@ class Trajectory:
         object.__setattr__(self, "meta", dict(self.meta))
 
     def __len__(self) -> int:
-        """Number of samples."""
+        """Return the number of samples."""
         return int(self.t.size)
 
     @property
     def n_samples(self) -> int:
-        """Number of samples N."""
+        """Return the number of samples N."""
         return int(self.t.size)
 
     @property
@@ -524,7 +524,7 @@ def _pose_text(p: FloatArray, pitch: float) -> str:
 
 def plan_paper_move(arm: ArmParams | None = None, space: str = "joint", law: str = "quintic",
                     elbow: str = "up") -> Trajectory:
-    """The paper's move (section 6): PAPER_START -> PAPER_GOAL in 3.2 s at ``arm.sample_time``.
+    """Plan the paper's move (section 6): PAPER_START -> PAPER_GOAL in 3.2 s at ``arm.sample_time``.
 
     With the defaults (joint-space quintic, elbow up) this is the 81-sample reference of
     DESIGN.md section 4: θ1 0 -> -90°, θ2 -5.79 -> 76.69°, θ3 -62.46 -> -32.94°,

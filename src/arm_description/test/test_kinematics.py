@@ -158,7 +158,8 @@ def test_urdf_inertial_data_equal_the_yaml(arm: ArmParams) -> None:
     assert payload is not None
     assert float(payload.find("mass").get("value")) == arm.payload_mass  # type: ignore[union-attr,arg-type]
     joints = {j.get("name"): j for j in root.findall("joint")}
-    axes = {n: joints[n].find("axis").get("xyz") for n in ("slew", "shoulder", "elbow", "wrist")}  # type: ignore[union-attr]
+    axes = {n: joints[n].find("axis").get("xyz")  # type: ignore[union-attr]
+            for n in ("slew", "shoulder", "elbow", "wrist")}
     assert axes == {"slew": "0 1 0", "shoulder": "0 0 1", "elbow": "0 0 1", "wrist": "0 0 1"}
     lim = joints["elbow"].find("limit")
     assert lim is not None

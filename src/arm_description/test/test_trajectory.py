@@ -241,7 +241,7 @@ def test_task_space_paper_line_in_3_2_s_is_too_fast_for_the_elbow(arm: ArmParams
 
 
 def _wide(arm: ArmParams, speed_deg_s: float = 1e7) -> ArmParams:
-    """The arm with (almost) no joint limits, to test the reach and branch checks on their own."""
+    """Return the arm with (almost) no joint limits, to test the reach and branch checks on their own."""
     lim = JointLimit(-math.radians(179.9), math.radians(179.9), math.radians(speed_deg_s))
     return dataclasses.replace(arm, limits=(lim,) * 4)
 
@@ -385,7 +385,8 @@ def _lines(text: str) -> list[str]:
         (lambda ls: [x for x in ls if x.startswith("#")], "no header row"),
     ],
 )
-def test_bad_trajectory_files_are_refused(tmp_path: Path, paper: tr.Trajectory, mutate, match: str) -> None:  # type: ignore[no-untyped-def]
+def test_bad_trajectory_files_are_refused(  # type: ignore[no-untyped-def]
+        tmp_path: Path, paper: tr.Trajectory, mutate, match: str) -> None:
     path = tmp_path / "bad.csv"
     path.write_text("\n".join(mutate(_lines(_good_text(paper)))) + "\n")
     with pytest.raises(tr.TrajectoryFileError, match=match) as info:

@@ -23,8 +23,6 @@ This is the reference implementation: it forms the 39 x 39 matrices exactly as t
 Pure numpy, no ROS.
 """
 
-# ruff: noqa: E741  (l is the link vector of the paper's notation, l = U_B - U_A)
-
 from __future__ import annotations
 
 import math
@@ -44,19 +42,19 @@ SHAPES = ("appendix", "eq6")
 
 
 def node_dofs(k: int) -> slice:
-    """Translational DOFs (0-based slice) of node k = 0..4."""
+    """Return the translational DOFs (0-based slice) of node k = 0..4."""
     start = 0 if k == 0 else 6 + 9 * (k - 1)
     return slice(start, start + 3)
 
 
 def rot_dofs(i: int, end: str) -> slice:
-    """Rotational DOFs (0-based slice) of link i = 1..4 at end 'A' or 'B'."""
+    """Return the rotational DOFs (0-based slice) of link i = 1..4 at end 'A' or 'B'."""
     start = (3 if end == "A" else 9) + 9 * (i - 1)
     return slice(start, start + 3)
 
 
 def element_dofs(i: int) -> NDArray[np.intp]:
-    """The 12 global DOF indices (0-based) of element i = 1..4, in element order."""
+    """Return the 12 global DOF indices (0-based) of element i = 1..4, in element order."""
     idx: list[int] = []
     for s in (node_dofs(i - 1), rot_dofs(i, "A"), node_dofs(i), rot_dofs(i, "B")):
         idx.extend(range(s.start, s.stop))
@@ -64,7 +62,7 @@ def element_dofs(i: int) -> NDArray[np.intp]:
 
 
 def gravity_vector(g: float) -> FloatArray:
-    """The 39-vector g of eq. (13): -g on the Y DOF of every node (2, 8, 17, 26, 35, 1-based)."""
+    """Return the 39-vector g of eq. (13): -g on the Y DOF of every node (2, 8, 17, 26, 35, 1-based)."""
     out = np.zeros(NDOF, dtype=np.float64)
     for k in range(5):
         out[node_dofs(k).start + 1] = -g
@@ -117,14 +115,14 @@ class ArmKinematics:
     Udd: FloatArray
 
     def link_vector(self, i: int) -> FloatArray:
-        """l = U_B - U_A of link i (l = 0 for link 1, as section 6 lists)."""
+        """Return l = U_B - U_A of link i (l = 0 for link 1, as section 6 lists)."""
         if i == 1:
             return np.zeros(3, dtype=np.float64)
         out: FloatArray = self.nodes[i] - self.nodes[i - 1]
         return out
 
     def link_rate(self, i: int) -> FloatArray:
-        """v = dl/dt of link i."""
+        """Return v = dl/dt of link i."""
         if i == 1:
             return np.zeros(3, dtype=np.float64)
         sl = node_dofs(i)
@@ -196,23 +194,23 @@ def arm_kinematics(theta: ArrayLike, theta_d: ArrayLike, theta_dd: ArrayLike,
                          J=J, U=U, Ud=Ud, Udd=Udd)
 
 
-def _mass_bar(m: float, l: FloatArray, shape: str) -> FloatArray:
+def _mass_bar(m: float, ell: FloatArray, shape: str) -> FloatArray:
     if shape == "appendix":
-        return el.mass_matrix_bar(m, l)
-    return el.mass_matrix_by_quadrature(m, l, eq6=True)
+        return el.mass_matrix_bar(m, ell)
+    return el.mass_matrix_by_quadrature(m, ell, eq6=True)
 
 
 C_VARIANTS = ("corrected", "printed", "no_factor", "sxy_typo")
 MASS_MODELS = ("split", "whole_mass_link_inertia", "whole_mass_section_inertia")
 
 
-def _gyro_bar(m: float, l: FloatArray, v: FloatArray, shape: str, c_variant: str) -> FloatArray:
+def _gyro_bar(m: float, ell: FloatArray, v: FloatArray, shape: str, c_variant: str) -> FloatArray:
     if shape == "appendix":
-        return el.gyro_matrix_bar(m, l, v, printed=c_variant == "printed",
+        return el.gyro_matrix_bar(m, ell, v, printed=c_variant == "printed",
                                   no_factor=c_variant == "no_factor", sxy_typo=c_variant == "sxy_typo")
     # M̄ of eq. (6) is quadratic in l, so a central difference along v is its exact time derivative.
     h = 1e-3
-    out: FloatArray = (_mass_bar(m, l + h * v, shape) - _mass_bar(m, l - h * v, shape)) / (2.0 * h)
+    out: FloatArray = (_mass_bar(m, ell + h * v, shape) - _mass_bar(m, ell - h * v, shape)) / (2.0 * h)
     return out
 
 

@@ -98,7 +98,7 @@ class FemModel:
 
 @lru_cache(maxsize=32)
 def fem_model(arm: ArmParams) -> FemModel:
-    """Cached :class:`FemModel` of ``arm``."""
+    """Return the cached :class:`FemModel` of ``arm``."""
     return FemModel.from_arm(arm)
 
 
@@ -118,7 +118,7 @@ def _as_model(arm: ArmParams | FemModel) -> FemModel:
 
 def link_kinematics(length: Num, cp: Num, sp: Num, wy: Num, wz: Num, ax: Num, ay: Num,
                     az: Num) -> tuple[Num, Num, Vec, Vec]:
-    """l = (l_x, l_y, 0), v = ω × l and l̈ = α × l + ω × v of one link (slew basis)."""
+    """Return l = (l_x, l_y, 0), v = ω × l and l̈ = α × l + ω × v of one link (slew basis)."""
     lx = length * cp
     ly = length * sp
     v: Vec = (-wz * ly, wz * lx, -wy * lx)

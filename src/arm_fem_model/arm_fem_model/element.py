@@ -5,7 +5,8 @@ One link is a 2-node spatial element with 12 DOFs (eq. 5)::
     U = [U1..U3  node A position | U4..U6  link angular velocity at A (quasi-velocity)
          U7..U9  node B position | U10..U12 link angular velocity at B]
 
-with l = U_B - U_A = [l_x, l_y, l_z] (world frame) and v = dl/dt.
+with l = U_B - U_A = [l_x, l_y, l_z] (world frame) and v = dl/dt. In the code the paper's l is
+spelled ``ell`` (a lone ``l`` reads like ``1``); its components keep the paper's names lx, ly, lz.
 
 * :func:`shape_function` is the N of Appendix (a) (the average of the two expressions of eq. (3),
   hence the factor 1/2). :func:`shape_function_eq6` is eq. (6) as printed, which misplaces
@@ -24,8 +25,6 @@ with l = U_B - U_A = [l_x, l_y, l_z] (world frame) and v = dl/dt.
 
 This module is pure numpy and knows nothing of ROS.
 """
-
-# ruff: noqa: E741  (l is the link vector of the paper's notation, l = U_B - U_A)
 
 from __future__ import annotations
 
@@ -58,18 +57,18 @@ class EquivalentLink:
 
     def residuals(self) -> FloatArray:
         """Residuals of A.1-A.6 (all zero for an exact solution), for checking."""
-        l, lc, m = self.length, self.com, self.mass
+        ell, lc, m = self.length, self.com, self.mass
         ml, m0, m1 = self.rod_mass, self.mass_a, self.mass_b
         iax, iay, iaz = self.section
         ix, iy, iz = self.inertia
-        spread = ml * (l**2 / 12.0 + (l / 2.0 - lc) ** 2) + m0 * lc**2 + m1 * (l - lc) ** 2
+        spread = ml * (ell**2 / 12.0 + (ell / 2.0 - lc) ** 2) + m0 * lc**2 + m1 * (ell - lc) ** 2
         return np.array([
-            ml + m0 + m1 - m,                 # A.1
-            ml * l / 2.0 + m1 * l - m * lc,   # A.2
-            iax - ix,                         # A.3
-            spread + iay - iy,                # A.4
-            spread + iaz - iz,                # A.5
-            iax - (iay + iaz),                # A.6
+            ml + m0 + m1 - m,                     # A.1
+            ml * ell / 2.0 + m1 * ell - m * lc,   # A.2
+            iax - ix,                             # A.3
+            spread + iay - iy,                    # A.4
+            spread + iaz - iz,                    # A.5
+            iax - (iay + iaz),                    # A.6
         ], dtype=np.float64)
 
 
@@ -99,16 +98,16 @@ def dynamic_equivalence(mass: float, length: float, com: float,
                           section=(ix, iay, iaz))
 
 
-def _l3(l: ArrayLike) -> tuple[float, float, float]:
-    arr = np.asarray(l, dtype=np.float64)
+def _l3(ell: ArrayLike) -> tuple[float, float, float]:
+    arr = np.asarray(ell, dtype=np.float64)
     if arr.shape != (3,):
         raise ValueError(f"expected a 3-vector, got shape {arr.shape}")
     return float(arr[0]), float(arr[1]), float(arr[2])
 
 
-def shape_function(xi: float, l: ArrayLike) -> FloatArray:
+def shape_function(xi: float, ell: ArrayLike) -> FloatArray:
     """Shape function N (3x12) of Appendix (a) at ξ ∈ [0, 1]: v_P = N U̇ (eq. 5)."""
-    lx, ly, lz = _l3(l)
+    lx, ly, lz = _l3(ell)
     x = float(xi)
     return 0.5 * np.array([
         [1, 0, 0, 0, x * lz, -x * ly, 1, 0, 0, 0, (x - 1) * lz, (1 - x) * ly],
@@ -117,9 +116,9 @@ def shape_function(xi: float, l: ArrayLike) -> FloatArray:
     ], dtype=np.float64)
 
 
-def shape_function_eq6(xi: float, l: ArrayLike) -> FloatArray:
+def shape_function_eq6(xi: float, ell: ArrayLike) -> FloatArray:
     """Shape function N of eq. (6) exactly as printed (rows 1-2 wrong; erratum 1)."""
-    lx, ly, _lz = _l3(l)
+    lx, ly, _lz = _l3(ell)
     x = float(xi)
     return 0.5 * np.array([
         [1, 0, 0, 0, x * lx, -x * ly, 1, 0, 0, 0, (x - 1) * lx, (1 - x) * ly],
@@ -128,9 +127,9 @@ def shape_function_eq6(xi: float, l: ArrayLike) -> FloatArray:
     ], dtype=np.float64)
 
 
-def mass_matrix_bar(m: float, l: ArrayLike) -> FloatArray:
+def mass_matrix_bar(m: float, ell: ArrayLike) -> FloatArray:
     """Closed-form M̄^e = m ∫₀¹ NᵀN dξ of Appendix (a), entry by entry as printed."""
-    lx, ly, lz = _l3(l)
+    lx, ly, lz = _l3(ell)
     xx, yy, zz = ly * ly + lz * lz, lx * lx + lz * lz, lx * lx + ly * ly
     xy, xz, yz = lx * ly, lx * lz, ly * lz
     a = [
@@ -150,21 +149,21 @@ def mass_matrix_bar(m: float, l: ArrayLike) -> FloatArray:
     return (float(m) / 24.0) * np.array(a, dtype=np.float64)
 
 
-def mass_matrix_by_quadrature(m: float, l: ArrayLike, eq6: bool = False, order: int = 8) -> FloatArray:
+def mass_matrix_by_quadrature(m: float, ell: ArrayLike, eq6: bool = False, order: int = 8) -> FloatArray:
     """M̄^e = m ∫₀¹ NᵀN dξ by Gauss-Legendre quadrature (exact for order >= 2: NᵀN is quadratic)."""
     nodes, weights = np.polynomial.legendre.leggauss(order)
     shape = shape_function_eq6 if eq6 else shape_function
     out = np.zeros((12, 12), dtype=np.float64)
     for x, w in zip(nodes, weights):
-        n = shape(0.5 * (x + 1.0), l)
+        n = shape(0.5 * (x + 1.0), ell)
         out += 0.5 * w * (n.T @ n)
     result: FloatArray = float(m) * out
     return result
 
 
-def gyro_matrix_bar(m: float, l: ArrayLike, v: ArrayLike, printed: bool = False, *,
+def gyro_matrix_bar(m: float, ell: ArrayLike, v: ArrayLike, printed: bool = False, *,
                     no_factor: bool = False, sxy_typo: bool = False) -> FloatArray:
-    """C̄^e = dM̄^e/dt of Appendix (b) for link vector ``l`` and its rate ``v`` = dl/dt.
+    """Return C̄^e = dM̄^e/dt of Appendix (b) for link vector ``ell`` (l) and its rate ``v`` = dl/dt.
 
     Corrected (default): multiplied by m/24 and entry (10, 6) = S_xz (erratum 3).
     ``printed=True`` returns the matrix exactly as printed: no factor, S_xy at (10, 6);
@@ -172,7 +171,7 @@ def gyro_matrix_bar(m: float, l: ArrayLike, v: ArrayLike, printed: bool = False,
     """
     no_factor = no_factor or printed
     sxy_typo = sxy_typo or printed
-    lx, ly, lz = _l3(l)
+    lx, ly, lz = _l3(ell)
     vx, vy, vz = _l3(v)
     sxx = ly * vy + lz * vz
     syy = lx * vx + lz * vz
@@ -223,7 +222,7 @@ def point_mass_matrix(mass_a: float, mass_b: float) -> FloatArray:
     return out
 
 
-def element_mass_matrix(eq: EquivalentLink, l: ArrayLike, rot: ArrayLike, payload: float = 0.0,
+def element_mass_matrix(eq: EquivalentLink, ell: ArrayLike, rot: ArrayLike, payload: float = 0.0,
                         split: bool = True) -> FloatArray:
     """Element mass matrix M^e = M̄^e + rotary term + point masses (eq. 10, erratum 5).
 
@@ -234,22 +233,22 @@ def element_mass_matrix(eq: EquivalentLink, l: ArrayLike, rot: ArrayLike, payloa
     """
     out = np.zeros((12, 12), dtype=np.float64)
     if split:
-        out += mass_matrix_bar(eq.rod_mass, l)
+        out += mass_matrix_bar(eq.rod_mass, ell)
         out += point_mass_matrix(eq.mass_a, eq.mass_b + payload)
         out[3:6, 3:6] += rotary_matrix(rot, eq.section)
     else:
-        out += mass_matrix_bar(eq.mass, l)
+        out += mass_matrix_bar(eq.mass, ell)
         out += point_mass_matrix(0.0, payload)
         out[3:6, 3:6] += rotary_matrix(rot, eq.inertia)
     return out
 
 
-def element_gyro_matrix(eq: EquivalentLink, l: ArrayLike, v: ArrayLike, rot: ArrayLike,
+def element_gyro_matrix(eq: EquivalentLink, ell: ArrayLike, v: ArrayLike, rot: ArrayLike,
                         rot_dot: ArrayLike, split: bool = True, printed: bool = False) -> FloatArray:
     """Element C^e = dM^e/dt (Appendix (b), corrected unless ``printed``); point masses add nothing."""
     out = np.zeros((12, 12), dtype=np.float64)
     m = eq.rod_mass if split else eq.mass
-    out += gyro_matrix_bar(m, l, v, printed=printed)
+    out += gyro_matrix_bar(m, ell, v, printed=printed)
     out[3:6, 3:6] += rotary_gyro_matrix(rot, rot_dot, eq.section if split else eq.inertia)
     return out
 

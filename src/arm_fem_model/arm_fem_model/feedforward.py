@@ -55,7 +55,7 @@ class FeedforwardBatch:
     saturated: NDArrayBool
 
     def saturation_report(self, joint_names: Sequence[str]) -> dict[str, int]:
-        """Number of saturated samples per joint."""
+        """Return the number of saturated samples per joint."""
         return {name: int(n) for name, n in zip(joint_names, self.saturated.sum(axis=0))}
 
 
@@ -92,7 +92,7 @@ class FemFeedforward:
 
     def sample(self, theta: Sequence[float], theta_d: Sequence[float],
                theta_dd: Sequence[float]) -> FeedforwardSample:
-        """One reference sample (4 positions, rates, accelerations; rad) -> outputs.
+        """Compute the outputs for one reference sample: 4 positions, rates, accelerations (rad).
 
         Raises :class:`ReferenceError` for a wrong length or a non-finite value.
         """

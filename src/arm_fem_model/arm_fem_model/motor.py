@@ -59,7 +59,7 @@ class MotorConstants:
         )
 
     def describe(self) -> dict[str, Any]:
-        """The constants in use, for logs and output metadata."""
+        """Return the constants in use, for logs and output metadata."""
         return {
             "torque_constant": self.torque_constant,
             "K_m": dict(zip(self.joint_names, self.K_m)),
@@ -80,7 +80,7 @@ def voltages(q_d: ArrayLike, q_dd: ArrayLike, torque_q: ArrayLike, motors: Motor
 
 
 def normalised_input(volts: ArrayLike, motors: MotorConstants) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """u = clip(100 V / V_s, ±100) and the boolean saturation flags (|100 V / V_s| > 100)."""
+    """Return u = clip(100 V / V_s, ±100) and the boolean saturation flags (|100 V / V_s| > 100)."""
     raw = U_LIMIT * np.asarray(volts, dtype=np.float64) / motors.supply_voltage
     sat: NDArray[np.bool_] = np.abs(raw) > U_LIMIT
     u: FloatArray = np.clip(raw, -U_LIMIT, U_LIMIT)

@@ -113,7 +113,7 @@ class FemFeedforwardNode(Node):
                 throttle_duration_sec=1.0)
 
     def summary(self) -> str:
-        """Counts and per-sample times (compute; compute + publish), for the shutdown log."""
+        """Return the counts and per-sample times (compute; compute + publish), for the shutdown log."""
         text = f"{self.n_out} samples out, {self.n_rejected} rejected, {self.n_saturated} with saturated u"
         for label, values in (("compute", self.compute_s), ("compute+publish", self.total_s)):
             if values:

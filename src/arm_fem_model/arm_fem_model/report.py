@@ -67,7 +67,7 @@ def _fmt_range(col: FloatArray, digits: int) -> str:
 
 
 def markdown(arm: ArmParams | None = None) -> str:
-    """The tables of docs/FEM.md as Markdown text."""
+    """Return the tables of docs/FEM.md as Markdown text."""
     arm = load_arm() if arm is None else arm
     traj = plan_paper_move(arm)
     lines = [f"Paper move: {traj.n_samples} samples, joint-space quintic, payload {arm.payload_mass:g} kg, "

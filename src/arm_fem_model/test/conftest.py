@@ -14,13 +14,13 @@ from arm_description.urdf import generate_urdf
 
 @pytest.fixture(scope="session")
 def arm() -> ArmParams:
-    """The shipped arm."""
+    """Return the shipped arm."""
     return load_arm()
 
 
 @pytest.fixture(scope="session")
 def paper_move(arm: ArmParams) -> Trajectory:
-    """The paper's 81-sample move (arm_description.trajectory)."""
+    """Return the paper's 81-sample move (arm_description.trajectory)."""
     return plan_paper_move(arm)
 
 
@@ -35,7 +35,7 @@ def pin_model(arm: ArmParams) -> tuple[Any, Any]:
 
 @pytest.fixture(scope="session")
 def mj_model(arm: ArmParams) -> tuple[Any, Any]:
-    """MuJoCo model + data of the URDF: gravity (0, -g, 0), no armature/damping, constraints off."""
+    """Return MuJoCo model + data of the URDF: gravity (0, -g, 0), no armature/damping, constraints off."""
     mujoco = pytest.importorskip("mujoco")
     m = mujoco.MjModel.from_xml_string(generate_urdf(arm))
     m.opt.gravity[:] = (0.0, -arm.gravity, 0.0)

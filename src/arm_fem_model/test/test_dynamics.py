@@ -14,7 +14,7 @@ TOL = 1e-9  # max relative error allowed against the engines
 
 
 def rel_err(tau: np.ndarray, ref: np.ndarray) -> float:
-    """max over samples of ||τ - τ_ref||∞ / max(||τ_ref||∞, 1e-3 N m)."""
+    """Return the max over samples of ||τ - τ_ref||∞ / max(||τ_ref||∞, 1e-3 N m)."""
     tau = np.atleast_2d(tau)
     ref = np.atleast_2d(ref)
     scale = np.maximum(np.abs(ref).max(axis=1), 1e-3)
@@ -48,7 +48,8 @@ def test_states_are_spatial(random_states) -> None:  # type: ignore[no-untyped-d
 
 
 @pytest.mark.parametrize("path", ["scalar", "batch"])
-def test_fe_equals_rnea_and_mujoco_random(arm, random_states, pin_model, mj_model, path) -> None:  # type: ignore[no-untyped-def]
+def test_fe_equals_rnea_and_mujoco_random(  # type: ignore[no-untyped-def]
+        arm, random_states, pin_model, mj_model, path) -> None:
     q, qd, qdd = random_states
     if path == "batch":
         tau = dyn.inverse_dynamics(q, qd, qdd, arm)
@@ -61,7 +62,8 @@ def test_fe_equals_rnea_and_mujoco_random(arm, random_states, pin_model, mj_mode
     assert rel_err(tau, ref_mj) <= TOL
 
 
-def test_literal_assembly_equals_rnea_random(arm, random_states, pin_model, mj_model) -> None:  # type: ignore[no-untyped-def]
+def test_literal_assembly_equals_rnea_random(  # type: ignore[no-untyped-def]
+        arm, random_states, pin_model, mj_model) -> None:
     """The literal 39 x 39 assembly, Q = M Ü + C U̇ - M g, τ = Jᵀ Q, at every 3rd state (speed)."""
     q, qd, qdd = (x[::3] for x in random_states)
     tau = np.array([asm.inverse_dynamics_literal(q[k], qd[k], qdd[k], arm) for k in range(len(q))])
@@ -71,7 +73,8 @@ def test_literal_assembly_equals_rnea_random(arm, random_states, pin_model, mj_m
     assert np.abs(fast - tau).max() < 1e-12
 
 
-def test_fe_equals_rnea_and_mujoco_paper_move(arm, paper_move, pin_model, mj_model) -> None:  # type: ignore[no-untyped-def]
+def test_fe_equals_rnea_and_mujoco_paper_move(  # type: ignore[no-untyped-def]
+        arm, paper_move, pin_model, mj_model) -> None:
     q, qd, qdd = paper_move.q, paper_move.qd, paper_move.qdd
     assert len(q) == 81
     assert np.abs(qd[:, 0]).max() > 0.5  # the move slews while it pitches
@@ -82,7 +85,8 @@ def test_fe_equals_rnea_and_mujoco_paper_move(arm, paper_move, pin_model, mj_mod
         assert rel_err(lit, ref[::4]) <= TOL
 
 
-def test_with_H_fails_the_same_check(arm, random_states, paper_move, pin_model) -> None:  # type: ignore[no-untyped-def]
+def test_with_H_fails_the_same_check(  # type: ignore[no-untyped-def]
+        arm, random_states, paper_move, pin_model) -> None:
     """Negative control (erratum 4): adding Appendix (c)'s H^e U breaks the agreement clearly."""
     q, qd, qdd = random_states
     bad = dyn.inverse_dynamics(q, qd, qdd, arm, include_H=True)
@@ -128,7 +132,7 @@ def test_global_C_is_dM_dt(arm, random_states) -> None:  # type: ignore[no-untyp
 
 
 def test_gravity_vector_matches_paper() -> None:
-    """g = -g [0 1 0_5 1 0_8 1 0_8 1 0_8 1 0_4] (eq. 13)."""
+    """Check g = -g [0 1 0_5 1 0_8 1 0_8 1 0_8 1 0_4] (eq. 13)."""
     pattern = np.array([0, 1, *[0] * 5, 1, *[0] * 8, 1, *[0] * 8, 1, *[0] * 8, 1, *[0] * 4], float)
     assert pattern.size == 39
     assert np.array_equal(asm.gravity_vector(9.81), -9.81 * pattern)

@@ -1,7 +1,5 @@
 """The element of Appendices (a)-(d): closed forms against their definitions."""
 
-# ruff: noqa: E741  (l is the link vector of the paper's notation, l = U_B - U_A)
-
 from __future__ import annotations
 
 import math
@@ -21,53 +19,54 @@ def rng() -> np.random.Generator:
 def test_mass_matrix_closed_form_equals_quadrature(rng: np.random.Generator) -> None:
     """Appendix (a): M̄^e = m ∫ NᵀN dξ (Gauss-Legendre, exact for the quadratic integrand)."""
     for _ in range(20):
-        l = rng.normal(size=3) * 0.2
+        ell = rng.normal(size=3) * 0.2
         m = rng.uniform(0.1, 2.0)
-        closed = el.mass_matrix_bar(m, l)
-        quad = el.mass_matrix_by_quadrature(m, l)
+        closed = el.mass_matrix_bar(m, ell)
+        quad = el.mass_matrix_by_quadrature(m, ell)
         assert np.allclose(closed, quad, rtol=0, atol=1e-15 * max(1.0, m))
         assert np.allclose(closed, closed.T, rtol=0, atol=0)
 
 
 def test_quadrature_by_rectangle_rule_too(rng: np.random.Generator) -> None:
     """An independent quadrature (midpoint rule, 4000 points) agrees to its own accuracy."""
-    l = rng.normal(size=3) * 0.2
+    ell = rng.normal(size=3) * 0.2
     xs = (np.arange(4000) + 0.5) / 4000
-    acc = sum(el.shape_function(x, l).T @ el.shape_function(x, l) for x in xs) / 4000
-    assert np.abs(1.3 * acc - el.mass_matrix_bar(1.3, l)).max() < 1e-8
+    acc = sum(el.shape_function(x, ell).T @ el.shape_function(x, ell) for x in xs) / 4000
+    assert np.abs(1.3 * acc - el.mass_matrix_bar(1.3, ell)).max() < 1e-8
 
 
 def test_eq6_shape_function_is_wrong(rng: np.random.Generator) -> None:
     """Erratum 1: eq. (6) as printed gives another M̄^e; it does not produce v_A + ω × ξ l."""
-    l = np.array([0.1, 0.2, 0.05])
-    assert np.abs(el.mass_matrix_by_quadrature(1.0, l, eq6=True) - el.mass_matrix_bar(1.0, l)).max() > 1e-3
+    ell = np.array([0.1, 0.2, 0.05])
+    eq6 = el.mass_matrix_by_quadrature(1.0, ell, eq6=True)
+    assert np.abs(eq6 - el.mass_matrix_bar(1.0, ell)).max() > 1e-3
     # Appendix N reproduces the rigid velocity field: with v_B = v_A + ω × l and ω at both ends
     w = rng.normal(size=3)
     va = rng.normal(size=3)
-    ud = np.concatenate([va, w, va + np.cross(w, l), w])
+    ud = np.concatenate([va, w, va + np.cross(w, ell), w])
     for xi in (0.0, 0.3, 1.0):
-        assert np.allclose(el.shape_function(xi, l) @ ud, va + np.cross(w, xi * l), atol=1e-15)
-    assert not np.allclose(el.shape_function_eq6(0.3, l) @ ud, va + np.cross(w, 0.3 * l), atol=1e-6)
+        assert np.allclose(el.shape_function(xi, ell) @ ud, va + np.cross(w, xi * ell), atol=1e-15)
+    assert not np.allclose(el.shape_function_eq6(0.3, ell) @ ud, va + np.cross(w, 0.3 * ell), atol=1e-6)
 
 
 def test_gyro_matrix_is_time_derivative(rng: np.random.Generator) -> None:
     """Appendix (b) corrected: C̄^e = dM̄^e/dt (central difference along l(t) = l + t v)."""
     for _ in range(20):
-        l = rng.normal(size=3) * 0.2
+        ell = rng.normal(size=3) * 0.2
         v = rng.normal(size=3)
         m = rng.uniform(0.1, 2.0)
         h = 1e-5
-        fd = (el.mass_matrix_bar(m, l + h * v) - el.mass_matrix_bar(m, l - h * v)) / (2 * h)
-        assert np.abs(el.gyro_matrix_bar(m, l, v) - fd).max() < 1e-9
-    printed = el.gyro_matrix_bar(1.0, l, v, printed=True)
-    assert np.abs(printed - el.gyro_matrix_bar(1.0, l, v)).max() > 1e-2  # missing m/24 and S_xy
+        fd = (el.mass_matrix_bar(m, ell + h * v) - el.mass_matrix_bar(m, ell - h * v)) / (2 * h)
+        assert np.abs(el.gyro_matrix_bar(m, ell, v) - fd).max() < 1e-9
+    printed = el.gyro_matrix_bar(1.0, ell, v, printed=True)
+    assert np.abs(printed - el.gyro_matrix_bar(1.0, ell, v)).max() > 1e-2  # missing m/24 and S_xy
 
 
 def test_printed_typo_alone(rng: np.random.Generator) -> None:
     """The (10, 6) entry is the only structural typo: printed/24*m differs there and only there."""
-    l = rng.normal(size=3)
+    ell = rng.normal(size=3)
     v = rng.normal(size=3)
-    diff = el.gyro_matrix_bar(24.0, l, v, printed=True) - el.gyro_matrix_bar(24.0, l, v)
+    diff = el.gyro_matrix_bar(24.0, ell, v, printed=True) - el.gyro_matrix_bar(24.0, ell, v)
     nz = np.argwhere(np.abs(diff) > 1e-12)
     assert nz.tolist() == [[9, 5]]
 
@@ -93,8 +92,9 @@ def test_dynamic_equivalence_solves_a1_to_a6(arm) -> None:  # type: ignore[no-un
     assert -0.01 < eqs[2].mass_b < -0.008
     # the equivalent body's inertia about the COM equals the original (x along, y, z across)
     for eq in eqs:
-        l, lc = eq.length, eq.com
-        axial = eq.rod_mass * (l**2 / 12 + (l / 2 - lc) ** 2) + eq.mass_a * lc**2 + eq.mass_b * (l - lc) ** 2
+        ell, lc = eq.length, eq.com
+        axial = (eq.rod_mass * (ell**2 / 12 + (ell / 2 - lc) ** 2)
+                 + eq.mass_a * lc**2 + eq.mass_b * (ell - lc) ** 2)
         assert math.isclose(eq.section[0], eq.inertia[0], rel_tol=1e-14)
         assert math.isclose(axial + eq.section[1], eq.inertia[1], rel_tol=1e-13)
         assert math.isclose(axial + eq.section[2], eq.inertia[2], rel_tol=1e-13)

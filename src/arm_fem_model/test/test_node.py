@@ -46,8 +46,8 @@ def _reference(stamp_ns: int, names: list[str], points: list[Point]) -> Any:
     return msg
 
 
-def test_node_outputs_every_sample_and_rejects_bad(ros_process, ros2_exe, rclpy_context, arm, paper_move,  # type: ignore[no-untyped-def]
-                                                    tmp_path: Path) -> None:
+def test_node_outputs_every_sample_and_rejects_bad(  # type: ignore[no-untyped-def]
+        ros_process, ros2_exe, rclpy_context, arm, paper_move, tmp_path: Path) -> None:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState

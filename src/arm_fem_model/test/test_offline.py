@@ -24,7 +24,7 @@ def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
 
 
 def write_bag(path: Path, samples: list[tuple[int, list[str], list[Any]]], topic: str = REFERENCE) -> Path:
-    """A rosbag2 (version 9, MCAP) with JointTrajectory messages: (stamp_ns, names, points)."""
+    """Write a rosbag2 (version 9, MCAP) with JointTrajectory messages: (stamp_ns, names, points)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -52,7 +52,8 @@ def test_columns() -> None:
     assert cols[1:5] == [f"tq_{n}" for n in JOINT_NAMES] and cols[-1] == "u_wrist"
 
 
-def test_planned_trajectory_file(arm, paper_move, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_planned_trajectory_file(  # type: ignore[no-untyped-def]
+        arm, paper_move, tmp_path: Path, capsys) -> None:
     src = save_trajectory(paper_move, tmp_path / "move.csv")
     out = tmp_path / "fem.csv"
     assert offline.run([str(src), "--out", str(out), "--torque-constant", "printed"]) == 0
@@ -140,7 +141,8 @@ def test_errors(arm, paper_move, tmp_path: Path, capsys) -> None:  # type: ignor
     assert "does not exist" in capsys.readouterr().err
 
 
-def test_installed_tool_runs_without_ros(ros2_exe, paper_move, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_installed_tool_runs_without_ros(  # type: ignore[no-untyped-def]
+        ros2_exe, paper_move, tmp_path: Path) -> None:
     """The installed console script, in a plain environment (no ROS process anywhere)."""
     exe = ros2_exe("arm_fem_model", "fem_offline")
     src = save_trajectory(paper_move, tmp_path / "move.csv")
