@@ -11,8 +11,9 @@ Timing ``lockstep`` (simulated backend only): /clock = t_k, then /joint_states(t
 active it waits for the command stamped t_k (wall-clock ``lockstep_timeout``, a timeout is a
 watchdog: neutral, state watchdog) and then steps at once; inactive, it free-runs at wall pace.
 
-Exit status: 0 normal shutdown; 2 bad parameters (message on stderr); 3 the backend could not be
-opened (missing driver, library or device: the node ran inactive, reporting the error).
+Exit status: 0 normal shutdown; 1 the sample loop failed (logged, e-stop latched, outputs neutral);
+2 bad parameters (message on stderr); 3 the backend could not be opened (missing driver, library
+or device: the node ran inactive, reporting the error).
 
 Shutdown (SIGINT, SIGTERM, ``max_samples``): the node owns the signals (rclpy's own handlers,
 which would invalidate the context under the running sample loop, are not installed). A signal
@@ -48,6 +49,7 @@ from .bridge import Bridge
 from .factory import Settings, make_bridge
 from .safety import State
 
+EXIT_LOOP_FAILED = 1
 EXIT_BAD_PARAMS = 2
 EXIT_BACKEND_UNAVAILABLE = 3
 LOCKSTEP_T0_NS = 1_000_000_000  # lockstep time starts at 1 s (0 means "unset" to sim-time clocks)
@@ -155,7 +157,8 @@ class DaqBridgeNode(Node):
             if self.count_subscribers(ifc.JOINT_STATES) > 0 and self.count_publishers(ifc.COMMAND) > 0:
                 break
             time.sleep(0.02)
-        time.sleep(0.2)  # let the matched endpoints finish their handshake
+        if self.stopping.wait(0.2):  # let the matched endpoints finish their handshake
+            return
         with self.lock:
             _ok, msg = self.bridge.activate()
         self.get_logger().info(f"start_active: {msg}")
@@ -228,6 +231,8 @@ class DaqBridgeNode(Node):
                 self.cmd_event.wait(self.command_deadline * self.period_ns / 1e9)
             t_io = time.perf_counter()
             with self.lock:
+                if self.stopping.is_set():
+                    return  # shutdown requested: no further write (shutdown() sets the outputs neutral)
                 if self.bridge.state == State.ACTIVE and timeout:
                     self.bridge.actuate(timeout=True, overrun=overrun)
                 else:
@@ -278,24 +283,48 @@ class DaqBridgeNode(Node):
         with contextlib.suppress(Exception):
             self.pub_status.publish(msg)
 
-    def shutdown(self) -> None:
-        """Stop the loop and leave the outputs neutral."""
-        self.running = False
+    def request_stop(self) -> None:
+        """Note the current state and ask the sample loop to stop (it writes nothing more)."""
+        with self.lock:
+            if self.stop_state is None:
+                self.stop_state = self.bridge.state
+            self.running = False
+            self.stopping.set()
         self.cmd_event.set()
+
+    def shutdown(self, reason: str = "shutdown") -> None:
+        """Stop the sample loop first, then set the outputs neutral and close the backend; log it."""
+        self.request_stop()
         if self.thread.is_alive():
             self.thread.join(timeout=5.0)
+        if self.thread.is_alive():
+            self.get_logger().error("the sample loop did not stop within 5 s; outputs neutral anyway")
         with self.lock:
-            state = self.bridge.state.value
+            state = self.stop_state.value if self.stop_state is not None else self.bridge.state.value
             try:
                 self.bridge.deactivate()
             finally:
                 self.bridge.close()
-        print(f"daq_bridge: outputs neutral, backend closed (state was {state})", flush=True)
+            last = np.asarray(getattr(self.bridge.backend, "last_u", self.bridge.applied), dtype=float)
+        print(f"daq_bridge: {reason}: sample loop stopped, outputs neutral (last output u = "
+              f"{[round(float(v), 6) for v in last]}), backend closed (state was {state})", flush=True)
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``daq_bridge``."""
-    rclpy.init(args=args)
+    # The node handles SIGINT/SIGTERM itself: rclpy's handlers would shut the context down under
+    # the running sample loop (publish -> RCLError "context is invalid" -> a spurious e-stop).
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    received: list[str] = []
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        received.append(signal.Signals(signum).name)
+        stop.set()
+
+    previous: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     status = 0
     try:
@@ -309,19 +338,23 @@ def main(args: list[str] | None = None) -> int:
             return status
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and node.thread.is_alive():
+        while not stop.is_set() and rclpy.ok() and node.thread.is_alive():
             executor.spin_once(timeout_sec=0.1)
-        if node.thread.is_alive() is False and node.max_samples:
+        if not stop.is_set() and node.max_samples:
             executor.spin_once(timeout_sec=0.2)  # flush the last messages
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
-            node.shutdown()
+            node.shutdown(received[0] if received else "shutdown")
             if node.open_error:
                 status = EXIT_BACKEND_UNAVAILABLE
+            elif node.loop_error:
+                status = EXIT_LOOP_FAILED
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return status
 
 

@@ -180,26 +180,38 @@ def test_bad_parameter_exits_2(ros2_exe: Any, ros_env: dict[str, str]) -> None:
     assert "error: plant: must be one of ['physics', 'table2'], got 'fem'" in res.stderr
 
 
-def test_sigint_while_active_goes_neutral(ros2_exe: Any, ros_process: Any, rclpy_context: Any) -> None:
-    """Active and moving, then SIGINT: the process exits 0 (the loop sets the outputs neutral)."""
+@pytest.mark.parametrize("sig,timing", [(signal.SIGINT, "realtime"), (signal.SIGTERM, "realtime"),
+                                        (signal.SIGINT, "lockstep"), (signal.SIGTERM, "lockstep")])
+def test_signal_while_active_stops_cleanly(ros2_exe: Any, ros_process: Any, rclpy_context: Any,
+                                           sig: int, timing: str) -> None:
+    """Active, moving and still commanded, then SIGINT/SIGTERM: loop stopped, neutral, exit 0, no fault."""
     from rclpy.executors import SingleThreadedExecutor
 
     servo = Servo(rclpy_context, target_deg=[60.0, 0.0, 0.0, 0.0])
     ex = SingleThreadedExecutor(context=rclpy_context)
     ex.add_node(servo.node)
-    proc = ros_process([ros2_exe("arm_daq_bridge", "daq_bridge"), "--ros-args", "-p", "status_every:=5"])
+    proc = ros_process([ros2_exe("arm_daq_bridge", "daq_bridge"), "--ros-args", "-p", "status_every:=5",
+                        "-p", f"timing:={timing}", "-p", "plant:=table2"])
     try:
         assert _spin_until(ex, lambda: len(servo.states) > 2, 20.0)
         assert servo.call(ex, "/arm/activate").success
-        assert _spin_until(ex, lambda: any(m.effort[0] > 0 for m in servo.states[-3:]), 5.0)
+        assert _spin_until(ex, lambda: len(servo.states) > 5 and servo.states[-1].effort[0] > 0, 5.0)
+        assert _status_values(servo.status[-1])["state"] == "active"
+        proc.send_signal(sig)  # the servo keeps commanding while the bridge shuts down
+        assert _spin_until(ex, lambda: proc.poll() is not None, 10.0), "bridge did not exit"
     finally:
         ex.remove_node(servo.node)
         servo.node.destroy_node()
-    proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=10)
     assert proc.returncode == 0, out
-    assert "Traceback" not in out
-    assert "outputs neutral" in out
+    bad = [ln for ln in out.splitlines()
+           if any(w in ln.lower() for w in ("failed", "rclerror", "estop", "e-stop", "traceback"))]
+    assert bad == [], out
+    name = signal.Signals(sig).name
+    final = [ln for ln in out.splitlines() if ln.startswith(f"daq_bridge: {name}: sample loop stopped")]
+    assert len(final) == 1, out
+    assert "outputs neutral (last output u = [0.0, 0.0, 0.0, 0.0])" in final[0]
+    assert final[0].endswith("backend closed (state was active)")
 
 
 def test_lockstep_timeout_is_watchdog_and_fresh_command_resumes(
