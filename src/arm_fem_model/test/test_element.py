@@ -113,3 +113,71 @@ def test_centripetal_matrix_structure(rng: np.random.Generator) -> None:
     hu = el.centripetal_matrix(w) @ u
     wwl = np.cross(w, np.cross(w, ub - ua))
     assert np.allclose(hu, np.concatenate([-wwl, np.zeros(3), wwl, np.zeros(3)]), atol=1e-14)
+
+
+def _skew(w: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def test_element_mass_matrix_gives_the_rigid_link_kinetic_energy(  # type: ignore[no-untyped-def]
+        arm, rng: np.random.Generator) -> None:
+    """Eq. (10) with erratum 5: ½ U̇ᵀ M^e U̇ is the real link's kinetic energy in any rigid motion.
+
+    The reference is the rigid body of the link's own data (mass m, COM at l_c along the link,
+    inertia diag(I_x, I_y, I_z) about the COM in the link frame) plus the payload at node B:
+    T = ½ m |v_A + ω × c|² + ½ ωᵀ R I Rᵀ ω + ½ m_p |v_A + ω × l|². The whole-mass reading
+    (``split=False``) must miss it.
+    """
+    from scipy.linalg import expm
+
+    payload = 0.35
+    worst_whole = 0.0
+    for eq in asm.equivalent_links(arm):
+        for _ in range(10):
+            rot = expm(_skew(rng.normal(size=3)))
+            ell = rot @ np.array([eq.length, 0.0, 0.0])
+            com = rot @ np.array([eq.com, 0.0, 0.0])
+            va, w = rng.normal(size=3), rng.normal(size=3)
+            vb = va + np.cross(w, ell)
+            ud = np.concatenate([va, w, vb, w])
+            inertia = rot @ np.diag(eq.inertia) @ rot.T
+            vc = va + np.cross(w, com)
+            t_ref = 0.5 * eq.mass * vc @ vc + 0.5 * w @ inertia @ w + 0.5 * payload * vb @ vb
+            t = 0.5 * ud @ el.element_mass_matrix(eq, ell, rot, payload=payload) @ ud
+            assert t == pytest.approx(t_ref, rel=1e-12)
+            whole = 0.5 * ud @ el.element_mass_matrix(eq, ell, rot, payload=payload, split=False) @ ud
+            worst_whole = max(worst_whole, abs(whole - t_ref) / t_ref)
+    assert worst_whole > 1e-2
+
+
+@pytest.mark.parametrize("split", [True, False])
+def test_element_gyro_matrix_is_time_derivative_of_element_mass_matrix(  # type: ignore[no-untyped-def]
+        arm, rng: np.random.Generator, split: bool) -> None:
+    """C^e = dM^e/dt for the whole element (Appendix (b)), central difference along a rigid rotation.
+
+    R(t) = expm([ω]× t) R0 and l(t) = R(t) l0, so v = ω × l and Ṙ = [ω]× R; the printed C̄^e fails.
+    """
+    from scipy.linalg import expm
+
+    h = 1e-6
+    for eq in asm.equivalent_links(arm):
+        w = rng.normal(size=3)
+        wx = _skew(w)
+        r0 = expm(_skew(rng.normal(size=3)))
+        l0 = r0 @ np.array([eq.length, 0.0, 0.0])
+
+        rotated = [expm(wx * t) for t in (h, -h)]
+        m_plus, m_minus = (el.element_mass_matrix(eq, q @ l0, q @ r0, payload=0.2, split=split)
+                           for q in rotated)
+        fd = (m_plus - m_minus) / (2 * h)
+        c = el.element_gyro_matrix(eq, l0, np.cross(w, l0), r0, wx @ r0, split=split)
+        assert np.abs(c - fd).max() < 1e-7 * max(1.0, np.abs(fd).max())
+        printed = el.element_gyro_matrix(eq, l0, np.cross(w, l0), r0, wx @ r0, split=split, printed=True)
+        assert np.abs(printed - fd).max() > 1e-2 * np.abs(fd).max()
+
+
+def test_element_functions_reject_a_vector_that_is_not_3d() -> None:
+    with pytest.raises(ValueError, match=r"expected a 3-vector, got shape \(2,\)"):
+        el.mass_matrix_bar(1.0, [0.1, 0.2])
+    with pytest.raises(ValueError, match="3-vector"):
+        el.shape_function(0.5, np.zeros((3, 1)))
