@@ -1,11 +1,16 @@
-"""Benchmark: SRIV vs LS-ARX vs an output-error fit (scipy least_squares), one run, same data.
+"""Benchmark: SRIV vs LS-ARX vs output-error fits (scipy least_squares), one run, same data.
 
 Data: Table 2's linear slew (and shoulder) model, 2000 samples, binary PRBS +/-50 (clock 3),
-output noise 5 % of the output's std, 20 noise realisations. Accuracy = max relative parameter
-error per fit (median / rms / max over realisations); time = median wall time per fit. Also times a
-structure search and an SDP fit.
+output noise 5 % of the output's std, 20 noise realisations. Methods: SRIV (the fast
+implementation), the reference SRIV (``sriv_reference``, as first written), LS-ARX, and OE fits
+started from plain LS-ARX (finite-difference Jacobian, analytic Jacobian, and initial outputs
+taken from the data). Accuracy = max relative parameter error per fit (median / rms / max over
+realisations). Timing is interleaved for a shared machine: ``--repeat`` rounds, each round times
+every method on every realisation in turn; per fit the best and the median of the rounds, the
+table shows the median over realisations. Also times a structure search (fast and reference
+SRIV, alternating) and an SDP fit.
 
-    .venv/bin/python bench/bench_dbm.py [--seeds 20] [--repeat 3] [--fig7 PNG]
+    .venv/bin/python bench/bench_dbm.py [--seeds 20] [--repeat 5] [--fig7 PNG]
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.signal import lfilter
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "arm_dbm_model"))
 
@@ -28,16 +34,27 @@ from arm_dbm_model.synthetic import simulate, table2
 from arm_dbm_model.tf import ModelError, TransferFunction
 
 
+def arx_start(u: np.ndarray, y: np.ndarray, structure: tuple[int, int, int]) -> np.ndarray:
+    """Plain LS-ARX parameters (equation error, numpy lstsq): the OE fits' starting point."""
+    n, m, d = structure
+    s = max(n, d + m - 1)
+    N = y.size
+    cols = [-y[s - i : N - i] for i in range(1, n + 1)] + [u[s - d - j : N - d - j] for j in range(m)]
+    return np.linalg.lstsq(np.column_stack(cols), y[s:], rcond=None)[0]
+
+
 def oe_fit(
     u: np.ndarray, y: np.ndarray, structure: tuple[int, int, int], ic: str = "fit"
 ) -> TransferFunction:
     """Output-error (prediction-error style) fit: minimise the simulation error from the ARX start.
 
-    ``ic="fit"`` fits the initial outputs like SRIV's statistics do (fair comparison); with
+    ``scipy.optimize.least_squares`` (Levenberg-Marquardt, MINPACK), its default finite-difference
+    Jacobian. ``ic="fit"`` fits the initial outputs by linear least squares inside every residual
+    evaluation (variable projection, as SRIV's statistics do: fair comparison); with
     ``ic="data"`` (first samples from the noisy data) the integrating slew keeps the initial noise
     as an offset and the fit is biased.
     """
-    start = arx(u, y, structure).model.theta
+    start = arx_start(u, y, structure)
 
     def res(th: np.ndarray) -> np.ndarray:
         mdl = TransferFunction.from_structure(structure, th)
@@ -53,7 +70,59 @@ def oe_fit(
     return TransferFunction.from_structure(structure, sol.x)
 
 
+def oe_fit_jac(u: np.ndarray, y: np.ndarray, structure: tuple[int, int, int]) -> TransferFunction:
+    """The OE fit of :func:`oe_fit` (fitted initial outputs) with an analytic Jacobian.
+
+    Sensitivities of the simulated output: dx/da_i = -(1/A) x_{k-i}, dx/db_j = (1/A) u_{k-d-j+1};
+    the initial-output coefficients are projected out (Kaufman's variable-projection Jacobian:
+    the sensitivities minus their projection on the free responses of 1/A).
+    """
+    n, m, d = structure
+    s = max(n, d + m - 1)
+    N = y.size
+    start = arx_start(u, y, structure)
+    cache: dict[bytes, np.ndarray] = {}
+
+    def sim(th: np.ndarray) -> np.ndarray:
+        key = th.tobytes()
+        if key not in cache:
+            cache.clear()
+            mdl = TransferFunction.from_structure(structure, th)
+            with np.errstate(all="ignore"):
+                try:
+                    cache[key] = mdl.simulate_data(u, y)
+                except ModelError:
+                    cache[key] = np.full(N, np.nan)
+        return cache[key]
+
+    def res(th: np.ndarray) -> np.ndarray:
+        r = (y - sim(th))[s:]
+        return np.where(np.isfinite(r), r, 1e6)
+
+    def jac(th: np.ndarray) -> np.ndarray:
+        x = sim(th)
+        rows = np.zeros((n + m + 1, N + n + 1))  # zero padding: causal filter, changes nothing
+        for i in range(1, n + 1):
+            rows[i - 1, i:N] = -x[: N - i]
+        for j in range(m):
+            rows[n + j, d + j : N] = u[: N - d - j]
+        rows[n + m, 0] = 1.0  # impulse: the free responses of 1/A
+        with np.errstate(all="ignore"):
+            filt = lfilter([1.0], np.r_[1.0, th[:n]], rows, axis=1)
+        sens = filt[: n + m, s:N].T
+        g = filt[n + m]
+        free = np.column_stack([g[1 + j + s : 1 + j + N] for j in range(n)])
+        if not (np.all(np.isfinite(sens)) and np.all(np.isfinite(free))):
+            return np.zeros((N - s, n + m))
+        q, _ = np.linalg.qr(free)
+        return -(sens - q @ (q.T @ sens))
+
+    sol = least_squares(res, start, jac=jac, method="lm", x_scale="jac")
+    return TransferFunction.from_structure(structure, sol.x)
+
+
 OE = "OE (least_squares)"
+OE_JAC = "OE, analytic Jacobian"
 SRIV_REF = "SRIV, reference"
 
 
@@ -83,6 +152,7 @@ def main() -> int:
             SRIV_REF: lambda u, y, s=s: sriv_reference(u, y, s).model,
             "LS-ARX": lambda u, y, s=s: arx(u, y, s).model,
             OE: lambda u, y, s=s: oe_fit(u, y, s),
+            OE_JAC: lambda u, y, s=s: oe_fit_jac(u, y, s),
             "OE, ICs from data": lambda u, y, s=s: oe_fit(u, y, s, ic="data"),
         }
         errs = {k: [] for k in fits}  # type: dict[str, list[float]]
@@ -111,11 +181,12 @@ def main() -> int:
                 f"  {name:<20} {np.median(e):20.4f} / {rms:.4f} / {e.max():.4f} "
                 f"{1e3 * np.median(best[name]):13.2f} / {1e3 * np.median(med[name]):.2f} ms"
             )
-        for other in (OE, SRIV_REF):
+        for other in (OE, OE_JAC, SRIV_REF):
             r_best = float(np.median(best[other] / best["SRIV"]))
             r_med = float(np.median(med[other] / med["SRIV"]))
             print(
-                f"  {other} time / SRIV time (median over realisations): {r_best:.1f}x best, {r_med:.1f}x median"
+                f"  {other} time / SRIV time (median over realisations):"
+                f" {r_best:.1f}x best, {r_med:.1f}x median"
             )
         acc = np.sqrt(np.mean(np.square(errs["SRIV"]))) <= np.sqrt(np.mean(np.square(errs[OE])))
         print(f"  SRIV rms error <= OE rms error: {acc}")

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import lapack
 from scipy.signal import lfilter
 
 from .tf import ModelError, TransferFunction
@@ -175,12 +176,22 @@ def stabilise(a: ArrayLike, radius: float = PREFILTER_RADIUS) -> FloatArray:
     den = np.concatenate([[1.0], av])
     if _roots_inside([float(v) for v in av], radius):
         return den
-    r = np.roots(den)
+    if np.all(np.isfinite(av)) and av[-1] != 0.0:
+        # numpy.roots and numpy.poly without their overhead (same LAPACK call and the same
+        # convolutions, so bit-for-bit the same result): eigenvalues of the companion matrix.
+        comp = np.diag(np.ones(av.size - 1), -1)
+        comp[0, :] = -av
+        r = np.linalg.eigvals(comp)
+    else:
+        r = np.roots(den)
     mag = np.abs(r)
     if np.all(mag <= radius):
         return den
     r = np.where(mag > radius, r * (radius / np.maximum(mag, 1e-300)), r)
-    return np.real(np.poly(r))
+    poly = np.ones(1, dtype=r.dtype)
+    for root in r:
+        poly = np.convolve(poly, np.array([1, -root], dtype=r.dtype))
+    return np.asarray(poly.real, dtype=np.float64)
 
 
 def _regressors(y: FloatArray, u: FloatArray, n: int, m: int, d: int, start: int) -> FloatArray:
@@ -234,12 +245,12 @@ def _stats(
         cov = sigma2 * np.linalg.inv(info)
     except np.linalg.LinAlgError:
         cov = np.full(info.shape, math.inf)
-    diag = np.asarray(np.clip(np.diag(cov), 0.0, None), dtype=np.float64)
+    diag = np.asarray(np.maximum(np.diag(cov), 0.0), dtype=np.float64)
     se = np.sqrt(diag)
     cov64: FloatArray = np.asarray(cov, dtype=np.float64)
     theta = model.theta
     with np.errstate(divide="ignore", invalid="ignore"):
-        nevn = float(np.mean(diag / theta**2))
+        nevn = float((diag / theta**2).sum()) / theta.size
         yic = math.log(sigma2 / var_y) + math.log(nevn) if sigma2 > 0 and nevn > 0 else -math.inf
     aic = math.log(sigma2) + 2.0 * theta.size / N if sigma2 > 0 else -math.inf
     return sigma2, rt2, yic, aic, cov64, np.asarray(se, dtype=np.float64), N
@@ -269,6 +280,15 @@ def arx(
 def _check_structure(n: int, m: int, d: int) -> None:
     if n < 0 or m < 1 or d < 0:
         raise ModelError(f"structure [n, m, d] needs n >= 0, m >= 1, d >= 0; got {[n, m, d]}")
+
+
+def _solve_small(a: FloatArray, b: FloatArray) -> FloatArray | None:
+    """``a x = b`` by LAPACK ``dgesv`` (what ``numpy.linalg.solve`` calls, without its overhead).
+
+    Returns ``None`` for an exactly singular ``a`` (where ``numpy.linalg.solve`` raises).
+    """
+    _, _, x, info = lapack.dgesv(a, b)
+    return np.asarray(x, dtype=np.float64) if info == 0 else None
 
 
 def _lag_rows(n: int, m: int, n_ic: int, n_exp: int) -> tuple[list[int], list[int], list[int]]:
@@ -328,11 +348,10 @@ def sriv(
             Z0[n + 1 + j, sl] = e.u[start - d - j : N - d - j]
     G0 = Z0 @ Z0.T
     info = G0[1:, 1:]
-    theta: FloatArray
-    try:
-        theta = np.asarray(np.linalg.solve(info, G0[1:, 0]), dtype=np.float64)
-    except np.linalg.LinAlgError:
-        theta = np.asarray(np.linalg.lstsq(Z0[1:].T, Z0[0], rcond=None)[0], dtype=np.float64)
+    theta0 = _solve_small(info, G0[1:, 0])
+    if theta0 is None:
+        theta0 = np.asarray(np.linalg.lstsq(Z0[1:].T, Z0[0], rcond=None)[0], dtype=np.float64)
+    theta: FloatArray = theta0
     history: list[FloatArray] = [theta.copy()]
     converged = n == 0  # FIR: no denominator, so IV = LS; the ARX estimate is already unbiased.
     it = 0
@@ -350,9 +369,10 @@ def sriv(
             sig[-1, 0] = 1.0
         Z = np.zeros((2 * n + 1 + m + n_ic * n_exp, total))
         gram: FloatArray | None = None
+        num = np.zeros(d + m)
         for it in range(1, max_iter + 1):  # noqa: B007 (it is reported after the loop)
             den = stabilise(theta[:n], radius)
-            num = np.concatenate([np.zeros(d), theta[n:]])
+            num[d:] = theta[n:]
             filt = lfilter([1.0], den, sig, axis=1)
             us_all = filt[1 : 2 * n_exp : 2]
             # x-hat* = 1/A (B/A u) = B/A (u/A): zero initial states commute.
@@ -370,15 +390,14 @@ def sriv(
                 for c, i in enumerate(range(start - n, start)[:n_ic]):
                     Z[ic_rows[ei * n_ic + c], sl] = g[start - i : N - i]
             gram = Z @ Z.T
-            try:
-                sol = np.linalg.solve(gram[phi_ix], gram[ins_arr, 0])
-            except np.linalg.LinAlgError:
-                sol = np.linalg.lstsq(gram[phi_ix], gram[ins_arr, 0], rcond=None)[0]
+            sol = _solve_small(gram[phi_ix], gram[ins_arr, 0])
+            if sol is None:
+                sol = np.asarray(np.linalg.lstsq(gram[phi_ix], gram[ins_arr, 0], rcond=None)[0])
             new = np.asarray(sol[:nth], dtype=np.float64)
             step = new - theta
             change = math.sqrt(float(step @ step)) / max(math.sqrt(float(theta @ theta)), 1e-300)
-            theta = new
-            history.append(theta.copy())
+            theta = new  # a fresh array each iteration: history needs no copy
+            history.append(theta)
             if change < tol:
                 converged = True
                 break
