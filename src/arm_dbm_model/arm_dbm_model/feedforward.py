@@ -6,11 +6,17 @@ Timing rule (documented in docs/DBM.md). u_k acts on y_{k+d}, so the input of a 
 the plan d samples ahead. The supervisor holds the start (references equal to the plan's first
 point with ``time_from_start`` 0), streams the plan, then holds the goal (``time_from_start`` =
 duration). Plan sample 0 cannot be told apart from the start hold, so plan sample 0 gets the
-input that holds the start, and from plan sample 1 on the inverse makes the model reach
+input of the start hold, and from plan sample 1 on the inverse makes the model reach
 ``plan[k+d]``: the target is the plan with samples 1..d clamped to the start (the model output
 then equals the plan from sample d+1 on). The inverse runs past the plan's end with the goal
 held, so repeated goal-hold references walk on through that tail to the input that holds the
-goal (0 for an integrator).
+goal.
+
+Deviation form (the models file's ``form``, default ``deviation``): the inverse runs on
+x_k = plan_k - plan_0 from rest (x = 0, u = 0 before the move), so the start hold gets u = 0
+(the brake holds the arm) and the goal hold the model's own holding input
+u = A(1) (plan_end - plan_0) / B(1) (0 for an integrator). The table is computed once per plan
+(:meth:`FeedforwardPlanner.set_plan`; the linear inverse is one convolution and one ``lfilter``).
 
 Per joint the exact inverse is used when the model is minimum-phase and the result stays within
 +/-100; otherwise the bounded least-squares inverse (:func:`inversion.bounded_inverse`).
@@ -47,22 +53,32 @@ def clamp_start(target: FloatArray, d: int, s0: int = 0) -> FloatArray:
     return t
 
 
-def invert_joint(model: TransferFunction | SDPModel, target: ArrayLike) -> tuple[FloatArray, str]:
-    """Inverse of one joint's model on ``target`` (deg), history at rest at target[0].
+#: Cap on the SDP bounded inverse's residual evaluations in the planner (docs/DBM.md, measured).
+SDP_BOUNDED_NFEV = 3
 
-    Returns (u, method); method names which inverse was used (exact / bounded).
+
+def invert_joint(
+    model: TransferFunction | SDPModel, target: ArrayLike, form: str = "deviation", rest: int | None = None
+) -> tuple[FloatArray, str]:
+    """Inverse of one joint's model on ``target`` (deg), at rest at target[0] before it.
+
+    Returns (u, method); method names which inverse was used (exact / bounded). In deviation
+    form the bounded inverse keeps the first ``rest`` inputs at 0 (default 1: plan sample 0, the
+    start hold; the exact inverse is 0 there by itself because the target is clamped).
     """
     tgt = np.asarray(target, dtype=np.float64)
+    if rest is None:
+        rest = 1 if form == "deviation" else 0
     if isinstance(model, TransferFunction):
         if model.is_minimum_phase():
-            u = invert_linear(model, tgt)
+            u = invert_linear(model, tgt, form=form)
             if np.all(np.abs(u) <= U_LIMIT):
                 return u, "exact"
-        return bounded_inverse(model, tgt).u, "bounded"
-    res = invert_sdp(model, tgt)
+        return bounded_inverse(model, tgt, form=form, rest=rest).u, "bounded"
+    res = invert_sdp(model, tgt, form=form)
     if not res.saturated.any() and np.all(np.isfinite(res.u)):
         return res.u, "sdp-exact"
-    return bounded_inverse(model, tgt).u, "sdp-bounded"
+    return bounded_inverse(model, tgt, form=form, max_nfev=SDP_BOUNDED_NFEV, rest=rest).u, "sdp-bounded"
 
 
 @dataclass
@@ -134,20 +150,22 @@ class FeedforwardPlanner:
             mdl = self._models[j]
             target = np.concatenate([deg[:, c], np.full(TAIL, deg[-1, c])])
             target = clamp_start(target, mdl.structure[2])
-            u[:, c], methods[j] = invert_joint(mdl, target)
+            u[:, c], methods[j] = invert_joint(mdl, target, self.models.form)
         self.plan = PlanTable(self.joints, t, deg, np.clip(u, -U_LIMIT, U_LIMIT), methods)
         self.last_index = -1
         return self.plan
 
     def hold_input(self, positions_deg: FloatArray) -> FloatArray:
-        """The constant inputs that hold the given positions."""
+        """The constant inputs that hold the given positions (deviation form: 0, at rest)."""
         out = np.zeros(len(self.joints))
+        if self.models.form == "deviation":
+            return out
         for c, j in enumerate(self.joints):
             mdl = self._models[j]
             lin = mdl.linearised() if isinstance(mdl, SDPModel) else mdl
             out[c] = lin.steady_input(float(positions_deg[c])) if not lin.is_integrator() else 0.0
             if isinstance(mdl, SDPModel):
-                u_full, _ = invert_joint(mdl, np.full(mdl.start + 4, float(positions_deg[c])))
+                u_full, _ = invert_joint(mdl, np.full(mdl.start + 4, float(positions_deg[c])), "absolute")
                 out[c] = float(u_full[-1])
         return np.clip(out, -U_LIMIT, U_LIMIT)
 
@@ -202,7 +220,7 @@ class FeedforwardPlanner:
         if i == N - 1 and self.last_index >= N - 1:
             i = min(self.last_index + 1, p.u.shape[0] - 1)  # goal hold: walk on through the tail
         elif i == 0:
-            i = 0  # start hold (or plan sample 0): the input that holds the start
+            i = 0  # start hold (or plan sample 0): the start-hold input (0 in deviation form)
         self.last_index = i
         return p.u[i].copy(), ""
 
@@ -235,9 +253,12 @@ def feedforward_sequence(
     for c, j in enumerate(names):
         mdl = ms.model(j, model)
         target = ref[:, c] if anticipate or not moving.size else clamp_start(ref[:, c], mdl.structure[2], s0)
-        u[:, c], methods[j] = invert_joint(mdl, target)
+        u[:, c], methods[j] = invert_joint(
+            mdl, target, ms.form, rest=s0 + 1 if moving.size and ms.form == "deviation" else None
+        )
     return np.clip(u, -U_LIMIT, U_LIMIT), {
         "model": model,
+        "form": ms.form,
         "methods": methods,
         "joints": list(names),
         "models_file": str(models_file) if models_file else "table2 (default)",

@@ -10,6 +10,11 @@ DATA is either
 * a CSV file whose header has ``u_<joint>`` and ``y_<joint>`` columns (y in degrees, one row per
   sample; other columns such as ``t`` are ignored).
 
+Deviation form (default; docs/DBM.md "Deviation form"): per experiment the models are fitted on
+x = y - y0, y0 the angle at the first sample whose input is non-zero (the release angle; y[0]
+when u[0] != 0), the reading of Table 2 the rig and the table2 plant follow. ``--absolute`` fits
+the angles as they are (for comparison); the models file records ``form``.
+
 For each joint it runs the SRIV structure search (or ``--structure n m d``), prints the ranked
 table, optionally fits the SDP model (``--sdp``: the state terms of Table 2's model of that
 joint, structure from Table 2), writes the models file (``--out``) and a Fig. 7-style figure
@@ -34,7 +39,7 @@ import numpy as np
 from .models_io import JointModels, ModelSet, load_models, save_models
 from .sdp import SDPResult, SDPTermSpec, sdp_fit
 from .search import candidates, structure_search
-from .sriv import DataError, SrivResult, sriv
+from .sriv import DataError, SrivResult, operating_point, sriv
 from .tf import ModelError
 
 JOINT_NAMES = ("slew", "shoulder", "elbow", "wrist")
@@ -171,7 +176,7 @@ def sdp_terms_for(joint: str) -> tuple[tuple[int, int, int], list[SDPTermSpec], 
 
 
 def _figure(
-    path: Path, results: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, str]], dt: float
+    path: Path, results: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, str, float]], dt: float
 ) -> None:
     import matplotlib
 
@@ -182,12 +187,12 @@ def _figure(
     fig, axes = plt.subplots(
         2, J, figsize=(5 * J, 5), squeeze=False, sharex="col", gridspec_kw={"height_ratios": [3, 1]}
     )
-    for c, (j, (u, y, xh, label)) in enumerate(results.items()):
+    for c, (j, (u, y, xh, label, y0)) in enumerate(results.items()):
         t = np.arange(y.size) * dt
         ax = axes[0, c]
         ax.plot(t, y, ".", ms=2, color="k", label="data")
-        ax.plot(t, xh, "-", lw=1, color="C3", label=label)
-        ax.set_title(j)
+        ax.plot(t, xh + y0, "-", lw=1, color="C3", label=label)
+        ax.set_title(f"{j} (model output + operating point {y0:.2f} deg)" if y0 else j, fontsize=9)
         ax.set_ylabel("joint angle (deg)")
         ax.legend(loc="best", fontsize=8)
         axes[1, c].step(t, u, where="post", lw=0.8)
@@ -220,6 +225,11 @@ def build_parser() -> argparse.ArgumentParser:
         default="previous",
         help="bags: effort of message k is u_{k-1} (previous, default) or u_k (current)",
     )
+    ap.add_argument(
+        "--absolute",
+        action="store_true",
+        help="fit absolute angles instead of deviations y - y0 from the operating point (default: deviation)",
+    )
     ap.add_argument("--top", type=int, default=10, help="rows of the ranked table to print (default 10)")
     return ap
 
@@ -249,13 +259,22 @@ def run(argv: Sequence[str] | None = None) -> int:
         n, m, d = args.structure
         if n < 0 or m < 1 or d < 0:
             raise UsageError(f"--structure: need n >= 0, m >= 1, d >= 0, got {args.structure}")
+    form = "absolute" if args.absolute else "deviation"
     joint_models: dict[str, JointModels] = {}
     figs = {}
     for j, (u, y) in series.items():
-        print(f"== {j}: {u.size} samples")
+        y0 = operating_point(u, y) if form == "deviation" else 0.0
+        print(
+            f"== {j}: {u.size} samples, "
+            + (
+                f"deviation form: y - y0, y0 = {y0:.4f} deg (angle at the first non-zero input)"
+                if form == "deviation"
+                else "absolute angles (--absolute)"
+            )
+        )
         try:
             if args.structure is not None:
-                res: SrivResult = sriv(u, y, tuple(args.structure), sample_time=args.dt)
+                res: SrivResult = sriv(u, y, tuple(args.structure), sample_time=args.dt, form=form)
                 print(
                     f"fixed structure {list(res.structure)}: R_T^2 {res.rt2:.4f}  YIC {res.yic:.3f}  "
                     f"AIC {res.aic:.3f}  theta {np.round(res.model.theta, 6).tolist()}  se {res.se.tolist()}"
@@ -264,7 +283,7 @@ def run(argv: Sequence[str] | None = None) -> int:
                 cands = candidates(
                     range(1, args.max_n + 1), range(1, args.max_m + 1), range(0, args.max_delay + 1)
                 )
-                sr = structure_search(u, y, cands, sample_time=args.dt, rt2_tol=args.rt2_tol)
+                sr = structure_search(u, y, cands, sample_time=args.dt, rt2_tol=args.rt2_tol, form=form)
                 print(sr.table(args.top))
                 res = sr.best
                 print(
@@ -284,14 +303,15 @@ def run(argv: Sequence[str] | None = None) -> int:
                 "sigma2": res.sigma2,
                 "n_samples": res.n_samples,
                 "method": "sriv",
+                "y0": [round(y0, 6)],
             },
         )
-        xh = res.model.simulate_data(u, y)
+        xh = res.model.simulate_data(u, y - y0)
         label = f"linear {list(res.structure)}, R_T^2 = {res.rt2:.3f}"
         if args.sdp:
             structure, a_t, b_t = sdp_terms_for(j)
             try:
-                sres: SDPResult = sdp_fit(u, y, structure, a_t, b_t, sample_time=args.dt)
+                sres: SDPResult = sdp_fit(u, y, structure, a_t, b_t, sample_time=args.dt, form=form)
             except (DataError, ModelError) as exc:
                 raise UsageError(f"joint {j!r}: SDP: {exc}") from None
             for w in sres.warnings:
@@ -304,18 +324,20 @@ def run(argv: Sequence[str] | None = None) -> int:
                 "sigma2": sres.sigma2,
                 "n_samples": sres.n_samples,
                 "method": "ls-iv-oe",
+                "y0": [round(y0, 6)],
             }
             print(
                 f"SDP {list(structure)}: R_T^2 {sres.rt2:.4f}, condition {sres.condition:.3g}, coefficients "
                 f"{np.array2string(sres.model.coeff_vector, precision=4)}"
             )
-            xh = sres.model.simulate_data(u, y)
+            xh = sres.model.simulate_data(u, y - y0)
             label = f"SDP {list(structure)}, R_T^2 = {sres.rt2:.3f}"
         joint_models[j] = jm
-        figs[j] = (u, y, xh, label)
+        figs[j] = (u, y, xh, label, y0)
     ms = ModelSet(
         joint_models,
         args.dt,
+        form=form,
         provenance={
             "source": source,
             "tool": "dbm_identify (arm_dbm_model)",

@@ -1,9 +1,15 @@
 """Model inversion: the input u that makes a DBM model follow a planned output (section 6).
 
 All functions take a target output ``target[k]`` (degrees) for k = 0..N-1 and the histories
-before it (chronological; default: the output held at ``target[0]`` with the steady input that
-holds it, i.e. the arm at rest at the start). They return u[k] for k = 0..N-1; u_k acts on
-y_{k+d}, so targets beyond the horizon are held at ``target[-1]``.
+before it (chronological, degrees). They return u[k] for k = 0..N-1; u_k acts on y_{k+d}, so
+targets beyond the horizon are held at ``target[-1]``.
+
+``form='deviation'`` (default; docs/DBM.md "Deviation form"): the model acts on the deviation
+x = y - y_op from the operating point y_op = ``target[0]`` (the plan's first sample, where the
+arm is released from rest): the target is x_k = target[k] - target[0], the default histories are
+x = 0, u = 0 (at rest, no holding input needed), given histories are angles and are shifted by
+y_op too. ``form='absolute'``: the model acts on the angles; the default histories are the
+output held at ``target[0]`` with the steady input that holds it.
 
 * :func:`invert_linear`: the exact inverse of DESIGN.md section 5,
   ``u_k = [y_{k+d} + sum_i a_i y_{k+d-i} - sum_{j>=2} b_j u_{k-j+1}] / b1`` on the planned
@@ -27,14 +33,14 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.polynomial import Polynomial as P
 from numpy.typing import ArrayLike, NDArray
 
-from .sdp import SDPModel
+from .sdp import SDPModel, SDPParam
 from .tf import ModelError, TransferFunction
 
 FloatArray = NDArray[np.float64]
 U_LIMIT = 100.0
+FORMS = ("deviation", "absolute")
 
 
 class NonMinimumPhaseError(ModelError):
@@ -85,6 +91,26 @@ def _sdp_steady_input(model: SDPModel, y0: float, guess: float) -> float:
     return v
 
 
+def _histories(
+    model: TransferFunction | SDPModel,
+    yt: FloatArray,
+    y_hist: ArrayLike | None,
+    u_hist: ArrayLike | None,
+    length: int,
+    form: str,
+) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+    """(target, y history, u history, y_op) in the model's coordinates (module docstring)."""
+    if form not in FORMS:
+        raise ModelError(f"form: expected one of {list(FORMS)}, got {form!r}")
+    if form == "deviation":
+        y_op = float(yt[0])
+        zero = np.zeros(1)
+        yh = _hist(None if y_hist is None else np.asarray(y_hist, dtype=np.float64) - y_op, zero, length)
+        return yt - y_op, yh, _hist(u_hist, zero, length), y_op
+    dy, du = _default_hist(model, float(yt[0]))
+    return yt, _hist(y_hist, dy, length), _hist(u_hist, du, length), 0.0
+
+
 def _hist(h: ArrayLike | None, default: FloatArray, length: int) -> FloatArray:
     arr = default if h is None else np.asarray(h, dtype=np.float64).ravel()
     out = np.full(length, arr[0] if arr.size else 0.0)
@@ -100,8 +126,15 @@ def invert_linear(
     y_hist: ArrayLike | None = None,
     u_hist: ArrayLike | None = None,
     check: bool = True,
+    form: str = "deviation",
 ) -> FloatArray:
-    """Exact linear inverse (module docstring); refuses a non-minimum-phase model when ``check``."""
+    """Exact linear inverse (module docstring); refuses a non-minimum-phase model when ``check``.
+
+    Vectorised: r_k = A(q) y_{k+d} by one convolution, then B(q) u_k = r_k by one ``lfilter``
+    (O(N); the inputs before the horizon are the initial conditions).
+    """
+    from scipy.signal import lfilter, lfiltic
+
     if model.b[0] == 0:
         raise ModelError("b1 = 0: the model cannot be inverted at its delay (raise the delay)")
     if check and not model.is_minimum_phase():
@@ -111,24 +144,18 @@ def invert_linear(
         )
     n, m, d = model.structure
     N = np.asarray(target).size
-    yt = _extended_target(target, d)
-    dy, du = _default_hist(model, float(yt[0]))
     L = max(n, m, 1)
-    yh = _hist(y_hist, dy, L)
-    uh = _hist(u_hist, du, L)
+    yt, yh, uh, _ = _histories(model, _extended_target(target, d), y_hist, u_hist, L, form)
     yfull = np.concatenate([yh, yt])  # index L + k is sample k
-    ufull = np.concatenate([uh, np.zeros(N)])
-    a = model.a
-    b = model.b
-    for k in range(N):
-        kk = L + k
-        acc = yfull[kk + d]
-        for i in range(1, n + 1):
-            acc += a[i - 1] * yfull[kk + d - i]
-        for j in range(2, m + 1):
-            acc -= b[j - 1] * ufull[kk - j + 1]
-        ufull[kk] = acc / b[0]
-    return ufull[L:]
+    r = yfull[L + d : L + d + N].copy()
+    for i in range(1, n + 1):
+        r += model.a[i - 1] * yfull[L + d - i : L + d - i + N]
+    b = np.asarray(model.b, dtype=np.float64)
+    if m == 1:
+        return np.asarray(r / b[0], dtype=np.float64)
+    zi = lfiltic([1.0], b, uh[::-1][: m - 1])
+    u, _ = lfilter([1.0], b, r, zi=zi)
+    return np.asarray(u, dtype=np.float64)
 
 
 def _sdp_step(
@@ -147,23 +174,25 @@ def _sdp_step(
     constant input itself.
     """
     d = model.structure[2]
-    v = P([0.0, 1.0])
+    # Polynomials in the unknown v = u_k as plain coefficient lists (lowest power first): numpy's
+    # Polynomial objects cost ~2 ms per step here (profiled), these ~30 us.
+    V = None  # marker: "the unknown itself"
     if steady:
         y0 = float(kk_target)
 
-        def state_val(sig: str, lag: int) -> P | float:
-            return v if sig == "u" else y0
+        def state_val(sig: str, lag: int) -> float | None:
+            return V if sig == "u" else y0
 
         def yv(i: int) -> float:
             return y0
 
-        def uv(j: int) -> P | float:
-            return v
+        def uv(j: int) -> float | None:
+            return V
     else:
         kk = int(kk_target)
         t = kk + d  # index of the output this input first acts on
 
-        def state_val(sig: str, lag: int) -> P | float:
+        def state_val(sig: str, lag: int) -> float | None:
             idx = t - lag
             if sig == "y":
                 return float(yfull[idx])
@@ -171,41 +200,64 @@ def _sdp_step(
                 raise ModelError(
                     f"SDP state u[k-{lag}] with delay {d} needs a future input: not invertible per step"
                 )
-            return v if idx == kk else float(ufull[idx])
+            return V if idx == kk else float(ufull[idx])
 
         def yv(i: int) -> float:
             return float(yfull[t - i])
 
-        def uv(j: int) -> P | float:
+        def uv(j: int) -> float | None:
             idx = t - d - j
-            return v if idx == kk else float(ufull[idx])
+            return V if idx == kk else float(ufull[idx])
 
-    r: P = P([float(yv(0)) if not steady else y0])
+    def dense(p: SDPParam) -> list[float]:
+        c = [0.0] * (max(p.powers) + 1)
+        for coef, pw in zip(p.coeffs, p.powers):
+            c[pw] += coef
+        return c
+
+    def add(r: list[float], c: list[float], scale: float, shift: int = 0) -> None:
+        if len(r) < len(c) + shift:
+            r.extend([0.0] * (len(c) + shift - len(r)))
+        for i, ci in enumerate(c):
+            r[i + shift] += scale * ci
+
+    r: list[float] = [float(yv(0))]
     for i, p in enumerate(model.a, 1):
         chi = state_val(p.state.signal, p.state.lag) if p.state is not None else 0.0
-        r = r + p.poly()(chi) * yv(i) if isinstance(chi, P) else r + p.value(chi) * yv(i)
+        add(r, dense(p) if chi is V else [p.value(chi)], yv(i))
     for j, p in enumerate(model.b):
         chi = state_val(p.state.signal, p.state.lag) if p.state is not None else 0.0
-        pv = p.poly()(chi) if isinstance(chi, P) else P([p.value(chi)])
-        r = r - pv * uv(j)
+        pv = dense(p) if chi is V else [p.value(chi)]
+        uj = uv(j)
+        if uj is V:
+            add(r, pv, -1.0, 1)
+        else:
+            add(r, pv, -uj)
+    while len(r) > 1 and r[-1] == 0.0:
+        r.pop()
+
+    def rval(z: float) -> float:
+        acc = 0.0
+        for c in reversed(r):
+            acc = acc * z + c
+        return acc
+
     lo, hi = bounds
-    roots = r.roots() if r.degree() >= 1 else np.zeros(0)
+    roots = np.roots(r[::-1]) if len(r) >= 2 else np.zeros(0)
     real = [float(z.real) for z in np.atleast_1d(roots) if abs(complex(z).imag) <= 1e-9 * max(1.0, abs(z))]
     inside = [z for z in real if lo <= z <= hi]
     if inside:
         return min(inside, key=lambda z: abs(z - prev)), False
     # No admissible root: the bound (or interior stationary point) with the smallest |r|.
-    cands = (
-        [lo, hi]
-        + [
+    cands = [lo, hi]
+    if len(r) >= 3:
+        der = [i * c for i, c in enumerate(r)][1:]
+        cands += [
             float(z.real)
-            for z in np.atleast_1d(r.deriv().roots())
+            for z in np.atleast_1d(np.roots(der[::-1]))
             if lo <= z.real <= hi and abs(complex(z).imag) < 1e-9
         ]
-        if r.degree() >= 2
-        else [lo, hi]
-    )
-    best = min(cands, key=lambda z: abs(r(z)))
+    best = min(cands, key=lambda z: abs(rval(z)))
     return best, True
 
 
@@ -215,17 +267,18 @@ def invert_sdp(
     y_hist: ArrayLike | None = None,
     u_hist: ArrayLike | None = None,
     bounds: tuple[float, float] = (-U_LIMIT, U_LIMIT),
+    form: str = "deviation",
 ) -> InverseResult:
-    """Per-step exact inverse of an SDP model (module docstring)."""
+    """Per-step exact inverse of an SDP model (module docstring); in deviation form the output
+    states of the parameters are deviations too."""
     _, m, d = model.structure
     if model.b[0].value(0.0) == 0 and all(c == 0 for c in model.b[0].coeffs):
         raise ModelError("b1 = 0: the SDP model cannot be inverted at its delay")
     N = np.asarray(target).size
-    yt = _extended_target(target, d)
-    dy, du = _default_hist(model, float(yt[0]))
     L = max(model.start, m + d, 1)
-    yfull = np.concatenate([_hist(y_hist, dy, L), yt])
-    ufull = np.concatenate([_hist(u_hist, du, L), np.zeros(N)])
+    yt, yh, uh, _ = _histories(model, _extended_target(target, d), y_hist, u_hist, L, form)
+    yfull = np.concatenate([yh, yt])
+    ufull = np.concatenate([uh, np.zeros(N)])
     sat = np.zeros(N, dtype=bool)
     prev = float(ufull[L - 1])
     for k in range(N):
@@ -244,18 +297,24 @@ def bounded_inverse(
     bounds: tuple[float, float] = (-U_LIMIT, U_LIMIT),
     smooth: float = 1e-6,
     max_nfev: int = 10,
+    form: str = "deviation",
+    rest: int = 0,
 ) -> InverseResult:
-    """Bounded least-squares inverse over the horizon (module docstring)."""
+    """Bounded least-squares inverse over the horizon (module docstring).
+
+    ``rest``: the first ``rest`` inputs are fixed at 0 (the arm at rest there: the feedforward's
+    start hold; the exact inverse gives 0 there by itself, a least-squares fit need not).
+
+    For an SDP model ``max_nfev`` caps the residual evaluations of ``least_squares`` (each
+    finite-difference Jacobian costs N + 1 simulations): the cost is ~``max_nfev`` x N simulations.
+    """
     from scipy.linalg import toeplitz
     from scipy.optimize import least_squares, lsq_linear
 
     n, m, d = model.structure
     N = np.asarray(target).size
-    yt = _extended_target(target, d)
-    dy, du = _default_hist(model, float(yt[0]))
     L = max(model.start, n, m + d, 1)
-    yh = _hist(y_hist, dy, L)
-    uh = _hist(u_hist, du, L)
+    yt, yh, uh, _ = _histories(model, _extended_target(target, d), y_hist, u_hist, L, form)
     lo, hi = bounds
     M = N + d
     # Rows: outputs 0..M-1; the input after the horizon is held at u_{N-1} (the arm is left at rest
@@ -263,7 +322,10 @@ def bounded_inverse(
     hold = np.zeros((M, N))
     hold[:N, :N] = np.eye(N)
     hold[N:, N - 1] = 1.0
-    D = np.diff(np.eye(N), axis=0) * math.sqrt(smooth) if N > 1 else np.zeros((0, N))
+    rest = min(max(int(rest), 0), N - 1)
+    hold = hold[:, rest:]  # free inputs u_rest..u_{N-1}; the first ``rest`` are 0
+    Nf = N - rest
+    D = np.diff(np.eye(Nf), axis=0) * math.sqrt(smooth) if Nf > 1 else np.zeros((0, Nf))
     if isinstance(model, TransferFunction):
         free = model.simulate(np.zeros(M), y_hist=yh, u_hist=uh)
         imp = np.zeros(M)
@@ -273,11 +335,11 @@ def bounded_inverse(
         A = np.vstack([G[d:], D])
         rhs = np.concatenate([yt[d:M] - free[d:], np.zeros(D.shape[0])])
         sol = lsq_linear(A, rhs, bounds=(lo, hi), method="bvls" if N <= 200 else "trf")
-        u = np.asarray(sol.x, dtype=np.float64)
+        u = np.concatenate([np.zeros(rest), np.asarray(sol.x, dtype=np.float64)])
         method = "bounded-ls-linear"
     else:
-        start = invert_sdp(model, target, yh, uh, bounds).u
-        x0 = np.clip(start, lo + 1e-9, hi - 1e-9)
+        start = invert_sdp(model, yt[:N], yh, uh, bounds, form="absolute").u  # yt, yh: model coordinates
+        x0 = np.clip(start[rest:], lo + 1e-9, hi - 1e-9)
 
         def res(x: FloatArray) -> FloatArray:
             y = model.simulate(hold @ x, y_hist=yh, u_hist=uh)
@@ -285,7 +347,7 @@ def bounded_inverse(
             return np.concatenate([r, D @ x])
 
         sol = least_squares(res, x0, bounds=(lo, hi), x_scale=1.0, max_nfev=max_nfev)
-        u = np.asarray(sol.x, dtype=np.float64)
+        u = np.concatenate([np.zeros(rest), np.asarray(sol.x, dtype=np.float64)])
         method = "bounded-ls-sdp"
     sat = (u <= lo + 1e-6) | (u >= hi - 1e-6)
     return InverseResult(u, sat, method)
@@ -297,10 +359,13 @@ def simulate_inputs(
     target0: float,
     y_hist: ArrayLike | None = None,
     u_hist: ArrayLike | None = None,
+    form: str = "deviation",
 ) -> FloatArray:
-    """Simulate ``u`` from the same default histories the inverses use (for checks)."""
-    dy, du = _default_hist(model, float(target0))
+    """Simulate ``u`` from the same default histories the inverses use (for checks); angles out.
+
+    In deviation form the model runs on x from rest (x = 0, u = 0 before) and the result is
+    ``target0 + x``.
+    """
     L = max(model.start, model.structure[0], model.structure[1] + model.structure[2], 1)
-    return model.simulate(
-        np.asarray(u, dtype=np.float64), y_hist=_hist(y_hist, dy, L), u_hist=_hist(u_hist, du, L)
-    )
+    _, yh, uh, y_op = _histories(model, np.array([float(target0)]), y_hist, u_hist, L, form)
+    return y_op + model.simulate(np.asarray(u, dtype=np.float64), y_hist=yh, u_hist=uh)

@@ -8,9 +8,15 @@ The linear part is fixed by DESIGN.md::
 
 with ``y_k = -a1 y_{k-1} - ... + b1 u_{k-d} + ... + bm u_{k-d-m+1}``. The keys this module adds:
 
-* top level: ``format`` (``armlab-dbm-models/1``), ``sample_time`` (s, default 0.04),
+* top level: ``form`` (``deviation``, the default when absent, or ``absolute``): in deviation
+  form y in the equations is the deviation x = y - y_op from the operating point y_op, the angle
+  at which the joint was released from rest (identification: y at the first sample with a
+  non-zero input, per experiment; feedforward: the plan's first sample), output states of SDP
+  parameters included; ``absolute``: y is the joint angle itself. ``format``
+  (``armlab-dbm-models/1``), ``sample_time`` (s, default 0.04),
   ``units`` (``{y: deg, u: normalized}``), ``provenance`` (free mapping: source, tool,
   created, data, notes);
+* in ``linear`` and ``sdp``: ``y0`` (the operating points subtracted, deg, one per experiment);
 * in ``linear``: ``yic``, ``aic``, ``a_se``/``b_se`` (standard errors), ``sigma2`` (response
   error variance, deg^2), ``n_samples``, ``method`` (sriv / arx / table);
 * ``sdp``: the eq. (16) model: ``structure``, ``a``/``b`` lists of parameters, each either a
@@ -39,9 +45,25 @@ from .sdp import SDPModel, SDPParam, State
 from .tf import ModelError, TransferFunction
 
 FORMAT = "armlab-dbm-models/1"
-LINEAR_KEYS = {"structure", "a", "b", "rt2", "yic", "aic", "a_se", "b_se", "sigma2", "n_samples", "method"}
-SDP_KEYS = {"structure", "a", "b", "rt2", "se", "condition", "sigma2", "n_samples", "method"}
-TOP_KEYS = {"format", "sample_time", "units", "provenance", "joints"}
+LINEAR_KEYS = {
+    "structure",
+    "a",
+    "b",
+    "rt2",
+    "yic",
+    "aic",
+    "a_se",
+    "b_se",
+    "sigma2",
+    "n_samples",
+    "method",
+    "y0",
+}
+SDP_KEYS = {"structure", "a", "b", "rt2", "se", "condition", "sigma2", "n_samples", "method", "y0"}
+TOP_KEYS = {"format", "form", "sample_time", "units", "provenance", "joints"}
+FORMS = ("deviation", "absolute")
+#: ``form`` when a file does not say (Table 2 is a deviation model: docs/DBM.md).
+DEFAULT_FORM = "deviation"
 
 
 class ModelFileError(ValueError):
@@ -66,6 +88,7 @@ class ModelSet:
     sample_time: float = 0.04
     units: dict[str, str] = field(default_factory=lambda: {"y": "deg", "u": "normalized"})
     provenance: dict[str, Any] = field(default_factory=dict)
+    form: str = DEFAULT_FORM
 
     def model(self, joint: str, kind: str = "linear") -> TransferFunction | SDPModel:
         """The ``kind`` ('linear' | 'sdp') model of ``joint``; KeyError with a clear message."""
@@ -143,9 +166,9 @@ def _linear_from(d: Any, where: str, dt: float) -> tuple[TransferFunction, dict[
             stats[k] = (
                 _num(d[k], f"{where}.{k}") if not (isinstance(d[k], float) and math.isinf(d[k])) else d[k]
             )
-    for k in ("a_se", "b_se"):
+    for k in ("a_se", "b_se", "y0"):
         if k in d and d[k] is not None:
-            stats[k] = [float(x) for x in d[k]]
+            stats[k] = _numlist(d[k], f"{where}.{k}")
     if "n_samples" in d:
         stats["n_samples"] = int(d["n_samples"])
     if "method" in d:
@@ -198,6 +221,8 @@ def _sdp_from(d: Any, where: str, dt: float) -> tuple[SDPModel, dict[str, Any]]:
             stats[k] = float(d[k])
     if "se" in d and d["se"] is not None:
         stats["se"] = [float(x) for x in d["se"]]
+    if "y0" in d and d["y0"] is not None:
+        stats["y0"] = _numlist(d["y0"], f"{where}.y0")
     if "n_samples" in d:
         stats["n_samples"] = int(d["n_samples"])
     if "method" in d:
@@ -216,6 +241,9 @@ def models_from_dict(data: Any, source: str = "<dict>") -> ModelSet:
     fmt = data.get("format", FORMAT)
     if fmt != FORMAT:
         raise ModelFileError(f"{source}: format: expected {FORMAT!r}, got {fmt!r}")
+    form = data.get("form", DEFAULT_FORM)
+    if form not in FORMS:
+        raise ModelFileError(f"{source}: form: expected one of {list(FORMS)}, got {form!r}")
     dt = _num(data.get("sample_time", 0.04), f"{source}: sample_time")
     if dt <= 0:
         raise ModelFileError(f"{source}: sample_time: must be > 0, got {dt}")
@@ -246,7 +274,7 @@ def models_from_dict(data: Any, source: str = "<dict>") -> ModelSet:
     prov = data.get("provenance") or {}
     if not isinstance(prov, dict):
         raise ModelFileError(f"{source}: provenance: expected a mapping, got {prov!r}")
-    return ModelSet(joints, dt, {str(k): str(v) for k, v in units.items()}, dict(prov))
+    return ModelSet(joints, dt, {str(k): str(v) for k, v in units.items()}, dict(prov), str(form))
 
 
 def load_models(path: str | Path | None = None) -> ModelSet:
@@ -284,7 +312,7 @@ def models_to_dict(ms: ModelSet) -> dict[str, Any]:
                 "a": list(jm.linear.a),
                 "b": list(jm.linear.b),
             }
-            for k in ("rt2", "yic", "aic", "a_se", "b_se", "sigma2", "n_samples", "method"):
+            for k in ("rt2", "yic", "aic", "a_se", "b_se", "sigma2", "n_samples", "method", "y0"):
                 if k in jm.linear_stats:
                     lin[k] = jm.linear_stats[k]
             jd["linear"] = lin
@@ -294,13 +322,14 @@ def models_to_dict(ms: ModelSet) -> dict[str, Any]:
                 "a": [_param_to(p) for p in jm.sdp.a],
                 "b": [_param_to(p) for p in jm.sdp.b],
             }
-            for k in ("rt2", "se", "condition", "sigma2", "n_samples", "method"):
+            for k in ("rt2", "se", "condition", "sigma2", "n_samples", "method", "y0"):
                 if k in jm.sdp_stats:
                     sd[k] = jm.sdp_stats[k]
             jd["sdp"] = sd
         joints[name] = jd
     return {
         "format": FORMAT,
+        "form": ms.form,
         "sample_time": ms.sample_time,
         "units": dict(ms.units),
         "provenance": dict(ms.provenance),

@@ -8,12 +8,19 @@ models' unit) and ``/arm/reference``; publishes ``/arm/dbm/feedforward`` (sensor
 ``effort`` = u, ``position``/``velocity`` = the reference, ``header.stamp`` = the reference's
 stamp) for every valid reference sample. A reference that does not match the plan (by
 time_from_start and position) or carries NaN is rejected with a logged reason and gets no
-output. See :mod:`arm_dbm_model.feedforward` for the timing rule.
+output. See :mod:`arm_dbm_model.feedforward` for the timing rule and the deviation form (the
+start hold gets u = 0, the goal hold the model's holding input).
+
+The whole plan is inverted once, when it arrives (linear models: one convolution and one
+``lfilter`` per joint, < 1 ms for the 81-sample move; SDP models: the per-step inverse, and the
+bounded inverse capped at ``feedforward.SDP_BOUNDED_NFEV`` evaluations where it saturates), so
+each reference is a table look-up.
 """
 
 from __future__ import annotations
 
 import sys
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -55,6 +62,7 @@ class DbmFeedforwardNode(Node):
 
     def on_plan(self, msg: JointTrajectory) -> None:
         """Invert the models over a new plan."""
+        t0 = time.perf_counter()
         try:
             times = [_dur(p.time_from_start) for p in msg.points]
             pos = [list(p.positions) for p in msg.points]
@@ -63,7 +71,11 @@ class DbmFeedforwardNode(Node):
             self.planner.plan = None
             self.get_logger().error(f"planned trajectory rejected: {exc}")
             return
-        self.get_logger().info(f"plan of {len(times)} samples inverted ({table.methods})")
+        ms = 1e3 * (time.perf_counter() - t0)
+        form = self.planner.models.form
+        self.get_logger().info(
+            f"plan of {len(times)} samples inverted in {ms:.1f} ms ({table.methods}, form {form})"
+        )
 
     def on_reference(self, msg: JointTrajectory) -> None:
         """One reference sample -> one feedforward message (or a logged rejection)."""

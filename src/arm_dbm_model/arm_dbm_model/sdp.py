@@ -34,7 +34,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .sriv import DataError, Experiment, as_experiments, check_data
+from .sriv import DataError, Experiment, as_experiments, check_data, to_form
 from .tf import ModelError, TransferFunction
 
 FloatArray = NDArray[np.float64]
@@ -329,6 +329,8 @@ class SDPResult:
     warnings: list[str]
     stages: dict[str, SDPModel] = field(default_factory=dict, repr=False)
     n_samples: int = 0
+    form: str = "deviation"
+    y0: tuple[float, ...] = ()  # operating point subtracted per experiment (deg)
 
 
 def template(
@@ -434,7 +436,13 @@ def _linear_start(model: SDPModel, exps: Sequence[Experiment], sample_time: floa
     from .sriv import sriv
 
     try:
-        lin = sriv([e.u for e in exps], [e.y for e in exps], model.structure, sample_time=sample_time)
+        lin = sriv(  # the records are already in the model's form
+            [e.u for e in exps],
+            [e.y for e in exps],
+            model.structure,
+            sample_time=sample_time,
+            form="absolute",
+        )
     except (ValueError, np.linalg.LinAlgError):
         return None
     vals = list(lin.model.a) + list(lin.model.b)
@@ -456,11 +464,16 @@ def sdp_fit(
     warn_cond: float = WARN_COND,
     refuse_cond: float = REFUSE_COND,
     max_nfev: int = 200,
+    form: str = "deviation",
 ) -> SDPResult:
-    """Estimate an SDP model (LS, iterative IV, simulation-error refinement); see module docstring."""
+    """Estimate an SDP model (LS, iterative IV, simulation-error refinement); see module docstring.
+
+    ``form='deviation'`` (default) fits y - y0 per experiment, output states included (the
+    y-states of the model are deviations too); ``'absolute'`` fits the angles as they are.
+    """
     from scipy.optimize import least_squares
 
-    exps = as_experiments(u, y)
+    exps, y0 = to_form(as_experiments(u, y), form)
     check_data(exps, structure)
     at = [t if isinstance(t, SDPTermSpec) else SDPTermSpec.parse(t) for t in a_terms]
     bt = [t if isinstance(t, SDPTermSpec) else SDPTermSpec.parse(t) for t in b_terms]
@@ -546,4 +559,4 @@ def sdp_fit(
             pass
     if not np.all(np.isfinite(final.simulate_data(exps[0].u, exps[0].y))):
         warnings.append("the estimated SDP model's simulation diverges on the estimation data")
-    return SDPResult(final, jac_se, rt2, sigma2, cond, warnings, stages, int(r.size))
+    return SDPResult(final, jac_se, rt2, sigma2, cond, warnings, stages, int(r.size), form, y0)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .sriv import DataError, SrivResult, as_experiments, sriv
+from .sriv import DataError, SrivResult, as_experiments, sriv, to_form
 
 #: Default R_T^2 tolerance of the selection rule.
 RT2_TOL = 0.002
@@ -81,9 +81,14 @@ def structure_search(
     sample_time: float = 0.04,
     rt2_tol: float = RT2_TOL,
     max_pole: float = MAX_POLE,
+    form: str = "deviation",
 ) -> SearchResult:
-    """Estimate every structure and pick one by the documented rule (module docstring)."""
+    """Estimate every structure and pick one by the documented rule (module docstring).
+
+    ``form``: ``deviation`` (default: y - y0 per experiment) or ``absolute`` (see :func:`sriv.to_form`).
+    """
     exps = as_experiments(u, y)
+    to_form(exps, form)  # validates ``form`` before the loop
     cands = list(structures) if structures is not None else candidates()
     if not cands:
         raise ValueError("no candidate structures")
@@ -92,7 +97,9 @@ def structure_search(
     first_data_error: DataError | None = None
     for s in cands:
         try:
-            results.append(sriv([e.u for e in exps], [e.y for e in exps], s, sample_time=sample_time))
+            results.append(
+                sriv([e.u for e in exps], [e.y for e in exps], s, sample_time=sample_time, form=form)
+            )
         except DataError as exc:
             first_data_error = first_data_error or exc
             failed.append((tuple(s), str(exc)))  # type: ignore[arg-type]

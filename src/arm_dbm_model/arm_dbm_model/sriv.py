@@ -75,6 +75,8 @@ class SrivResult:
     n_samples: int
     method: str = "sriv"
     history: list[FloatArray] = field(default_factory=list, repr=False)
+    form: str = "deviation"
+    y0: tuple[float, ...] = ()  # operating point subtracted per experiment (deg); zeros if absolute
 
     @property
     def structure(self) -> tuple[int, int, int]:
@@ -118,6 +120,39 @@ def as_experiments(
     if not out:
         raise DataError("no data")
     return out
+
+
+FORMS = ("deviation", "absolute")
+
+
+def operating_point(u: ArrayLike, y: ArrayLike) -> float:
+    """The operating point y0 of one record: y at the first sample whose input is non-zero.
+
+    That is the angle at which the joint was released (the gearbox brake holds a joint whose
+    drive is zero; the input of sample k first acts on y_{k+d}, so y at that sample is still the
+    release angle). A record whose input is never zero-free at the start but non-zero from sample
+    0 gives y[0]; a record with no non-zero input gives y[0] too.
+    """
+    uu = np.asarray(u, dtype=np.float64).ravel()
+    yy = np.asarray(y, dtype=np.float64).ravel()
+    if yy.size == 0:
+        raise DataError("empty record: no operating point")
+    nz = np.flatnonzero(uu != 0.0)
+    return float(yy[int(nz[0])] if nz.size and int(nz[0]) < yy.size else yy[0])
+
+
+def to_form(exps: Sequence[Experiment], form: str) -> tuple[list[Experiment], tuple[float, ...]]:
+    """Experiments in the model's form and the operating points subtracted.
+
+    ``deviation`` (default everywhere): y - y0 per experiment, y0 = :func:`operating_point`;
+    ``absolute``: unchanged (y0 = 0). Table 2's models are deviation models (docs/DBM.md).
+    """
+    if form not in FORMS:
+        raise DataError(f"form: expected one of {list(FORMS)}, got {form!r}")
+    if form == "absolute":
+        return list(exps), tuple(0.0 for _ in exps)
+    y0 = tuple(operating_point(e.u, e.y) for e in exps)
+    return [Experiment(e.u, e.y - c) for e, c in zip(exps, y0)], y0
 
 
 def check_data(exps: Sequence[Experiment], structure: Sequence[int], min_rows: int = 20) -> None:
@@ -261,9 +296,10 @@ def arx(
     y: ArrayLike | Sequence[ArrayLike],
     structure: Sequence[int],
     sample_time: float = 0.04,
+    form: str = "deviation",
 ) -> SrivResult:
     """Linear least-squares ARX estimate (equation error), with the same statistics as SRIV."""
-    exps = as_experiments(u, y)
+    exps, y0 = to_form(as_experiments(u, y), form)
     n, m, d = (int(v) for v in structure)
     _check_structure(n, m, d)
     check_data(exps, (n, m, d))
@@ -274,7 +310,7 @@ def arx(
     model = TransferFunction.from_structure((n, m, d), theta, sample_time)
     sigma2, rt2, yic, aic, cov, se, N = _stats(model, exps, Phi.T @ Phi)
     # ARX's own covariance uses the equation-error variance; keep P* comparable instead.
-    return SrivResult(model, se, cov, sigma2, rt2, yic, aic, 0, True, N, method="arx")
+    return SrivResult(model, se, cov, sigma2, rt2, yic, aic, 0, True, N, method="arx", form=form, y0=y0)
 
 
 def _check_structure(n: int, m: int, d: int) -> None:
@@ -309,10 +345,13 @@ def sriv(
     max_iter: int = 30,
     radius: float = PREFILTER_RADIUS,
     estimate_ic: bool = True,
+    form: str = "deviation",
 ) -> SrivResult:
     """SRIV estimate of ``y = B/A u_{k-d}`` from one or several experiments.
 
     ``u``/``y`` are arrays (one experiment) or equal-length lists of arrays (several).
+    ``form='deviation'`` (default) fits y - y0 per experiment (:func:`to_form`); ``'absolute'``
+    fits the angles as they are.
     Raises :class:`DataError` for unusable data and :class:`ModelError` for a bad structure.
 
     Implementation (the algorithm of the module docstring, arranged for speed; a test pins it to
@@ -324,7 +363,7 @@ def sriv(
     equations ``[sum phi-hat* phi*^T] theta = sum phi-hat* y*`` and the information matrix
     ``sum phi-hat* phi-hat*^T`` in one product.
     """
-    exps = as_experiments(u, y)
+    exps, y0 = to_form(as_experiments(u, y), form)
     n, m, d = (int(v) for v in structure)
     _check_structure(n, m, d)
     check_data(exps, (n, m, d))
@@ -413,4 +452,6 @@ def sriv(
                 info = np.linalg.pinv(np.linalg.pinv(info)[:nth, :nth])
     model = TransferFunction.from_structure((n, m, d), theta, sample_time)
     sigma2, rt2, yic, aic, cov, se, Nrows = _stats(model, exps, info)
-    return SrivResult(model, se, cov, sigma2, rt2, yic, aic, it, converged, Nrows, history=history)
+    return SrivResult(
+        model, se, cov, sigma2, rt2, yic, aic, it, converged, Nrows, history=history, form=form, y0=y0
+    )

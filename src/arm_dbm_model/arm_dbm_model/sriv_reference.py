@@ -27,6 +27,7 @@ from .sriv import (
     as_experiments,
     check_data,
     stabilise,
+    to_form,
 )
 from .tf import ModelError, TransferFunction
 
@@ -111,9 +112,10 @@ def sriv_reference(
     max_iter: int = 30,
     radius: float = PREFILTER_RADIUS,
     estimate_ic: bool = True,
+    form: str = "deviation",
 ) -> SrivResult:
     """The straightforward SRIV (same arguments and result as :func:`arm_dbm_model.sriv.sriv`)."""
-    exps = as_experiments(u, y)
+    exps, y0 = to_form(as_experiments(u, y), form)
     n, m, d = (int(v) for v in structure)
     _check_structure(n, m, d)
     check_data(exps, (n, m, d))
@@ -189,4 +191,6 @@ def sriv_reference(
                 info = np.linalg.pinv(np.linalg.pinv(info)[:nth, :nth])
     model = TransferFunction.from_structure((n, m, d), theta, sample_time)
     sigma2, rt2, yic, aic, cov, se, Nrows = _stats_reference(model, exps, info)
-    return SrivResult(model, se, cov, sigma2, rt2, yic, aic, it, converged, Nrows, history=history)
+    return SrivResult(
+        model, se, cov, sigma2, rt2, yic, aic, it, converged, Nrows, history=history, form=form, y0=y0
+    )

@@ -29,7 +29,7 @@ def test_plan_table_tracks_after_delay() -> None:
         y = simulate_inputs(mdl, tab.u[:, c], tab.positions_deg[0, c])
         target = np.r_[tab.positions_deg[:, c], np.full(tab.u.shape[0] - N, tab.positions_deg[-1, c])]
         assert np.max(np.abs(y[d + 1 :] - target[d + 1 :])) < 1e-9
-        assert tab.u[0, c] == pytest.approx(mdl.steady_input(tab.positions_deg[0, c]))  # holds the start
+        assert tab.u[0, c] == 0.0  # deviation form: at rest at the start, no holding input
 
 
 def test_lookup_rules() -> None:

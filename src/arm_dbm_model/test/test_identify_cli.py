@@ -55,7 +55,23 @@ def test_csv_fixed_and_search(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     est = ms.joints["slew"].linear
     assert est is not None and np.max(np.abs(est.theta - MODELS["slew"].theta) / 0.0107) < 0.05
     assert fig.stat().st_size > 10_000
-    assert main([str(csv), "--out", str(out), "--joints", "shoulder", "--max-n", "2", "--max-m", "2"]) == 0
+    assert (
+        main(
+            [
+                str(csv),
+                "--out",
+                str(out),
+                "--joints",
+                "shoulder",
+                "--max-n",
+                "2",
+                "--max-m",
+                "2",
+                "--absolute",
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "chosen: [1, 1, 4]" in text and "R_T^2" in text
     assert load_models(out).joints["shoulder"].linear.structure == (1, 1, 4)  # type: ignore[union-attr]

@@ -91,6 +91,15 @@ def test_feedforward_node(
     planner.set_plan(JOINT_NAMES, 0.04 * np.arange(n), q)
     expect = [planner.lookup(JOINT_NAMES, 0.04 * k, q[k])[0] for k in seq]
     assert np.allclose(np.array([m.effort for m in got]), np.array(expect), atol=1e-9)
+    # deviation form: the start hold is at rest (u = 0); the goal hold gets the model's holding input
+    for m in got[:4]:
+        assert list(m.effort) == [0.0] * 4
+    models = load_models()
+    dq = np.degrees(q[-1] - q[0])
+    for c, j in enumerate(JOINT_NAMES):
+        mdl = models.model(j)
+        hold = 0.0 if mdl.is_integrator() else mdl.a_at_one() * dq[c] / mdl.b_at_one()  # type: ignore[union-attr]
+        assert got[-1].effort[c] == pytest.approx(hold, abs=1e-9)
     assert all(abs(v) <= 100 for m in got for v in m.effort)
     node.destroy_node()
 

@@ -25,7 +25,9 @@ def test_multilevel_sdp_slew_fit_validates() -> None:
     assert TRUE is not None
     u = prbs_multilevel(2000, clock=3, seed=1)
     y, _ = noisy(u, 1)
-    res = sdp_fit(u, y, (2, 1, 1), TERMS_A, TERMS_B)
+    res = sdp_fit(
+        u, y, (2, 1, 1), TERMS_A, TERMS_B, form="absolute"
+    )  # data about y0 = 0 with noise on the release sample: the known operating point 0
     assert res.warnings == []
     assert res.rt2 > 0.99
     uv = prbs_multilevel(2000, clock=3, seed=11)  # fresh validation data

@@ -21,7 +21,9 @@ def rel_err(est: TransferFunction, true: TransferFunction) -> float:
 def test_sriv_recovers_table2_at_fixed_structure(joint: str) -> None:
     true = MODELS[joint]
     u, y, _ = simulate(true)
-    res = sriv(u, y, true.structure)
+    res = sriv(
+        u, y, true.structure, form="absolute"
+    )  # data about y0 = 0 with noise on the release sample: the known operating point 0
     assert res.converged and res.iterations <= 10
     assert rel_err(res.model, true) < 0.02
     # The standard errors are honest: the error is within a few of them.
@@ -44,7 +46,7 @@ def test_sriv_several_experiments_and_offset() -> None:
 def test_search_picks_the_shoulder_structure() -> None:
     true = MODELS["shoulder"]
     u, y, _ = simulate(true)
-    sr = structure_search(u, y, candidates(range(1, 3), range(1, 3), range(1, 7)))
+    sr = structure_search(u, y, candidates(range(1, 3), range(1, 3), range(1, 7)), form="absolute")
     assert sr.best.structure == (1, 1, 4)
     assert sr.ranked[0] is sr.best
     text = sr.table(5)
@@ -54,7 +56,7 @@ def test_search_picks_the_shoulder_structure() -> None:
 def test_search_picks_the_slew_structure() -> None:
     true = MODELS["slew"]
     u, y, _ = simulate(true)
-    sr = structure_search(u, y, candidates(range(1, 4), range(1, 3), range(1, 4)))
+    sr = structure_search(u, y, candidates(range(1, 4), range(1, 3), range(1, 4)), form="absolute")
     assert sr.best.structure == (2, 1, 1)
 
 

@@ -31,7 +31,10 @@ def test_fast_sriv_equals_reference_shoulder() -> None:
     u, y, _ = simulate(true, seed=1)
     u2, y2, _ = simulate(true, seed=2)
     for args in ((u, y), ([u, u2[:1200]], [y, y2[:1200] + 25.0])):
-        fast, ref = sriv(*args, true.structure), sriv_reference(*args, true.structure)
+        fast, ref = (
+            sriv(*args, true.structure, form="absolute"),
+            sriv_reference(*args, true.structure, form="absolute"),
+        )
         assert fast.iterations == ref.iterations and fast.converged and ref.converged
         assert fast.n_samples == ref.n_samples
         assert max_rel(fast, ref) < 1e-9
@@ -47,7 +50,10 @@ def test_fast_sriv_equals_reference_second_order(joint: str) -> None:
     # below the standard errors (~0.5 % of the parameters).
     true = MODELS[joint]
     u, y, _ = simulate(true, seed=3)
-    fast, ref = sriv(u, y, true.structure), sriv_reference(u, y, true.structure)
+    fast, ref = (
+        sriv(u, y, true.structure, form="absolute"),
+        sriv_reference(u, y, true.structure, form="absolute"),
+    )
     assert fast.iterations == ref.iterations
     assert max_rel(fast, ref) < 2e-6
     assert np.all(np.abs(fast.model.theta - ref.model.theta) < 1e-3 * fast.se)
@@ -74,9 +80,9 @@ def test_search_with_fast_and_reference_sriv_agrees(joint: str, monkeypatch: pyt
 
     u, y, _ = simulate(MODELS[joint])
     cands = search.candidates(range(1, 3), range(1, 3), range(1, 7))
-    fast = search.structure_search(u, y, cands)
+    fast = search.structure_search(u, y, cands, form="absolute")
     monkeypatch.setattr(search, "sriv", sriv_reference)
-    ref = search.structure_search(u, y, cands)
+    ref = search.structure_search(u, y, cands, form="absolute")
     assert fast.best.structure == ref.best.structure == MODELS[joint].structure
     assert [r.structure for r in fast.ranked[:3]] == [r.structure for r in ref.ranked[:3]]
     by_ref = {r.structure: r for r in ref.ranked}

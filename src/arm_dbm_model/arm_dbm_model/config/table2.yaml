@@ -6,6 +6,9 @@
 # printed "+(1.717e-6 u^2 - 0.7776) y_{k-2}", so a2 = 0.7776 - 1.717e-6 u^2. The nonlinear
 # elbow model acts through u_{k-2} (delay 2) while its linear model has delay 1, as printed.
 format: armlab-dbm-models/1
+# Deviation form: y in the equations is x = y - y_op, y_op the angle where the joint was released
+# from rest (the data were deviations about an operating level; docs/DBM.md "Deviation form").
+form: deviation
 sample_time: 0.04
 units: {y: deg, u: normalized}
 provenance:
