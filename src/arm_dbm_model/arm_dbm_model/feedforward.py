@@ -143,12 +143,16 @@ class FeedforwardPlanner:
         if missing:
             raise ModelError(f"plan: joints {missing} missing (plan has {list(joint_names)})")
         deg = np.degrees(q[:, [list(joint_names).index(j) for j in self.joints]])
+        try:  # the angles the models describe (DH angles, or the motors' absolute angles)
+            ydeg = self.models.to_model_coordinates(deg, self.joints)
+        except KeyError as exc:
+            raise ModelError(f"plan: {exc.args[0]}") from None
         N = t.size
         u = np.zeros((N + TAIL, len(self.joints)))
         methods = {}
         for c, j in enumerate(self.joints):
             mdl = self._models[j]
-            target = np.concatenate([deg[:, c], np.full(TAIL, deg[-1, c])])
+            target = np.concatenate([ydeg[:, c], np.full(TAIL, ydeg[-1, c])])
             target = clamp_start(target, mdl.structure[2])
             u[:, c], methods[j] = invert_joint(mdl, target, self.models.form)
         self.plan = PlanTable(self.joints, t, deg, np.clip(u, -U_LIMIT, U_LIMIT), methods)
@@ -156,10 +160,13 @@ class FeedforwardPlanner:
         return self.plan
 
     def hold_input(self, positions_deg: FloatArray) -> FloatArray:
-        """The constant inputs that hold the given positions (deviation form: 0, at rest)."""
+        """Return the constant inputs that hold the given positions (deviation form: 0, at rest)."""
         out = np.zeros(len(self.joints))
         if self.models.form == "deviation":
             return out
+        positions_deg = self.models.to_model_coordinates(
+            np.asarray(positions_deg, dtype=np.float64)[None, :], self.joints
+        )[0]
         for c, j in enumerate(self.joints):
             mdl = self._models[j]
             lin = mdl.linearised() if isinstance(mdl, SDPModel) else mdl
@@ -246,6 +253,10 @@ def feedforward_sequence(
         raise ModelError(f"ref_deg: expected shape [N, {len(names)}], got {ref.shape}")
     if abs(dt - ms.sample_time) > 0.25 * ms.sample_time:
         raise ModelError(f"dt {dt:g} s differs from the models' sample time {ms.sample_time:g} s")
+    try:  # the angles the models describe (DH angles, or the motors' absolute angles)
+        ref = ms.to_model_coordinates(ref, names)
+    except KeyError as exc:
+        raise ModelError(f"ref_deg: {exc.args[0]}") from None
     moving = np.flatnonzero(np.any(np.abs(ref - ref[0]) > 1e-9, axis=1))
     s0 = int(moving[0]) - 1 if moving.size else ref.shape[0]
     u = np.zeros_like(ref)
@@ -259,6 +270,7 @@ def feedforward_sequence(
     return np.clip(u, -U_LIMIT, U_LIMIT), {
         "model": model,
         "form": ms.form,
+        "coordinates": ms.coordinates,
         "methods": methods,
         "joints": list(names),
         "models_file": str(models_file) if models_file else "table2 (default)",

@@ -36,13 +36,14 @@ from typing import Any
 
 import numpy as np
 
-from .models_io import JointModels, ModelSet, load_models, save_models
+from arm_description.interfaces import JOINT_NAMES
+
+from .models_io import COORDINATES, DEFAULT_COORDINATES, JointModels, ModelSet, load_models, save_models
 from .sdp import SDPResult, SDPTermSpec, sdp_fit
 from .search import candidates, structure_search
 from .sriv import DataError, SrivResult, operating_point, sriv
 from .tf import ModelError
 
-JOINT_NAMES = ("slew", "shoulder", "elbow", "wrist")
 MIN_SAMPLES = 50
 
 
@@ -162,7 +163,7 @@ def check_series(joint: str, u: np.ndarray, y: np.ndarray) -> None:
 
 
 def sdp_terms_for(joint: str) -> tuple[tuple[int, int, int], list[SDPTermSpec], list[SDPTermSpec]]:
-    """The SDP layout (structure and state terms) of Table 2's model of ``joint``."""
+    """Return the SDP layout (structure and state terms) of Table 2's model of ``joint``."""
     table = load_models()
     if joint not in table.joints or table.joints[joint].sdp is None:
         raise UsageError(
@@ -204,7 +205,7 @@ def _figure(
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command line."""
+    """Build the command-line parser."""
     ap = argparse.ArgumentParser(prog="dbm_identify", description=__doc__.split("\n\n")[0])
     ap.add_argument(
         "data", metavar="DATA", help="rosbag2 directory / .mcap file, or CSV with u_<joint>, y_<joint>"
@@ -216,6 +217,15 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--max-n", type=int, default=3, help="search: largest n (default 3)")
     ap.add_argument("--max-m", type=int, default=3, help="search: largest m (default 3)")
     ap.add_argument("--max-delay", type=int, default=6, help="search: largest delay (default 6)")
+    ap.add_argument(
+        "--coordinates", choices=COORDINATES, default=DEFAULT_COORDINATES,
+        help="y = the DH joint angle (joint, default) or the angle the joint's motor drives "
+        "(motor: q = [th1, th2, th2+th3, th2+th3+th4], needs all four joints; docs/DBM.md)",
+    )
+    ap.add_argument(
+        "--min-delay", type=int, default=1,
+        help="search: smallest delay (default 1: the input applied during [t_k, t_k+1) cannot move y_k)",
+    )
     ap.add_argument("--rt2-tol", type=float, default=0.002, help="selection rule tolerance (default 0.002)")
     ap.add_argument("--sdp", action="store_true", help="also fit SDP models (Table 2's state terms)")
     ap.add_argument("--figure", metavar="PATH", help="write a Fig. 7-style figure (PNG/PDF/SVG)")
@@ -239,6 +249,8 @@ def run(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if not (math.isfinite(args.dt) and args.dt > 0):
         raise UsageError(f"--dt: must be > 0, got {args.dt}")
+    if not 0 <= args.min_delay <= args.max_delay:
+        raise UsageError(f"--min-delay {args.min_delay}: must lie in 0..--max-delay ({args.max_delay})")
     joints = [j.strip() for j in args.joints.split(",") if j.strip()] if args.joints else None
     data = Path(args.data)
     if not data.exists():
@@ -255,6 +267,15 @@ def run(argv: Sequence[str] | None = None) -> int:
         source = f"CSV {data.name}"
     for j, (u, y) in series.items():
         check_series(j, u, y)
+    if args.coordinates == "motor":
+        if sorted(series) != sorted(JOINT_NAMES):
+            raise UsageError(f"--coordinates motor needs all of {list(JOINT_NAMES)}, got {sorted(series)}")
+        names = list(series)
+        ys = ModelSet({}, args.dt, coordinates="motor").to_model_coordinates(
+            np.stack([series[j][1] for j in names], axis=1), names
+        )
+        series = {j: (series[j][0], ys[:, c]) for c, j in enumerate(names)}
+        print("motor coordinates: y = the absolute angle each motor drives (q = th2+th3 for the elbow ...)")
     if args.structure is not None:
         n, m, d = args.structure
         if n < 0 or m < 1 or d < 0:
@@ -281,7 +302,9 @@ def run(argv: Sequence[str] | None = None) -> int:
                 )
             else:
                 cands = candidates(
-                    range(1, args.max_n + 1), range(1, args.max_m + 1), range(0, args.max_delay + 1)
+                    range(1, args.max_n + 1),
+                    range(1, args.max_m + 1),
+                    range(args.min_delay, args.max_delay + 1),
                 )
                 sr = structure_search(u, y, cands, sample_time=args.dt, rt2_tol=args.rt2_tol, form=form)
                 print(sr.table(args.top))
@@ -338,6 +361,7 @@ def run(argv: Sequence[str] | None = None) -> int:
         joint_models,
         args.dt,
         form=form,
+        coordinates=args.coordinates,
         provenance={
             "source": source,
             "tool": "dbm_identify (arm_dbm_model)",

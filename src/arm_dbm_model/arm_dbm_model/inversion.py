@@ -269,8 +269,10 @@ def invert_sdp(
     bounds: tuple[float, float] = (-U_LIMIT, U_LIMIT),
     form: str = "deviation",
 ) -> InverseResult:
-    """Per-step exact inverse of an SDP model (module docstring); in deviation form the output
-    states of the parameters are deviations too."""
+    """Invert an SDP model exactly, step by step (see the module docstring).
+
+    In deviation form the output states of the parameters are deviations too.
+    """
     _, m, d = model.structure
     if model.b[0].value(0.0) == 0 and all(c == 0 for c in model.b[0].coeffs):
         raise ModelError("b1 = 0: the SDP model cannot be inverted at its delay")

@@ -12,7 +12,12 @@ with ``y_k = -a1 y_{k-1} - ... + b1 u_{k-d} + ... + bm u_{k-d-m+1}``. The keys t
   form y in the equations is the deviation x = y - y_op from the operating point y_op, the angle
   at which the joint was released from rest (identification: y at the first sample with a
   non-zero input, per experiment; feedforward: the plan's first sample), output states of SDP
-  parameters included; ``absolute``: y is the joint angle itself. ``format``
+  parameters included; ``absolute``: y is the joint angle itself. ``coordinates`` (``joint``,
+  the default when absent, or ``motor``): ``joint`` models the DH angle theta of each joint
+  (eq. 1, what the potentiometers read); ``motor`` models the absolute link angle each motor
+  drives, q = [th1, th2, th2+th3, th2+th3+th4] (the elbow and wrist are belt-driven from the base,
+  DESIGN.md section 2), which removes the coupling of the other joints from the elbow's and
+  wrist's outputs; a ``motor`` file needs all four joints. ``format``
   (``armlab-dbm-models/1``), ``sample_time`` (s, default 0.04),
   ``units`` (``{y: deg, u: normalized}``), ``provenance`` (free mapping: source, tool,
   created, data, notes);
@@ -33,16 +38,20 @@ This module knows nothing of ROS.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
+from arm_description.interfaces import JOINT_NAMES
+from arm_description.kinematics import motor_angles
+
 from .sdp import SDPModel, SDPParam, State
-from .tf import ModelError, TransferFunction
+from .tf import FloatArray, ModelError, TransferFunction
 
 FORMAT = "armlab-dbm-models/1"
 LINEAR_KEYS = {
@@ -60,7 +69,10 @@ LINEAR_KEYS = {
     "y0",
 }
 SDP_KEYS = {"structure", "a", "b", "rt2", "se", "condition", "sigma2", "n_samples", "method", "y0"}
-TOP_KEYS = {"format", "form", "sample_time", "units", "provenance", "joints"}
+TOP_KEYS = {"format", "form", "coordinates", "sample_time", "units", "provenance", "joints"}
+#: ``coordinates``: which angle y is (docs/DBM.md); ``joint`` when a file does not say.
+COORDINATES = ("joint", "motor")
+DEFAULT_COORDINATES = "joint"
 FORMS = ("deviation", "absolute")
 #: ``form`` when a file does not say (Table 2 is a deviation model: docs/DBM.md).
 DEFAULT_FORM = "deviation"
@@ -89,9 +101,22 @@ class ModelSet:
     units: dict[str, str] = field(default_factory=lambda: {"y": "deg", "u": "normalized"})
     provenance: dict[str, Any] = field(default_factory=dict)
     form: str = DEFAULT_FORM
+    coordinates: str = DEFAULT_COORDINATES
+
+    def to_model_coordinates(self, deg: FloatArray, names: Sequence[str]) -> FloatArray:
+        """Joint angles ``deg`` [N, len(names)] (DH, degrees) in the coordinates the models use."""
+        out = np.array(deg, dtype=np.float64, copy=True)
+        if self.coordinates == "joint":
+            return out
+        if sorted(names) != sorted(JOINT_NAMES):
+            raise KeyError(f"motor-coordinate models need all of {list(JOINT_NAMES)}, got {list(names)}")
+        idx = [list(names).index(j) for j in JOINT_NAMES]
+        q = motor_angles(out[:, idx])
+        out[:, idx] = q
+        return out
 
     def model(self, joint: str, kind: str = "linear") -> TransferFunction | SDPModel:
-        """The ``kind`` ('linear' | 'sdp') model of ``joint``; KeyError with a clear message."""
+        """Return the ``kind`` ('linear' | 'sdp') model of ``joint``; KeyError with a clear message."""
         if joint not in self.joints:
             raise KeyError(f"no models for joint {joint!r} (have {sorted(self.joints)})")
         jm = self.joints[joint]
@@ -104,7 +129,7 @@ class ModelSet:
 
 
 def default_models_path() -> Path:
-    """The shipped Table 2 file (installed with the package)."""
+    """Return the shipped Table 2 file (installed with the package)."""
     return Path(str(resources.files("arm_dbm_model") / "config" / "table2.yaml"))
 
 
@@ -244,6 +269,9 @@ def models_from_dict(data: Any, source: str = "<dict>") -> ModelSet:
     form = data.get("form", DEFAULT_FORM)
     if form not in FORMS:
         raise ModelFileError(f"{source}: form: expected one of {list(FORMS)}, got {form!r}")
+    coords = data.get("coordinates", DEFAULT_COORDINATES)
+    if coords not in COORDINATES:
+        raise ModelFileError(f"{source}: coordinates: expected one of {list(COORDINATES)}, got {coords!r}")
     dt = _num(data.get("sample_time", 0.04), f"{source}: sample_time")
     if dt <= 0:
         raise ModelFileError(f"{source}: sample_time: must be > 0, got {dt}")
@@ -274,7 +302,12 @@ def models_from_dict(data: Any, source: str = "<dict>") -> ModelSet:
     prov = data.get("provenance") or {}
     if not isinstance(prov, dict):
         raise ModelFileError(f"{source}: provenance: expected a mapping, got {prov!r}")
-    return ModelSet(joints, dt, {str(k): str(v) for k, v in units.items()}, dict(prov), str(form))
+    if coords == "motor" and sorted(joints) != sorted(JOINT_NAMES):
+        raise ModelFileError(
+            f"{source}: coordinates: motor needs models for all of {list(JOINT_NAMES)}, got {sorted(joints)}"
+        )
+    units_s = {str(k): str(v) for k, v in units.items()}
+    return ModelSet(joints, dt, units_s, dict(prov), str(form), str(coords))
 
 
 def load_models(path: str | Path | None = None) -> ModelSet:
@@ -302,7 +335,7 @@ def _param_to(p: SDPParam) -> Any:
 
 
 def models_to_dict(ms: ModelSet) -> dict[str, Any]:
-    """The YAML-ready mapping of a :class:`ModelSet`."""
+    """Return the YAML-ready mapping of a :class:`ModelSet`."""
     joints: dict[str, Any] = {}
     for name, jm in ms.joints.items():
         jd: dict[str, Any] = {}
@@ -330,6 +363,7 @@ def models_to_dict(ms: ModelSet) -> dict[str, Any]:
     return {
         "format": FORMAT,
         "form": ms.form,
+        **({"coordinates": ms.coordinates} if ms.coordinates != DEFAULT_COORDINATES else {}),
         "sample_time": ms.sample_time,
         "units": dict(ms.units),
         "provenance": dict(ms.provenance),

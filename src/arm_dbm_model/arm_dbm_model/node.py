@@ -29,7 +29,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from arm_description.interfaces import DBM_FEEDFORWARD, PLANNED_TRAJECTORY, REFERENCE
-from arm_description.ros_common import control_qos, latched_qos
+from arm_description.ros_common import ParameterFailure, control_qos, init_ros, latched_qos, parameter_errors
 
 from .feedforward import FeedforwardPlanner
 from .models_io import ModelFileError, default_models_path, load_models
@@ -106,13 +106,19 @@ class DbmFeedforwardNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM."""
-    rclpy.init(args=args)
+    try:
+        init_ros(args, "dbm_feedforward")
+    except ParameterFailure as exc:
+        return exc.report()
     node = None
     try:
-        node = DbmFeedforwardNode()
+        with parameter_errors("dbm_feedforward"):
+            node = DbmFeedforwardNode()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ParameterFailure as exc:
+        return exc.report()
     except (ModelFileError, ModelError) as exc:
         print(f"error: dbm_feedforward: {exc}", file=sys.stderr)
         return 2

@@ -80,7 +80,7 @@ class State:
         return cls(sig, lag)  # type: ignore[arg-type]
 
     def __str__(self) -> str:
-        """The canonical text form, e.g. ``u[k-1]``."""
+        """Return the canonical text form, e.g. ``u[k-1]``."""
         return f"{self.signal}[k]" if self.lag == 0 else f"{self.signal}[k-{self.lag}]"
 
 
@@ -117,7 +117,7 @@ class SDPParam:
         return out
 
     def poly(self) -> np.polynomial.Polynomial:
-        """The parameter as a numpy Polynomial in chi."""
+        """Return the parameter as a numpy Polynomial in chi."""
         deg = max(self.powers)
         c = np.zeros(deg + 1)
         for ci, p in zip(self.coeffs, self.powers):
@@ -149,7 +149,7 @@ class SDPModel:
 
     @property
     def structure(self) -> tuple[int, int, int]:
-        """The triad ``(n, m, d)``."""
+        """Return the triad ``(n, m, d)``."""
         return (len(self.a), len(self.b), int(self.delay))
 
     @property
@@ -170,7 +170,7 @@ class SDPModel:
         return np.array([c for p in self.params for c in p.coeffs])
 
     def with_coeffs(self, theta: ArrayLike) -> SDPModel:
-        """Same structure and states, new coefficients."""
+        """Return the same structure and states with new coefficients."""
         th = np.asarray(theta, dtype=np.float64)
         out = []
         i = 0
@@ -184,7 +184,7 @@ class SDPModel:
         return SDPModel(tuple(out[:n]), tuple(out[n:]), self.delay, self.sample_time)
 
     def linearised(self, chi: float = 0.0) -> TransferFunction:
-        """The frozen-parameter TF with every state at ``chi`` (default the constant terms)."""
+        """Return the frozen-parameter TF with every state at ``chi`` (default the constant terms)."""
         return TransferFunction(
             tuple(p.value(chi) for p in self.a),
             tuple(p.value(chi) for p in self.b),
@@ -339,7 +339,7 @@ def template(
     b_terms: Sequence[SDPTermSpec],
     sample_time: float = 0.04,
 ) -> SDPModel:
-    """An SDP model with zero coefficients for the given terms."""
+    """Return an SDP model with zero coefficients for the given terms."""
     n, m, d = (int(v) for v in structure)
     if len(a_terms) != n or len(b_terms) != m:
         raise ModelError(

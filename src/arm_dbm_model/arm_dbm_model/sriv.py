@@ -80,17 +80,17 @@ class SrivResult:
 
     @property
     def structure(self) -> tuple[int, int, int]:
-        """The triad ``(n, m, d)``."""
+        """Return the triad ``(n, m, d)``."""
         return self.model.structure
 
     @property
     def a_se(self) -> list[float]:
-        """Standard errors of a1..an."""
+        """Return the standard errors of a1..an."""
         return [float(v) for v in self.se[: self.model.n]]
 
     @property
     def b_se(self) -> list[float]:
-        """Standard errors of b1..bm."""
+        """Return the standard errors of b1..bm."""
         return [float(v) for v in self.se[self.model.n :]]
 
 
@@ -126,7 +126,7 @@ FORMS = ("deviation", "absolute")
 
 
 def operating_point(u: ArrayLike, y: ArrayLike) -> float:
-    """The operating point y0 of one record: y at the first sample whose input is non-zero.
+    """Return the operating point y0 of one record: y at the first sample whose input is non-zero.
 
     That is the angle at which the joint was released (the gearbox brake holds a joint whose
     drive is zero; the input of sample k first acts on y_{k+d}, so y at that sample is still the
@@ -238,14 +238,14 @@ def _regressors(y: FloatArray, u: FloatArray, n: int, m: int, d: int, start: int
 
 
 def _impulse(length: int) -> FloatArray:
-    """Unit impulse at sample 0."""
+    """Return a unit impulse at sample 0."""
     imp = np.zeros(length)
     imp[0] = 1.0
     return imp
 
 
 def _variance(x: FloatArray) -> float:
-    """Population variance (as ``numpy.var``), with fewer temporaries."""
+    """Compute the population variance (as ``numpy.var``), with fewer temporaries."""
     xc = x - float(x.sum()) / x.size
     return float(xc @ xc) / x.size
 
@@ -319,7 +319,7 @@ def _check_structure(n: int, m: int, d: int) -> None:
 
 
 def _solve_small(a: FloatArray, b: FloatArray) -> FloatArray | None:
-    """``a x = b`` by LAPACK ``dgesv`` (what ``numpy.linalg.solve`` calls, without its overhead).
+    """Solve ``a x = b`` by LAPACK ``dgesv`` (what ``numpy.linalg.solve`` calls, without its overhead).
 
     Returns ``None`` for an exactly singular ``a`` (where ``numpy.linalg.solve`` raises).
     """

@@ -35,8 +35,11 @@ FloatArray = NDArray[np.float64]
 
 
 def simulate_fit_reference(model: TransferFunction, u: FloatArray, y: FloatArray) -> FloatArray:
-    """Deterministic simulation with least-squares initial outputs (the ``ic="fit"`` branch of
-    :meth:`TransferFunction.simulate_data` as first written: lstsq on the N x n basis)."""
+    """Simulate deterministically with least-squares initial outputs.
+
+    This is the ``ic="fit"`` branch of :meth:`TransferFunction.simulate_data` as first written:
+    lstsq on the N x n basis.
+    """
     s = model.start
     if model.n == 0:
         return model.simulate_data(u, y)
@@ -114,7 +117,7 @@ def sriv_reference(
     estimate_ic: bool = True,
     form: str = "deviation",
 ) -> SrivResult:
-    """The straightforward SRIV (same arguments and result as :func:`arm_dbm_model.sriv.sriv`)."""
+    """Run the straightforward SRIV (same arguments and result as :func:`arm_dbm_model.sriv.sriv`)."""
     exps, y0 = to_form(as_experiments(u, y), form)
     n, m, d = (int(v) for v in structure)
     _check_structure(n, m, d)

@@ -16,7 +16,7 @@ NOISE = 0.05
 
 
 def table2() -> dict[str, TransferFunction]:
-    """The linear Table 2 models."""
+    """Return the linear Table 2 models."""
     ms = load_models()
     return {j: jm.linear for j, jm in ms.joints.items() if jm.linear is not None}
 

@@ -45,7 +45,7 @@ def _as_1d(x: ArrayLike, name: str) -> FloatArray:
 
 
 def _history(hist: ArrayLike | None, length: int, name: str) -> FloatArray:
-    """The last ``length`` history samples (chronological), zero-padded at the far past."""
+    """Return the last ``length`` history samples (chronological), zero-padded at the far past."""
     out = np.zeros(length)
     if hist is None or length == 0:
         return out
@@ -124,12 +124,12 @@ class TransferFunction:
 
     @property
     def m(self) -> int:
-        """Number of numerator coefficients."""
+        """Return the number of numerator coefficients."""
         return len(self.b)
 
     @property
     def structure(self) -> tuple[int, int, int]:
-        """The triad ``(n, m, d)``."""
+        """Return the triad ``(n, m, d)``."""
         return (self.n, self.m, self.delay)
 
     @property

@@ -181,3 +181,16 @@ def test_csv_sdp(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main([str(csv), "--out", str(tmp_path / "b.yaml"), "--structure", "2", "1", "1", "--sdp"]) == 2
     err = capsys.readouterr().err
     assert "condition number" in err and "binary PRBS" in err and not (tmp_path / "b.yaml").exists()
+
+
+def test_min_delay_out_of_range_is_a_usage_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--min-delay above --max-delay is refused with a message naming both options."""
+    csv = tmp_path / "d.csv"
+    rng = np.random.default_rng(0)
+    u = rng.choice([-50.0, 50.0], 300)
+    y = np.cumsum(0.05 * u)
+    csv.write_text("u_slew,y_slew\n" + "\n".join(f"{a},{b}" for a, b in zip(u, y)) + "\n")
+    code = main([str(csv), "--out", str(tmp_path / "m.yaml"), "--min-delay", "5", "--max-delay", "2"])
+    assert code == 2
+    assert "--min-delay 5" in capsys.readouterr().err
+    assert not (tmp_path / "m.yaml").exists()

@@ -30,7 +30,7 @@ def test_maths_modules_without_rclpy() -> None:
         capture_output=True,
         text=True,
         timeout=60,
-        env={"PYTHONPATH": str(PKG), "PATH": "/usr/bin:/bin"},
+        env={"PYTHONPATH": f"{PKG}:{PKG.parent / 'arm_description'}", "PATH": "/usr/bin:/bin"},
     )
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "ok"

@@ -24,6 +24,7 @@ def test_feedforward_node(
 
     from arm_dbm_model.feedforward import FeedforwardPlanner
     from arm_dbm_model.models_io import load_models
+    from arm_dbm_model.tf import TransferFunction
     from arm_description.interfaces import DBM_FEEDFORWARD, JOINT_NAMES, PLANNED_TRAJECTORY, REFERENCE
     from arm_description.ros_common import control_qos, latched_qos, ns_to_time
 
@@ -98,7 +99,8 @@ def test_feedforward_node(
     dq = np.degrees(q[-1] - q[0])
     for c, j in enumerate(JOINT_NAMES):
         mdl = models.model(j)
-        hold = 0.0 if mdl.is_integrator() else mdl.a_at_one() * dq[c] / mdl.b_at_one()  # type: ignore[union-attr]
+        assert isinstance(mdl, TransferFunction)  # the default kind is the linear model
+        hold = 0.0 if mdl.is_integrator() else mdl.a_at_one() * dq[c] / mdl.b_at_one()
         assert got[-1].effort[c] == pytest.approx(hold, abs=1e-9)
     assert all(abs(v) <= 100 for m in got for v in m.effort)
     node.destroy_node()

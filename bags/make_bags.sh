@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Regenerate the runs that ship in bags/ (from the repository root, after `make build`).
+#
+#   bags/identify_physics     identify on the physics sim (2000 samples, lockstep); its models file
+#                             is copied to src/arm_supervisor/config/physics_models.yaml
+#   bags/paper_move_physics   the paper's move through the whole graph on the physics sim + report
+#   bags/paper_move_table2    the same on the table2 plant (Table 2's models as the arm) + report
+#
+# Every ROS process runs under the network rule, inside one private network namespace per run.
+# Logs and graph.json (absolute paths of this machine) are not kept.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+source tools/ros_env.sh          # ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, a ROS_DOMAIN_ID of its own
+set +u; source install/setup.bash; set -u
+bin=install/arm_supervisor/lib/arm_supervisor
+
+if [ "${1:-}" != "--moves-only" ]; then
+  rm -rf bags/identify_physics
+  tools/in_netns.sh "$bin/identify" --plant physics --out bags/identify_physics
+  cp bags/identify_physics/models.yaml src/arm_supervisor/config/physics_models.yaml
+  make build >/dev/null   # install the new physics_models.yaml where the graph looks for it
+fi
+
+for plant in ${PLANTS:-physics table2}; do
+  out=bags/paper_move_$plant
+  rm -rf "$out"
+  extra=""
+  # MOVE_ARGS_<plant> is passed to move, e.g. MOVE_ARGS_table2=--from-current
+  var="MOVE_ARGS_$plant"; extra="${!var:-}"
+  tools/in_netns.sh "$bin/graph" --plant "$plant" --out "$out" ${extra:+-- $extra} \
+    || echo "make_bags: graph exited $? for $plant (see $out/summary.json)"
+  [ -f "$out/bag/metadata.yaml" ] || { echo "make_bags: no bag for $plant" >&2; exit 1; }
+  # graph writes the report only when the move succeeded; write it in any case.
+  [ -f "$out/report/metrics.json" ] || "$bin/compare" "$out/bag" --out "$out/report"
+done
+rm -rf bags/*/logs bags/*/graph.json
+du -sh bags/*/

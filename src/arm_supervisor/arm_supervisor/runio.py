@@ -1,0 +1,671 @@
+"""Load a recorded run (a rosbag2 directory) into aligned numpy arrays, without ROS.
+
+A run is joined sample by sample on ``header.stamp`` (DESIGN.md section 2): every message computed
+for reference sample k (FEM torque and feedforward, DBM feedforward, the servo's command) carries the
+stamp t_k of the ``/joint_states`` message that triggered it. :func:`load_run` returns a :class:`Run`
+whose arrays all have one row per ``/arm/reference`` sample, in stamp order, columns in joint order
+(slew, shoulder, elbow, wrist); a value that was not recorded for a sample is NaN.
+
+Applied-input convention (the bridge's, see ``arm_daq_bridge``): the ``effort`` of the
+``/joint_states`` message stamped t_{k+1} is the u the bridge applied during [t_k, t_{k+1}), i.e.
+the command stamped t_k after the bridge's own limits, watchdog and saturation. So
+
+    applied_u[k] = effort of /joint_states(t_{k+1})      (the next sample's effort)
+
+and ``applied_u`` of the last sample is NaN when the bag ends before t_{k+1}. This is the input the
+plant really received for reference sample k, the same sample the FEM and DBM predictions and the
+command are stamped with, so predictions and ``applied_u`` compare row by row.
+
+Bad bags get a :class:`RunError` that names the bag and what is wrong: missing directory or
+metadata, a truncated or corrupt MCAP file (e.g. after the recorder was SIGKILLed: repair it first),
+a message that does not deserialise, a required topic with no messages, a message whose joint names
+do not match. This module never imports rclpy.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from arm_description.interfaces import (
+    COMMAND,
+    DBM_FEEDFORWARD,
+    FEM_FEEDFORWARD,
+    FEM_TORQUE,
+    JOINT_NAMES,
+    JOINT_STATES,
+    PLANNED_TRAJECTORY,
+    REFERENCE,
+    STATUS,
+    TOPIC_TYPES,
+    stamp_to_ns,
+)
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Topics a run must contain for :func:`load_run` (others are optional).
+REQUIRED_TOPICS: tuple[str, ...] = (REFERENCE, JOINT_STATES)
+
+#: How to fix a truncated bag (the recorder's repair command).
+REPAIR_HINT = "repair it first with `ros2 bag reindex BAG` (or `ros2 run arm_supervisor bag reindex BAG`)"
+
+#: The convention, stated once for reports.
+APPLIED_U_CONVENTION = (
+    "applied u[k] = effort of /joint_states stamped t_(k+1): the input the bridge applied during "
+    "[t_k, t_(k+1)) in response to the command stamped t_k"
+)
+
+
+class RunError(ValueError):
+    """A bag cannot be read as a run; the message names the bag and the problem."""
+
+
+@dataclass(frozen=True)
+class Planned:
+    """The last ``/arm/planned_trajectory`` of a run (DH angles, rad)."""
+
+    stamp_ns: int
+    t: FloatArray  # time_from_start, s
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+
+
+@dataclass(frozen=True)
+class JointStream:
+    """All messages of one JointState topic, sorted by stamp (not joined to the reference)."""
+
+    stamp_ns: IntArray
+    position: FloatArray
+    velocity: FloatArray
+    effort: FloatArray
+
+
+@dataclass(frozen=True)
+class Run:
+    """A recorded run joined on the reference samples' stamps (one row per reference sample)."""
+
+    path: Path
+    stamp_ns: IntArray  # header.stamp of each reference sample
+    ref_q: FloatArray  # reference theta (rad)
+    ref_qd: FloatArray  # reference theta dot (rad/s)
+    ref_qdd: FloatArray  # reference theta double dot (rad/s^2)
+    measured_q: FloatArray  # /joint_states position at t_k (rad)
+    measured_qd: FloatArray  # /joint_states velocity estimate at t_k (rad/s)
+    applied_u: FloatArray  # u applied during [t_k, t_k+1) (see APPLIED_U_CONVENTION)
+    command_u: FloatArray  # /arm/command effort stamped t_k
+    fem_u: FloatArray  # /arm/fem/feedforward effort stamped t_k
+    fem_torque: FloatArray  # /arm/fem/joint_torque effort stamped t_k (motor-side T_q, N m)
+    dbm_u: FloatArray  # /arm/dbm/feedforward effort stamped t_k
+    joint_states: JointStream  # every /joint_states message (for identification runs)
+    commands: JointStream  # every /arm/command message
+    planned: Planned | None
+    topic_counts: dict[str, int]
+    status: dict[str, str]  # key/values of the last /arm/status message (backend, state, ...)
+    metadata: dict[str, Any] = field(default_factory=dict)  # rosbag2 metadata.yaml content
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def n(self) -> int:
+        """Return the number of reference samples."""
+        return int(self.stamp_ns.shape[0])
+
+    @property
+    def t(self) -> FloatArray:
+        """Seconds since the first reference sample."""
+        out: FloatArray = (self.stamp_ns - self.stamp_ns[0]).astype(np.float64) * 1e-9
+        return out
+
+    def has(self, name: str) -> bool:
+        """Tell whether the array ``name`` holds at least one recorded (finite) value."""
+        return bool(np.isfinite(getattr(self, name)).any())
+
+    def move_window(self) -> slice:
+        """Return the samples of the planned move (the paper's 81), or all if none is found.
+
+        The planned trajectory's positions are located inside the reference sequence; if the bag
+        has no planned trajectory, the window runs from the last sample before the reference
+        starts to change to the first sample after it stops changing.
+        """
+        return move_window(self.ref_q, self.planned)
+
+
+def move_window(ref_q: FloatArray, planned: Planned | None, tol: float = 1e-9) -> slice:
+    """Locate the planned move inside a reference sequence (see :meth:`Run.move_window`)."""
+    n = ref_q.shape[0]
+    if planned is not None and 0 < planned.q.shape[0] <= n:
+        m = planned.q.shape[0]
+        for off in range(n - m + 1):
+            if np.nanmax(np.abs(ref_q[off:off + m] - planned.q)) <= tol:
+                return slice(off, off + m)
+    if n < 2:
+        return slice(0, n)
+    moving = np.nonzero(np.any(np.abs(np.diff(ref_q, axis=0)) > 1e-12, axis=1))[0]
+    if moving.size == 0:
+        return slice(0, n)
+    return slice(int(moving[0]), int(moving[-1]) + 2)
+
+
+# ----------------------------------------------------------------------------- reading
+
+
+def _typestore() -> Any:
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _reorder(names: Iterable[str], values: Iterable[float], what: str) -> FloatArray:
+    """Values in JOINT_NAMES order; NaN row if ``values`` is empty; error on unknown names."""
+    names = list(names)
+    vals = np.asarray(list(values), dtype=np.float64)
+    out = np.full(len(JOINT_NAMES), np.nan)
+    if vals.size == 0:
+        return out
+    if len(names) != vals.size:
+        if not names and vals.size == len(JOINT_NAMES):
+            return vals.copy()
+        raise RunError(f"{what}: {len(names)} joint names but {vals.size} values")
+    index = {name: i for i, name in enumerate(names)}
+    missing = [j for j in JOINT_NAMES if j not in index]
+    if missing:
+        raise RunError(f"{what}: joint(s) {missing} missing from names {names}")
+    for j, name in enumerate(JOINT_NAMES):
+        out[j] = vals[index[name]]
+    return out
+
+
+def _check_integrity(path: Path) -> None:
+    """Scan every MCAP file of the bag, chunk CRCs included (rosbags does not check them).
+
+    Uses :func:`arm_supervisor.bagio.scan_mcap`, the recorder's own reader; a truncated file, a bad
+    record or a chunk whose CRC or decompression fails raises :class:`RunError` naming the file.
+    """
+    from .bagio import BagError, scan_mcap
+
+    files = sorted(path.glob("*.mcap")) if path.is_dir() else [path]
+    for f in files:
+        try:
+            res = scan_mcap(f)
+        except BagError as exc:
+            raise RunError(f"{f}: the bag is truncated or corrupt ({exc}); {REPAIR_HINT}") from None
+        bad = [c.error for c in res.chunks if c.error]
+        if res.truncated or res.problem or bad:
+            what = res.problem or bad[0]
+            raise RunError(f"{f}: the bag is {'truncated' if res.truncated else 'corrupt'} ({what}); "
+                           f"{REPAIR_HINT}")
+        problem = _message_index_problem(f)
+        if problem:
+            raise RunError(f"{f}: the bag is corrupt ({problem}); {REPAIR_HINT}")
+
+
+def _message_index_problem(path: Path) -> str:
+    """Check every MessageIndex record against its chunk ('' if all agree), chunk CRCs included.
+
+    The readers use the indexes to find messages; a damaged index (e.g. overwritten bytes between
+    two chunks) would otherwise go unnoticed.
+    """
+    import struct
+
+    from mcap.exceptions import McapError
+    from mcap.records import Chunk, MessageIndex
+    from mcap.stream_reader import StreamReader
+
+    chunk: bytes | None = None
+    try:
+        with path.open("rb") as fh:
+            for rec in StreamReader(fh, emit_chunks=True, validate_crcs=True).records:
+                if isinstance(rec, Chunk):
+                    if rec.compression == "zstd":
+                        import zstandard
+
+                        chunk = zstandard.ZstdDecompressor().decompress(
+                            rec.data, max_output_size=rec.uncompressed_size)
+                    elif rec.compression == "":
+                        chunk = bytes(rec.data)
+                    else:
+                        chunk = None  # lz4 etc.: not produced by armlab's recorder; not checked
+                elif isinstance(rec, MessageIndex) and chunk is not None:
+                    for ts, off in rec.records:
+                        # Message record: opcode (1) length (8) channel (2) sequence (4) log_time (8)
+                        if off < 0 or off + 23 > len(chunk) or chunk[off] != 0x05:
+                            return (f"message index of channel {rec.channel_id} points at byte {off}, "
+                                    "not at a message")
+                        cid = struct.unpack_from("<H", chunk, off + 9)[0]
+                        log = struct.unpack_from("<Q", chunk, off + 15)[0]
+                        if cid != rec.channel_id or log != ts:
+                            return (f"message index of channel {rec.channel_id} disagrees with its chunk "
+                                    f"(entry {ts} ns at byte {off})")
+    except (McapError, ValueError, OSError, struct.error) as exc:
+        return f"{type(exc).__name__}: {exc}"
+    except Exception as exc:  # zstd and others raise their own types on garbage
+        return f"{type(exc).__name__}: {exc}"
+    return ""
+
+
+def _open_reader(path: Path) -> Any:
+    from rosbags.highlevel import AnyReader, AnyReaderError
+
+    if not path.exists():
+        raise RunError(f"bag not found: {path}")
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        raise RunError(
+            f"{path}: not a rosbag2 directory (metadata.yaml missing); if the recorder was killed, "
+            f"{REPAIR_HINT}"
+        )
+    _check_integrity(path)
+    try:
+        reader = AnyReader([path], default_typestore=_typestore())
+        reader.open()
+    except (AnyReaderError, Exception) as exc:  # rosbags raises several error types here
+        raise RunError(f"{path}: cannot open the bag ({type(exc).__name__}: {exc}); it may be "
+                       f"truncated or corrupt ({REPAIR_HINT})"
+                       ) from None
+    return reader
+
+
+def _stamp(msg: Any) -> int:
+    return stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
+
+
+def _bag_metadata(path: Path) -> dict[str, Any]:
+    """Return the ``rosbag2_bagfile_information`` mapping of metadata.yaml ({} if unreadable)."""
+    import yaml
+
+    try:
+        doc = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
+        info = doc.get("rosbag2_bagfile_information", {}) if isinstance(doc, dict) else {}
+        return dict(info) if isinstance(info, dict) else {}
+    except Exception:  # informative only; the reader itself reports broken metadata
+        return {}
+
+
+def read_topics(
+    path: str | Path, topics: Iterable[str]
+) -> tuple[dict[str, list[tuple[int, Any]]], dict[str, Any]]:
+    """Deserialise every message of ``topics``: {topic: [(log time ns, msg), ...]}, metadata.
+
+    Every message of the bag is deserialised (also of topics not asked for), so a corrupt payload
+    anywhere is reported. Raises :class:`RunError` naming the topic and message index.
+    """
+    p = Path(path)
+    wanted = set(topics)
+    reader = _open_reader(p)
+    out: dict[str, list[tuple[int, Any]]] = {t: [] for t in wanted}
+    counts: dict[str, int] = {}
+    try:
+        metadata = _bag_metadata(p)
+        try:
+            stream = reader.messages()
+            for conn, logtime, raw in stream:
+                i = counts.get(conn.topic, 0)
+                counts[conn.topic] = i + 1
+                try:
+                    msg = reader.deserialize(raw, conn.msgtype)
+                except Exception as exc:
+                    raise RunError(
+                        f"{p}: message {i} on {conn.topic} ({conn.msgtype}, log time {logtime} ns) does "
+                        f"not deserialise: {type(exc).__name__}: {exc}"
+                    ) from None
+                if conn.topic in wanted:
+                    out[conn.topic].append((int(logtime), msg))
+        except RunError:
+            raise
+        except Exception as exc:
+            raise RunError(
+                f"{p}: the bag is truncated or corrupt ({type(exc).__name__}: {exc}) after "
+                f"{sum(counts.values())} messages; {REPAIR_HINT}"
+            ) from None
+        metadata["_topics"] = {c.topic: c.msgtype for c in reader.connections}
+    finally:
+        with contextlib.suppress(Exception):
+            reader.close()
+    metadata["_counts"] = counts
+    return out, metadata
+
+
+def _joint_stream(items: list[tuple[int, Any]], topic: str, path: Path) -> JointStream:
+    rows: list[tuple[int, FloatArray, FloatArray, FloatArray]] = []
+    for i, (_, msg) in enumerate(items):
+        what = f"{path}: {topic} message {i}"
+        names = list(msg.name)
+        rows.append((
+            _stamp(msg),
+            _reorder(names, msg.position, what + " position"),
+            _reorder(names, msg.velocity, what + " velocity"),
+            _reorder(names, msg.effort, what + " effort"),
+        ))
+    rows.sort(key=lambda r: r[0])
+    n = len(rows)
+    shape = (n, len(JOINT_NAMES))
+    return JointStream(
+        stamp_ns=np.array([r[0] for r in rows], dtype=np.int64),
+        position=np.array([r[1] for r in rows], dtype=np.float64).reshape(shape),
+        velocity=np.array([r[2] for r in rows], dtype=np.float64).reshape(shape),
+        effort=np.array([r[3] for r in rows], dtype=np.float64).reshape(shape),
+    )
+
+
+def _join(stamps: IntArray, stream: JointStream, column: str, shift: int = 0) -> FloatArray:
+    """Rows of ``stream.column`` at ``stamps`` (shift=1: the row after the matching one)."""
+    out = np.full((stamps.shape[0], len(JOINT_NAMES)), np.nan)
+    if stream.stamp_ns.size == 0:
+        return out
+    data = getattr(stream, column)
+    idx = np.searchsorted(stream.stamp_ns, stamps)
+    last = stream.stamp_ns.size - 1
+    found = (idx <= last) & (stream.stamp_ns[np.minimum(idx, last)] == stamps)
+    take = idx + shift
+    ok = found & (take < stream.stamp_ns.size)
+    out[ok] = data[take[ok]]
+    return out
+
+
+def _duplicates(stream: JointStream, topic: str) -> list[str]:
+    if stream.stamp_ns.size < 2:
+        return []
+    dup = int(np.count_nonzero(np.diff(stream.stamp_ns) == 0))
+    if not dup:
+        return []
+    return [f"{topic}: {dup} message(s) share a stamp with the previous one (the first is used)"]
+
+
+def _dedupe(stream: JointStream) -> JointStream:
+    if stream.stamp_ns.size < 2:
+        return stream
+    keep = np.concatenate(([True], np.diff(stream.stamp_ns) != 0))
+    s = stream
+    return JointStream(s.stamp_ns[keep], s.position[keep], s.velocity[keep], s.effort[keep])
+
+
+def _status(items: list[tuple[int, Any]]) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for _, msg in items:
+        for st in msg.status:
+            for kv in st.values:
+                out[str(kv.key)] = str(kv.value)
+            if st.message:
+                out.setdefault("message", str(st.message))
+    return out
+
+
+def _planned(items: list[tuple[int, Any]], path: Path) -> Planned | None:
+    if not items:
+        return None
+    msg = items[-1][1]
+    names = list(msg.joint_names)
+    pts = list(msg.points)
+    if not pts:
+        return None
+    what = f"{path}: {PLANNED_TRAJECTORY}"
+    t = np.array([pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9 for pt in pts])
+    q = np.array([_reorder(names, pt.positions, what + " positions") for pt in pts])
+    qd = np.array([_reorder(names, pt.velocities, what + " velocities") for pt in pts])
+    qdd = np.array([_reorder(names, pt.accelerations, what + " accelerations") for pt in pts])
+    return Planned(stamp_ns=_stamp(msg), t=t, q=q, qd=qd, qdd=qdd)
+
+
+def load_run(path: str | Path, require: Iterable[str] = REQUIRED_TOPICS) -> Run:
+    """Read a recorded run and join it on the reference stamps (see the module docstring).
+
+    ``require``: topics that must have at least one message (default: reference and joint states).
+    Raises :class:`RunError` for every kind of bad bag.
+    """
+    p = Path(path)
+    topics = list(TOPIC_TYPES)
+    msgs, metadata = read_topics(p, topics)
+    counts: dict[str, int] = dict(metadata.pop("_counts", {}))
+    present: dict[str, str] = dict(metadata.pop("_topics", {}))
+    for topic in require:
+        if not msgs.get(topic):
+            listed = ", ".join(f"{t} ({counts.get(t, 0)})" for t in sorted(present)) or "none"
+            raise RunError(f"{p}: no messages on {topic} (topics in the bag with message counts: {listed})")
+    for topic, (msgtype, _) in TOPIC_TYPES.items():
+        if topic in present and present[topic] != msgtype:
+            raise RunError(f"{p}: topic {topic} has type {present[topic]}, expected {msgtype}")
+
+    warnings: list[str] = []
+    # Reference samples.
+    ref_rows: list[tuple[int, FloatArray, FloatArray, FloatArray]] = []
+    for i, (_, msg) in enumerate(msgs.get(REFERENCE, [])):
+        what = f"{p}: {REFERENCE} message {i}"
+        if len(msg.points) != 1:
+            raise RunError(f"{what}: expected exactly one trajectory point, got {len(msg.points)}")
+        pt = msg.points[0]
+        names = list(msg.joint_names)
+        ref_rows.append((
+            _stamp(msg),
+            _reorder(names, pt.positions, what + " positions"),
+            _reorder(names, pt.velocities, what + " velocities"),
+            _reorder(names, pt.accelerations, what + " accelerations"),
+        ))
+    ref_rows.sort(key=lambda r: r[0])
+    if ref_rows:
+        stamps_all = np.array([r[0] for r in ref_rows], dtype=np.int64)
+        keep = np.concatenate(([True], np.diff(stamps_all) != 0))
+        if not keep.all():
+            warnings.append(f"{REFERENCE}: {int((~keep).sum())} duplicate stamp(s) dropped")
+        ref_rows = [r for r, k in zip(ref_rows, keep) if k]
+    n = len(ref_rows)
+    shape = (n, len(JOINT_NAMES))
+    stamps = np.array([r[0] for r in ref_rows], dtype=np.int64)
+    ref_q = np.array([r[1] for r in ref_rows], dtype=np.float64).reshape(shape)
+    ref_qd = np.array([r[2] for r in ref_rows], dtype=np.float64).reshape(shape)
+    ref_qdd = np.array([r[3] for r in ref_rows], dtype=np.float64).reshape(shape)
+
+    streams: dict[str, JointStream] = {}
+    for topic in (JOINT_STATES, COMMAND, FEM_FEEDFORWARD, FEM_TORQUE, DBM_FEEDFORWARD):
+        s = _joint_stream(msgs.get(topic, []), topic, p)
+        warnings += _duplicates(s, topic)
+        streams[topic] = _dedupe(s)
+
+    js = streams[JOINT_STATES]
+    if js.stamp_ns.size and n:
+        joined = np.isin(stamps, js.stamp_ns)
+        if not joined.all():
+            warnings.append(
+                f"{int((~joined).sum())} of {n} reference samples have no /joint_states with the same stamp"
+            )
+    for topic, label in ((FEM_FEEDFORWARD, "FEM"), (DBM_FEEDFORWARD, "DBM"), (COMMAND, "command")):
+        s = streams[topic]
+        if s.stamp_ns.size and n:
+            missing = int((~np.isin(stamps, s.stamp_ns)).sum())
+            if missing:
+                warnings.append(f"{label}: {missing} of {n} reference samples have no {topic} message")
+
+    return Run(
+        path=p,
+        stamp_ns=stamps,
+        ref_q=ref_q,
+        ref_qd=ref_qd,
+        ref_qdd=ref_qdd,
+        measured_q=_join(stamps, js, "position"),
+        measured_qd=_join(stamps, js, "velocity"),
+        applied_u=_join(stamps, js, "effort", shift=1),
+        command_u=_join(stamps, streams[COMMAND], "effort"),
+        fem_u=_join(stamps, streams[FEM_FEEDFORWARD], "effort"),
+        fem_torque=_join(stamps, streams[FEM_TORQUE], "effort"),
+        dbm_u=_join(stamps, streams[DBM_FEEDFORWARD], "effort"),
+        joint_states=js,
+        commands=streams[COMMAND],
+        planned=_planned(msgs.get(PLANNED_TRAJECTORY, []), p),
+        topic_counts=counts,
+        status=_status(msgs.get(STATUS, [])),
+        metadata=metadata,
+        warnings=tuple(warnings),
+    )
+
+
+def load_identification(path: str | Path, start_ns: int | None = None,
+                        stop_ns: int | None = None) -> tuple[FloatArray, FloatArray]:
+    """Input/output data of an identification run: (u [N, 4], y [N, 4] in degrees).
+
+    y_k is the ``/joint_states`` position at t_k, u_k the input applied during [t_k, t_k+1) (the
+    effort of the next ``/joint_states``, :data:`APPLIED_U_CONVENTION`), for the samples with
+    start_ns <= t_k <= stop_ns (default: all that have a next sample). Raises :class:`RunError`
+    when the bag has no usable samples in the window or a value is not finite.
+    """
+    p = Path(path)
+    msgs, _ = read_topics(p, [JOINT_STATES])
+    if not msgs[JOINT_STATES]:
+        raise RunError(f"{p}: no messages on {JOINT_STATES}")
+    js = _dedupe(_joint_stream(msgs[JOINT_STATES], JOINT_STATES, p))
+    idx = np.arange(js.stamp_ns.size - 1)  # every sample that has a next one
+    sel = np.ones(idx.size, dtype=bool)
+    if start_ns is not None:
+        sel &= js.stamp_ns[idx] >= int(start_ns)
+    if stop_ns is not None:
+        sel &= js.stamp_ns[idx] <= int(stop_ns)
+    idx = idx[sel]
+    if idx.size == 0:
+        raise RunError(f"{p}: no {JOINT_STATES} samples (with a following sample) in the window "
+                       f"[{start_ns}, {stop_ns}] ns")
+    y = np.degrees(js.position[idx])
+    u = js.effort[idx + 1]
+    for name, arr in (("position", y), ("effort", u)):
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            k, j = np.argwhere(bad)[0]
+            raise RunError(f"{p}: {JOINT_STATES} {name} of joint {JOINT_NAMES[j]} is not finite at "
+                           f"window sample {int(k)} (stamp {int(js.stamp_ns[idx[k]])} ns)")
+    return u, y
+
+
+def display_path(path: str | Path) -> str:
+    """Return a path fit for reports that ship (no machine paths).
+
+    From the last ``arm_*`` package directory on when there is one (``arm_description/config/
+    arm.yaml``, wherever the package is installed), else relative to the working directory when
+    inside it, else the file name.
+    """
+    text = str(path)
+    if not text or text.startswith("<"):
+        return text
+    p = Path(text)
+    parts = p.parts
+    for i in range(len(parts) - 2, -1, -1):
+        if parts[i].startswith("arm_"):
+            return str(Path(*parts[i:]))
+    try:
+        return str(p.resolve().relative_to(Path.cwd().resolve()))
+    except (ValueError, OSError):
+        return p.name
+
+
+def finite_or_none(x: float) -> float | None:
+    """JSON-friendly float: None for NaN/inf."""
+    return float(x) if math.isfinite(x) else None
+
+
+# ----------------------------------------------------------------------------- writing
+
+
+def write_run(
+    path: str | Path,
+    stamp_ns: IntArray,
+    ref_q: FloatArray,
+    *,
+    ref_qd: FloatArray | None = None,
+    ref_qdd: FloatArray | None = None,
+    measured_q: FloatArray | None = None,
+    applied_u: FloatArray | None = None,
+    command_u: FloatArray | None = None,
+    fem_u: FloatArray | None = None,
+    fem_torque: FloatArray | None = None,
+    dbm_u: FloatArray | None = None,
+    planned: Planned | None = None,
+    status: dict[str, str] | None = None,
+) -> Path:
+    """Write arrays as a run bag (rosbag2 version 9, MCAP) that :func:`load_run` reads back.
+
+    The inverse of :func:`load_run` for synthetic runs with known truth (tests, examples):
+    ``/joint_states`` gets one message per reference stamp plus one more a sample later, with
+    ``effort`` following :data:`APPLIED_U_CONVENTION` (message k+1 carries ``applied_u[k]``, the
+    first carries zeros). Arrays left ``None`` leave their topic out of the bag.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys.stores.ros2_jazzy import builtin_interfaces__msg__Duration as Duration
+    from rosbags.typesys.stores.ros2_jazzy import builtin_interfaces__msg__Time as Time
+    from rosbags.typesys.stores.ros2_jazzy import diagnostic_msgs__msg__DiagnosticArray as DiagnosticArray
+    from rosbags.typesys.stores.ros2_jazzy import diagnostic_msgs__msg__DiagnosticStatus as DiagnosticStatus
+    from rosbags.typesys.stores.ros2_jazzy import diagnostic_msgs__msg__KeyValue as KeyValue
+    from rosbags.typesys.stores.ros2_jazzy import sensor_msgs__msg__JointState as JointState
+    from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__Header as Header
+    from rosbags.typesys.stores.ros2_jazzy import trajectory_msgs__msg__JointTrajectory as JointTrajectory
+    from rosbags.typesys.stores.ros2_jazzy import (
+        trajectory_msgs__msg__JointTrajectoryPoint as JointTrajectoryPoint,
+    )
+
+    ts = _typestore()
+    p = Path(path)
+    stamps = np.asarray(stamp_ns, dtype=np.int64)
+    n = stamps.shape[0]
+    names = list(JOINT_NAMES)
+    dt = int(stamps[1] - stamps[0]) if n > 1 else 40_000_000
+
+    def header(ns: int) -> Any:
+        return Header(stamp=Time(sec=int(ns) // 1_000_000_000, nanosec=int(ns) % 1_000_000_000), frame_id="")
+
+    def arr(a: FloatArray | None, k: int) -> NDArray[np.float64]:
+        if a is None:
+            return np.zeros(0, dtype=np.float64)
+        return np.ascontiguousarray(a[k], dtype=np.float64)
+
+    def jstate(ns: int, pos: Any, vel: Any, eff: Any) -> Any:
+        f64 = np.float64
+        return JointState(header=header(ns), name=names, position=np.asarray(pos, dtype=f64),
+                          velocity=np.asarray(vel, dtype=f64), effort=np.asarray(eff, dtype=f64))
+
+    def point(q: Any, qd: Any, qdd: Any, t: float) -> Any:
+        sec = math.floor(t)
+        return JointTrajectoryPoint(
+            positions=np.asarray(q, dtype=np.float64), velocities=np.asarray(qd, dtype=np.float64),
+            accelerations=np.asarray(qdd, dtype=np.float64), effort=np.zeros(0, dtype=np.float64),
+            time_from_start=Duration(sec=int(sec), nanosec=round((t - sec) * 1e9)))
+
+    zeros = np.zeros((n, len(names)))
+    qd_ = ref_qd if ref_qd is not None else zeros
+    qdd_ = ref_qdd if ref_qdd is not None else zeros
+    with Writer(p, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns: dict[str, Any] = {}
+        for topic, (msgtype, _) in TOPIC_TYPES.items():
+            conns[topic] = writer.add_connection(topic, msgtype, typestore=ts)
+
+        def put(topic: str, ns: int, msg: Any) -> None:
+            writer.write(conns[topic], int(ns), ts.serialize_cdr(msg, TOPIC_TYPES[topic][0]))
+
+        if planned is not None:
+            traj = JointTrajectory(header=header(planned.stamp_ns), joint_names=names, points=[
+                point(planned.q[i], planned.qd[i], planned.qdd[i], float(planned.t[i]))
+                for i in range(planned.q.shape[0])])
+            put(PLANNED_TRAJECTORY, int(stamps[0]) if n else 0, traj)
+        meas = measured_q if measured_q is not None else ref_q
+        for k in range(n + 1):
+            ns = int(stamps[k]) if k < n else int(stamps[-1]) + dt
+            kk = min(k, n - 1)
+            eff = np.zeros(len(names)) if k == 0 or applied_u is None else applied_u[k - 1]
+            put(JOINT_STATES, ns, jstate(ns, meas[kk], np.zeros(len(names)), eff))
+            if k == n:
+                break
+            put(REFERENCE, ns, JointTrajectory(header=header(ns), joint_names=names,
+                                               points=[point(ref_q[k], qd_[k], qdd_[k], 0.0)]))
+            for topic, a in ((FEM_TORQUE, fem_torque), (FEM_FEEDFORWARD, fem_u), (DBM_FEEDFORWARD, dbm_u),
+                             (COMMAND, command_u)):
+                if a is not None:
+                    pos = ref_q[k] if topic in (FEM_TORQUE, FEM_FEEDFORWARD) else np.zeros(0)
+                    vel = qd_[k] if topic in (FEM_TORQUE, FEM_FEEDFORWARD) else np.zeros(0)
+                    put(topic, ns, jstate(ns, pos, vel, arr(a, k)))
+        if status:
+            kv = [KeyValue(key=str(key), value=str(val)) for key, val in status.items()]
+            msg = DiagnosticArray(header=header(int(stamps[-1]) if n else 0), status=[DiagnosticStatus(
+                level=0, name="daq_bridge", message="", hardware_id="sim", values=kv)])
+            put(STATUS, int(stamps[-1]) if n else 0, msg)
+    return p

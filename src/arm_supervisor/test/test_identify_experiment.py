@@ -1,0 +1,154 @@
+"""The identification experiment keeps every joint inside its soft limits on both simulated plants.
+
+The plants are the bridge's own plant classes (arm_daq_bridge.sim_table2 / sim_physics), driven
+here ROS-free sample by sample exactly as the bridge does (read pots -> input -> write, which
+advances the plant by one sample).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from arm_daq_bridge.sim_physics import PhysicsSim
+from arm_daq_bridge.sim_table2 import Table2Sim
+from arm_description.interfaces import JOINT_NAMES
+from arm_description.params import load_arm
+from arm_supervisor.experiment import (
+    DEFAULT_EXCITATION,
+    ExperimentConfig,
+    ExperimentError,
+    JointExcitation,
+    PrbsExperiment,
+    balanced_multilevel,
+    gravity_offsets,
+)
+
+ARM = load_arm()
+START = np.radians([0.0, -5.79, -62.46, -19.25])  # the paper's start pose (elbow up)
+SOFT_LO = np.degrees([lim.lower for lim in ARM.limits])
+SOFT_HI = np.degrees([lim.upper for lim in ARM.limits])
+
+
+def _pot_to_theta(sim: Table2Sim | PhysicsSim) -> tuple[np.ndarray, np.ndarray]:
+    cal = sim.pot.calibration()
+    gain = np.array([cal[n]["gain"] for n in JOINT_NAMES])
+    off = np.array([cal[n]["offset"] for n in JOINT_NAMES])
+    return gain, off
+
+
+def _drive(sim: Table2Sim | PhysicsSim, source) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """Run ``source(theta_measured) -> u`` on the plant; returns the true angles (deg) per sample."""
+    sim.open()
+    gain, off = _pot_to_theta(sim)
+    out = []
+    for _ in range(2000):
+        u = source(gain * sim.read() + off)
+        if u is None:
+            break
+        sim.write(u)
+        out.append(np.degrees(sim.theta()))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("plant", ["table2", "physics"])
+def test_prbs_stays_inside_the_soft_limits(plant: str) -> None:
+    sim = Table2Sim(ARM, START, seed=5) if plant == "table2" else PhysicsSim(ARM, START, seed=5)
+    cfg = ExperimentConfig(n_samples=2000, seed=11)
+    if plant == "physics":  # identify's default: hold gravity at the band centre
+        cfg = cfg.with_offsets(list(gravity_offsets(cfg, ARM)))
+    exp = PrbsExperiment(cfg, ARM)
+    theta = _drive(sim, lambda th: None if exp.done else exp.step(th))
+    assert theta.shape == (2000, 4)
+    # Inside the soft limits with the margin's worth of room to spare (half of it at least), and
+    # within a stopping distance of the band.
+    assert np.all(theta.min(axis=0) > SOFT_LO + 5.0), theta.min(axis=0)
+    assert np.all(theta.max(axis=0) < SOFT_HI - 5.0), theta.max(axis=0)
+    assert np.all(theta.min(axis=0) > exp.lo - 15.0) and np.all(theta.max(axis=0) < exp.hi + 15.0)
+    u = np.array(exp.log.u)
+    assert np.all(np.abs(u) <= 100.0)
+    summary = exp.summary()
+    for j, name in enumerate(JOINT_NAMES):
+        s = summary[name]
+        assert isinstance(s, dict)
+        # The joint really moves (an experiment that holds still identifies nothing) ...
+        assert theta[:, j].max() - theta[:, j].min() > 20.0, (name, s)
+        # ... and the guard acts near the band edges only, not most of the time (the table2 elbow,
+        # whose SDP gain depends on the sign of u, needs it most: about 30 %).
+        assert s["guard_fraction"] < 0.4, (name, s)
+    # The PRBS part is multi-level: every configured magnitude occurs on every joint.
+    for j, ex in enumerate(DEFAULT_EXCITATION):
+        used = set(np.round(np.abs(exp.prbs[:, j]), 9))
+        assert used == set(np.abs(np.asarray(ex.levels, dtype=float))), (j, used)
+
+
+def test_balanced_blocks_sum_to_zero_and_keep_every_level() -> None:
+    levels = (-60, -40, -20, 20, 40, 60)
+    seq = balanced_multilevel(2000, levels, 4, seed=3, block=8)
+    assert seq.shape == (2000,)
+    per_block = 4 * 8
+    sums = [seq[i:i + per_block].sum() for i in range(0, 2000 - per_block + 1, per_block)]
+    assert np.allclose(sums, 0.0)
+    assert set(np.abs(seq)) == {20.0, 40.0, 60.0}
+    raw = balanced_multilevel(2000, levels, 4, seed=3, block=0)
+    assert abs(np.cumsum(raw)).max() > abs(np.cumsum(seq)).max()  # balancing bounds the drift
+
+
+@pytest.mark.parametrize("block", [0, 8])
+def test_without_the_guard_the_joints_leave_the_band(block: int) -> None:
+    """Negative control: the same PRBS open loop, unbalanced (block 0) or balanced, on the table2 plant."""
+    sim = Table2Sim(ARM, START, seed=5)
+    seqs = np.stack([balanced_multilevel(2000, ex.levels, ex.clock, 11 + 7919 * j, block)
+                     for j, ex in enumerate(DEFAULT_EXCITATION)], axis=1)
+    it = iter(seqs)
+    theta = _drive(sim, lambda th: next(it, None))
+    exp = PrbsExperiment(ExperimentConfig(seed=11), ARM)
+    beyond = np.maximum(exp.lo - theta.min(axis=0), theta.max(axis=0) - exp.hi)
+    assert beyond.max() > 25.0, beyond
+    if block == 0:  # unbalanced, the random walk reaches the soft limits
+        assert ((theta.min(axis=0) < SOFT_LO) | (theta.max(axis=0) > SOFT_HI)).any()
+
+
+def test_same_seed_same_inputs_and_joints_are_uncorrelated() -> None:
+    a = PrbsExperiment(ExperimentConfig(seed=3), ARM).prbs
+    b = PrbsExperiment(ExperimentConfig(seed=3), ARM).prbs
+    c = PrbsExperiment(ExperimentConfig(seed=4), ARM).prbs
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    corr = np.corrcoef(a.T)
+    assert np.max(np.abs(corr - np.eye(4))) < 0.15
+
+
+def test_guard_reverses_towards_the_band() -> None:
+    exp = PrbsExperiment(ExperimentConfig(n_samples=20), ARM)
+    hi = exp.hi.copy()
+    th = np.radians(hi + 1.0)  # every joint beyond its upper band edge
+    u = exp.step(th)
+    assert np.all(u < 0.0)
+    exp2 = PrbsExperiment(ExperimentConfig(n_samples=20), ARM)
+    u2 = exp2.step(np.radians(exp2.lo - 1.0))
+    assert np.all(u2 > 0.0)
+
+
+@pytest.mark.parametrize(("change", "match"), [
+    ({"n_samples": 3}, "samples: need at least 10"),
+    ({"center_deg": (0.0, 175.0, 0.0, 0.0)}, r"shoulder: centre 175 deg lies outside"),
+    ({"joints": (JointExcitation(levels=(-50, 50)), *DEFAULT_EXCITATION[1:])},
+     "slew.levels: need at least two different magnitudes"),
+    ({"joints": (JointExcitation(levels=(-150, 50, 20)), *DEFAULT_EXCITATION[1:])}, r"slew.levels: .*±100"),
+    ({"lookahead": -1.0}, "lookahead"),
+    ({"joints": DEFAULT_EXCITATION[:3]}, "need 4 excitations"),
+])
+def test_bad_configuration_is_rejected(change: dict[str, object], match: str) -> None:
+    from dataclasses import replace
+
+    with pytest.raises(ExperimentError, match=match):
+        PrbsExperiment(replace(ExperimentConfig(), **change), ARM)  # type: ignore[arg-type]
+
+
+def test_nan_measurement_is_rejected() -> None:
+    exp = PrbsExperiment(ExperimentConfig(n_samples=20), ARM)
+    with pytest.raises(ExperimentError, match="finite"):
+        exp.step([0.0, math.nan, 0.0, 0.0])
