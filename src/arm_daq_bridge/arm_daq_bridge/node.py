@@ -42,6 +42,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from arm_description import interfaces as ifc
+from arm_description import ros_common as rc
 from arm_description.ros_common import clock_qos, control_qos, joint_state, ns_to_time, time_to_ns
 
 from .backend import BackendError, BackendUnavailable
@@ -314,7 +315,10 @@ def main(args: list[str] | None = None) -> int:
     """Entry point of ``daq_bridge``."""
     # The node handles SIGINT/SIGTERM itself: rclpy's handlers would shut the context down under
     # the running sample loop (publish -> RCLError "context is invalid" -> a spurious e-stop).
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rc.init_ros(args, "daq_bridge", signal_handler_options=SignalHandlerOptions.NO)
+    except rc.ParameterFailure as exc:
+        return exc.report()
     stop = threading.Event()
     received: list[str] = []
 
@@ -329,7 +333,11 @@ def main(args: list[str] | None = None) -> int:
     status = 0
     try:
         try:
-            node = DaqBridgeNode()
+            with rc.parameter_errors("daq_bridge"):
+                node = DaqBridgeNode()
+        except rc.ParameterFailure as exc:
+            status = exc.report()
+            return status
         except (BackendError, ValueError, TypeError) as exc:
             if isinstance(exc, BackendUnavailable):
                 raise

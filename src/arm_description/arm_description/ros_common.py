@@ -1,12 +1,18 @@
-"""Small rclpy helpers shared by armlab's nodes: QoS profiles and message conversion.
+"""Small rclpy helpers shared by armlab's nodes: QoS profiles, message conversion, parameter errors.
 
 This is the only module of arm_description that imports rclpy; the maths modules do not.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+import re
+import sys
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
 
+import yaml
 from builtin_interfaces.msg import Time
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -61,3 +67,166 @@ def joint_state(names: Sequence[str], stamp_ns: int, position: Sequence[float] =
     msg.velocity = [float(x) for x in velocity]
     msg.effort = [float(x) for x in effort]
     return msg
+
+
+# --- parameter errors: one mechanism for every node's main ------------------------------------------
+
+EXIT_BAD_PARAMS = 2
+"""Exit status of a node started with bad parameters (the project's usage/data-error status)."""
+
+_TYPE_MESSAGE = re.compile(
+    r"Trying to set parameter '(?P<name>.*)' to '(?P<value>.*)' of type '(?P<got>\w+)', "
+    r"expecting type '(?:Type\.)?(?P<want>\w+)'"
+)
+
+
+class ParameterFailure(Exception):
+    """A node's parameters are unusable: ``str()`` is ``"<node>: <what was wrong>"``."""
+
+    def __init__(self, node_name: str, what: str) -> None:
+        """Record the node's name and a one-line description of the problem."""
+        super().__init__(f"{node_name}: {what}")
+        self.node_name = node_name
+        self.what = what
+
+    def report(self) -> int:
+        """Print ``error: <node>: <what>`` on stderr; return the exit status (2) for main."""
+        print(f"error: {self}", file=sys.stderr, flush=True)
+        return EXIT_BAD_PARAMS
+
+
+def params_files(args: Sequence[str]) -> list[str]:
+    """Return the ``--params-file`` paths given in the ``--ros-args`` sections of ``args``."""
+    files: list[str] = []
+    in_ros = False
+    it = iter(args)
+    for token in it:
+        if token == "--ros-args":
+            in_ros = True
+        elif token == "--":
+            in_ros = False
+        elif in_ros and token == "--params-file":
+            path = next(it, None)
+            if path is not None:
+                files.append(path)
+    return files
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    if isinstance(exc, yaml.MarkedYAMLError) and exc.problem_mark is not None:
+        mark = exc.problem_mark
+        what = exc.problem or exc.context or "syntax error"
+        return f"{_one_line(what)} at line {mark.line + 1}, column {mark.column + 1}"
+    return _one_line(str(exc))
+
+
+def _ros_structure_problem(data: Mapping[Any, Any], where: str = "") -> str | None:
+    """Mirror rcl's rule: node-name keys nest mappings down to ``ros__parameters: {...}``."""
+    for key, value in data.items():
+        name = f"{where}{key}"
+        if key == "ros__parameters":
+            if value is not None and not isinstance(value, Mapping):
+                return f"'{name}' must map parameter names to values, not {type(value).__name__}"
+        elif isinstance(value, Mapping):
+            problem = _ros_structure_problem(value, f"{name}.")
+            if problem is not None:
+                return problem
+        else:
+            return (f"'{name}' is a value outside any 'ros__parameters' section (expected "
+                    f"'<node name>: {{ros__parameters: {{name: value}}}}')")
+    return None
+
+
+def check_params_file(path: str) -> str | None:
+    """Return why rcl could not use ``path`` as a ``--params-file`` (one line), or None if it can."""
+    p = Path(path)
+    if not p.exists():
+        return "no such file"
+    if p.is_dir():
+        return "is a directory, not a YAML file"
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        return f"cannot read it: {exc.strerror or exc}"
+    except UnicodeDecodeError as exc:
+        return f"not a text (UTF-8) file: {exc.reason} at byte {exc.start}"
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        return f"not valid YAML: {_yaml_problem(exc)}"
+    if data is None:
+        return None  # an empty file: rcl accepts it (no parameters)
+    if not isinstance(data, Mapping):
+        return (f"the YAML document is a {type(data).__name__}, expected a mapping "
+                f"'<node name>: {{ros__parameters: {{name: value}}}}'")
+    return _ros_structure_problem(data)
+
+
+def _rcl_problem(message: str) -> str:
+    """Shorten rcl's init error: drop the ``at /project/src/...`` source locations."""
+    text = _one_line(message).removeprefix("failed to initialize rcl: ")
+    return re.sub(r",? at /\S+:\d+", "", text).strip()
+
+
+def init_ros(args: Sequence[str] | None, node_name: str, **init_kwargs: Any) -> None:
+    """Check the ``--params-file`` files of ``args`` (default ``sys.argv``), then ``rclpy.init``.
+
+    Raises ParameterFailure (naming the file and why, or rcl's reason) instead of the RCLError that
+    rclpy.init raises on a params file or ``-p`` override that rcl cannot parse. ``init_kwargs`` go
+    to rclpy.init (e.g. ``signal_handler_options``).
+    """
+    import rclpy
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+    from rclpy.utilities import try_shutdown
+
+    argv = list(sys.argv if args is None else args)
+    for path in params_files(argv):
+        problem = check_params_file(path)
+        if problem is not None:
+            raise ParameterFailure(node_name, f"--params-file {path}: {problem}")
+    try:
+        rclpy.init(args=argv, **init_kwargs)
+    except rclpy_implementation.RCLError as exc:
+        try_shutdown()
+        raise ParameterFailure(node_name, f"bad ROS arguments: {_rcl_problem(str(exc))}") from None
+
+
+def describe_parameter_error(exc: Exception) -> str:
+    """One line for an rclpy parameter exception, naming the parameter (value and types if known)."""
+    text = _one_line(str(exc))
+    match = _TYPE_MESSAGE.search(text)
+    if match is not None:
+        got = match["got"].lower().replace("_", " ")
+        want = match["want"].lower().replace("_", " ")
+        return (f"parameter '{match['name']}' = '{match['value']}' is of type {got}, "
+                f"expected type {want}")
+    return f"bad parameter: {text}"
+
+
+@contextlib.contextmanager
+def parameter_errors(node_name: str) -> Iterator[None]:
+    """Turn rclpy's parameter exceptions raised in the block into ParameterFailure.
+
+    Use it around a node's construction (its declare_parameter calls)::
+
+        with parameter_errors("servo"):
+            node = ServoNode()
+    """
+    from rclpy.exceptions import ParameterException
+
+    try:
+        yield
+    except ParameterException as exc:
+        raise ParameterFailure(node_name, describe_parameter_error(exc)) from None
+
+
+def declare(node: Any, name: str, default: Any, descriptor: Any = None) -> Any:
+    """``node.declare_parameter(name, default, descriptor).value``; ParameterFailure on a bad value."""
+    with parameter_errors(node.get_name()):
+        if descriptor is None:
+            return node.declare_parameter(name, default).value
+        return node.declare_parameter(name, default, descriptor).value

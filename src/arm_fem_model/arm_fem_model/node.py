@@ -39,7 +39,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from arm_description.interfaces import FEM_FEEDFORWARD, FEM_TORQUE, JOINT_NAMES, REFERENCE
 from arm_description.params import ParameterError, load_arm
-from arm_description.ros_common import qos_for
+from arm_description.ros_common import ParameterFailure, init_ros, parameter_errors, qos_for
 
 from .feedforward import FemFeedforward, ReferenceError
 from .reference import parse_reference
@@ -125,9 +125,16 @@ class FemFeedforwardNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM; exit status 2 on a bad parameter."""
-    rclpy.init(args=args)
     try:
-        node = FemFeedforwardNode()
+        init_ros(args, "fem_feedforward")
+    except ParameterFailure as exc:
+        return exc.report()
+    try:
+        with parameter_errors("fem_feedforward"):
+            node = FemFeedforwardNode()
+    except ParameterFailure as exc:
+        rclpy.try_shutdown()
+        return exc.report()
     except (ParameterError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()

@@ -70,7 +70,15 @@ from arm_description.interfaces import (
     STATUS,
 )
 from arm_description.params import ArmParams, ParameterError, load_arm
-from arm_description.ros_common import control_qos, latched_qos, ns_to_time, time_to_ns
+from arm_description.ros_common import (
+    ParameterFailure,
+    control_qos,
+    init_ros,
+    latched_qos,
+    ns_to_time,
+    parameter_errors,
+    time_to_ns,
+)
 from arm_description.trajectory import PlanError, Trajectory, plan_joint
 
 from .servo import ServoError, reorder
@@ -142,7 +150,7 @@ PARAMETERS: dict[str, Any] = {
 
 
 def argument_parser() -> argparse.ArgumentParser:
-    """The command-line options (each overrides its ROS parameter)."""
+    """Build the command-line options parser (each option overrides its ROS parameter)."""
     ap = argparse.ArgumentParser(prog="move", description="Plan and run a pose-to-pose move (default: the "
                                  "paper's move of section 6) through the running graph.")
     ap.add_argument("--start", nargs=3, type=float, metavar=("X", "Y", "Z"), help="start position (m)")
@@ -232,7 +240,7 @@ def build_config(params: dict[str, Any], argv: list[str]) -> MoveConfig:
 
 
 def bridge_state(msg: DiagnosticArray) -> str | None:
-    """The bridge's state (inactive/active/watchdog/estop) from an /arm/status message, if present."""
+    """Return the bridge's state (inactive/active/watchdog/estop) from an /arm/status message, if any."""
     for status in msg.status:
         for kv in status.values:
             if kv.key == "state":
@@ -241,7 +249,7 @@ def bridge_state(msg: DiagnosticArray) -> str | None:
 
 
 def reference_message(point: ReferencePoint, stamp_ns: int) -> JointTrajectory:
-    """The /arm/reference message of one sample: exactly one point, stamped t_k."""
+    """Build the /arm/reference message of one sample: exactly one point, stamped t_k."""
     msg = JointTrajectory()
     msg.header.stamp = ns_to_time(stamp_ns)
     msg.joint_names = list(JOINT_NAMES)
@@ -363,7 +371,7 @@ class MoveRun:
         return cb
 
     def _models_caught_up(self) -> bool:
-        """True when every model node has answered the last reference (or the pace timeout passed)."""
+        """Tell whether every model node has answered the last reference (or the pace timeout passed)."""
         if self.last_ref_stamp is None:
             return True
         return all(self.model_last.get(m, -1) >= self.last_ref_stamp for m in self.cfg.models)
@@ -421,7 +429,7 @@ class MoveRun:
             self.executor.spin_once(timeout_sec=min(left, 0.02))
 
     def missing(self) -> list[str]:
-        """What the graph still lacks before the move may start (empty when ready)."""
+        """List what the graph still lacks before the move may start (empty when ready)."""
         n = self.node
         out = []
         if self.js_sub.get_publisher_count() < 1:
@@ -522,7 +530,7 @@ class MoveRun:
         return traj
 
     def run(self) -> int:
-        """The whole run; the exit status."""
+        """Do the whole run and return its exit status."""
         cfg = self.cfg
         try:
             self.wait_ready()
@@ -657,7 +665,10 @@ def main(args: list[str] | None = None) -> None:
     """Entry point of ``move``."""
     # Own SIGINT/SIGTERM handling (not rclpy's): the context must stay alive after an interrupt
     # so that the bridge can still be deactivated.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        init_ros(args, "move", signal_handler_options=SignalHandlerOptions.NO)
+    except ParameterFailure as exc:
+        sys.exit(exc.report())
     signal.signal(signal.SIGINT, _interrupt)
     signal.signal(signal.SIGTERM, _interrupt)
     argv = rclpy.utilities.remove_ros_args(sys.argv if args is None else args)[1:]
@@ -667,9 +678,13 @@ def main(args: list[str] | None = None) -> None:
     try:
         node = rclpy.create_node("move")
         try:
-            cfg = build_config(declare(node), argv)
+            with parameter_errors("move"):
+                values = declare(node)
+            cfg = build_config(values, argv)
             arm = load_arm(cfg.arm_file or None)
             traj = None if cfg.from_current else plan_move(cfg.request, arm)
+        except ParameterFailure as exc:
+            code = exc.report()
         except (UsageError, ParameterError) as exc:
             print(f"error: move: {exc}", file=sys.stderr, flush=True)
             code = EXIT_USAGE

@@ -51,7 +51,7 @@ _LIVELINESS = {0: "system_default", 1: "automatic", 3: "manual_by_topic", 4: "un
 
 
 def message_class(msgtype: str) -> Any:
-    """The Python class of ``pkg/msg/Name`` (raises ``BagError`` with the reason if absent)."""
+    """Return the Python class of ``pkg/msg/Name`` (raises ``BagError`` with the reason if absent)."""
     parts = msgtype.split("/")
     if len(parts) == 2:
         parts = [parts[0], "msg", parts[1]]
@@ -70,7 +70,7 @@ def _duration_tuple(d: Any) -> tuple[int, int]:
 
 
 def profile_from_qos(qos: Any) -> QosProfile:
-    """rclpy ``QoSProfile`` -> the bag's :class:`QosProfile` (names as rosbag2 writes them)."""
+    """Convert an rclpy ``QoSProfile`` to the bag's :class:`QosProfile` (names as rosbag2 writes them)."""
     return QosProfile(
         history=_HISTORY.get(int(qos.history), "unknown"), depth=int(qos.depth),
         reliability=_RELIABILITY.get(int(qos.reliability), "unknown"),
@@ -82,7 +82,7 @@ def profile_from_qos(qos: Any) -> QosProfile:
 
 
 def qos_from_profiles(profiles: Sequence[QosProfile], default_depth: int = 10) -> Any:
-    """The QoS to offer when replaying a topic recorded with ``profiles``.
+    """Return the QoS to offer when replaying a topic recorded with ``profiles``.
 
     Like rosbag2's ``adapt_offer_to_recorded_offers``: reliability and durability of the recorded
     offers when they all agree (else reliable/volatile), keep-last history with the recorded depth
@@ -289,7 +289,12 @@ def main(args: list[str] | None = None) -> int:
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    from arm_description.ros_common import ParameterFailure, init_ros, parameter_errors
+
+    try:
+        init_ros(args, "recorder", signal_handler_options=SignalHandlerOptions.NO)
+    except ParameterFailure as exc:
+        return exc.report()
 
     def on_term(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt
@@ -301,13 +306,13 @@ def main(args: list[str] | None = None) -> int:
     code = 0
     try:
         try:
-            node = _make_node_class()()
+            with parameter_errors("recorder"):
+                node = _make_node_class()()
         except BagError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
-        except Exception as exc:  # rclpy parameter type errors
-            print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
-            return 2
+        except ParameterFailure as exc:  # rclpy parameter type errors
+            return exc.report()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         with contextlib.suppress(ExternalShutdownException):

@@ -10,7 +10,7 @@ message is dropped with a (throttled) warning and that sample gets no command, w
 bridge answers with its watchdog. When ``/joint_states`` stop for ``joint_state_timeout`` s it
 stops commanding (no sample can complete), forgets its integrators and says so once.
 
-Parameters:
+ROS parameters:
   feedforward (string, none|fem|dbm, default none), kp, ki (double[4], u/rad and u/(rad s)),
   sample_time (double, s, 0.04), u_limit (double, 100), joint_state_timeout (double, s, 1.0),
   reset_gap (double, s, 1.0: a gap this long between samples starts a new run: integrators reset).
@@ -38,7 +38,14 @@ from arm_description.interfaces import (
     JOINT_STATES,
     REFERENCE,
 )
-from arm_description.ros_common import control_qos, joint_state, time_to_ns
+from arm_description.ros_common import (
+    ParameterFailure,
+    control_qos,
+    init_ros,
+    joint_state,
+    parameter_errors,
+    time_to_ns,
+)
 
 from .servo import (
     DEFAULT_KI,
@@ -193,14 +200,20 @@ def _positive(name: str, value: Any) -> float:
 
 def main(args: list[str] | None = None) -> None:
     """Run the servo until SIGINT/SIGTERM."""
-    rclpy.init(args=args)
+    try:
+        init_ros(args, "servo")
+    except ParameterFailure as exc:
+        sys.exit(exc.report())
     node: ServoNode | None = None
     code = 0
     try:
-        node = ServoNode()
+        with parameter_errors("servo"):
+            node = ServoNode()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ParameterFailure as exc:
+        code = exc.report()
     except (ServoError, ValueError, TypeError) as exc:
         print(f"error: servo: {exc}", file=sys.stderr)
         code = 2
