@@ -1,0 +1,241 @@
+"""Two hosts: the DAQ bridge on one, the rest of the graph on the other, unicast discovery only.
+
+The test process already runs inside a private network namespace (``tools/in_netns.sh``: host A).
+It makes a second one (host B: ``unshare -n sleep``), joins them with a veth pair
+(10.200.0.1/24 in A, 10.200.0.2/24 in B: addresses that exist only inside these two namespaces),
+and runs
+
+* in B (``nsenter -t <pid of B> -n``): ``daq_bridge`` (simulated physics arm, lockstep);
+* in A: ``recorder``, ``fem_feedforward``, ``dbm_feedforward``, ``servo`` and the supervisor
+  ``move`` (the paper's move), started with the supervisor's own graph specs and process manager
+  (:func:`arm_supervisor.graph.build_specs`, :class:`arm_supervisor.procman.ProcessManager`),
+
+every process with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, ``ROS_STATIC_PEERS`` = the other
+host's address and the same ``ROS_DOMAIN_ID``: discovery is unicast to the listed peer, nothing
+leaves the two namespaces. Expected: the move completes (exit 0, summary completed and within the
+goal tolerance), every node stops cleanly, and the bag (recorded in A, so everything the bridge
+published crossed the veth link) holds >= 81 references and the bridge's /joint_states.
+
+Root only (network namespaces); skipped unless ``ARMLAB_IN_NETNS=1`` and uid 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import os
+import shutil
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.root]
+
+ADDR_A, ADDR_B = "10.200.0.1", "10.200.0.2"
+VETH_A, VETH_B = "armlabA", "armlabB"
+
+
+def read_bag(bag: Path) -> dict[str, list[tuple[int, Any]]]:
+    """Every message of the bag, deserialised with rosbags: topic -> [(log time ns, message)]."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    out: dict[str, list[tuple[int, Any]]] = {}
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        for conn, t, raw in reader.messages():
+            out.setdefault(conn.topic, []).append((t, reader.deserialize(raw, conn.msgtype)))
+    return out
+
+
+def stamp(msg: Any) -> int:
+    """Header stamp in ns."""
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+def _skip_reason() -> str | None:
+    if os.environ.get("ARMLAB_IN_NETNS") != "1":
+        return "not inside a private network namespace (run through tools/in_netns.sh / make test)"
+    if os.geteuid() != 0:
+        return "needs root (network namespaces, veth)"
+    for tool in ("ip", "unshare", "nsenter"):
+        if shutil.which(tool) is None:
+            return f"{tool} not found"
+    return None
+
+
+def _ip(*args: str, netns_pid: int | None = None) -> None:
+    cmd = ["ip", *args]
+    if netns_pid is not None:
+        cmd = ["nsenter", "-t", str(netns_pid), "-n", *cmd]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=10)
+    if res.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)}: {res.stderr.strip()}")
+
+
+@pytest.fixture
+def host_b() -> Any:
+    """A second network namespace joined to this one by a veth pair; yields the pid holding it."""
+    reason = _skip_reason()
+    if reason:
+        pytest.skip(reason)
+    # A guard: this must be a namespace of our own (only loopback before we add the pair).
+    links = subprocess.run(["ip", "-o", "link"], capture_output=True, text=True).stdout
+    assert all(": lo:" in ln or VETH_A in ln for ln in links.splitlines() if ln.strip()), (
+        f"not a private namespace, refusing to add interfaces:\n{links}"
+    )
+    holder = subprocess.Popen(["unshare", "-n", "sleep", "600"], start_new_session=True)
+    try:
+        time.sleep(0.2)
+        _ip("link", "set", "lo", "up", netns_pid=holder.pid)
+        _ip("link", "add", VETH_A, "type", "veth", "peer", "name", VETH_B)
+        _ip("link", "set", VETH_B, "netns", str(holder.pid))
+        _ip("addr", "add", f"{ADDR_A}/24", "dev", VETH_A)
+        _ip("link", "set", VETH_A, "up")
+        _ip("addr", "add", f"{ADDR_B}/24", "dev", VETH_B, netns_pid=holder.pid)
+        _ip("link", "set", VETH_B, "up", netns_pid=holder.pid)
+        ping = (
+            subprocess.run(["ping", "-c", "1", "-W", "2", ADDR_B], capture_output=True, text=True)
+            if shutil.which("ping")
+            else None
+        )
+        assert ping is None or ping.returncode == 0, ping.stdout if ping else ""
+        yield holder.pid
+    finally:
+        holder.kill()
+        holder.wait(timeout=5)
+        subprocess.run(["ip", "link", "del", VETH_A], capture_output=True)  # gone with B anyway
+
+
+def test_bridge_on_host_b_rest_of_graph_on_host_a_makes_the_move(host_b: int, tmp_path: Path) -> None:
+    """Expected: the paper's move completes across the veth link; bag in A has >= 81 references."""
+    from arm_description.rosenv import network_env_problem
+    from arm_supervisor import graph
+    from arm_supervisor.procman import ProcessManager, ProcessSpec
+
+    env = dict(os.environ)
+    problem = network_env_problem(env)
+    if problem is not None:
+        pytest.fail(f"refusing to start a ROS process: {problem}", pytrace=False)
+    env.update({"PYTHONUNBUFFERED": "1", "MPLBACKEND": "Agg", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    # the graph's Fast DDS profile (faster discovery announcements; discovery range unchanged), as
+    # `graph` gives its children: without it the recorder matched the remote bridge's /joint_states
+    # up to 1.3 s after the servo did in 1 of 3 runs and missed the first samples of the move
+    profile = graph.share_file("arm_supervisor", "config/fastdds_discovery.xml", env)
+    if profile is not None:
+        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(profile))
+    out = tmp_path / "run"
+    ns = argparse.Namespace(
+        plant="physics",
+        feedforward="none",
+        timing="lockstep",
+        models=None,
+        seed=None,
+        no_compare=True,
+        wait_timeout=60.0,
+        out=str(out),
+    )
+    specs, _info = graph.build_specs(ns, [], out, env)
+    placed = []
+    for spec in specs:
+        if spec.name == "daq_bridge":  # host B
+            placed.append(
+                ProcessSpec(
+                    spec.name,
+                    ("nsenter", "-t", str(host_b), "-n", *spec.argv),
+                    spec.kind,
+                    env={"ROS_STATIC_PEERS": ADDR_A},
+                )
+            )
+        else:  # host A
+            placed.append(ProcessSpec(spec.name, spec.argv, spec.kind, env={"ROS_STATIC_PEERS": ADDR_B}))
+    assert {s.name for s in placed} == {
+        "recorder",
+        "daq_bridge",
+        "fem_feedforward",
+        "dbm_feedforward",
+        "servo",
+        "move",
+    }
+    out.mkdir(parents=True)
+    text = io.StringIO()
+    pm = ProcessManager(placed, env=env, out=text, log_dir=out / "logs", drain_time=1.0, task_grace=5.0)
+    result = pm.run(install_signal_handlers=False)
+    log = text.getvalue()
+    assert result.returncode == 0, log[-6000:]
+    for name in ("recorder", "daq_bridge", "fem_feedforward", "dbm_feedforward", "servo"):
+        assert f"[graph] {name}: exit 0 after SIGINT" in log, log[-4000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["completed"] and summary["within_tolerance"] and summary["move_samples"] == 81, summary
+    msgs = read_bag(out / "bag")
+    assert len(msgs["/arm/reference"]) >= 81
+    # the bridge's own output (published in B) was recorded in A, and every command answered a sample
+    js = {stamp(m) for _, m in msgs["/joint_states"]}
+    assert len(js) >= 81
+    assert {stamp(m) for _, m in msgs["/arm/command"]} <= js
+    assert msgs.get("/clock"), "no /clock crossed from B"
+
+
+def test_host_b_cannot_be_reached_without_static_peers(host_b: int) -> None:
+    """Control experiment: with the discovery range LOCALHOST and no ROS_STATIC_PEERS, B's talker
+    is not heard in A (so the move above really went over the configured unicast peers)."""
+    from arm_description.rosenv import network_env_problem
+
+    env = dict(os.environ)
+    if network_env_problem(env) is not None:
+        pytest.fail("network rule not met", pytrace=False)
+    env.pop("ROS_STATIC_PEERS", None)
+    env["PYTHONUNBUFFERED"] = "1"
+    py = os.environ.get(
+        "ARMLAB_PYTHON", str(Path(__file__).resolve().parents[1] / ".venv" / "bin" / "python")
+    )
+    talker = (
+        "import rclpy, time\nfrom std_msgs.msg import String\nrclpy.init()\n"
+        "n = rclpy.create_node('talker')\np = n.create_publisher(String, '/two_host_probe', 10)\n"
+        "end = time.monotonic() + 6\nwhile time.monotonic() < end:\n"
+        "    p.publish(String(data='hello'))\n    time.sleep(0.05)\n"
+    )
+    listener = (
+        "import rclpy, time\nfrom std_msgs.msg import String\nrclpy.init()\n"
+        "n = rclpy.create_node('listener')\ngot = []\n"
+        "n.create_subscription(String, '/two_host_probe', lambda m: got.append(m.data), 10)\n"
+        "end = time.monotonic() + 5\nwhile time.monotonic() < end:\n"
+        "    rclpy.spin_once(n, timeout_sec=0.1)\nprint('received', len(got))\n"
+    )
+    tp = subprocess.Popen(
+        ["nsenter", "-t", str(host_b), "-n", py, "-c", talker],
+        env=env,
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        res = subprocess.run([py, "-c", listener], env=env, capture_output=True, text=True, timeout=60)
+    finally:
+        tp.kill()
+        tp.wait(timeout=5)
+    assert "received 0" in res.stdout, res.stdout + res.stderr
+    # and with the peers set, the same pair talks
+    tp = subprocess.Popen(
+        ["nsenter", "-t", str(host_b), "-n", py, "-c", talker],
+        env={**env, "ROS_STATIC_PEERS": ADDR_A},
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        res = subprocess.run(
+            [py, "-c", listener],
+            env={**env, "ROS_STATIC_PEERS": ADDR_B},
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+    finally:
+        tp.kill()
+        tp.wait(timeout=5)
+    n = int(res.stdout.split()[-1]) if res.stdout.strip() else 0
+    assert n > 10, res.stdout + res.stderr
