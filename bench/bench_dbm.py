@@ -25,13 +25,13 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import lfilter
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "arm_dbm_model"))
+sys.path[:0] = [str(Path(__file__).resolve().parents[1] / "src" / "arm_dbm_model")]
 
-from arm_dbm_model.search import candidates, structure_search
-from arm_dbm_model.sriv import arx, sriv
-from arm_dbm_model.sriv_reference import sriv_reference
-from arm_dbm_model.synthetic import simulate, table2
-from arm_dbm_model.tf import ModelError, TransferFunction
+from arm_dbm_model.search import candidates, structure_search  # noqa: E402
+from arm_dbm_model.sriv import arx, sriv  # noqa: E402
+from arm_dbm_model.sriv_reference import sriv_reference  # noqa: E402
+from arm_dbm_model.synthetic import simulate, table2  # noqa: E402
+from arm_dbm_model.tf import ModelError, TransferFunction  # noqa: E402
 
 
 def arx_start(u: np.ndarray, y: np.ndarray, structure: tuple[int, int, int]) -> np.ndarray:

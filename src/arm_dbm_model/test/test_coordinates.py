@@ -17,6 +17,7 @@ from arm_dbm_model.identify_cli import main
 from arm_dbm_model.models_io import ModelFileError, ModelSet, load_models, models_from_dict, save_models
 from arm_dbm_model.prbs import prbs_multilevel
 from arm_dbm_model.synthetic import table2
+from arm_dbm_model.tf import TransferFunction
 from arm_description.kinematics import motor_angles, theta_from_motor_angles
 
 JOINTS = ("slew", "shoulder", "elbow", "wrist")
@@ -54,7 +55,8 @@ def test_motor_coordinates_recover_the_coupled_plant_and_joint_coordinates_do_no
     assert ms.coordinates == "motor"
     for joint in JOINTS:
         est = load_models(tmp_path / f"m_{joint}.yaml").model(joint)
-        err = np.max(np.abs(est.theta - TRUE[joint].theta) / np.abs(TRUE[joint].theta))  # type: ignore[union-attr]
+        assert isinstance(est, TransferFunction)  # the default kind is the linear model
+        err = np.max(np.abs(est.theta - TRUE[joint].theta) / np.abs(TRUE[joint].theta))
         assert err < 0.02, (joint, err)
     # Read as DH angles, the wrist's output carries the shoulder's and elbow's motion: a poor fit.
     rt2_joint = load_models(tmp_path / "j.yaml").joints["wrist"].linear_stats["rt2"]

@@ -47,7 +47,7 @@ def test_non_mapping_yaml(tmp_path: Path, text: str) -> None:
 
 
 def test_value_outside_ros_parameters(tmp_path: Path) -> None:
-    """rcl's structure rule: values live under <node>: ros__parameters."""
+    """Check rcl's structure rule: values live under <node>: ros__parameters."""
     f = tmp_path / "flat.yaml"
     f.write_text("servo:\n  kp: [1.0]\n")
     problem = rc.check_params_file(str(f))

@@ -61,7 +61,7 @@ def _nonneg(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``bag``."""
+    """Build the argument parser of ``bag``."""
     p = _Parser(prog="ros2 bag", description="Inspect, replay, record and repair rosbag2 (MCAP) bags.")
     sub = p.add_subparsers(dest="verb", required=True, parser_class=_Parser)
     i = sub.add_parser("info", help="print a summary of a bag")

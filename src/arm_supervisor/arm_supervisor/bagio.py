@@ -106,7 +106,7 @@ class QosProfile:
     avoid_ros_namespace_conventions: bool = False
 
     def as_dict(self) -> dict[str, Any]:
-        """The mapping rosbag2 writes, in its key order."""
+        """Return the mapping rosbag2 writes, in its key order."""
         def t(v: tuple[int, int]) -> dict[str, int]:
             return {"sec": int(v[0]), "nsec": int(v[1])}
 
@@ -140,7 +140,7 @@ class QosProfile:
 
 
 def _yaml_scalar(v: Any) -> str:
-    """A scalar the way yaml-cpp emits it (plain where safe, double-quoted otherwise)."""
+    """Format a scalar the way yaml-cpp emits it (plain where safe, double-quoted otherwise)."""
     if v is None:
         return "~"
     if isinstance(v, bool):
@@ -183,14 +183,14 @@ def _yaml_lines(obj: Any, indent: int) -> list[str]:
 
 
 def dump_qos_profiles(profiles: Sequence[QosProfile]) -> str:
-    """The ``offered_qos_profiles`` channel metadata string (yaml-cpp ``YAML::Dump`` layout)."""
+    """Return the ``offered_qos_profiles`` channel metadata string (yaml-cpp ``YAML::Dump`` layout)."""
     if not profiles:
         return "[]"
     return "\n".join(_yaml_lines([p.as_dict() for p in profiles], 0))
 
 
 def parse_qos_profiles(value: Any, *, where: str = "offered_qos_profiles") -> list[QosProfile]:
-    """QoS profiles from a YAML string (channel metadata, metadata v<=8) or a list (v9)."""
+    """Parse QoS profiles from a YAML string (channel metadata, metadata v<=8) or a list (v9)."""
     import yaml
 
     if value in (None, "", []):
@@ -284,7 +284,7 @@ def _full_text_from_msg_files(msgtype: str) -> str | None:
 
 
 def message_definition(msgtype: str) -> tuple[str, str]:
-    """``(encoding, text)`` of the schema rosbag2 stores for ``msgtype``.
+    """Return ``(encoding, text)`` of the schema rosbag2 stores for ``msgtype``.
 
     The text is built from the installed ``.msg`` files exactly like rosbag2's MCAP plugin does
     (top-level definition, then each dependency after an 80-``=`` line and ``MSG: pkg/Type``).
@@ -304,7 +304,7 @@ def message_definition(msgtype: str) -> tuple[str, str]:
 
 
 def type_hash(msgtype: str) -> str:
-    """The RIHS01 type description hash of ``msgtype`` ('' when it cannot be determined)."""
+    """Return the RIHS01 type description hash of ``msgtype`` ('' when it cannot be determined)."""
     try:
         pkg, ns, typ = _split_type(msgtype)
     except BagError:
@@ -514,7 +514,7 @@ class BagWriter:
         return self._count
 
     def topics(self) -> list[TopicInfo]:
-        """The topics written so far, with their counts."""
+        """Return the topics written so far, with their counts."""
         return [TopicInfo(t.name, t.msgtype, t.count, t.serialization_format, tuple(t.qos), t.type_hash)
                 for t in self._topics.values()]
 
@@ -620,7 +620,7 @@ class ScanResult:
 
     @property
     def complete(self) -> bool:
-        """The file has its summary and footer and no damaged chunk."""
+        """Tell whether the file has its summary and footer and no damaged chunk."""
         return self.footer and not self.problem and not any(c.error for c in self.chunks)
 
 
@@ -819,7 +819,7 @@ def scan_mcap(path: str | os.PathLike[str]) -> ScanResult:
 
 
 def resolve_bag(path: str | os.PathLike[str]) -> Path:
-    """The bag directory of ``path`` (a bag directory, or a file inside one)."""
+    """Return the bag directory of ``path`` (a bag directory, or a file inside one)."""
     p = Path(path)
     if not p.exists():
         raise BagNotFoundError(f"{p}: no such bag directory")

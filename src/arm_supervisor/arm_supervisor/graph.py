@@ -83,7 +83,7 @@ def find_executable(pkg: str, exe: str, env: dict[str, str] | None = None) -> st
 
 
 def share_file(pkg: str, rel: str, env: dict[str, str] | None = None) -> Path | None:
-    """A file of ``pkg``'s share directory (the first prefix that has the package), else None.
+    """Return a file of ``pkg``'s share directory (the first prefix that has the package), else None.
 
     Only when no ament prefix has ``pkg`` at all is the source tree searched (running from source).
     """
@@ -102,12 +102,12 @@ def share_file(pkg: str, rel: str, env: dict[str, str] | None = None) -> Path | 
 
 
 def config_file(node: str, env: dict[str, str] | None = None) -> Path | None:
-    """This package's default parameter file of ``node`` (``config/<node>.yaml``)."""
+    """Return this package's default parameter file of ``node`` (``config/<node>.yaml``)."""
     return share_file(PACKAGE, f"config/{node}.yaml", env)
 
 
 def dbm_models_file(plant: str, env: dict[str, str] | None = None) -> tuple[Path | None, str]:
-    """The DBM models file for ``plant`` and a note saying where it comes from.
+    """Return the DBM models file for ``plant`` and a note saying where it comes from.
 
     table2 plant -> Table 2 of the paper (arm_dbm_model's ``config/table2.yaml``); physics plant ->
     the models identified from the physics sim (``config/physics_models.yaml`` of this package,
@@ -130,7 +130,7 @@ def default_out_dir(now: _dt.datetime | None = None) -> Path:
 
 
 def argument_parser() -> argparse.ArgumentParser:
-    """The graph's options; anything unknown goes to ``move``."""
+    """Build the parser of the graph's options; anything unknown goes to ``move``."""
     ap = argparse.ArgumentParser(
         prog="graph", description="Run the whole armlab graph (bridge, FEM, DBM, servo, recorder, move), "
         "each node its own process; unknown options and everything after -- go to move.")
@@ -169,7 +169,7 @@ def _param_text(value: Any) -> str:
 
 def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env: dict[str, str]
                 ) -> tuple[list[ProcessSpec], dict[str, Any]]:
-    """The process list of the graph and a description of it (for graph.json)."""
+    """Return the process list of the graph and a description of it (for graph.json)."""
     models: Path | None
     if ns.models:
         given = Path(ns.models)

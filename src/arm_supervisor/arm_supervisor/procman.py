@@ -70,7 +70,7 @@ class ChildResult:
 
     @property
     def failed(self) -> bool:
-        """A task that did not exit 0, or a daemon that died before the manager stopped it."""
+        """Tell whether this task did not exit 0, or this daemon died before the manager stopped it."""
         if self.kind == "task":
             return self.returncode != 0
         return not self.stopped_by_manager
@@ -86,7 +86,7 @@ class RunResult:
     interrupted: bool = False
 
     def child(self, name: str) -> ChildResult:
-        """The result of the child called ``name``."""
+        """Return the result of the child called ``name``."""
         for c in self.children:
             if c.name == name:
                 return c

@@ -72,7 +72,7 @@ class ServoGains:
 
     @property
     def n(self) -> int:
-        """Number of joints."""
+        """Return the number of joints."""
         return len(self.kp)
 
 
@@ -224,7 +224,7 @@ class StampJoiner:
 
     @property
     def required(self) -> tuple[str, ...]:
-        """The streams a sample needs before it is complete."""
+        """Return the streams a sample needs before it is complete."""
         return self.STREAMS if self.need_feedforward else self.STREAMS[:2]
 
     def reset(self) -> None:

@@ -71,7 +71,7 @@ class MoveRequest:
 
     @property
     def is_paper_move(self) -> bool:
-        """True when this is the paper's move of section 6."""
+        """Tell whether this is the paper's move of section 6."""
         return (not self.trajectory_file and self.start_xyz == PAPER_START.xyz
                 and self.goal_xyz == PAPER_GOAL.xyz and self.start_pitch == PAPER_START.pitch
                 and self.goal_pitch == PAPER_GOAL.pitch and self.duration == PAPER_DURATION)
@@ -191,16 +191,16 @@ class MoveSequencer:
 
     @property
     def total(self) -> int:
-        """Samples in the whole run."""
+        """Return the number of samples in the whole run."""
         return self.hold_start + self.n_move + self.hold_goal
 
     @property
     def done(self) -> bool:
-        """True once the last sample of the run has had its reference."""
+        """Tell whether the last sample of the run has had its reference."""
         return self.last_index >= self.total - 1
 
     def point(self, index: int) -> ReferencePoint:
-        """The reference of run sample ``index`` (clamped to the run)."""
+        """Return the reference of run sample ``index`` (clamped to the run)."""
         i = min(max(index, 0), self.total - 1)
         k = i - self.hold_start
         tr = self.trajectory
@@ -213,7 +213,10 @@ class MoveSequencer:
                               float(tr.t[k] - tr.t[0]))
 
     def on_sample(self, stamp_ns: int, measured: FloatArray) -> ReferencePoint | None:
-        """The reference for the sample stamped ``stamp_ns``, or None (old/duplicate stamp, or run done)."""
+        """Return the reference for the sample stamped ``stamp_ns``.
+
+        None for an old or duplicate stamp, or when the run is done.
+        """
         if self.origin_ns is None:
             self.origin_ns = stamp_ns
         index = round((stamp_ns - self.origin_ns) / (self.dt * 1e9))
@@ -254,7 +257,7 @@ class Summary:
     failure: str = ""
 
     def within(self, position_mm: float, pitch_deg: float) -> bool:
-        """True when the run completed and ended within the given goal tolerances."""
+        """Tell whether the run completed and ended within the given goal tolerances."""
         return (self.completed and self.goal_position_error_mm <= position_mm
                 and abs(self.goal_pitch_error_deg) <= pitch_deg)
 
@@ -300,7 +303,8 @@ def summarise(seq: MoveSequencer, arm: ArmParams, completed: bool, failure: str 
     names = tuple(arm.joint_names)
     if not seq.measured:
         return Summary(names, 0, seq.total, seq.skipped, 0, _nan4(), _nan4(), _nan4(), math.nan, math.nan,
-                       (math.nan,) * 3, tuple(float(v) for v in goal_xyz), completed, failure)  # type: ignore[arg-type]
+                       (math.nan, math.nan, math.nan),
+                       (float(goal_xyz[0]), float(goal_xyz[1]), float(goal_xyz[2])), completed, failure)
     idx = np.array(seq.indices)
     meas = np.array(seq.measured)
     ref = np.array([seq.point(int(i)).positions for i in idx])

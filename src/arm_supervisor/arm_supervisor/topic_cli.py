@@ -42,7 +42,7 @@ class TopicError(Exception):
 
 
 def _convert(value: Any, truncate: int | None, no_arr: bool, no_str: bool) -> Any:
-    """A message field value -> plain Python (dict/list/str/number), like rosidl_runtime_py."""
+    """Convert a message field value to plain Python (dict/list/str/number), like rosidl_runtime_py."""
     if hasattr(value, "get_fields_and_field_types"):
         return message_to_dict(value, truncate, no_arr, no_str)
     if isinstance(value, (bytes, bytearray)):
@@ -74,7 +74,7 @@ def _elem_type(seq: list[Any]) -> str:
 
 def message_to_dict(msg: Any, truncate: int | None = TRUNCATE, no_arr: bool = False,
                     no_str: bool = False) -> dict[str, Any]:
-    """A ROS message -> ordered dict of its fields (nested messages -> dicts)."""
+    """Convert a ROS message to an ordered dict of its fields (nested messages -> dicts)."""
     return {name: _convert(getattr(msg, name), truncate, no_arr, no_str)
             for name in msg.get_fields_and_field_types()}
 
@@ -113,7 +113,7 @@ def select_field(msg: Any, path: str) -> Any:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``topic``."""
+    """Build the argument parser of ``topic``."""
     p = _Parser(prog="ros2 topic", description="List and echo ROS topics.")
     sub = p.add_subparsers(dest="verb", required=True, parser_class=_Parser)
     ls = sub.add_parser("list", help="topics in the graph")

@@ -29,7 +29,7 @@ def _config(node: str) -> str:
 
 
 def generate_launch_description() -> LaunchDescription:
-    """Recorder, bridge, FEM, DBM, servo and move, with the graph's parameters."""
+    """Launch recorder, bridge, FEM, DBM, servo and move, with the graph's parameters."""
     plant = LaunchConfiguration("plant")
     feedforward = LaunchConfiguration("feedforward")
     timing = LaunchConfiguration("timing")

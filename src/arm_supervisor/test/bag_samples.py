@@ -29,7 +29,7 @@ def _h(ns: int) -> Any:
 
 
 def joint_state(k: int) -> Any:
-    """A JointState with sample-dependent content."""
+    """Build a JointState with sample-dependent content."""
     return STORE.types["sensor_msgs/msg/JointState"](
         header=_h(T0 + k * DT), name=["slew", "shoulder", "elbow", "wrist"],
         position=np.array([0.01 * k, -0.1, 0.2 + k, 1e-3]), velocity=np.array([0.5, 0.0, -0.5, 0.25]),
@@ -37,7 +37,7 @@ def joint_state(k: int) -> Any:
 
 
 def trajectory(k: int) -> Any:
-    """A one-point JointTrajectory (like /arm/reference)."""
+    """Build a one-point JointTrajectory (like /arm/reference)."""
     ts = STORE.types
     pt = ts["trajectory_msgs/msg/JointTrajectoryPoint"](
         positions=np.array([k * 0.1, 0.2, 0.3, 0.4]), velocities=np.array([1.0, 2.0, 3.0, 4.0]),
@@ -49,7 +49,7 @@ def trajectory(k: int) -> Any:
 
 
 def diagnostics(k: int) -> Any:
-    """A DiagnosticArray with a byte level and key/values."""
+    """Build a DiagnosticArray with a byte level and key/values."""
     ts = STORE.types
     st = ts["diagnostic_msgs/msg/DiagnosticStatus"](
         level=k % 3, name="bridge", message=f"sample {k}", hardware_id="sim",
@@ -58,7 +58,7 @@ def diagnostics(k: int) -> Any:
 
 
 def clock(k: int) -> Any:
-    """A rosgraph Clock."""
+    """Build a rosgraph Clock."""
     return STORE.types["rosgraph_msgs/msg/Clock"](clock=_t(T0 + k * DT))
 
 

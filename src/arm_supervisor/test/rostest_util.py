@@ -23,7 +23,7 @@ class Lines:
             self.lines.append(line.rstrip("\n"))
 
     def wait_for(self, text: str, timeout: float) -> bool:
-        """True once a line containing ``text`` was printed."""
+        """Wait for a line containing ``text``; True once it was printed."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             if any(text in x for x in self.lines):

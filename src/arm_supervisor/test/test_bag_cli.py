@@ -3,16 +3,13 @@
 from __future__ import annotations
 
 import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
+import bag_samples as S
 import pytest
 import yaml
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import bag_samples as S
 from rostest_util import Lines, Spinner, wait_until
 
 from arm_supervisor import bag_cli
@@ -57,7 +54,7 @@ def _raw_collector(node: Any, topic: str, msg_cls: Any, qos: Any) -> list[tuple[
 
 @pytest.mark.ros
 def test_replay_echo_round_trip(tmp_path: Path, ros_process: Any, ros2_exe: Any, rclpy_context: Any) -> None:
-    """play (installed `bag`) -> `topic echo --count N` and an in-process raw subscriber."""
+    """Play (installed `bag`) -> `topic echo --count N` and an in-process raw subscriber."""
     import rclpy
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory

@@ -6,14 +6,12 @@ import shutil
 import sys
 from pathlib import Path
 
+import bag_samples as S
 import pytest
 import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import get_types_from_msg
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import bag_samples as S
 
 from arm_supervisor import bagio
 
@@ -176,7 +174,7 @@ def test_writer_refuses_existing_directory_and_unknown_topic(tmp_path: Path) -> 
 
 
 def _kill_copy(src: Path, dst: Path, nbytes: int) -> None:
-    """A bag directory as a SIGKILLed writer leaves it: the first ``nbytes`` of the MCAP, no metadata."""
+    """Copy a bag directory as a SIGKILLed writer leaves it: the first ``nbytes`` of the MCAP, no metadata."""
     dst.mkdir()
     data = (src / f"{src.name}_0.mcap").read_bytes()
     (dst / f"{dst.name}_0.mcap").write_bytes(data[:nbytes])
@@ -312,7 +310,7 @@ def test_precise_errors(tmp_path: Path) -> None:
 
 
 def test_bagio_needs_no_rclpy(tmp_path: Path) -> None:
-    """bagio works in a process where rclpy cannot be imported."""
+    """Check that bagio works in a process where rclpy cannot be imported."""
     import subprocess
 
     code = (

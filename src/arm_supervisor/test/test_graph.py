@@ -8,12 +8,14 @@ import os
 import py_compile
 from contextlib import redirect_stderr
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
 
 from arm_supervisor import graph
 from arm_supervisor.move import PARAMETERS as MOVE_PARAMETERS
+from arm_supervisor.procman import ProcessSpec
 from arm_supervisor.servo import DEFAULT_KI, DEFAULT_KP
 
 PKG = Path(__file__).resolve().parents[1]
@@ -81,7 +83,8 @@ def test_launch_files_compile_and_match_the_graph(path: Path, tmp_path: Path) ->
     for call in ast.walk(tree):
         if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "Node":
             kw = {k.arg: k.value for k in call.keywords}
-            nodes[kw["name"].value] = (kw["package"].value, kw["executable"].value)  # type: ignore[attr-defined]
+            name, pkg, exe = (ast.literal_eval(kw[key]) for key in ("name", "package", "executable"))
+            nodes[name] = (pkg, exe)
     assert nodes == graph.NODES
     assert "generate_launch_description" in path.read_text()
 
@@ -93,7 +96,7 @@ def test_at_least_the_move_launch_file_exists() -> None:
 # ------------------------------------------------------------------ graph without ROS
 
 def fake_prefix(tmp_path: Path, with_physics_models: bool = False) -> dict[str, str]:
-    """An ament prefix with every executable of the graph (empty scripts) and the shared files."""
+    """Build an ament prefix with every executable of the graph (empty scripts) and the shared files."""
     prefix = tmp_path / "install"
     for pkg, exe in graph.NODES.values():
         (prefix / "share" / "ament_index" / "resource_index" / "packages").mkdir(parents=True, exist_ok=True)
@@ -113,7 +116,8 @@ def fake_prefix(tmp_path: Path, with_physics_models: bool = False) -> dict[str, 
             "ROS_DOMAIN_ID": "42"}
 
 
-def specs_for(tmp_path: Path, argv: list[str], physics_models: bool = False) -> tuple[list, dict]:  # type: ignore[type-arg]
+def specs_for(tmp_path: Path, argv: list[str], physics_models: bool = False
+              ) -> tuple[list[ProcessSpec], dict[str, Any]]:
     env = fake_prefix(tmp_path, physics_models)
     ns, unknown = graph.argument_parser().parse_known_args(argv)
     return graph.build_specs(ns, unknown, tmp_path / "out", env)

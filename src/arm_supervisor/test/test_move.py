@@ -126,4 +126,3 @@ def test_missing_graph_times_out_with_what_is_missing(ros_process: Any, ros2_exe
     assert proc.returncode == 1, out
     assert "not ready after 1.5 s" in out
     assert "a publisher of /joint_states (daq_bridge)" in out and "/arm/activate" in out
-

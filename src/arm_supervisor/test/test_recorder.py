@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -14,8 +13,6 @@ import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 from rostest_util import Lines, Spinner, wait_until
 
 pytestmark = pytest.mark.ros
@@ -111,7 +108,7 @@ def test_recorder_finalises_on_signal(tmp_path: Path, ros_process: Any, ros2_exe
 
 
 def test_sigkill_then_reindex_loses_at_most_the_last_second(tmp_path: Path, ros_process: Any, ros2_exe: Any,
-                                                           rclpy_context: Any) -> None:
+                                                            rclpy_context: Any) -> None:
     out = tmp_path / "killed"
     node, pubs, _wire = _publisher_node(rclpy_context)
     spin = Spinner(node, rclpy_context)

@@ -2,15 +2,11 @@
 
 from __future__ import annotations
 
-import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import pytest
 import yaml
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 from rostest_util import Lines, Spinner, wait_until
 
 from arm_supervisor.topic_cli import TopicError, message_to_yaml, select_field
