@@ -1,7 +1,7 @@
 """Benchmark of the DAQ bridge: sim speed, lockstep round trip, real-time period jitter.
 
 Run (network rule, built workspace):
-    cd /work/main && source tools/ros_env.sh && export ROS_DOMAIN_ID=14 && source install/setup.bash \
+    source tools/ros_env.sh && export ROS_DOMAIN_ID=14 && source install/setup.bash \
       && tools/in_netns.sh .venv/bin/python bench/bench_daq.py [--quick]
 
 Prints, side by side in one run:

@@ -3,7 +3,7 @@
 
 Run (the network rule applies: it starts a recorder process and a publisher)::
 
-    cd /work/main && source tools/ros_env.sh && source install/setup.bash \
+    source tools/ros_env.sh && source install/setup.bash \
         && tools/in_netns.sh .venv/bin/python bench/bench_recorder.py
 
 Prints, side by side in one run: messages/s of rosbags' MCAP writer and of bagio.BagWriter
@@ -156,15 +156,19 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-n", type=int, default=100_000, help="messages for the writer comparison")
     ap.add_argument("--seconds", type=float, default=4.0, help="duration of each recorder run")
+    ap.add_argument("--rates", type=float, nargs="+", default=[25.0, 1000.0],
+                    help="recorder runs at these rates, Hz (10-minute soak: --rates 25 --seconds 600)")
+    ap.add_argument("--no-writers", action="store_true", help="skip the writer comparison")
     args = ap.parse_args()
     require_network_env(os.environ)
     exe = shutil.which("recorder") or str(ROOT / "install" / "arm_supervisor" / "lib" / "arm_supervisor"
                                           / "recorder")
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        bench_writers(args.n, tmp)
+        if not args.no_writers:
+            bench_writers(args.n, tmp)
         print("recorder node (separate process, raw subscription, BagWriter):")
-        for rate in (25.0, 1000.0):
+        for rate in args.rates:
             bench_recorder(rate, args.seconds, tmp, exe)
     return 0
 

@@ -3,7 +3,7 @@
 
 Run (the network rule applies: it starts the graph's processes)::
 
-    cd /work/main && source tools/ros_env.sh && source install/setup.bash \\
+    source tools/ros_env.sh && source install/setup.bash \\
         && tools/in_netns.sh .venv/bin/python bench/bench_system.py [--quick] [--soak-seconds S]
 
 Prints:
