@@ -7,7 +7,7 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
 bin=.venv/bin
 fail=0
-step() { printf 'lint: %-14s' "$1"; }
+step() { printf 'lint: %-16s' "$1"; }
 run() {  # name, command...
   local name=$1; shift
   step "$name"
