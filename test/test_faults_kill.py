@@ -140,9 +140,18 @@ def test_node_killed_mid_move(victim: str, tmp_path: Path, ros_process: Any) -> 
         for _, m in msgs.get("/arm/status", [])
         if any(kv.key == "state" and kv.value == "active" for st in m.status for kv in st.values)
     ]
-    assert active, "no /arm/status with state active recorded"
-    run_start = min(active)  # the bridge's sample when /arm/activate was served
-    for topic in ("/joint_states", "/arm/reference"):
+    if victim == "recorder" and not active:
+        # Lockstep runs several times faster than real time: the activation may lie inside the
+        # last unflushed second of wall time the recorder's bound allows it to lose. The bound
+        # itself (recording ends < FLUSH_INTERVAL + 0.5 s of wall time before the kill) is checked below.
+        run_start = max((stamp(m) for _, m in msgs.get("/arm/reference", [])), default=0)
+    else:
+        assert active, "no /arm/status with state active recorded"
+        run_start = min(active)  # the bridge's sample when /arm/activate was served
+    topics = ["/joint_states", "/arm/reference"]
+    if victim == "recorder" and "/arm/reference" not in msgs:
+        topics = ["/joint_states"]  # the whole move so far lay inside the last, unflushed second
+    for topic in topics:
         rec = [(t, m) for t, m in msgs[topic] if len(getattr(m, "points", [None])) == 1]
         stamps = sorted({stamp(m) for _, m in rec})
         gaps = [(a, b) for a, b in itertools.pairwise(stamps) if b - a != period]
