@@ -8,6 +8,7 @@ The UE9 has two DACs and the USB-6212 two AO channels, so four motors need both 
     nidaqmx_device: Dev1
     supply_channel: {labjack_ue9: 4, nidaqmx: 4}   # AI reading the 5 V pot supply per board
     labjack_immediate_writes: false  # true: a 2nd UE9 round trip per sample, no output delay
+    labjack_watchdog_timeout: 1      # s, UE9 device watchdog -> DACs neutral (1..65535; 0: off)
     joints:
       slew:     {device: labjack_ue9, ai: 0, ao: 0, neutral_volts: 2.43, volts_per_u: 0.0243, sign: 1}
       shoulder: {device: labjack_ue9, ai: 1, ao: 1, neutral_volts: 2.43, volts_per_u: 0.0243, sign: -1}
@@ -45,7 +46,7 @@ import yaml
 from arm_description.interfaces import JOINT_NAMES
 
 from .backend import POT_SUPPLY, Backend, BackendConfigError, BackendIOError, Vector, check_u
-from .labjack_ue9 import DAC_MAX_VOLTS, UE9Board
+from .labjack_ue9 import DAC_MAX_VOLTS, WATCHDOG_DEFAULT_S, WATCHDOG_KEY, UE9Board, check_watchdog_timeout
 from .nidaqmx_backend import AO_RANGE, NIDAQmxBoard
 
 FORMAT = "armlab-channels/1"
@@ -82,6 +83,7 @@ class ChannelMap:
     nidaqmx_device: str = "Dev1"
     supply_channel: Mapping[str, int] | None = None
     labjack_immediate_writes: bool = False
+    labjack_watchdog_timeout: int = WATCHDOG_DEFAULT_S
 
 
 def _int(path: str, v: Any) -> int:
@@ -179,8 +181,9 @@ def parse_channel_map(data: Any, source: str = "<dict>") -> ChannelMap:
     if not isinstance(immediate, bool):
         raise BackendConfigError(
             f"{source}: labjack_immediate_writes: must be true or false, got {immediate!r}")
+    wdt = check_watchdog_timeout(data.get(WATCHDOG_KEY, WATCHDOG_DEFAULT_S), f"{source}: {WATCHDOG_KEY}")
     return ChannelMap(tuple(out), str(data.get("labjack_ip", "") or ""),
-                      str(data.get("nidaqmx_device", "Dev1") or "Dev1"), supply, immediate)
+                      str(data.get("nidaqmx_device", "Dev1") or "Dev1"), supply, immediate, wdt)
 
 
 def load_channel_map(path: str | Path) -> ChannelMap:
@@ -228,7 +231,8 @@ class CompositeBackend(Backend):
             if dev == "labjack_ue9":
                 nv = [neutral.get(0, 0.0), neutral.get(1, 0.0)]
                 self.boards[dev] = UE9Board(cmap.labjack_ip, nv, ai,
-                                            immediate_writes=cmap.labjack_immediate_writes)
+                                            immediate_writes=cmap.labjack_immediate_writes,
+                                            watchdog_timeout=cmap.labjack_watchdog_timeout)
             else:
                 self.boards[dev] = NIDAQmxBoard(cmap.nidaqmx_device, ai, aos, [neutral[c] for c in aos])
         self.supply = supply

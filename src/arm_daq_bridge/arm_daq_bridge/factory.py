@@ -134,7 +134,8 @@ def make_backend(s: Settings, arm: ArmParams) -> tuple[Backend, PotModel | None]
     cmap = ChannelMap(cmap.joints, labjack_ip=s.labjack_ip or cmap.labjack_ip,
                       nidaqmx_device=s.nidaqmx_device or cmap.nidaqmx_device,
                       supply_channel=cmap.supply_channel,
-                      labjack_immediate_writes=cmap.labjack_immediate_writes)
+                      labjack_immediate_writes=cmap.labjack_immediate_writes,
+                      labjack_watchdog_timeout=cmap.labjack_watchdog_timeout)
     if s.backend != "composite":
         devices = {j.device for j in cmap.joints}
         if devices != {s.backend}:

@@ -10,12 +10,25 @@ DACs are always sent with ``DACnEnabled`` (a disabled DAC floats). On open the p
 defaults of both DACs (``controlConfig``) are set to the neutral levels if they differ, and the
 outputs go neutral before anything else.
 
+Device-side watchdog (UE9 user's guide section 5.3.13, ``UE9.watchdogConfig``): a SIGKILLed or
+hung bridge cannot neutralise anything, so :meth:`UE9Board.open` arms the UE9's own watchdog to
+set both DACs to their neutral levels when no Control command has arrived for
+``watchdog_timeout`` seconds. Its timer is reset by *any* incoming Control command and the
+per-sample ``feedback()`` is one, so no extra traffic is needed (non-strict mode; strict mode
+would need a ``WatchdogClear`` per period). The timer ticks at about 1 Hz, so the timeout is a
+whole number of seconds, 1..65535 (``0`` disables it, with a warning): a last line of defence
+after the bridge's own 2-sample command watchdog, not a replacement for it. The settings live in
+the UE9's flash (rated >= 20000 writes), so open() writes them only if they differ from what
+``watchdogRead`` reports, and verifies them by reading back; close() disarms it after the
+outputs went neutral (two flash writes per session).
+
 Ethernet always passes ``ipAddress`` (LabJackPython's broadcast fallback crashes on Python 3);
 USB needs the Exodriver (``liblabjackusb``): without it LabJackPython imports but cannot open.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -26,6 +39,23 @@ EXODRIVER_HINT = ("install the Exodriver (liblabjackusb, https://labjack.com/pag
                   "software-driver/installer-downloads/exodriver/) and connect the UE9 by USB, "
                   "or set labjack_ip to use Ethernet")
 DAC_MAX_VOLTS = 4.86
+WATCHDOG_KEY = "labjack_watchdog_timeout"
+WATCHDOG_MIN_S = 1       # the UE9 watchdog counts at ~1 Hz: TimeoutPeriod 1..65535
+WATCHDOG_MAX_S = 65535
+WATCHDOG_DEFAULT_S = 1
+_DAC_OPTIONS = 0x03      # WatchdogOptions bits 0, 1: update DAC0, DAC1 on timeout
+
+log = logging.getLogger(__name__)
+
+
+def check_watchdog_timeout(value: Any, key: str = WATCHDOG_KEY) -> int:
+    """Validate a UE9 watchdog timeout in seconds: 0 (off) or a whole number 1..65535."""
+    ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+    if ok and float(value).is_integer() and (value == 0 or WATCHDOG_MIN_S <= value <= WATCHDOG_MAX_S):
+        return int(value)
+    raise BackendConfigError(
+        f"{key}: must be 0 (disabled) or a whole number of seconds {WATCHDOG_MIN_S}..{WATCHDOG_MAX_S} "
+        f"(the UE9 watchdog ticks at about 1 Hz), got {value!r}")
 
 
 def import_ue9() -> Any:
@@ -45,8 +75,12 @@ class UE9Board:
 
     def __init__(self, ip_address: str = "", neutral_volts: Sequence[float] = (0.0, 0.0),
                  ai_channels: Sequence[int] = (0, 1, 2, 3), resolution: int = 12,
-                 immediate_writes: bool = False) -> None:
-        """``neutral_volts`` stop the motors; ``immediate_writes`` spends a second round trip per write."""
+                 immediate_writes: bool = False, watchdog_timeout: Any = WATCHDOG_DEFAULT_S) -> None:
+        """``neutral_volts`` stop the motors; ``immediate_writes`` spends a second round trip per write.
+
+        ``watchdog_timeout`` (s, 0 = off): the UE9 sets the DACs to ``neutral_volts`` after that long
+        without a command from the bridge.
+        """
         if len(neutral_volts) != 2 or any(not (0.0 <= v <= DAC_MAX_VOLTS) for v in neutral_volts):
             raise BackendConfigError(f"labjack_ue9: neutral DAC volts must be two values in "
                                      f"[0, {DAC_MAX_VOLTS}], got {list(neutral_volts)}")
@@ -57,6 +91,8 @@ class UE9Board:
         self.ai_channels = sorted(set(int(c) for c in ai_channels))
         self.resolution = int(resolution)
         self.immediate_writes = bool(immediate_writes)
+        self.watchdog_timeout = check_watchdog_timeout(watchdog_timeout)
+        self.watchdog_armed = False
         self.pending = list(self.neutral_volts)
         self.dev: Any = None
         self.last_feedback: dict[str, Any] = {}
@@ -89,9 +125,38 @@ class UE9Board:
             if not (cfg.get("DAC0 Enabled") and cfg.get("DAC1 Enabled")
                     and cfg.get("DAC0") == seen[0] and cfg.get("DAC1") == seen[1]):
                 dev.controlConfig(DAC0Enable=True, DAC0=bits[0], DAC1Enable=True, DAC1=bits[1])
+            self._setup_watchdog(bits)
         except Exception as exc:
             self.close()
             raise BackendUnavailable(f"LabJack UE9: setup failed: {exc}") from None
+
+    def _setup_watchdog(self, bits: Sequence[int]) -> None:
+        """Arm the UE9 watchdog with the neutral DAC bits (or disarm it when the timeout is 0)."""
+        dev = self.dev
+        cur = dev.watchdogRead()
+        armed = any(cur.get(k) for k in ("UpdateDAC0onTimeout", "UpdateDAC1onTimeout",
+                                         "UpdateDigitalIOAonTimeout", "UpdateDigitalIOBonTimeout",
+                                         "ResetControlOnTimeout", "ResetCommOnTimeout"))
+        if self.watchdog_timeout == 0:
+            log.warning("LabJack UE9: %s is 0, the device watchdog is off: a killed or hung bridge "
+                        "leaves the DACs at their last value", WATCHDOG_KEY)
+            if armed:
+                dev.watchdogConfig()  # no options: disabled
+            return
+        want = {"UpdateDAC0onTimeout": True, "UpdateDAC1onTimeout": True,
+                "UpdateDigitalIOAonTimeout": False, "UpdateDigitalIOBonTimeout": False,
+                "ResetControlOnTimeout": False, "ResetCommOnTimeout": False,
+                "TimeoutPeriod": self.watchdog_timeout,
+                "DAC0": int(bits[0]) | 0x8000, "DAC1": int(bits[1]) | 0x8000}  # bit 15: enabled
+        if any(cur.get(k) != v for k, v in want.items()):
+            dev.watchdogConfig(UpdateDAC0onTimeout=True, UpdateDAC1onTimeout=True,
+                               TimeoutPeriod=self.watchdog_timeout, DAC0Enabled=True, DAC0=int(bits[0]),
+                               DAC1Enabled=True, DAC1=int(bits[1]))
+            cur = dev.watchdogRead()
+            bad = {k: cur.get(k) for k, v in want.items() if cur.get(k) != v}
+            if bad:
+                raise BackendIOError(f"watchdog settings did not take: read back {bad}")
+        self.watchdog_armed = True
 
     def _feedback(self) -> dict[str, Any]:
         dev = self.dev
@@ -137,11 +202,20 @@ class UE9Board:
             self._feedback()
 
     def close(self) -> None:
-        """Neutral, then close the handle."""
+        """Neutral, then disarm the device watchdog, then close the handle.
+
+        If the neutral write fails the watchdog stays armed: it will set the DACs neutral itself.
+        """
         if self.dev is None:
             return
         try:
             self.neutral()
+            if self.watchdog_armed:
+                try:
+                    self.dev.watchdogConfig()  # no options: disabled
+                    self.watchdog_armed = False
+                except Exception as exc:  # outputs are neutral already; the armed watchdog is harmless
+                    log.warning("LabJack UE9: could not disarm the device watchdog: %s", exc)
         finally:
             dev = self.dev
             self.dev = None

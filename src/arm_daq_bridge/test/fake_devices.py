@@ -3,7 +3,11 @@
 * :class:`FakeUE9Server`: a TCP server speaking the UE9's low-level protocol on the UE9's data
   port 52360 (and accepting the stream port 52361) at a loopback address. LabJackPython's own
   code opens it over Ethernet (``UE9TCPHandle``), builds and checksums every packet, and parses
-  the responses: commConfig, controlConfig, readMem (calibration blocks) and feedback.
+  the responses: commConfig, controlConfig, readMem (calibration blocks), feedback, and
+  watchdogConfig / watchdogRead. The watchdog is emulated as the user's guide (5.3.13) states it:
+  any incoming Control command (0xF8 packet) resets its timer; once armed, ``TimeoutPeriod``
+  seconds (scaled by ``watchdog_second``, so tests need not wait whole seconds) without one
+  set the DACs to the configured values, on a thread of the fake's own.
 * :class:`FakeDAQmxLibrary`: stands in for the NI-DAQmx C library (``libnidaqmx.so``) behind
   ``nidaqmx._lib.lib_importer``: nidaqmx's real ``LibraryInterpreter`` calls these C entry
   points (DAQmxCreateTask, DAQmxCreateAIVoltageChan, DAQmxReadAnalogF64, DAQmxWriteAnalogF64...)
@@ -16,6 +20,7 @@ import ctypes
 import socket
 import struct
 import threading
+import time
 from typing import Any
 
 import numpy as np
@@ -41,6 +46,12 @@ class FakeUE9Server:
         self.powerup_dac = [0, 0]
         self.powerup_enabled = [False, False]
         self.fail = False
+        self.watchdog_writes: list[list[int]] = []  # WatchdogConfig packets received
+        self.watchdog = [0] * 9  # options, period lo/hi, DIOA, DIOB, DAC0 lo/hi, DAC1 lo/hi
+        self.watchdog_second = 1.0  # wall seconds per watchdog tick
+        self.watchdog_trips = 0
+        self.watchdog_trip_after: list[float] = []  # wall s since the last Control packet, per trip
+        self.last_control = time.monotonic()
         self._socks = []
         for port in (52360, 52361):
             s = socket.socket()
@@ -51,8 +62,24 @@ class FakeUE9Server:
         self._stop = False
         self._threads = [threading.Thread(target=self._accept, args=(s, i == 0), daemon=True)
                          for i, s in enumerate(self._socks)]
+        self._threads.append(threading.Thread(target=self._watchdog_loop, daemon=True))
         for t in self._threads:
             t.start()
+
+    def _watchdog_loop(self) -> None:
+        while not self._stop:
+            time.sleep(0.005)
+            opts, period = self.watchdog[0], self.watchdog[1] | (self.watchdog[2] << 8)
+            silent = time.monotonic() - self.last_control
+            if opts and silent >= period * self.watchdog_second:
+                for i, lo in enumerate((5, 7)):
+                    if opts & (1 << i):
+                        hi = self.watchdog[lo + 1]
+                        self.dac_volts[i] = ((self.watchdog[lo] | ((hi & 0xF) << 8)) - DAC_OFFSET) / DAC_SLOPE
+                        self.dac_enabled[i] = bool(hi & 0x80)
+                self.watchdog_trips += 1
+                self.watchdog_trip_after.append(silent)
+                self.last_control = time.monotonic()  # the timer restarts after acting
 
     def close(self) -> None:
         self._stop = True
@@ -84,6 +111,21 @@ class FakeUE9Server:
                     conn.sendall(bytes(resp))
 
     def _respond(self, p: list[int]) -> list[int] | None:
+        if p[1] == 0xF8:
+            self.last_control = time.monotonic()
+        if p[1] == 0xF8 and p[3] == 0x09:  # WatchdogConfig (write) / WatchdogRead
+            if p[2] == 0x05:
+                if len(p) != 16 or setChecksum(list(p)) != p:
+                    raise AssertionError(f"bad WatchdogConfig packet {p}")
+                self.watchdog_writes.append(p)
+                self.watchdog = [p[7], *p[8:16]]
+                r = [0] * 8
+                r[1], r[2], r[3], r[7] = 0xF8, 0x01, 0x09, self.watchdog[0]
+                return setChecksum(r)
+            r = [0] * 16
+            r[1], r[2], r[3] = 0xF8, 0x05, 0x09
+            r[7:16] = self.watchdog
+            return setChecksum(r)
         if p[1] == 0x78 and p[2] == 0x10:  # CommConfig
             r = [0] * 38
             r[1], r[2], r[3] = 0x78, 0x10, 0x01

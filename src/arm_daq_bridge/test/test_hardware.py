@@ -11,6 +11,7 @@ from __future__ import annotations
 import random
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from fake_devices import FakeDAQmxLibrary, FakeUE9Server  # next to this file, see conftest.py
@@ -195,3 +196,104 @@ def test_ue9_immediate_writes_spend_a_second_round_trip(ue9: FakeUE9Server) -> N
     board.set_ao({0: 4.0})
     assert ue9.feedbacks == n0 + 1 and ue9.dac_volts[0] == pytest.approx(4.0, abs=2e-3)
     board.close()
+
+
+def _abandon(board: UE9Board) -> Any:
+    """Drop the board's handle as a killed process would (no neutral, no disarm); return it."""
+    dev, board.dev = board.dev, None
+    return dev
+
+
+def _close_abandoned(dev: Any) -> None:
+    import atexit
+
+    dev.close()
+    atexit.unregister(dev.close)
+
+
+def _dac_bits(word_lo: int, word_hi: int) -> tuple[int, bool]:
+    return word_lo | ((word_hi & 0xF) << 8), bool(word_hi & 0x80)
+
+
+def test_ue9_open_arms_the_device_watchdog_with_neutral_dacs_and_close_disarms_it(
+        ue9: FakeUE9Server) -> None:
+    board = UE9Board(ue9.host, neutral_volts=(2.43, 1.5), watchdog_timeout=3)
+    board.open()
+    assert len(ue9.watchdog_writes) == 1 and board.watchdog_armed
+    p = ue9.watchdog_writes[0]
+    assert p[7] == 0x03  # WatchdogOptions: update DAC0 and DAC1 on timeout, no reset, no DIO
+    assert p[8] | (p[9] << 8) == 3  # TimeoutPeriod, s
+    assert _dac_bits(p[12], p[13]) == (int(2.43 * 842.59), True)
+    assert _dac_bits(p[14], p[15]) == (int(1.5 * 842.59), True)
+    board.set_ao({0: 4.0, 1: 1.0})
+    board.read_ai()
+    assert len(ue9.watchdog_writes) == 1  # per-sample traffic writes no watchdog (flash) settings
+    board.close()
+    assert ue9.dac_volts == pytest.approx([2.43, 1.5], abs=2e-3)  # neutral first ...
+    assert len(ue9.watchdog_writes) == 2 and ue9.watchdog_writes[1][7] == 0  # ... then disarmed
+    assert ue9.watchdog[0] == 0 and not board.watchdog_armed
+
+
+def test_ue9_watchdog_fed_by_feedback_trips_to_neutral_when_the_bridge_goes_silent(
+        ue9: FakeUE9Server) -> None:
+    import time
+
+    ue9.watchdog_second = 0.1  # the fake's watchdog tick: 2 "s" timeout = 0.2 s wall
+    board = UE9Board(ue9.host, neutral_volts=(2.43, 2.43), watchdog_timeout=2)
+    board.open()
+    board.set_ao({0: 4.0, 1: 1.0})
+    end = time.monotonic() + 0.5
+    while time.monotonic() < end:  # sample traffic well inside the timeout keeps it quiet
+        board.read_ai()
+        time.sleep(0.01)
+    assert ue9.watchdog_trips == 0 and ue9.dac_volts == pytest.approx([4.0, 1.0], abs=2e-3)
+    t_silent = time.monotonic()  # the bridge is "killed": no close(), no neutral write, just silence
+    while ue9.watchdog_trips == 0 and time.monotonic() < t_silent + 5.0:
+        time.sleep(0.01)
+    assert ue9.watchdog_trip_after[0] >= 0.2  # not before the timeout after the last packet
+    assert ue9.watchdog_trips >= 1 and ue9.dac_volts == pytest.approx([2.43, 2.43], abs=2e-3)
+    assert ue9.dac_enabled == [True, True]
+    # a new bridge finds the watchdog still armed with its settings: no flash rewrite
+    killed = _abandon(board)
+    board2 = UE9Board(ue9.host, neutral_volts=(2.43, 2.43), watchdog_timeout=2)
+    board2.open()
+    assert len(ue9.watchdog_writes) == 1 and board2.watchdog_armed
+    board2.close()
+    assert ue9.watchdog[0] == 0
+    _close_abandoned(killed)
+
+
+@pytest.mark.parametrize("bad", [0.5, -1, 65536, 1.5, "1", True, None, float("nan")])
+def test_bad_ue9_watchdog_timeouts_are_refused_naming_the_key(bad: object) -> None:
+    with pytest.raises(BackendConfigError, match=r"<dict>: labjack_watchdog_timeout: must be 0 \(disabled\) "
+                                                 r"or a whole number of seconds 1\.\.65535"):
+        parse_channel_map(dict(MAP, labjack_watchdog_timeout=bad))
+    with pytest.raises(BackendConfigError, match="labjack_watchdog_timeout"):
+        UE9Board(watchdog_timeout=bad)
+
+
+def test_ue9_watchdog_timeout_from_the_channel_map(ue9: FakeUE9Server) -> None:
+    assert parse_channel_map(MAP).labjack_watchdog_timeout == 1  # armed by default
+    cmap = parse_channel_map(dict(MAP, labjack_ip=ue9.host, labjack_watchdog_timeout=65535.0))
+    board = CompositeBackend(cmap).boards["labjack_ue9"]
+    assert board.watchdog_timeout == 65535
+    board.open()
+    assert ue9.watchdog[1] | (ue9.watchdog[2] << 8) == 65535
+    board.close()
+
+
+def test_ue9_watchdog_timeout_zero_warns_and_disarms_a_leftover_watchdog(
+        ue9: FakeUE9Server, caplog: pytest.LogCaptureFixture) -> None:
+    armed = UE9Board(ue9.host, neutral_volts=(2.43, 2.43), watchdog_timeout=5)
+    armed.open()
+    killed = _abandon(armed)  # a killed session leaves it armed
+    assert ue9.watchdog[0] == 0x03
+    board = UE9Board(ue9.host, neutral_volts=(2.43, 2.43), watchdog_timeout=0)
+    with caplog.at_level("WARNING", logger="arm_daq_bridge.labjack_ue9"):
+        board.open()
+    assert "labjack_watchdog_timeout is 0, the device watchdog is off" in caplog.text
+    assert ue9.watchdog[0] == 0 and not board.watchdog_armed
+    n = len(ue9.watchdog_writes)
+    board.close()
+    assert len(ue9.watchdog_writes) == n  # nothing to disarm
+    _close_abandoned(killed)

@@ -2,6 +2,7 @@
 # Measure the conditioning board's neutral level, volts per unit u and direction on the rig.
 format: armlab-channels/1
 labjack_ip: 192.168.1.209
+labjack_watchdog_timeout: 1   # s (whole, 1..65535): UE9 sets its DACs neutral if the bridge is silent; 0: off
 nidaqmx_device: Dev1
 supply_channel: {labjack_ue9: 4, nidaqmx: 4}
 joints:
