@@ -58,6 +58,7 @@ from arm_description.interfaces import (
 )
 from arm_description.params import ArmParams, ParameterError, load_arm
 
+from . import graph
 from .experiment import ExperimentConfig, ExperimentError, PrbsExperiment, gravity_offsets
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -167,16 +168,11 @@ def build_config(argv: Sequence[str], now: _dt.datetime | None = None) -> tuple[
 
 
 def find_executable(pkg: str, exe: str) -> str:
-    """``<prefix>/lib/<pkg>/<exe>`` on AMENT_PREFIX_PATH, as ``ros2 run`` finds it."""
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        if not prefix:
-            continue
-        marker = Path(prefix) / "share" / "ament_index" / "resource_index" / "packages" / pkg
-        path = Path(prefix) / "lib" / pkg / exe
-        if marker.is_file() and path.is_file():
-            return str(path)
-    raise RunFailure(f"executable {exe!r} of package {pkg!r} not found on AMENT_PREFIX_PATH "
-                     "(build with `make build` and `source install/setup.bash`)")
+    """``<prefix>/lib/<pkg>/<exe>`` on AMENT_PREFIX_PATH, as ``ros2 run`` finds it (graph's lookup)."""
+    try:
+        return graph.find_executable(pkg, exe)
+    except graph.GraphError as exc:
+        raise RunFailure(str(exc)) from None
 
 
 class Child:
