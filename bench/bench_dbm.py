@@ -70,6 +70,27 @@ def oe_fit(
     return TransferFunction.from_structure(structure, sol.x)
 
 
+def oe_fit_zero_ic(u: np.ndarray, y: np.ndarray, structure: tuple[int, int, int]) -> TransferFunction:
+    """The leanest OE fit: the model simulated from rest by one ``lfilter`` per residual.
+
+    What one writes first; right only when the record starts at rest at y = 0 (true of these
+    synthetic records, and of deviation-form records from rest), with no initial conditions to
+    estimate. Default finite-difference Jacobian, as :func:`oe_fit`.
+    """
+    n, m, d = structure
+    s = max(n, d + m - 1)
+    start = arx_start(u, y, structure)
+
+    def res(th: np.ndarray) -> np.ndarray:
+        with np.errstate(all="ignore"):
+            x = lfilter(np.r_[np.zeros(d), th[n:]], np.r_[1.0, th[:n]], u)
+        r = y[s:] - x[s:]
+        return np.where(np.isfinite(r) & (np.abs(r) < 1e150), r, 1e6)
+
+    sol = least_squares(res, start, method="lm", x_scale="jac")
+    return TransferFunction.from_structure(structure, sol.x)
+
+
 def oe_fit_jac(u: np.ndarray, y: np.ndarray, structure: tuple[int, int, int]) -> TransferFunction:
     """The OE fit of :func:`oe_fit` (fitted initial outputs) with an analytic Jacobian.
 
@@ -123,7 +144,9 @@ def oe_fit_jac(u: np.ndarray, y: np.ndarray, structure: tuple[int, int, int]) ->
 
 OE = "OE (least_squares)"
 OE_JAC = "OE, analytic Jacobian"
+OE_ZERO = "OE, zero ICs (lfilter)"
 SRIV_REF = "SRIV, reference"
+SRIV_DEV = "SRIV, deviation form"
 
 
 def _best_and_median(ts: list[float]) -> tuple[float, float]:
@@ -148,11 +171,14 @@ def main() -> int:
         data = [simulate(true, seed=seed)[:2] for seed in range(1, args.seeds + 1)]
         s = true.structure
         fits: dict[str, Callable[[np.ndarray, np.ndarray], TransferFunction]] = {
-            "SRIV": lambda u, y, s=s: sriv(u, y, s).model,
-            SRIV_REF: lambda u, y, s=s: sriv_reference(u, y, s).model,
-            "LS-ARX": lambda u, y, s=s: arx(u, y, s).model,
+            # Every method fits the same absolute data (the records start from rest at 0).
+            "SRIV": lambda u, y, s=s: sriv(u, y, s, form="absolute").model,
+            SRIV_REF: lambda u, y, s=s: sriv_reference(u, y, s, form="absolute").model,
+            SRIV_DEV: lambda u, y, s=s: sriv(u, y, s).model,
+            "LS-ARX": lambda u, y, s=s: arx(u, y, s, form="absolute").model,
             OE: lambda u, y, s=s: oe_fit(u, y, s),
             OE_JAC: lambda u, y, s=s: oe_fit_jac(u, y, s),
+            OE_ZERO: lambda u, y, s=s: oe_fit_zero_ic(u, y, s),
             "OE, ICs from data": lambda u, y, s=s: oe_fit(u, y, s, ic="data"),
         }
         errs = {k: [] for k in fits}  # type: dict[str, list[float]]
@@ -181,7 +207,7 @@ def main() -> int:
                 f"  {name:<20} {np.median(e):20.4f} / {rms:.4f} / {e.max():.4f} "
                 f"{1e3 * np.median(best[name]):13.2f} / {1e3 * np.median(med[name]):.2f} ms"
             )
-        for other in (OE, OE_JAC, SRIV_REF):
+        for other in (OE, OE_JAC, OE_ZERO, SRIV_REF):
             r_best = float(np.median(best[other] / best["SRIV"]))
             r_med = float(np.median(med[other] / med["SRIV"]))
             print(

@@ -33,13 +33,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import lapack
-from scipy.signal import lfilter
 
-from .tf import ModelError, TransferFunction
+from .tf import BASIS_RANK_TOL, ModelError, TransferFunction
 
 FloatArray = NDArray[np.float64]
 
@@ -111,6 +111,8 @@ def as_experiments(
         if uu.size != yy.size:
             raise DataError(f"experiment {i}: u has {uu.size} samples but y has {yy.size}")
         for name, arr in (("u", uu), ("y", yy)):
+            if _all_finite(arr):
+                continue
             bad = np.flatnonzero(~np.isfinite(arr))
             if bad.size:
                 raise DataError(
@@ -120,6 +122,39 @@ def as_experiments(
     if not out:
         raise DataError("no data")
     return out
+
+
+_kernel_module: ModuleType | bool | None = None
+
+
+def _kernel() -> ModuleType | None:
+    """Return :mod:`arm_dbm_model.sriv_kernel`, or None when numba is missing.
+
+    Imported on first use: importing numba takes ~0.4 s, which nodes that only load models
+    should not pay.
+    """
+    global _kernel_module
+    if _kernel_module is None:
+        from . import sriv_kernel
+
+        _kernel_module = sriv_kernel if sriv_kernel.available() else False
+    return _kernel_module if isinstance(_kernel_module, ModuleType) else None
+
+
+def _all_finite(x: FloatArray) -> bool:
+    """Return whether every sample of ``x`` is finite."""
+    kernel = _kernel()
+    if kernel is not None:
+        return bool(kernel.all_finite(x))
+    return bool(np.isfinite(x).all())  # pragma: no cover - numba is a requirement
+
+
+def _is_constant(x: FloatArray) -> bool:
+    """Return whether every sample of ``x`` equals the first."""
+    kernel = _kernel()
+    if kernel is not None:
+        return bool(kernel.is_constant(x))
+    return bool(x.size == 0 or float(np.ptp(x)) == 0.0)  # pragma: no cover - numba is a requirement
 
 
 FORMS = ("deviation", "absolute")
@@ -137,8 +172,8 @@ def operating_point(u: ArrayLike, y: ArrayLike) -> float:
     yy = np.asarray(y, dtype=np.float64).ravel()
     if yy.size == 0:
         raise DataError("empty record: no operating point")
-    nz = np.flatnonzero(uu != 0.0)
-    return float(yy[int(nz[0])] if nz.size and int(nz[0]) < yy.size else yy[0])
+    first = int(np.argmax(uu != 0.0)) if uu.size else 0  # 0 also when every input is zero
+    return float(yy[first] if first < yy.size else yy[0])
 
 
 def to_form(exps: Sequence[Experiment], form: str) -> tuple[list[Experiment], tuple[float, ...]]:
@@ -165,9 +200,9 @@ def check_data(exps: Sequence[Experiment], structure: Sequence[int], min_rows: i
             f"too short: {rows} usable samples for structure {[n, m, d]} "
             f"(need at least {max(min_rows, 3 * (n + m))})"
         )
-    if all(np.ptp(e.u) == 0 for e in exps):
+    if all(_is_constant(e.u) for e in exps):
         raise DataError(f"constant input (u = {exps[0].u[0]:g} throughout): it excites no dynamics")
-    if all(np.ptp(e.y) == 0 for e in exps):
+    if all(_is_constant(e.y) for e in exps):
         raise DataError(f"constant output (y = {exps[0].y[0]:g} throughout): nothing to identify")
 
 
@@ -253,42 +288,69 @@ def _variance(x: FloatArray) -> float:
 def _stats(
     model: TransferFunction, exps: Sequence[Experiment], info: FloatArray, ic: str = "fit"
 ) -> tuple[float, float, float, float, FloatArray, FloatArray, int]:
-    """sigma2, R_T^2, YIC, AIC, P*, se and sample count of a model on the records."""
-    res = []
-    ys = []
-    for e in exps:
-        with np.errstate(all="ignore"):
+    """sigma2, R_T^2, YIC, AIC, P*, se and sample count of a model on the records.
+
+    The response error is ``y - x-hat`` with x-hat the deterministic simulation of ``model``
+    (initial outputs fitted by least squares for ``ic='fit'``, from the data for ``'data'``).
+    """
+    s = model.start
+    N = sum(e.y.size - s for e in exps)
+    kernel = _kernel()
+    if ic == "fit" and kernel is not None:
+        lens = np.array([e.y.size for e in exps], dtype=np.int64)
+        sigma2, var_y, cov, bounded = kernel.statistics(
+            exps[0].y if len(exps) == 1 else np.concatenate([e.y for e in exps]),
+            exps[0].u if len(exps) == 1 else np.concatenate([e.u for e in exps]),
+            lens,
+            np.array(model.a),
+            np.array(model.b),
+            model.delay,
+            BASIS_RANK_TOL,
+            np.ascontiguousarray(info, dtype=np.float64),
+        )
+    else:
+        res = []
+        for e in exps:
+            with np.errstate(all="ignore"):
+                try:
+                    xh = model.simulate_data(e.u, e.y, ic=ic)  # type: ignore[arg-type]
+                except (np.linalg.LinAlgError, ValueError):
+                    xh = np.full(e.y.size, math.inf)
+            res.append((e.y - xh)[s:])
+        r = res[0] if len(res) == 1 else np.concatenate(res)
+        with np.errstate(invalid="ignore"):
+            bounded = float(r.max()) <= 1e150 and float(r.min()) >= -1e150  # False for nan
+        sigma2, var_y, cov = math.inf, math.nan, np.full(info.shape, math.inf)
+        if bounded:
+            sigma2 = _variance(r)
+            var_y = _variance(exps[0].y[s:] if len(exps) == 1 else np.concatenate([e.y[s:] for e in exps]))
             try:
-                xh = model.simulate_data(e.u, e.y, ic=ic)  # type: ignore[arg-type]
-            except (np.linalg.LinAlgError, ValueError):
-                xh = np.full(e.y.size, math.inf)
-        res.append((e.y - xh)[model.start :])
-        ys.append(e.y[model.start :])
-    r = res[0] if len(res) == 1 else np.concatenate(res)
-    yy = ys[0] if len(ys) == 1 else np.concatenate(ys)
-    N = r.size
-    with np.errstate(invalid="ignore"):
-        bounded = float(r.max()) <= 1e150 and float(r.min()) >= -1e150  # False for nan
+                cov = sigma2 * np.linalg.inv(info)
+            except np.linalg.LinAlgError:
+                cov = np.full(info.shape, math.inf)
+    return _finish_stats(model, sigma2, var_y, cov, bool(bounded), N)
+
+
+def _finish_stats(
+    model: TransferFunction, sigma2: float, var_y: float, cov: FloatArray, bounded: bool, N: int
+) -> tuple[float, float, float, float, FloatArray, FloatArray, int]:
+    """Compute the statistics of :func:`_stats` from the variances and P* (module docstring)."""
+    p = len(model.a) + len(model.b)
     if not bounded:
         # The simulated model diverges (a pole well outside the unit circle).
-        inf = np.full(model.theta.size, math.inf)
+        inf = np.full(p, math.inf)
         return math.inf, -math.inf, math.inf, math.inf, np.diag(inf), inf, N
-    sigma2 = _variance(r)
-    var_y = _variance(yy)
     rt2 = 1.0 - sigma2 / var_y if var_y > 0 else math.nan
-    try:
-        cov = sigma2 * np.linalg.inv(info)
-    except np.linalg.LinAlgError:
-        cov = np.full(info.shape, math.inf)
-    diag = np.asarray(np.maximum(np.diag(cov), 0.0), dtype=np.float64)
+    diag = [max(float(cov[i, i]), 0.0) for i in range(p)]
     se = np.sqrt(diag)
-    cov64: FloatArray = np.asarray(cov, dtype=np.float64)
-    theta = model.theta
-    with np.errstate(divide="ignore", invalid="ignore"):
-        nevn = float((diag / theta**2).sum()) / theta.size
-        yic = math.log(sigma2 / var_y) + math.log(nevn) if sigma2 > 0 and nevn > 0 else -math.inf
-    aic = math.log(sigma2) + 2.0 * theta.size / N if sigma2 > 0 else -math.inf
-    return sigma2, rt2, yic, aic, cov64, np.asarray(se, dtype=np.float64), N
+    theta = model.a + model.b
+    # numpy's semantics for a zero parameter: v/0 = inf (v > 0) or nan (v = 0)
+    ratios = [v / (t * t) if t != 0.0 else (math.inf if v > 0 else math.nan) for v, t in zip(diag, theta)]
+    nevn = sum(ratios) / p
+    yic = math.log(sigma2 / var_y) + math.log(nevn) if sigma2 > 0 and nevn > 0 else -math.inf
+    aic = math.log(sigma2) + 2.0 * p / N if sigma2 > 0 else -math.inf
+    cov64 = np.asarray(cov, dtype=np.float64)
+    return float(sigma2), rt2, yic, aic, cov64, np.asarray(se, dtype=np.float64), N
 
 
 def arx(
@@ -318,24 +380,6 @@ def _check_structure(n: int, m: int, d: int) -> None:
         raise ModelError(f"structure [n, m, d] needs n >= 0, m >= 1, d >= 0; got {[n, m, d]}")
 
 
-def _solve_small(a: FloatArray, b: FloatArray) -> FloatArray | None:
-    """Solve ``a x = b`` by LAPACK ``dgesv`` (what ``numpy.linalg.solve`` calls, without its overhead).
-
-    Returns ``None`` for an exactly singular ``a`` (where ``numpy.linalg.solve`` raises).
-    """
-    _, _, x, info = lapack.dgesv(a, b)
-    return np.asarray(x, dtype=np.float64) if info == 0 else None
-
-
-def _lag_rows(n: int, m: int, n_ic: int, n_exp: int) -> tuple[list[int], list[int], list[int]]:
-    """Row indices of the lag matrix ``Z`` used by :func:`sriv` (see there): phi, instrument, all."""
-    us = list(range(2 * n + 1, 2 * n + 1 + m))
-    ic = list(range(2 * n + 1 + m, 2 * n + 1 + m + n_ic * n_exp))
-    phi = list(range(1, n + 1)) + us + ic
-    ins = list(range(n + 1, 2 * n + 1)) + us + ic
-    return phi, ins, ic
-
-
 def sriv(
     u: ArrayLike | Sequence[ArrayLike],
     y: ArrayLike | Sequence[ArrayLike],
@@ -354,104 +398,42 @@ def sriv(
     fits the angles as they are.
     Raises :class:`DataError` for unusable data and :class:`ModelError` for a bad structure.
 
-    Implementation (the algorithm of the module docstring, arranged for speed; a test pins it to
-    the straightforward form): all experiments are filtered together, zero-padded to the longest
-    record (the filters are causal, so the padding changes nothing), by two ``lfilter`` calls per
-    iteration (``[y, u, impulse] / A`` and ``B/A u*``). Every regressor is a lagged copy of one of
-    the filtered signals, so one lag matrix ``Z`` with rows ``[y*, -y*_{k-i}, -x*_{k-i},
-    u*_{k-d-j}, initial-condition modes]`` and its Gram matrix ``Z Z^T`` give the IV normal
-    equations ``[sum phi-hat* phi*^T] theta = sum phi-hat* y*`` and the information matrix
-    ``sum phi-hat* phi-hat*^T`` in one product.
+    Implementation: the iterations run in compiled loops (:mod:`arm_dbm_model.sriv_kernel`,
+    one lag matrix ``Z`` per iteration whose Gram matrix holds both the IV normal equations and
+    the information matrix); tests pin the result to the straightforward
+    :func:`arm_dbm_model.sriv_reference.sriv_reference`, which is also the fallback when numba
+    is missing or the system is exactly singular.
     """
     exps, y0 = to_form(as_experiments(u, y), form)
     n, m, d = (int(v) for v in structure)
     _check_structure(n, m, d)
     check_data(exps, (n, m, d))
-    start = max(n, d + m - 1)
-    nth = n + m
+    kernel = _kernel()
+    if kernel is None:
+        return _sriv_by_reference(u, y, structure, sample_time, tol, max_iter, radius, estimate_ic, form)
     n_ic = n if estimate_ic else 0
     n_exp = len(exps)
-    lens = [e.y.size for e in exps]
-    max_len = max(lens)
-    offs = np.concatenate([[0], np.cumsum([N - start for N in lens])]).astype(int)
-    total = int(offs[-1])
-
-    # 1. LS-ARX start (Gram matrix of [y, -y_{k-i}, u_{k-d-j}]).
-    Z0 = np.empty((1 + nth, total))
-    for ei, e in enumerate(exps):
-        N, sl = lens[ei], slice(offs[ei], offs[ei + 1])
-        Z0[0, sl] = e.y[start:]
-        for i in range(1, n + 1):
-            np.negative(e.y[start - i : N - i], out=Z0[i, sl])
-        for j in range(m):
-            Z0[n + 1 + j, sl] = e.u[start - d - j : N - d - j]
-    G0 = Z0 @ Z0.T
-    info = G0[1:, 1:]
-    theta0 = _solve_small(info, G0[1:, 0])
-    if theta0 is None:
-        theta0 = np.asarray(np.linalg.lstsq(Z0[1:].T, Z0[0], rcond=None)[0], dtype=np.float64)
-    theta: FloatArray = theta0
-    history: list[FloatArray] = [theta.copy()]
-    converged = n == 0  # FIR: no denominator, so IV = LS; the ARX estimate is already unbiased.
-    it = 0
-    if n > 0:
-        phi_rows, ins_rows, ic_rows = _lag_rows(n, m, n_ic, n_exp)
-        phi_ix = np.ix_(ins_rows, phi_rows)
-        ins_ix = np.ix_(ins_rows, ins_rows)
-        ins_arr = np.array(ins_rows)
-        # Raw signals, one row each: y and u of every experiment, then the unit impulse.
-        sig = np.zeros((2 * n_exp + (1 if n_ic else 0), max_len + 1))
-        for ei, e in enumerate(exps):
-            sig[2 * ei, : lens[ei]] = e.y
-            sig[2 * ei + 1, : lens[ei]] = e.u
-        if n_ic:
-            sig[-1, 0] = 1.0
-        Z = np.zeros((2 * n + 1 + m + n_ic * n_exp, total))
-        gram: FloatArray | None = None
-        num = np.zeros(d + m)
-        for it in range(1, max_iter + 1):  # noqa: B007 (it is reported after the loop)
-            den = stabilise(theta[:n], radius)
-            num[d:] = theta[n:]
-            filt = lfilter([1.0], den, sig, axis=1)
-            us_all = filt[1 : 2 * n_exp : 2]
-            # x-hat* = 1/A (B/A u) = B/A (u/A): zero initial states commute.
-            xs_all = lfilter(num, den, us_all, axis=1)
-            g = filt[-1]
-            for ei in range(n_exp):
-                N, sl = lens[ei], slice(offs[ei], offs[ei + 1])
-                ys, us, xs = filt[2 * ei], us_all[ei], xs_all[ei]
-                Z[0, sl] = ys[start:N]
-                for i in range(1, n + 1):
-                    np.negative(ys[start - i : N - i], out=Z[i, sl])
-                    np.negative(xs[start - i : N - i], out=Z[n + i, sl])
-                for j in range(m):
-                    Z[2 * n + 1 + j, sl] = us[start - d - j : N - d - j]
-                for c, i in enumerate(range(start - n, start)[:n_ic]):
-                    Z[ic_rows[ei * n_ic + c], sl] = g[start - i : N - i]
-            gram = Z @ Z.T
-            sol = _solve_small(gram[phi_ix], gram[ins_arr, 0])
-            if sol is None:
-                sol = np.asarray(np.linalg.lstsq(gram[phi_ix], gram[ins_arr, 0], rcond=None)[0])
-            new = np.asarray(sol[:nth], dtype=np.float64)
-            step = new - theta
-            change = math.sqrt(float(step @ step)) / max(math.sqrt(float(theta @ theta)), 1e-300)
-            theta = new  # a fresh array each iteration: history needs no copy
-            history.append(theta)
-            if change < tol:
-                converged = True
-                break
-        assert gram is not None
-        info = gram[ins_ix]
-        if n_ic:
-            # Information of theta with the nuisance initial-condition terms profiled out.
-            # Schur complement A - B D^-1 B^T of the (theta, ic) blocks.
-            blk_b = info[:nth, nth:]
-            try:
-                info = info[:nth, :nth] - blk_b @ np.linalg.solve(info[nth:, nth:], blk_b.T)
-            except np.linalg.LinAlgError:
-                info = np.linalg.pinv(np.linalg.pinv(info)[:nth, :nth])
-    model = TransferFunction.from_structure((n, m, d), theta, sample_time)
-    sigma2, rt2, yic, aic, cov, se, Nrows = _stats(model, exps, info)
-    return SrivResult(
-        model, se, cov, sigma2, rt2, yic, aic, it, converged, Nrows, history=history, form=form, y0=y0
+    lens = np.array([e.y.size for e in exps], dtype=np.int64)
+    ycat = exps[0].y if n_exp == 1 else np.concatenate([e.y for e in exps])
+    ucat = exps[0].u if n_exp == 1 else np.concatenate([e.u for e in exps])
+    theta, it, converged, hist, ok, sigma2, var_y, cov, bounded = kernel.fit(
+        ycat, ucat, lens, n, m, d, n_ic, float(radius), float(tol), int(max_iter), BASIS_RANK_TOL
     )
+    if not ok:
+        # An exactly singular or non-finite system (e.g. an input that is zero where the
+        # regressors need it): the reference has the least-squares fallbacks.
+        return _sriv_by_reference(u, y, structure, sample_time, tol, max_iter, radius, estimate_ic, form)
+    model = TransferFunction(tuple(theta[:n].tolist()), tuple(theta[n:].tolist()), d, sample_time)
+    N = int(lens.sum()) - n_exp * model.start
+    sigma2, rt2, yic, aic, cov, se, N = _finish_stats(model, sigma2, var_y, cov, bounded, N)
+    return SrivResult(
+        model, se, cov, sigma2, rt2, yic, aic, int(it), bool(converged), N,
+        history=list(hist), form=form, y0=y0,
+    )
+
+
+def _sriv_by_reference(*args: Any) -> SrivResult:
+    """Run :func:`arm_dbm_model.sriv_reference.sriv_reference` (same arguments as :func:`sriv`)."""
+    from .sriv_reference import sriv_reference
+
+    return sriv_reference(*args)

@@ -46,16 +46,19 @@ def test_fast_sriv_equals_reference_shoulder() -> None:
 def test_fast_sriv_equals_reference_second_order(joint: str) -> None:
     # With n = 2 and a pole near 1 the IV normal equations (initial-condition modes included)
     # are ill-conditioned: the reference itself moves by ~5e-7 relative on the slew when only the
-    # summation order of its products changes (rows reversed). The two agree to that level, far
-    # below the standard errors (~0.5 % of the parameters).
+    # summation order of its products changes (rows reversed), and iterated to 1e-12 neither
+    # implementation settles (both wander at ~4e-7). At that level the relative change of an
+    # iteration lands on either side of the 1e-7 tolerance, so the counts may differ by one and
+    # the statistics by ~2e-6 (measured on the slew); the bound leaves room for another CPU's
+    # summation order. All of it is far below the standard errors (~0.5 % of the parameters).
     true = MODELS[joint]
     u, y, _ = simulate(true, seed=3)
     fast, ref = (
         sriv(u, y, true.structure, form="absolute"),
         sriv_reference(u, y, true.structure, form="absolute"),
     )
-    assert fast.iterations == ref.iterations
-    assert max_rel(fast, ref) < 2e-6
+    assert abs(fast.iterations - ref.iterations) <= 1 and fast.converged and ref.converged
+    assert max_rel(fast, ref) < 1e-5
     assert np.all(np.abs(fast.model.theta - ref.model.theta) < 1e-3 * fast.se)
 
 
