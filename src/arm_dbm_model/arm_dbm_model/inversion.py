@@ -34,8 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-# Imported here, not in the functions: the dbm_feedforward node must not pay scipy's ~1 s import
-# when the first plan arrives (it would drop the references meanwhile).
+
+# scipy is imported here, not in the functions: the dbm_feedforward node must not pay its ~1 s
+# import when the first plan arrives (it would drop the references meanwhile).
 from scipy.linalg import toeplitz
 from scipy.optimize import least_squares, lsq_linear
 from scipy.signal import lfilter, lfiltic
@@ -138,7 +139,6 @@ def invert_linear(
     Vectorised: r_k = A(q) y_{k+d} by one convolution, then B(q) u_k = r_k by one ``lfilter``
     (O(N); the inputs before the horizon are the initial conditions).
     """
-
     if model.b[0] == 0:
         raise ModelError("b1 = 0: the model cannot be inverted at its delay (raise the delay)")
     if check and not model.is_minimum_phase():
@@ -314,7 +314,6 @@ def bounded_inverse(
     For an SDP model ``max_nfev`` caps the residual evaluations of ``least_squares`` (each
     finite-difference Jacobian costs N + 1 simulations): the cost is ~``max_nfev`` x N simulations.
     """
-
     n, m, d = model.structure
     N = np.asarray(target).size
     L = max(model.start, n, m + d, 1)
