@@ -33,6 +33,11 @@ $(BUILD_STAMP): $(STAMP) $(SOURCES)
 	@source $(VENV)/bin/activate && flock $(VENV)/.colcon.lock colcon --log-base log build --base-paths src \
 	  --build-base build --install-base install --event-handlers console_cohesion- summary- \
 	  > log/colcon-build.txt 2>&1 || { cat log/colcon-build.txt; exit 1; }
+	@# Compile the numba SRIV kernels once (~20 s) and cache them, for the installed package (ros2
+	@# run dbm_identify) and for the source tree (the tests import from src/), in parallel.
+	@$(ROSENV) && { $(PY) -m arm_dbm_model.sriv_kernel & pid=$$!; \
+	  PYTHONPATH="$(CURDIR)/src/arm_dbm_model:$$PYTHONPATH" $(PY) -m arm_dbm_model.sriv_kernel; rc=$$?; \
+	  wait $$pid && [ $$rc = 0 ]; }
 	@touch $@
 
 clean:

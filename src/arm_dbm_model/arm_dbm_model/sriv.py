@@ -296,9 +296,10 @@ def _stats(
     s = model.start
     N = sum(e.y.size - s for e in exps)
     kernel = _kernel()
+    status = 2
     if ic == "fit" and kernel is not None:
         lens = np.array([e.y.size for e in exps], dtype=np.int64)
-        sigma2, var_y, cov, bounded = kernel.statistics(
+        sigma2, var_y, cov, status = kernel.statistics(
             exps[0].y if len(exps) == 1 else np.concatenate([e.y for e in exps]),
             exps[0].u if len(exps) == 1 else np.concatenate([e.u for e in exps]),
             lens,
@@ -308,7 +309,8 @@ def _stats(
             BASIS_RANK_TOL,
             np.ascontiguousarray(info, dtype=np.float64),
         )
-    else:
+        bounded = status == 0
+    if status == 2:  # no kernel, ic="data", or a dependent free-response basis (lstsq)
         res = []
         for e in exps:
             with np.errstate(all="ignore"):
@@ -416,16 +418,19 @@ def sriv(
     lens = np.array([e.y.size for e in exps], dtype=np.int64)
     ycat = exps[0].y if n_exp == 1 else np.concatenate([e.y for e in exps])
     ucat = exps[0].u if n_exp == 1 else np.concatenate([e.u for e in exps])
-    theta, it, converged, hist, ok, sigma2, var_y, cov, bounded = kernel.fit(
+    theta, info, it, converged, hist, ok, sigma2, var_y, cov, status = kernel.fit(
         ycat, ucat, lens, n, m, d, n_ic, float(radius), float(tol), int(max_iter), BASIS_RANK_TOL
     )
     if not ok:
         # An exactly singular or non-finite system (e.g. an input that is zero where the
-        # regressors need it): the reference has the least-squares fallbacks.
+        # regressors need it), or n >= 3 with a root to move: the reference handles those.
         return _sriv_by_reference(u, y, structure, sample_time, tol, max_iter, radius, estimate_ic, form)
     model = TransferFunction(tuple(theta[:n].tolist()), tuple(theta[n:].tolist()), d, sample_time)
     N = int(lens.sum()) - n_exp * model.start
-    sigma2, rt2, yic, aic, cov, se, N = _finish_stats(model, sigma2, var_y, cov, bounded, N)
+    if status == 2:  # a dependent free-response basis: numpy's lstsq path
+        sigma2, rt2, yic, aic, cov, se, N = _stats(model, exps, info)
+    else:
+        sigma2, rt2, yic, aic, cov, se, N = _finish_stats(model, sigma2, var_y, cov, status == 0, N)
     return SrivResult(
         model, se, cov, sigma2, rt2, yic, aic, int(it), bool(converged), N,
         history=list(hist), form=form, y0=y0,

@@ -95,11 +95,14 @@ def roots_inside(a: FloatArray, radius: float) -> bool:  # pragma: no cover - co
 
 
 @_njit
-def stabilise_den(a: FloatArray, radius: float) -> FloatArray:  # pragma: no cover - compiled
-    """Denominator ``[1, a1..an]`` with every root moved radially inside ``radius``.
+def stabilise_den(a: FloatArray, radius: float) -> tuple[FloatArray, bool]:  # pragma: no cover - compiled
+    """Denominator ``[1, a1..an]`` with every root moved radially inside ``radius``, and ``ok``.
 
-    Same rule as :func:`arm_dbm_model.sriv.stabilise`: closed form for n <= 2, companion-matrix
-    eigenvalues otherwise, and no change when every root is already inside.
+    Same rule as :func:`arm_dbm_model.sriv.stabilise`, closed form for n <= 2 (every model of the
+    paper). For n >= 3 a Schur-Cohn test tells whether a root must move; if one must, ``ok`` is
+    False and the caller falls back to the reference implementation (moving it needs the roots,
+    i.e. LAPACK, whose numba bindings would add ~10 s to the first compilation for a case the
+    structure search meets only on some over-parametrised candidates).
     """
     n = a.size
     den = np.empty(n + 1)
@@ -107,45 +110,25 @@ def stabilise_den(a: FloatArray, radius: float) -> FloatArray:  # pragma: no cov
     for i in range(n):
         den[i + 1] = a[i]
     if n == 0:
-        return den
+        return den, True
     if n == 1:
-        if abs(a[0]) <= radius:
-            return den
-        den[1] = a[0] * (radius / abs(a[0]))
-        return den
+        if abs(a[0]) > radius:
+            den[1] = a[0] * (radius / abs(a[0]))
+        return den, bool(np.isfinite(den[1]))
     if n == 2:
         a1, a2 = a[0], a[1]
         sq = np.sqrt(complex(a1 * a1 - 4.0 * a2))
         r1, r2 = (-a1 + sq) / 2.0, (-a1 - sq) / 2.0
         if max(abs(r1), abs(r2)) <= radius:
-            return den
+            return den, True
         if abs(r1) > radius:
             r1 = r1 * (radius / abs(r1))
         if abs(r2) > radius:
             r2 = r2 * (radius / abs(r2))
         den[1] = -(r1 + r2).real
         den[2] = (r1 * r2).real
-        return den
-    if roots_inside(a, radius):
-        return den
-    comp = np.zeros((n, n), dtype=np.complex128)
-    for i in range(n):
-        comp[0, i] = -a[i]
-    for i in range(1, n):
-        comp[i, i - 1] = 1.0
-    r = np.linalg.eigvals(comp)
-    poly = np.zeros(n + 1, dtype=np.complex128)
-    poly[0] = 1.0
-    for k in range(n):
-        root = r[k]
-        mag = abs(root)
-        if mag > radius:
-            root = root * (radius / max(mag, 1e-300))
-        for i in range(k + 1, 0, -1):  # poly *= (1 - root z^-1)
-            poly[i] = poly[i] - root * poly[i - 1]
-    for i in range(n + 1):
-        den[i] = poly[i].real
-    return den
+        return den, bool(np.isfinite(den[1]) and np.isfinite(den[2]))
+    return den, roots_inside(a, radius)
 
 
 @_njit
@@ -379,7 +362,9 @@ def iterate(
     converged = False
     it = 0
     for it in range(1, max_iter + 1):
-        den = stabilise_den(theta[:n], radius)
+        den, ok = stabilise_den(theta[:n], radius)
+        if not ok:
+            return theta, G, it, False, history[:it].copy(), False
         b = theta[n:].copy()
         col = 0
         off = 0
@@ -446,15 +431,16 @@ def iterate(
 @_njit
 def response_error(
     y: FloatArray, u: FloatArray, lens: IntArray, a: FloatArray, b: FloatArray, d: int, basis_tol: float
-) -> tuple[FloatArray, bool]:  # pragma: no cover - compiled
+) -> tuple[FloatArray, int]:  # pragma: no cover - compiled
     """Residuals ``y - x-hat`` (samples ``start..`` of every record, concatenated), x-hat simulated.
 
     x-hat is the deterministic response of ``B/A z^-d`` to u with the n initial outputs chosen
     by least squares per record (``TransferFunction.simulate_data(ic="fit")``): forced response
     from rest plus the best combination of the n free responses ``g_{k+1+j}`` (g the impulse
-    response of 1/A), by Gram-Schmidt with reorthogonalisation (``tf._project``; ``lstsq`` when
-    a column is numerically dependent, relative norm below ``basis_tol``). The flag is False when
-    the simulation diverges (magnitude beyond 1e150 or not finite).
+    response of 1/A), by Gram-Schmidt with reorthogonalisation (``tf._project``). Status: 0 ok;
+    1 the simulation diverges (magnitude beyond 1e150 or not finite); 2 a free-response column
+    is numerically dependent on the others (relative norm below ``basis_tol``), where
+    ``simulate_data`` uses ``lstsq``: the caller computes the statistics with numpy then.
     """
     n, m = a.size, b.size
     start = max(n, d + m - 1)
@@ -474,7 +460,7 @@ def response_error(
         forced(den, np.ones(1), 0, np.ones(1), g)  # impulse response of 1/A
         for k in range(g.size):
             if not abs(g[k]) < 1e150:
-                return r, False
+                return r, 1
     off = 0
     col = 0
     for e in range(lens.size):
@@ -484,9 +470,8 @@ def response_error(
         t = r[col : col + L]
         for k in range(L):
             if not abs(base[start + k]) < 1e150:
-                return r, False
+                return r, 1
             t[k] = y[off + start + k] - base[start + k]
-        dependent = False
         for j in range(n):
             w = q[j, :L]
             w[:] = g[1 + j + start : 1 + j + N]
@@ -496,21 +481,13 @@ def response_error(
                     w -= _dot(q[i, :L], w) * q[i, :L]
             norm_w = np.sqrt(_dot(w, w))
             if not (np.isfinite(norm_w) and norm_w > basis_tol * norm_c):
-                dependent = True
-                break
+                return r, 2
             w /= norm_w
-        if dependent:
-            basis = np.empty((L, n))
-            for j in range(n):
-                basis[:, j] = g[1 + j + start : 1 + j + N]
-            coef = np.linalg.lstsq(basis, t.copy())[0]
-            t -= basis @ coef
-        else:
-            for j in range(n):
-                t -= _dot(q[j, :L], t) * q[j, :L]
+        for j in range(n):
+            t -= _dot(q[j, :L], t) * q[j, :L]
         col += L
         off += N
-    return r, True
+    return r, 0
 
 
 @_njit
@@ -523,21 +500,22 @@ def statistics(
     d: int,
     basis_tol: float,
     info: FloatArray,
-) -> tuple[float, float, FloatArray, bool]:  # pragma: no cover - compiled
-    """Response-error variance sigma^2, output variance and ``P* = sigma^2 info^-1``.
+) -> tuple[float, float, FloatArray, int]:  # pragma: no cover - compiled
+    """Response-error variance sigma^2, output variance and ``P* = sigma^2 info^-1``, status.
 
     sigma^2 and var(y) are population variances over samples ``start..`` of every record (as
-    ``numpy.var`` of the concatenation), the residuals from :func:`response_error`. The flag is
-    False when the simulation diverges. A singular ``info`` gives an all-inf P*.
+    ``numpy.var`` of the concatenation), the residuals from :func:`response_error`, whose status
+    this returns (0 ok, 1 diverged, 2 dependent basis: not computed). A singular ``info`` gives
+    an all-inf P*.
     """
-    r, ok = response_error(y, u, lens, a, b, d, basis_tol)
+    r, status = response_error(y, u, lens, a, b, d, basis_tol)
     p = info.shape[0]
     cov = np.full((p, p), np.inf)
-    if not ok:
-        return np.inf, np.nan, cov, False
+    if status != 0:
+        return np.inf, np.nan, cov, status
     for k in range(r.size):
         if not abs(r[k]) <= 1e150:
-            return np.inf, np.nan, cov, False
+            return np.inf, np.nan, cov, 1
     start = max(a.size, d + b.size - 1)
     mean_r = 0.0
     mean_y = 0.0
@@ -570,9 +548,9 @@ def statistics(
         col, solved = _solve(info, unit)
         if not solved:
             cov[:, :] = np.inf
-            return sigma2, var_y, cov, True
+            return sigma2, var_y, cov, 0
         cov[:, j] = sigma2 * col
-    return sigma2, var_y, cov, True
+    return sigma2, var_y, cov, 0
 
 
 @_njit_sums
@@ -597,19 +575,21 @@ def fit(
     tol: float,
     max_iter: int,
     basis_tol: float,
-) -> tuple[FloatArray, int, bool, FloatArray, bool, float, float, FloatArray, bool]:  # pragma: no cover
+) -> tuple[
+    FloatArray, FloatArray, int, bool, FloatArray, bool, float, float, FloatArray, int
+]:  # pragma: no cover - compiled
     """:func:`iterate` then :func:`statistics` of the estimate, in one call.
 
-    Returns ``theta, iterations, converged, history, ok`` (as :func:`iterate`) and
-    ``sigma2, var_y, P*, bounded`` (as :func:`statistics`; meaningful only when ``ok``).
+    Returns ``theta, info, iterations, converged, history, ok`` (as :func:`iterate`) and
+    ``sigma2, var_y, P*, status`` (as :func:`statistics`; meaningful only when ``ok``).
     """
     theta, info, it, converged, history, ok = iterate(y, u, lens, n, m, d, n_ic, radius, tol, max_iter)
     if not ok:
-        return theta, it, converged, history, False, np.inf, np.nan, info, False
-    sigma2, var_y, cov, bounded = statistics(
+        return theta, info, it, converged, history, False, np.inf, np.nan, info, 1
+    sigma2, var_y, cov, status = statistics(
         y, u, lens, theta[:n].copy(), theta[n:].copy(), d, basis_tol, info
     )
-    return theta, it, converged, history, True, sigma2, var_y, cov, bounded
+    return theta, info, it, converged, history, True, sigma2, var_y, cov, status
 
 
 @_njit
@@ -628,3 +608,28 @@ def is_constant(x: FloatArray) -> bool:  # pragma: no cover - compiled
         if x[k] != x[0]:
             return False
     return True
+
+
+def warm_up() -> float:
+    """Compile (or load from the on-disk cache) every kernel, by one small fit; return seconds.
+
+    The first compilation takes ~20 s; ``make build`` runs this (``python -m
+    arm_dbm_model.sriv_kernel``) so that the first ``dbm_identify`` does not pay it.
+    """
+    import time
+
+    t0 = time.perf_counter()
+    if _NJIT is None:  # pragma: no cover - numba is a requirement
+        return 0.0
+    rng = np.random.default_rng(0)
+    u = np.sign(rng.standard_normal(200))
+    y = np.cumsum(u) * 0.01 + 0.001 * rng.standard_normal(200)
+    lens = np.array([200], dtype=np.int64)
+    fit(y, u, lens, 2, 1, 1, 2, 0.999, 1e-7, 30, 1e-8)
+    all_finite(y)
+    is_constant(u)
+    return time.perf_counter() - t0
+
+
+if __name__ == "__main__":  # pragma: no cover - run by make build
+    print(f"armlab: SRIV kernels ready ({warm_up():.1f} s)")

@@ -30,14 +30,36 @@ def test_numba_is_there() -> None:
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4])
 def test_stabilise_den_matches_stabilise(n: int) -> None:
-    for _ in range(50):
+    moved = kept = 0
+    for _ in range(60):
         roots = RNG.uniform(0.2, 1.3, n) * np.exp(1j * RNG.uniform(0, np.pi, n))
         if n % 2 == 0:  # a conjugate pair keeps the polynomial real
             roots[1] = np.conj(roots[0])
         a = np.real(np.poly(roots))[1:] if n != 1 else np.array([-roots[0].real])
         a = np.real_if_close(a).astype(float)
-        np.testing.assert_allclose(K.stabilise_den(a, 0.999), stabilise(a, 0.999), rtol=1e-10, atol=1e-12)
-        assert np.all(np.abs(np.roots(K.stabilise_den(a, 0.999))) <= 0.999 + 1e-9)
+        den, ok = K.stabilise_den(a, 0.999)
+        inside = bool(np.all(np.abs(np.roots(np.r_[1.0, a])) < 0.999))
+        if n <= 2 or inside:
+            # closed form for n <= 2; for n >= 3 only "nothing to move", which it must see
+            assert ok
+            np.testing.assert_allclose(den, stabilise(a, 0.999), rtol=1e-10, atol=1e-12)
+            assert np.all(np.abs(np.roots(den)) <= 0.999 + 1e-9)
+            kept += inside
+            moved += not inside
+        else:
+            assert not ok  # n >= 3 with a root to move: the caller runs the reference
+    assert kept and (moved or n >= 3)
+
+
+def test_order_three_with_a_root_to_move_runs_the_reference() -> None:
+    # Slew data (an exact integrator) fitted with n = 3: the estimate has a root at ~1, so the
+    # prefilter needs a root moved, which the kernel leaves to the reference.
+    true = MODELS["slew"]
+    u, y, _ = simulate(true, seed=1)
+    fast = sriv(u, y, (3, 1, 1), form="absolute")
+    ref = sriv_reference(u, y, (3, 1, 1), form="absolute")
+    np.testing.assert_array_equal(fast.model.theta, ref.model.theta)
+    assert fast.rt2 == ref.rt2
 
 
 FILTERS = [
@@ -102,20 +124,20 @@ def test_response_error_equals_simulate_data(joint: str) -> None:
     u2, y2, _ = simulate(true, seed=6)
     recs = [(u1[:700], y1[:700] + 3.0), (u2, y2)]  # unequal lengths, the longest last
     lens = np.array([r[0].size for r in recs], dtype=np.int64)
-    r, ok = K.response_error(
+    r, status = K.response_error(
         np.concatenate([r[1] for r in recs]), np.concatenate([r[0] for r in recs]), lens,
         np.array(true.a), np.array(true.b), true.delay, BASIS_RANK_TOL,
     )
-    assert ok
+    assert status == 0
     want = np.concatenate([(yy - true.simulate_data(uu, yy))[true.start:] for uu, yy in recs])
     np.testing.assert_allclose(r, want, rtol=1e-9, atol=1e-9 * np.max(np.abs(want)))
 
 
 def test_response_error_flags_a_diverging_model() -> None:
     u, y, _ = simulate(MODELS["shoulder"], seed=1)
-    _, ok = K.response_error(y, u, np.array([u.size], dtype=np.int64), np.array([-1.5]), np.array([1.0]), 4,
-                             BASIS_RANK_TOL)
-    assert not ok
+    lens = np.array([u.size], dtype=np.int64)
+    _, status = K.response_error(y, u, lens, np.array([-1.5]), np.array([1.0]), 4, BASIS_RANK_TOL)
+    assert status == 1
     unstable = TransferFunction((-1.5,), (1.0,), 4)
     res = sriv_module._stats(unstable, sriv_module.as_experiments(u, y), np.eye(2))
     assert res[0] == np.inf and res[1] == -np.inf
@@ -162,3 +184,16 @@ def test_singular_system_falls_back_to_the_reference() -> None:
     fast = sriv(u, y, (1, 1, 4), form="absolute")
     ref = sriv_reference(u, y, (1, 1, 4), form="absolute")
     np.testing.assert_array_equal(fast.model.theta, ref.model.theta)
+
+
+def test_dependent_free_responses_use_numpy_statistics() -> None:
+    # A = 1 + 0 z^-1 + 0 z^-2: the free responses of 1/A vanish after the start, so the basis is
+    # dependent; the kernel says so (status 2) and _stats takes simulate_data's lstsq path.
+    u, y, _ = simulate(MODELS["wrist"], seed=2)
+    mdl = TransferFunction((0.0, 0.0), (0.5,), 1)
+    _, status = K.response_error(y, u, np.array([u.size], dtype=np.int64), np.zeros(2), np.array([0.5]), 1,
+                                 BASIS_RANK_TOL)
+    assert status == 2
+    exps = sriv_module.as_experiments(u, y)
+    sigma2 = sriv_module._stats(mdl, exps, np.eye(3))[0]
+    assert sigma2 == pytest.approx(np.var(y[mdl.start:] - mdl.simulate_data(u, y)[mdl.start:]), rel=1e-12)
