@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import re
 import subprocess
 import sys
 import time
@@ -44,7 +45,15 @@ def main(argv: list[str] | None = None) -> int:
     scripts = sorted((ROOT / "bench").glob("bench_*.py"))
     if args.only:
         scripts = [s for s in scripts if s.stem.removeprefix("bench_") in args.only]
-    sections = []
+    sections: dict[str, str] = {}
+    out = Path(args.out)
+    if args.only and out.exists():  # keep the other benchmarks' sections of the last full run
+        text = out.read_text()
+        old = re.search(r"on (\d{4}-\d\d-\d\d \d\d:\d\d UTC)", text.split("## bench_", 1)[0])
+        for chunk in re.split(r"(?m)^(?=## bench_)", text)[1:]:
+            if old and ", run " not in chunk.split("\n", 3)[2]:  # a section of the older format
+                chunk = re.sub(r"(exit -?\d+)\)", rf"\1, run {old.group(1)})", chunk, count=1)
+            sections[chunk.split("\n", 1)[0].removeprefix("## ").strip()] = chunk.rstrip() + "\n"
     failed = 0
     for script in scripts:
         cmd = [sys.executable, str(script.relative_to(ROOT))]
@@ -56,18 +65,20 @@ def main(argv: list[str] | None = None) -> int:
         if proc.returncode != 0:
             failed += 1
             print(proc.stderr[-4000:], file=sys.stderr)
-        sections.append(
+        when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+        sections[script.stem] = (
             f"## {script.stem}\n\nCommand: `.venv/bin/python {script.relative_to(ROOT)}` "
-            f"({dt:.0f} s, exit {proc.returncode})\n\n```\n{proc.stdout.strip()}\n```\n"
+            f"({dt:.0f} s, exit {proc.returncode}, run {when})\n\n```\n{proc.stdout.strip()}\n```\n"
         )
-    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     header = (
         "# Performance\n\n"
-        f"Written by `make bench` (bench/run_all.py) on {when}.\n\n"
+        "Written by `make bench` (bench/run_all.py; `make bench ARGS=\"--only dbm\"` reruns one"
+        " section and keeps the others).\n\n"
         f"Machine: {machine()}.\n\n"
-        "Every figure below was printed by the command named above it, in that run.\n\n"
+        "Every figure below was printed by the command named above it, in the run whose time it"
+        " gives.\n\n"
     )
-    Path(args.out).write_text(header + "\n".join(sections))
+    out.write_text(header + "\n".join(sections[k] for k in sorted(sections)))
     print(f"wrote {args.out}")
     return 1 if failed else 0
 

@@ -99,10 +99,10 @@ def stabilise_den(a: FloatArray, radius: float) -> tuple[FloatArray, bool]:  # p
     """Denominator ``[1, a1..an]`` with every root moved radially inside ``radius``, and ``ok``.
 
     Same rule as :func:`arm_dbm_model.sriv.stabilise`, closed form for n <= 2 (every model of the
-    paper). For n >= 3 a Schur-Cohn test tells whether a root must move; if one must, ``ok`` is
-    False and the caller falls back to the reference implementation (moving it needs the roots,
-    i.e. LAPACK, whose numba bindings would add ~10 s to the first compilation for a case the
-    structure search meets only on some over-parametrised candidates).
+    paper). For n >= 3 a Schur-Cohn test tells whether a root must move; if one must, the roots
+    come from :func:`poly_roots` (Aberth iteration: no LAPACK, whose numba bindings add ~10 s to
+    the first compilation) and ``ok`` is False only if that does not converge (the caller then
+    runs the reference implementation).
     """
     n = a.size
     den = np.empty(n + 1)
@@ -128,7 +128,70 @@ def stabilise_den(a: FloatArray, radius: float) -> tuple[FloatArray, bool]:  # p
         den[1] = -(r1 + r2).real
         den[2] = (r1 * r2).real
         return den, bool(np.isfinite(den[1]) and np.isfinite(den[2]))
-    return den, roots_inside(a, radius)
+    if roots_inside(a, radius):
+        return den, True
+    r, ok = poly_roots(a)
+    if not ok:
+        return den, False
+    poly = np.zeros(n + 1, dtype=np.complex128)
+    poly[0] = 1.0
+    for k in range(n):
+        root = r[k]
+        mag = abs(root)
+        if mag > radius:
+            root = root * (radius / mag)
+        for i in range(k + 1, 0, -1):  # poly *= (1 - root z^-1)
+            poly[i] = poly[i] - root * poly[i - 1]
+    for i in range(n + 1):
+        den[i] = poly[i].real
+    return den, bool(np.all(np.isfinite(den)))
+
+
+@_njit
+def poly_roots(a: FloatArray) -> tuple[NDArray[np.complex128], bool]:  # pragma: no cover - compiled
+    """Roots of ``z^n + a1 z^(n-1) + ... + an`` by the Aberth-Ehrlich iteration, and ``ok``.
+
+    Simultaneous Newton steps with the other roots' repulsion, started on a circle of the Cauchy
+    bound; stops when every step is below 1e-14 of the root's size. Cubic convergence for simple
+    roots; (near-)multiple roots converge linearly, so after 500 iterations a last step below
+    1e-6 still counts (roots to ~1e-6 or better, ample for a prefilter); ``ok`` is False
+    otherwise or on non-finite values.
+    """
+    n = a.size
+    c = np.empty(n + 1, dtype=np.complex128)
+    c[0] = 1.0
+    for i in range(n):
+        c[i + 1] = a[i]
+    bound = 0.0
+    for i in range(n):
+        bound = max(bound, abs(a[i]))
+    bound = 1.0 + bound
+    z = np.empty(n, dtype=np.complex128)
+    for k in range(n):
+        z[k] = 0.5 * bound * np.exp(1j * (2.0 * np.pi * k / n + 0.4))
+    for _ in range(500):
+        biggest = 0.0
+        for k in range(n):
+            p = c[0]
+            dp = 0.0j
+            for i in range(1, n + 1):  # Horner for p and p'
+                dp = dp * z[k] + p
+                p = p * z[k] + c[i]
+            if p == 0.0:
+                continue
+            w = p / dp if dp != 0.0 else 1e-3 + 0.0j
+            rep = 0.0j
+            for j in range(n):
+                if j != k:
+                    rep += 1.0 / (z[k] - z[j])
+            step = w / (1.0 - w * rep)
+            z[k] -= step
+            biggest = max(biggest, abs(step) / max(abs(z[k]), 1e-300))
+        if not biggest < 1e300:  # nan or overflow
+            return z, False
+        if biggest < 1e-14:
+            return z, True
+    return z, biggest < 1e-6
 
 
 @_njit

@@ -28,38 +28,55 @@ def test_numba_is_there() -> None:
     assert sriv_module._kernel() is K
 
 
-@pytest.mark.parametrize("n", [1, 2, 3, 4])
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5])
 def test_stabilise_den_matches_stabilise(n: int) -> None:
-    moved = kept = 0
+    moved = 0
     for _ in range(60):
-        roots = RNG.uniform(0.2, 1.3, n) * np.exp(1j * RNG.uniform(0, np.pi, n))
-        if n % 2 == 0:  # a conjugate pair keeps the polynomial real
-            roots[1] = np.conj(roots[0])
-        a = np.real(np.poly(roots))[1:] if n != 1 else np.array([-roots[0].real])
-        a = np.real_if_close(a).astype(float)
+        mags = RNG.uniform(0.2, 1.3, n)
+        roots = mags * RNG.choice([-1.0, 1.0], n) + 0j  # real roots of either sign ...
+        if n >= 2:  # ... and a conjugate pair
+            roots[:2] = mags[0] * np.exp(1j * RNG.uniform(0, np.pi) * np.array([1, -1]))
+        a = np.real(np.poly(roots))[1:]
         den, ok = K.stabilise_den(a, 0.999)
-        inside = bool(np.all(np.abs(np.roots(np.r_[1.0, a])) < 0.999))
-        if n <= 2 or inside:
-            # closed form for n <= 2; for n >= 3 only "nothing to move", which it must see
+        assert ok
+        np.testing.assert_allclose(den, stabilise(a, 0.999), rtol=1e-9, atol=1e-11)
+        assert np.all(np.abs(np.roots(den)) <= 0.999 + 1e-6)  # roots moved to 0.999 may coincide
+        moved += bool(np.any(np.abs(roots) > 0.999))
+    assert moved > 10
+
+
+def test_poly_roots_against_numpy() -> None:
+    for n in (3, 4, 6):
+        for _ in range(20):
+            a = RNG.standard_normal(n)
+            r, ok = K.poly_roots(a)
             assert ok
-            np.testing.assert_allclose(den, stabilise(a, 0.999), rtol=1e-10, atol=1e-12)
-            assert np.all(np.abs(np.roots(den)) <= 0.999 + 1e-9)
-            kept += inside
-            moved += not inside
-        else:
-            assert not ok  # n >= 3 with a root to move: the caller runs the reference
-    assert kept and (moved or n >= 3)
+            want = np.roots(np.r_[1.0, a])
+            got = np.array(sorted(r, key=lambda z: (round(z.real, 6), z.imag)))
+            want = np.array(sorted(want, key=lambda z: (round(z.real, 6), z.imag)))
+            np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-10)
+    r, ok = K.poly_roots(np.array([-3.0, 3.0, -1.0]))  # (z - 1)^3: linear convergence, still close
+    assert np.max(np.abs(r - 1.0)) < 1e-4
 
 
-def test_order_three_with_a_root_to_move_runs_the_reference() -> None:
-    # Slew data (an exact integrator) fitted with n = 3: the estimate has a root at ~1, so the
-    # prefilter needs a root moved, which the kernel leaves to the reference.
-    true = MODELS["slew"]
-    u, y, _ = simulate(true, seed=1)
-    fast = sriv(u, y, (3, 1, 1), form="absolute")
-    ref = sriv_reference(u, y, (3, 1, 1), form="absolute")
-    np.testing.assert_array_equal(fast.model.theta, ref.model.theta)
-    assert fast.rt2 == ref.rt2
+def test_order_three_with_a_root_to_move_agrees_with_the_reference() -> None:
+    # A third-order plant with an integrator: the estimates put a root at ~1 +- noise, so the
+    # prefilter needs a root moved (the kernel's Aberth roots against numpy's eigenvalues).
+    # With n = 3 and a pole at 1 the iteration is ill-conditioned (it wanders at the 1e-7
+    # tolerance; measured differences ~1e-6 relative), so the check is against the standard
+    # errors, on two records where both implementations converge.
+    a = np.real(np.poly([1.0, 0.3, -0.5]))[1:]
+    true = TransferFunction(tuple(a), (0.05,), 1)
+    moved = 0
+    for seed in (1, 2):
+        u, y, _ = simulate(true, seed=seed)
+        fast = sriv(u, y, true.structure, form="absolute")
+        ref = sriv_reference(u, y, true.structure, form="absolute")
+        assert fast.converged and ref.converged
+        assert np.all(np.abs(fast.model.theta - ref.model.theta) < 1e-2 * ref.se)
+        assert fast.rt2 == pytest.approx(ref.rt2, rel=1e-6)
+        moved += any(np.max(np.abs(np.roots(np.r_[1.0, h[:3]]))) > 0.999 for h in ref.history[:-1])
+    assert moved  # the case is exercised
 
 
 FILTERS = [
