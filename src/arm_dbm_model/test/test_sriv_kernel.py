@@ -214,3 +214,11 @@ def test_dependent_free_responses_use_numpy_statistics() -> None:
     exps = sriv_module.as_experiments(u, y)
     sigma2 = sriv_module._stats(mdl, exps, np.eye(3))[0]
     assert sigma2 == pytest.approx(np.var(y[mdl.start:] - mdl.simulate_data(u, y)[mdl.start:]), rel=1e-12)
+
+
+def test_warm_up_compiles_every_kernel_sriv_uses() -> None:
+    # make build runs warm_up so that the first dbm_identify does not compile (~20 s).
+    assert K.warm_up() >= 0.0
+    for fn in (K.fit, K.iterate, K.statistics, K.response_error, K.prefilter, K.gram, K.all_finite,
+               K.is_constant):
+        assert fn.signatures, fn  # compiled (or loaded from the cache) for the types sriv passes
