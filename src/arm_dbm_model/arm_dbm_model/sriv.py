@@ -202,6 +202,13 @@ def check_data(exps: Sequence[Experiment], structure: Sequence[int], min_rows: i
         )
     if all(_is_constant(e.u) for e in exps):
         raise DataError(f"constant input (u = {exps[0].u[0]:g} throughout): it excites no dynamics")
+    # The inputs that reach y_start..y_N-1 through the delay: u_{start-d-m+1} .. u_{N-1-d}.
+    acting = [e.u[max(0, start - d - m + 1) : max(0, e.y.size - d)] for e in exps]
+    if all(not np.any(a) for a in acting):
+        raise DataError(
+            f"the input never acts within the record: u is zero at every sample that reaches y "
+            f"through the delay d = {d} (non-zero only in the last {d} samples of each record)"
+        )
     if all(_is_constant(e.y) for e in exps):
         raise DataError(f"constant output (y = {exps[0].y[0]:g} throughout): nothing to identify")
 

@@ -73,6 +73,7 @@ def test_stabilise_clips_roots() -> None:
         (np.r_[np.ones(10), -np.ones(5)], np.arange(15.0), "too short"),
         (np.r_[np.ones(100), -np.ones(100)], np.r_[np.arange(199.0), np.nan], "not finite at sample 199"),
         (np.ones(100), np.ones(99), "u has 100 samples but y has 99"),
+        (np.r_[np.zeros(499), 5.0], np.sin(np.arange(500.0)), "the input never acts within the record"),
     ],
 )
 def test_bad_data(u: np.ndarray, y: np.ndarray, match: str) -> None:
