@@ -48,20 +48,9 @@ def ros_env() -> dict[str, str]:
 @pytest.fixture
 def ros2_exe() -> Callable[[str, str], str]:
     """Resolve ``<pkg> <exe>`` through AMENT_PREFIX_PATH exactly like ``ros2 run``."""
+    from systest import exe
 
-    def find(pkg: str, exe: str) -> str:
-        for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-            if not prefix:
-                continue
-            marker = Path(prefix) / "share" / "ament_index" / "resource_index" / "packages" / pkg
-            path = Path(prefix) / "lib" / pkg / exe
-            if marker.is_file() and path.is_file():
-                return str(path)
-        pytest.fail(f"executable {exe!r} of package {pkg!r} not found on AMENT_PREFIX_PATH "
-                    "(run the tests through `make test`, which builds and sources the workspace)",
-                    pytrace=False)
-
-    return find
+    return exe
 
 
 @pytest.fixture

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from systest import exe
 
 pytestmark = pytest.mark.ros
 
@@ -32,14 +33,6 @@ MOVE_BAG = ROOT / "bags" / "paper_move_physics" / "bag"
 IDENT_BAG = ROOT / "bags" / "identify_physics" / "bag"
 DAMAGES = ("truncated", "corrupt", "empty", "no-metadata")
 TOOLS = ("play", "compare", "identify")
-
-
-def _exe(pkg: str, exe: str) -> str:
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        path = Path(prefix) / "lib" / pkg / exe
-        if prefix and path.is_file():
-            return str(path)
-    pytest.fail(f"{pkg} {exe} not installed: run `make build`", pytrace=False)
 
 
 def _middle_of_largest_chunk(data: bytes) -> int:
@@ -82,10 +75,10 @@ def damage(src: Path, dst: Path, how: str) -> Path:
 
 def _command(tool: str, bag: Path, out: Path) -> list[str]:
     if tool == "play":
-        return [_exe("arm_supervisor", "bag"), "play", str(bag), "--rate", "20"]
+        return [exe("arm_supervisor", "bag"), "play", str(bag), "--rate", "20"]
     if tool == "compare":
-        return [_exe("arm_supervisor", "compare"), str(bag), "--out", str(out)]
-    return [_exe("arm_dbm_model", "dbm_identify"), str(bag), "--out", str(out)]
+        return [exe("arm_supervisor", "compare"), str(bag), "--out", str(out)]
+    return [exe("arm_dbm_model", "dbm_identify"), str(bag), "--out", str(out)]
 
 
 @pytest.fixture(scope="module")
@@ -166,7 +159,7 @@ def test_reindex_repairs_the_truncated_bag_without_inventing_messages(tmp_path: 
     bag = tmp_path / "bag"
     damage(MOVE_BAG, bag, "truncated")
     res = subprocess.run(
-        [_exe("arm_supervisor", "bag"), "reindex", str(bag)], capture_output=True, text=True, timeout=60
+        [exe("arm_supervisor", "bag"), "reindex", str(bag)], capture_output=True, text=True, timeout=60
     )
     assert res.returncode == 0, res.stdout + res.stderr
     store = get_typestore(Stores.ROS2_JAZZY)

@@ -23,23 +23,15 @@ import os
 import subprocess
 import threading
 import time
-from pathlib import Path
 from typing import Any
 
 import pytest
+from systest import exe
 
 pytestmark = pytest.mark.ros
 
 JOINTS = ["slew", "shoulder", "elbow", "wrist"]
 GOOD = [0.0, 5.0, 0.0, 0.0]
-
-
-def _exe(pkg: str, exe: str) -> str:
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        path = Path(prefix) / "lib" / pkg / exe
-        if prefix and path.is_file():
-            return str(path)
-    pytest.fail(f"{pkg} {exe} not installed: run `make build`", pytrace=False)
 
 
 class FakeServo:
@@ -156,7 +148,7 @@ def rig() -> Any:
     env["PYTHONUNBUFFERED"] = "1"
     bridge = subprocess.Popen(
         [
-            _exe("arm_daq_bridge", "daq_bridge"),
+            exe("arm_daq_bridge", "daq_bridge"),
             "--ros-args",
             "-p",
             "backend:=sim",

@@ -31,20 +31,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+from systest import exe
 
 pytestmark = pytest.mark.ros
 
 LIMIT = 2 * 1024 * 1024
 RATE = 50.0
 WIDTH = 2000
-
-
-def _exe(pkg: str, exe: str) -> str:
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        path = Path(prefix) / "lib" / pkg / exe
-        if prefix and path.is_file():
-            return str(path)
-    pytest.fail(f"{pkg} {exe} not installed: run `make build`", pytrace=False)
 
 
 def _can_mount() -> bool:
@@ -114,7 +107,7 @@ class Streamer:
 
 
 def _run_recorder(method: str, tmp: Path, env: dict[str, str]) -> tuple[int | None, str, Path, Streamer]:
-    recorder = _exe("arm_supervisor", "recorder")
+    recorder = exe("arm_supervisor", "recorder")
     copy = tmp / "copied"
     copy.mkdir()
     if method == "tmpfs":
@@ -210,7 +203,7 @@ def test_recorder_reports_a_full_disk_and_what_it_wrote_stays_readable(method: s
     assert bag.is_dir(), out[-3000:]
     # the copy of a bag whose writer hit the disk limit: repair it (bag reindex), then read it
     res = subprocess.run(
-        [_exe("arm_supervisor", "bag"), "reindex", str(bag), "--no-backup"],
+        [exe("arm_supervisor", "bag"), "reindex", str(bag), "--no-backup"],
         capture_output=True,
         text=True,
         timeout=60,

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from systest import exe, read_bag, stamp
 
 pytestmark = pytest.mark.ros
 
@@ -50,31 +51,6 @@ NEUTRAL_WITHIN = {
 }
 
 
-def read_bag(bag: Path) -> dict[str, list[tuple[int, Any]]]:
-    """Every message of the bag, deserialised with rosbags: topic -> [(log time ns, message)]."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    out: dict[str, list[tuple[int, Any]]] = {}
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        for conn, t, raw in reader.messages():
-            out.setdefault(conn.topic, []).append((t, reader.deserialize(raw, conn.msgtype)))
-    return out
-
-
-def stamp(msg: Any) -> int:
-    """Header stamp (ns)."""
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-
-
-def _exe(pkg: str, exe: str) -> str:
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        path = Path(prefix) / "lib" / pkg / exe
-        if prefix and path.is_file():
-            return str(path)
-    pytest.fail(f"{pkg} {exe} not installed: run `make build`", pytrace=False)
-
-
 def _params() -> list[Any]:
     return [pytest.param(n, id=n, marks=[] if n == "servo" else [pytest.mark.slow]) for n in NODES]
 
@@ -84,7 +60,7 @@ def test_node_killed_mid_move(victim: str, tmp_path: Path, ros_process: Any) -> 
     """Expected: run fails naming the node, outputs neutral, recording kept within the bound."""
     out = tmp_path / "run"
     proc = ros_process(
-        [_exe("arm_supervisor", "graph"), "--out", str(out), "--no-compare", "--", "--duration", "8"],
+        [exe("arm_supervisor", "graph"), "--out", str(out), "--no-compare", "--", "--duration", "8"],
         env={"PYTHONUNBUFFERED": "1", "MPLBACKEND": "Agg"},
     )
     assert proc.stdout is not None
@@ -118,7 +94,7 @@ def test_node_killed_mid_move(victim: str, tmp_path: Path, ros_process: Any) -> 
         assert not (bag / "metadata.yaml").is_file()
         assert "reindex" in text, text[-3000:]
         res = subprocess.run(
-            [_exe("arm_supervisor", "bag"), "reindex", str(bag)], capture_output=True, text=True, timeout=60
+            [exe("arm_supervisor", "bag"), "reindex", str(bag)], capture_output=True, text=True, timeout=60
         )
         assert res.returncode == 0, res.stdout + res.stderr
     else:

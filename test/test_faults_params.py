@@ -20,10 +20,10 @@ from __future__ import annotations
 import os
 import subprocess
 import time
-from pathlib import Path
 from typing import Any
 
 import pytest
+from systest import exe
 
 pytestmark = pytest.mark.ros
 
@@ -125,14 +125,6 @@ CASES.update(
 XFAIL: dict[str, str] = {}
 
 
-def _exe(pkg: str, exe: str) -> str:
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        path = Path(prefix) / "lib" / pkg / exe
-        if prefix and path.is_file():
-            return str(path)
-    pytest.fail(f"{pkg} {exe} not installed: run `make build` and source install/setup.bash", pytrace=False)
-
-
 @pytest.fixture(scope="module")
 def outcomes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[int | None, str, float]]:
     """Run every case at once; case id -> (exit status, stderr+stdout, seconds)."""
@@ -148,13 +140,13 @@ def outcomes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[int | 
     (tmp / "garbage_models.yaml").write_text("joints: [1, 2\n")
     procs: dict[str, tuple[subprocess.Popen[str], float]] = {}
     for cid, (node, text, _want) in CASES.items():
-        pkg, exe = NODES[node]
+        pkg, name = NODES[node]
         if text is None:
             pfile = tmp / "nonexistent_params.yaml"
         else:
             pfile = tmp / f"{cid}.yaml"
             pfile.write_text(text.replace("{tmp}", str(tmp)))
-        argv = [_exe(pkg, exe), "--ros-args", "--params-file", str(pfile)]
+        argv = [exe(pkg, name), "--ros-args", "--params-file", str(pfile)]
         if node == "recorder":
             argv += ["-p", f"output:={tmp / cid / 'bag'}"]
         if node == "move":

@@ -28,28 +28,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+from systest import exe, read_bag, stamp
 
 pytestmark = pytest.mark.ros
 
 JOINTS = ["slew", "shoulder", "elbow", "wrist"]
 CONTROL_TOPICS = ["/joint_states", "/arm/reference", "/arm/fem/joint_torque", "/arm/fem/feedforward",
                   "/arm/dbm/feedforward", "/arm/command"]
-
-
-def read_bag(bag: Path) -> dict[str, list[tuple[int, Any]]]:
-    """Every message of the bag, deserialised with rosbags: topic -> [(log time ns, message)]."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    out: dict[str, list[tuple[int, Any]]] = {}
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        for conn, t, raw in reader.messages():
-            out.setdefault(conn.topic, []).append((t, reader.deserialize(raw, conn.msgtype)))
-    return out
-
-
-def stamp(msg: Any) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
 def run_graph(ros_process: Any, ros2_exe: Any, out: Path, *args: str) -> subprocess.Popen[str]:
@@ -69,17 +54,9 @@ def paper_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     env.update({"PYTHONUNBUFFERED": "1", "MPLBACKEND": "Agg"})
     out = tmp_path_factory.mktemp("paper") / "run"
     t0 = time.monotonic()
-    proc = subprocess.run([_find_exe("arm_supervisor", "graph"), "--out", str(out)], env=env,
+    proc = subprocess.run([exe("arm_supervisor", "graph"), "--out", str(out)], env=env,
                           capture_output=True, text=True, timeout=180, start_new_session=True)
     return {"out": out, "proc": proc, "text": proc.stdout + proc.stderr, "seconds": time.monotonic() - t0}
-
-
-def _find_exe(pkg: str, exe: str) -> str:
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        path = Path(prefix) / "lib" / pkg / exe
-        if prefix and path.is_file():
-            return str(path)
-    pytest.fail(f"{pkg} {exe} not installed: run `make build` and source install/setup.bash", pytrace=False)
 
 
 def test_graph_runs_the_paper_move_and_reports(paper_run: dict[str, Any]) -> None:

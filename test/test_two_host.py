@@ -32,28 +32,12 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from systest import read_bag, stamp
 
 pytestmark = [pytest.mark.ros, pytest.mark.root]
 
 ADDR_A, ADDR_B = "10.200.0.1", "10.200.0.2"
 VETH_A, VETH_B = "armlabA", "armlabB"
-
-
-def read_bag(bag: Path) -> dict[str, list[tuple[int, Any]]]:
-    """Every message of the bag, deserialised with rosbags: topic -> [(log time ns, message)]."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    out: dict[str, list[tuple[int, Any]]] = {}
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        for conn, t, raw in reader.messages():
-            out.setdefault(conn.topic, []).append((t, reader.deserialize(raw, conn.msgtype)))
-    return out
-
-
-def stamp(msg: Any) -> int:
-    """Header stamp in ns."""
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
 def _skip_reason() -> str | None:
