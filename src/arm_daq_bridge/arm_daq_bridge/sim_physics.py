@@ -39,7 +39,7 @@ import numpy as np
 from arm_description.params import ArmParams, Link
 
 from .backend import BackendConfigError, Vector
-from .simcommon import N_JOINTS, DriverModel, PotModel, SimBackend
+from .simcommon import N_JOINTS, DriverModel, PotModel, SimBackend, initial_pose
 
 #: q = T theta (motor-side absolute angles from DH angles).
 TRANSMISSION = np.array(
@@ -177,11 +177,7 @@ class PhysicsSim(SimBackend):
         stall = [m.gain * arm.supply_voltage for m in arm.motors]
         self.hold = np.asarray(self.cfg.hold_torque if self.cfg.hold_torque is not None else stall, float)
         self.coulomb = np.asarray(self.cfg.coulomb, float)
-        theta0 = np.asarray(initial_theta, dtype=float)
-        if theta0.shape != (N_JOINTS,) or not np.all(np.isfinite(theta0)):
-            raise BackendConfigError(
-                f"initial_positions: need {N_JOINTS} finite angles, got {initial_theta!r}")
-        self.theta0 = theta0
+        self.theta0 = initial_pose(initial_theta)
         self.reset_state()
 
     def reset_state(self) -> None:

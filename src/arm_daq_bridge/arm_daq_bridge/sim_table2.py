@@ -41,7 +41,7 @@ from arm_description.params import ArmParams
 
 from .backend import BackendConfigError, Vector
 from .sim_physics import END_STOP_EXTRA_DEG
-from .simcommon import N_JOINTS, PotModel, SimBackend
+from .simcommon import N_JOINTS, PotModel, SimBackend, initial_pose
 
 
 @dataclass(frozen=True)
@@ -156,11 +156,7 @@ class Table2Sim(SimBackend):
         extra = END_STOP_EXTRA_DEG
         self.lo = np.array([math.degrees(lim.lower) - extra for lim in arm.limits])
         self.hi = np.array([math.degrees(lim.upper) + extra for lim in arm.limits])
-        theta0 = np.asarray(initial_theta, dtype=float)
-        if theta0.shape != (N_JOINTS,) or not np.all(np.isfinite(theta0)):
-            raise BackendConfigError(
-                f"initial_positions: need {N_JOINTS} finite angles, got {initial_theta!r}")
-        self.theta0 = theta0
+        self.theta0 = initial_pose(initial_theta)
         self.reset_state()
 
     def reset_state(self) -> None:

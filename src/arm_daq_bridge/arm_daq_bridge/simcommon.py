@@ -25,6 +25,14 @@ N_JOINTS = 4
 ADC_BITS = 12
 
 
+def initial_pose(initial_theta: Vector) -> np.ndarray:
+    """Return the start angles (rad) of a simulated arm, checked: N_JOINTS finite values."""
+    theta0 = np.asarray(initial_theta, dtype=float)
+    if theta0.shape != (N_JOINTS,) or not np.all(np.isfinite(theta0)):
+        raise BackendConfigError(f"initial_positions: need {N_JOINTS} finite angles, got {initial_theta!r}")
+    return theta0
+
+
 @dataclass(frozen=True)
 class PotModel:
     """Simulated potentiometers: theta (rad) -> wiper volts, with noise and quantisation."""
