@@ -293,16 +293,21 @@ def _variance(x: FloatArray) -> float:
 
 
 def _stats(
-    model: TransferFunction, exps: Sequence[Experiment], info: FloatArray, ic: str = "fit"
+    model: TransferFunction,
+    exps: Sequence[Experiment],
+    info: FloatArray,
+    ic: str = "fit",
+    compiled: bool = True,
 ) -> tuple[float, float, float, float, FloatArray, FloatArray, int]:
     """sigma2, R_T^2, YIC, AIC, P*, se and sample count of a model on the records.
 
     The response error is ``y - x-hat`` with x-hat the deterministic simulation of ``model``
     (initial outputs fitted by least squares for ``ic='fit'``, from the data for ``'data'``).
+    ``compiled=False`` skips the kernel (the caller knows it cannot do this case).
     """
     s = model.start
     N = sum(e.y.size - s for e in exps)
-    kernel = _kernel()
+    kernel = _kernel() if compiled else None
     status = 2
     if ic == "fit" and kernel is not None:
         lens = np.array([e.y.size for e in exps], dtype=np.int64)
@@ -435,7 +440,7 @@ def sriv(
     model = TransferFunction(tuple(theta[:n].tolist()), tuple(theta[n:].tolist()), d, sample_time)
     N = int(lens.sum()) - n_exp * model.start
     if status == 2:  # a dependent free-response basis: numpy's lstsq path
-        sigma2, rt2, yic, aic, cov, se, N = _stats(model, exps, info)
+        sigma2, rt2, yic, aic, cov, se, N = _stats(model, exps, info, compiled=False)
     else:
         sigma2, rt2, yic, aic, cov, se, N = _finish_stats(model, sigma2, var_y, cov, status == 0, N)
     return SrivResult(
