@@ -16,8 +16,11 @@ while running), :class:`BackendConfigError` (a malformed channel map or paramete
 
 from __future__ import annotations
 
+import os
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -89,3 +92,16 @@ def check_u(u: Vector, n: int = 4) -> np.ndarray:
     if not np.all(np.isfinite(arr)) or np.any(np.abs(arr) > 100.0):
         raise ValueError(f"inputs must be finite and within [-100, 100], got {arr.tolist()}")
     return arr
+
+
+def read_yaml(path: str | os.PathLike[str], what: str) -> Any:
+    """Parse the YAML file ``path``; :class:`BackendConfigError` naming ``what`` if it cannot be read."""
+    import yaml
+
+    p = Path(path)
+    try:
+        return yaml.safe_load(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise BackendConfigError(f"{what} not found: {p}") from None
+    except (OSError, yaml.YAMLError) as exc:
+        raise BackendConfigError(f"{what} {p}: {exc}") from None

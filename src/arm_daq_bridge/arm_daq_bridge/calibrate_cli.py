@@ -21,14 +21,11 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from pathlib import Path
 from typing import Any
-
-import yaml
 
 from arm_description.interfaces import JOINT_NAMES
 
-from .backend import BackendConfigError
+from .backend import BackendConfigError, read_yaml
 from .calibration import Calibration, JointCalibration, fit_joint, load_calibration, save_calibration
 
 
@@ -54,12 +51,7 @@ def run(argv: list[str] | None = None) -> int:
     ap.add_argument("--method", choices=("lsq", "two-point"), default="lsq")
     ap.add_argument("--travel", nargs=2, type=float, default=(0.02, 4.98), metavar=("V_MIN", "V_MAX"))
     args = ap.parse_args(argv)
-    try:
-        data = yaml.safe_load(Path(args.poses).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise BackendConfigError(f"poses file not found: {args.poses}") from None
-    except (OSError, yaml.YAMLError) as exc:
-        raise BackendConfigError(f"poses file {args.poses}: {exc}") from None
+    data = read_yaml(args.poses, "poses file")
     joints = data.get("joints") if isinstance(data, dict) else None
     if not isinstance(joints, dict):
         raise BackendConfigError(f"{args.poses}: joints: missing or not a mapping")

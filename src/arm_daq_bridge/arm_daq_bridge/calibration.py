@@ -29,7 +29,7 @@ import yaml
 
 from arm_description.interfaces import JOINT_NAMES
 
-from .backend import BackendConfigError, Vector
+from .backend import BackendConfigError, Vector, read_yaml
 
 FORMAT = "armlab-calibration/1"
 
@@ -120,12 +120,7 @@ def parse_calibration(data: Any, source: str = "<dict>") -> Calibration:
 def load_calibration(path: str | Path) -> Calibration:
     """Read and validate a calibration file."""
     p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise BackendConfigError(f"calibration file not found: {p}") from None
-    except (OSError, yaml.YAMLError) as exc:
-        raise BackendConfigError(f"calibration file {p}: {exc}") from None
+    data = read_yaml(p, "calibration file")
     return parse_calibration(data, str(p))
 
 

@@ -41,11 +41,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from arm_description.interfaces import JOINT_NAMES
 
-from .backend import POT_SUPPLY, Backend, BackendConfigError, BackendIOError, Vector, check_u
+from .backend import POT_SUPPLY, Backend, BackendConfigError, BackendIOError, Vector, check_u, read_yaml
 from .labjack_ue9 import DAC_MAX_VOLTS, WATCHDOG_DEFAULT_S, WATCHDOG_KEY, UE9Board, check_watchdog_timeout
 from .nidaqmx_backend import AO_RANGE, NIDAQmxBoard
 
@@ -189,12 +188,7 @@ def parse_channel_map(data: Any, source: str = "<dict>") -> ChannelMap:
 def load_channel_map(path: str | Path) -> ChannelMap:
     """Read and validate a channel map file."""
     p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise BackendConfigError(f"channel map file not found: {p}") from None
-    except (OSError, yaml.YAMLError) as exc:
-        raise BackendConfigError(f"channel map file {p}: {exc}") from None
+    data = read_yaml(p, "channel map file")
     return parse_channel_map(data, str(p))
 
 

@@ -101,3 +101,7 @@ def test_calibrate_cli_base_and_errors(tmp_path: Path, capsys: pytest.CaptureFix
     assert main(["--poses", str(tmp_path / "bad.yaml"), "--out", str(out)]) == 2
     assert "joints.slew[0].angle_deg: must be a finite number" in capsys.readouterr().err
     assert main(["--poses", str(tmp_path / "none.yaml"), "--out", str(out)]) == 2
+    assert f"poses file not found: {tmp_path / 'none.yaml'}" in capsys.readouterr().err
+    (tmp_path / "broken.yaml").write_text("joints: [1, 2\n")
+    assert main(["--poses", str(tmp_path / "broken.yaml"), "--out", str(out)]) == 2
+    assert f"poses file {tmp_path / 'broken.yaml'}:" in capsys.readouterr().err and not out.exists()
