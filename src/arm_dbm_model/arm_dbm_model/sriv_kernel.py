@@ -100,7 +100,7 @@ def stabilise_den(a: FloatArray, radius: float) -> tuple[FloatArray, bool]:  # p
 
     Same rule as :func:`arm_dbm_model.sriv.stabilise`, closed form for n <= 2 (every model of the
     paper). For n >= 3 a Schur-Cohn test tells whether a root must move; if one must, the roots
-    come from :func:`poly_roots` (Aberth iteration: no LAPACK, whose numba bindings add ~10 s to
+    come from :func:`poly_roots` (Aberth iteration: no LAPACK, whose numba bindings add ~6 s to
     the first compilation) and ``ok`` is False only if that does not converge (the caller then
     runs the reference implementation).
     """
