@@ -9,13 +9,16 @@ SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.xml' -o -name '*
 ROSENV := source tools/ros_env.sh && source install/setup.bash && export PATH="$(CURDIR)/$(VENV)/bin:$$PATH"
 ARGS ?=
 
-.PHONY: run test build venv bench clean lint
+.PHONY: run test build venv bench clean lint study
 
 run: $(BUILD_STAMP)
 	@$(ROSENV) && ros2 run arm_supervisor graph $(ARGS)
 
 test: $(BUILD_STAMP)
 	@$(ROSENV) && tools/in_netns.sh tools/run_tests.sh $(ARGS)
+
+study: $(BUILD_STAMP)
+	@$(ROSENV) && tools/in_netns.sh ros2 run arm_supervisor study $(ARGS)
 
 bench: $(BUILD_STAMP)
 	@$(ROSENV) && tools/in_netns.sh $(PY) bench/run_all.py $(ARGS)
