@@ -14,6 +14,7 @@ from arm_description.params import ArmParams, ParameterError, load_arm
 from .backend import Backend, BackendConfigError
 from .bridge import Bridge
 from .calibration import Calibration, load_calibration, parse_calibration
+from .rig import DEFAULT_RIG_SEED, Rig, RigError, load_rig
 from .safety import SafetyConfig
 from .sim_physics import PhysicsConfig, PhysicsSim
 from .simcommon import PotModel
@@ -54,6 +55,9 @@ class Settings:
     lockstep_timeout: float = 1.0
     labjack_ip: str = ""
     nidaqmx_device: str = "Dev1"
+    #: simulated rig of the physics plant: nominal | default | a rig spec file (arm_daq_bridge.rig)
+    rig: str = "nominal"
+    rig_seed: int = DEFAULT_RIG_SEED
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -103,6 +107,11 @@ def check(s: Settings) -> None:
         raise BackendConfigError(f"lockstep_timeout: must be > 0 s, got {s.lockstep_timeout!r}")
     if s.watchdog_samples < 1 or s.overrun_limit < 1:
         raise BackendConfigError("watchdog_samples and overrun_limit must be >= 1")
+    if not isinstance(s.rig, str) or not s.rig:
+        raise BackendConfigError(f"rig: must be 'nominal', 'default' or a rig spec file, got {s.rig!r}")
+    if s.rig != "nominal" and (s.backend != "sim" or s.plant != "physics"):
+        raise BackendConfigError(f"rig: {s.rig!r} simulates the physics plant only (backend sim, plant "
+                                 f"physics), got backend {s.backend!r}, plant {s.plant!r}")
     if not (math.isfinite(s.pot_noise_volts) and s.pot_noise_volts >= 0):
         raise BackendConfigError(f"pot_noise_volts: must be >= 0, got {s.pot_noise_volts!r}")
 
@@ -113,11 +122,15 @@ def make_backend(s: Settings, arm: ArmParams) -> tuple[Backend, PotModel | None]
     if s.backend == "sim":
         pot = PotModel(noise_volts=s.pot_noise_volts)
         if s.plant == "physics":
+            rig = make_rig_for(s, arm)
+            if rig.name != "nominal":
+                return PhysicsSim(rig.arm, theta0, seed=s.seed,
+                                  cfg=PhysicsConfig.from_rig(rig, physics_dt=s.physics_dt), rig=rig), pot
             cfg = PhysicsConfig(physics_dt=s.physics_dt, coulomb=tuple(s.coulomb),
                                 dead_zone=tuple(s.dead_zone),
                                 driver_tau=tuple(s.driver_tau),
                                 input_delay=tuple(int(v) for v in s.input_delay), pot=pot)
-            return PhysicsSim(arm, theta0, seed=s.seed, cfg=cfg), pot
+            return PhysicsSim(arm, theta0, seed=s.seed, cfg=cfg, rig=rig), pot
         from .sim_table2 import Table2Sim, find_table2_file, load_linear_file
 
         path = find_table2_file()
@@ -143,6 +156,34 @@ def make_backend(s: Settings, arm: ArmParams) -> tuple[Backend, PotModel | None]
                 f"channel map routes joints to {sorted(devices)}, but backend is {s.backend!r}; "
                 "use backend 'composite' for more than one board")
     return CompositeBackend(cmap), None
+
+
+#: plant knobs a non-nominal rig sets itself (a parameter that differs from its default is refused)
+RIG_KNOBS = ("coulomb", "dead_zone", "driver_tau", "input_delay", "pot_noise_volts")
+
+
+def make_rig_for(s: Settings, arm: ArmParams) -> Rig:
+    """Return the concrete rig of the settings (``rig``, ``rig_seed``) drawn around ``arm``.
+
+    ``nominal``: the arm as drawn with the plant knobs of the parameters (today's plant, tunable).
+    Any other rig sets those knobs itself; a knob parameter changed from its default is an error
+    (which value would win would be a guess).
+    """
+    try:
+        rig = load_rig(s.rig, s.rig_seed, arm)
+    except RigError as exc:
+        raise BackendConfigError(str(exc)) from None
+    if rig.name != "nominal":
+        d = Settings()
+        for key in RIG_KNOBS:
+            given, default = getattr(s, key), getattr(d, key)
+            if isinstance(default, tuple):
+                given, default = tuple(float(v) for v in given), tuple(float(v) for v in default)
+            if given != default:
+                raise BackendConfigError(
+                    f"{key}: the rig {rig.name!r} sets it; use rig:=nominal to tune it by parameter, or "
+                    f"put it in a rig spec file (got {getattr(s, key)!r})")
+    return rig
 
 
 def make_calibration(s: Settings, pot: PotModel | None) -> Calibration:

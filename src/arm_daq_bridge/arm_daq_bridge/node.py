@@ -86,11 +86,16 @@ class DaqBridgeNode(Node):
             lockstep_timeout=float(p("lockstep_timeout", d.lockstep_timeout).value),
             labjack_ip=p("labjack_ip", "").value, nidaqmx_device=p("nidaqmx_device", d.nidaqmx_device).value,
         )
+        self.settings.rig = str(p("rig", d.rig).value)  # the simulated rig (arm_daq_bridge.rig)
+        self.settings.rig_seed = int(p("rig_seed", d.rig_seed).value)
         self.command_deadline = float(p("command_deadline", 0.5).value)
         self.max_samples = int(p("max_samples", 0).value)
         self.status_every = int(p("status_every", 25).value)
         self.start_active = bool(p("start_active", False).value)
         self.bridge: Bridge = make_bridge(self.settings)  # raises BackendConfigError on bad params
+        rig = getattr(self.bridge.backend, "rig", None)  # recorded in /arm/status (rig.yaml's digest)
+        self.rig_status = {} if rig is None else {
+            "rig": rig.name, "rig_seed": str(rig.seed), "rig_sha256": rig.sha256()}
         self.lockstep = self.settings.timing == "lockstep"
         self.period_ns = round(1e9 / self.settings.rate)
         self.open_error = ""
@@ -124,6 +129,9 @@ class DaqBridgeNode(Node):
             f"daq_bridge: backend {self.bridge.backend.describe()}, timing {self.settings.timing}, "
             f"rate {self.settings.rate} Hz, K_m {self.bridge.arm.torque_constant}, "
             f"V_s {self.bridge.arm.supply_voltage} V")
+        if self.rig_status:
+            self.get_logger().info(f"daq_bridge: rig {rig.name} (seed {rig.seed}, {rig.source}), "
+                                   f"rig.yaml sha256 {self.rig_status['rig_sha256'][:12]}")
         self.thread.start()
 
     # ------------------------------------------------------------------ callbacks
@@ -277,6 +285,7 @@ class DaqBridgeNode(Node):
             "watchdog_misses": str(c.watchdog_misses), "limit_clamps": str(c.limit_clamps),
             "io_errors": str(c.io_errors), "limits": ",".join(c.last_limits), "error": self.open_error,
         }
+        values.update(self.rig_status)
         st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg = DiagnosticArray()
         msg.header.stamp = ns_to_time(b.stamp_ns)

@@ -26,6 +26,21 @@ zone, saturation; the driver's output lag is the actuator's ``filterexact`` dyna
 ``mj_step(model, data, 40)`` call advances a whole sample); pots
 (:class:`~arm_daq_bridge.simcommon.PotModel`): noise and
 12-bit quantisation. Physics steps of 1 ms inside each 40 ms sample. All seeded.
+
+The rig (:mod:`arm_daq_bridge.rig`): the arm may be a rig's true arm (masses, COMs, inertias,
+payload mass and ``payload_offset``, motor constants), with extra ``viscous`` friction on the motor
+side and brake lags (``brake_engage``/``brake_release``, resolved to the 1 ms step). A joint with a
+finite ``stiffness`` is **compliant**: its motor is a body of its own (a hinge phi_i in link units
+carrying J_m r², the motor damping, the friction and the brake, driven by the actuator) coupled to
+the absolute link angle q_i = (T theta)_i by a spring-damper with a dead band of ``backlash``:
+
+    L = phi - q,  e = L - clip(L, -b/2, b/2),  f = k e + c L' (while e != 0),
+
+f acts on phi as -f and on theta as T^T f (with backlash, f only pushes: contact). The coupling is
+applied explicitly every 1 ms step (stable: the stiffest pair, the slew, has omega dt ~ 0.2). The
+start state is the static equilibrium (the links at ``initial_theta``, each spring holding its
+share of gravity, the brakes on). With every stiffness infinite, no viscous friction, no lag and no
+offset (the nominal rig) the MJCF and the stepping are exactly the tendon model above.
 """
 
 from __future__ import annotations
@@ -39,6 +54,13 @@ import numpy as np
 from arm_description.params import ArmParams, Link
 
 from .backend import BackendConfigError, Vector
+from .rig import (
+    NOMINAL_COULOMB,
+    NOMINAL_DEAD_ZONE,
+    NOMINAL_DRIVER_TAU,
+    NOMINAL_INPUT_DELAY,
+    Rig,
+)
 from .simcommon import N_JOINTS, DriverModel, PotModel, SimBackend, initial_pose
 
 #: q = T theta (motor-side absolute angles from DH angles).
@@ -56,19 +78,47 @@ class PhysicsConfig:
 
     physics_dt: float = 0.001
     #: Coulomb friction at the motor side, N m (tendon frictionloss while driving)
-    coulomb: tuple[float, ...] = (0.2, 0.3, 0.02, 0.02)
+    coulomb: tuple[float, ...] = NOMINAL_COULOMB
     #: driver dead zone in u units
-    dead_zone: tuple[float, ...] = (1.0, 1.0, 0.3, 0.5)
+    dead_zone: tuple[float, ...] = NOMINAL_DEAD_ZONE
     #: driver output lag (s); tuned to Table 2's dominant time constants
-    driver_tau: tuple[float, ...] = (0.15, 0.0, 0.0, 0.05)
+    driver_tau: tuple[float, ...] = NOMINAL_DRIVER_TAU
     #: input delay in whole samples (the shoulder's Table 2 model has u_{k-4})
-    input_delay: tuple[int, ...] = (0, 2, 0, 0)
+    input_delay: tuple[int, ...] = NOMINAL_INPUT_DELAY
     #: brake torque while the drive is off, N m; None -> stall torque (K_m/R) r V_s
     hold_torque: tuple[float, ...] | None = None
     solref_friction: tuple[float, float] = (0.002, 1.0)
     #: near-hard friction constraint: the braked arm creeps < 0.001 deg/s under gravity
     solimp_friction: tuple[float, float, float] = (0.9999, 0.99999, 0.001)
     pot: PotModel = field(default_factory=PotModel)
+    # --- the rig's transmission (defaults: the nominal, rigid plant) ---
+    #: viscous friction of gearbox and belt beyond B_m, N m s/rad at the joint (motor side)
+    viscous: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    #: motor-to-link stiffness, N m/rad at the joint; inf = rigid (the motor term sits on a tendon)
+    stiffness: tuple[float, ...] = (math.inf,) * 4
+    #: damping across that spring, N m s/rad
+    coupling_damping: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    #: backlash, total dead band between motor and link, rad (needs a finite stiffness)
+    backlash: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    #: s from a zero driver output until the brake holds / from a non-zero one until it lets go
+    brake_engage: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    brake_release: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    #: payload point mass this far beyond a4 along the wrist, m
+    payload_offset: float = 0.0
+
+    @classmethod
+    def from_rig(cls, rig: Rig, physics_dt: float = 0.001) -> PhysicsConfig:
+        """Return the plant knobs of a concrete rig (its arm goes to :class:`PhysicsSim` separately)."""
+        return cls(physics_dt=physics_dt, coulomb=rig.coulomb, dead_zone=rig.dead_zone,
+                   driver_tau=rig.driver_tau, input_delay=rig.input_delay,
+                   pot=PotModel(noise_volts=rig.pot_noise_volts, bits=rig.pot_bits),
+                   viscous=rig.viscous, stiffness=rig.stiffness, coupling_damping=rig.damping,
+                   backlash=rig.backlash, brake_engage=rig.brake_engage, brake_release=rig.brake_release,
+                   payload_offset=rig.payload_offset)
+
+    def compliant(self) -> tuple[bool, ...]:
+        """Per joint: True when the motor is a body of its own behind a spring (finite stiffness)."""
+        return tuple(math.isfinite(k) for k in self.stiffness)
 
 
 def build_mjcf(arm: ArmParams, cfg: PhysicsConfig | None = None) -> str:
@@ -91,28 +141,46 @@ def build_mjcf(arm: ArmParams, cfg: PhysicsConfig | None = None) -> str:
 
     payload = ""
     if arm.payload_mass > 0:
-        payload = (f'<body name="payload" pos="{arm.a4!r} 0 0">'
+        px = arm.a4 + cfg.payload_offset if cfg.payload_offset else arm.a4
+        payload = (f'<body name="payload" pos="{px!r} 0 0">'
                    f'{inertial((0, 0, 0), arm.payload_mass, (1e-9, 1e-9, 1e-9))}</body>')
     sr = f'{cfg.solref_friction[0]!r} {cfg.solref_friction[1]!r}'
     si = " ".join(repr(float(x)) for x in cfg.solimp_friction)
     tendons = []
     actuators = []
+    rotors = []
+    compliant = cfg.compliant()
     for i, name in enumerate(names):
         m = arm.motors[i]
-        parts = "".join(f'<joint joint="{names[j]}" coef="{float(TRANSMISSION[i, j])!r}"/>'
-                        for j in range(N_JOINTS) if TRANSMISSION[i, j] != 0.0)
-        tendons.append(
-            f'<fixed name="q_{name}" armature="{m.armature!r}" damping="{m.damping!r}" '
-            f'frictionloss="{cfg.coulomb[i]!r}" solreffriction="{sr}" solimpfriction="{si}">{parts}</fixed>')
+        damping = m.damping + cfg.viscous[i] if cfg.viscous[i] else m.damping
+        if compliant[i]:  # the motor is a body of its own (world-fixed, like the rig's base motors)
+            rotors.append(
+                f'<body name="rotor_{name}"><joint name="m_{name}" type="hinge" axis="0 0 1" '
+                f'armature="{m.armature!r}" damping="{damping!r}" frictionloss="{cfg.coulomb[i]!r}" '
+                f'solreffriction="{sr}" solimpfriction="{si}"/>'
+                f'<inertial pos="0 0 0" mass="1e-6" diaginertia="1e-9 1e-9 1e-9"/></body>')
+            target = f'joint="m_{name}"'
+        else:
+            parts = "".join(f'<joint joint="{names[j]}" coef="{float(TRANSMISSION[i, j])!r}"/>'
+                            for j in range(N_JOINTS) if TRANSMISSION[i, j] != 0.0)
+            tendons.append(
+                f'<fixed name="q_{name}" armature="{m.armature!r}" damping="{damping!r}" '
+                f'frictionloss="{cfg.coulomb[i]!r}" solreffriction="{sr}" solimpfriction="{si}">{parts}</fixed>')
+            target = f'tendon="q_{name}"'
         vs = arm.supply_voltage
         tau = float(cfg.driver_tau[i])
         if tau > 0.0:  # the driver's output lag as MuJoCo actuator dynamics (exact first-order filter)
-            actuators.append(f'<general name="motor_{name}" tendon="q_{name}" gear="{m.gain!r}" '
+            actuators.append(f'<general name="motor_{name}" {target} gear="{m.gain!r}" '
                              f'dyntype="filterexact" dynprm="{tau!r}" ctrllimited="true" '
                              f'ctrlrange="{-vs!r} {vs!r}"/>')
         else:
-            actuators.append(f'<motor name="motor_{name}" tendon="q_{name}" gear="{m.gain!r}" '
+            actuators.append(f'<motor name="motor_{name}" {target} gear="{m.gain!r}" '
                              f'ctrllimited="true" ctrlrange="{-vs!r} {vs!r}"/>')
+    rotor_xml = "".join("\n    " + r for r in rotors)
+    tendon_xml = f"""
+  <tendon>
+    {chr(10).join('    ' + t for t in tendons).strip()}
+  </tendon>""" if tendons else ""
     return f"""<mujoco model="armlab_arm">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{cfg.physics_dt!r}" gravity="0 {-arm.gravity!r} 0" integrator="implicitfast"/>
@@ -133,11 +201,8 @@ def build_mjcf(arm: ArmParams, cfg: PhysicsConfig | None = None) -> str:
           </body>
         </body>
       </body>
-    </body>
-  </worldbody>
-  <tendon>
-    {chr(10).join('    ' + t for t in tendons).strip()}
-  </tendon>
+    </body>{rotor_xml}
+  </worldbody>{tendon_xml}
   <actuator>
     {chr(10).join('    ' + a for a in actuators).strip()}
   </actuator>
@@ -151,16 +216,26 @@ class PhysicsSim(SimBackend):
     name = "sim/physics"
 
     def __init__(self, arm: ArmParams, initial_theta: Vector, seed: int = 0,
-                 cfg: PhysicsConfig | None = None) -> None:
-        """Build the model; ``initial_theta`` are DH angles in rad."""
+                 cfg: PhysicsConfig | None = None, rig: Rig | None = None) -> None:
+        """Build the model; ``initial_theta`` are DH angles in rad; ``rig`` is recorded (describe)."""
         self.cfg = cfg or PhysicsConfig()
+        self.rig = rig
         super().__init__(arm.sample_time, self.cfg.pot, seed)
-        for key in ("coulomb", "dead_zone", "driver_tau", "input_delay"):
+        for key in ("coulomb", "dead_zone", "driver_tau", "input_delay", "viscous", "stiffness",
+                    "coupling_damping", "backlash", "brake_engage", "brake_release"):
             vals = getattr(self.cfg, key)
             if len(vals) != N_JOINTS:
                 raise BackendConfigError(f"{key}: need {N_JOINTS} values, got {list(vals)}")
         if any(c < 0 or not math.isfinite(c) for c in self.cfg.coulomb):
             raise BackendConfigError(f"coulomb: must be finite and >= 0, got {list(self.cfg.coulomb)}")
+        for key in ("viscous", "coupling_damping", "backlash", "brake_engage", "brake_release"):
+            if any(v < 0 or not math.isfinite(v) for v in getattr(self.cfg, key)):
+                raise BackendConfigError(f"{key}: must be finite and >= 0, got {list(getattr(self.cfg, key))}")
+        if any(not k > 0 for k in self.cfg.stiffness):
+            raise BackendConfigError(f"stiffness: must be > 0 (inf = rigid), got {list(self.cfg.stiffness)}")
+        if any(b > 0 and not math.isfinite(k) for b, k in zip(self.cfg.backlash, self.cfg.stiffness)):
+            raise BackendConfigError("backlash: needs a finite stiffness on the same joint, got "
+                                     f"backlash {list(self.cfg.backlash)}, stiffness {list(self.cfg.stiffness)}")
         n_sub = self.sample_time / self.cfg.physics_dt
         if not (self.cfg.physics_dt > 0 and abs(n_sub - round(n_sub)) < 1e-9 and round(n_sub) >= 1):
             raise BackendConfigError(
@@ -177,39 +252,122 @@ class PhysicsSim(SimBackend):
         stall = [m.gain * arm.supply_voltage for m in arm.motors]
         self.hold = np.asarray(self.cfg.hold_torque if self.cfg.hold_torque is not None else stall, float)
         self.coulomb = np.asarray(self.cfg.coulomb, float)
+        self._index()
         self.theta0 = initial_pose(initial_theta)
         self.reset_state()
 
+    def _index(self) -> None:
+        """Addresses of the link hinges, the motor hinges (compliant joints) and the tendons (rigid)."""
+        m = self.model
+        names = self.arm.joint_names
+
+        def jid(n: str) -> int:
+            return int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n))
+
+        self.th_q = np.array([m.jnt_qposadr[jid(n)] for n in names])
+        self.th_v = np.array([m.jnt_dofadr[jid(n)] for n in names])
+        comp = self.cfg.compliant()
+        self.c_idx = np.array([i for i in range(N_JOINTS) if comp[i]], dtype=int)
+        self.r_idx = np.array([i for i in range(N_JOINTS) if not comp[i]], dtype=int)
+        self.m_q = np.array([m.jnt_qposadr[jid(f"m_{names[i]}")] for i in self.c_idx], dtype=int)
+        self.m_v = np.array([m.jnt_dofadr[jid(f"m_{names[i]}")] for i in self.c_idx], dtype=int)
+        self.tendon_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TENDON, f"q_{names[i]}")
+                                    for i in self.r_idx], dtype=int)
+        self.T_c = TRANSMISSION[self.c_idx]
+        self.k_c = np.asarray(self.cfg.stiffness, float)[self.c_idx]
+        self.d_c = np.asarray(self.cfg.coupling_damping, float)[self.c_idx]
+        self.h_c = np.asarray(self.cfg.backlash, float)[self.c_idx] / 2.0
+        self.lag_on = np.asarray(self.cfg.brake_engage, float)
+        self.lag_off = np.asarray(self.cfg.brake_release, float)
+        # whole 1 ms steps are needed for the coupling force and for brake lags
+        self.fine = bool(len(self.c_idx) or np.any(self.lag_on > 0) or np.any(self.lag_off > 0))
+
     def reset_state(self) -> None:
-        """Back to the initial pose, at rest, time 0, seed re-applied."""
+        """Back to the initial pose, at rest, time 0, seed re-applied (compliant: static equilibrium)."""
         mujoco.mj_resetData(self.model, self.data)
-        self.data.qpos[:] = self.theta0
+        self.data.qpos[self.th_q] = self.theta0
         mujoco.mj_forward(self.model, self.data)
+        if len(self.c_idx):
+            # each compliant spring holds its share of gravity: T^T f = qfrc_bias on theta at rest
+            f = np.linalg.solve(TRANSMISSION.T, np.asarray(self.data.qfrc_bias[self.th_v], float))[self.c_idx]
+            stretch = f / self.k_c + np.sign(f) * self.h_c
+            self.data.qpos[self.m_q] = TRANSMISSION[self.c_idx] @ self.theta0 + stretch
+            mujoco.mj_forward(self.model, self.data)
         self.driver.reset()
         self.rng = np.random.default_rng(self.seed)
         self.k = 0
-        self._brake(np.zeros(N_JOINTS))
+        self.braked = np.ones(N_JOINTS, dtype=bool)
+        self.brake_timer = np.zeros(N_JOINTS)
+        self._set_friction(self.braked)
+
+    def _set_friction(self, engaged: np.ndarray) -> None:
+        fric = np.where(engaged, self.hold, self.coulomb)
+        if len(self.r_idx):
+            self.model.tendon_frictionloss[self.tendon_ids] = fric[self.r_idx]
+        if len(self.c_idx):
+            self.model.dof_frictionloss[self.m_v] = fric[self.c_idx]
 
     def _brake(self, target_volts: np.ndarray) -> None:
         engaged = target_volts == 0.0
-        self.model.tendon_frictionloss[:] = np.where(engaged, self.hold, self.coulomb)
+        self.braked = engaged
+        self._set_friction(engaged)
+
+    def _brake_lagged(self, target_volts: np.ndarray) -> None:
+        """One physics step of the brakes: each changes state after its engage/release lag."""
+        want = target_volts == 0.0
+        differs = want != self.braked
+        self.brake_timer = np.where(differs, self.brake_timer + self.cfg.physics_dt, 0.0)
+        lag = np.where(want, self.lag_on, self.lag_off)
+        switch = differs & (self.brake_timer >= lag - 1e-12)
+        if np.any(switch):
+            self.braked = np.where(switch, want, self.braked)
+            self.brake_timer = np.where(switch, 0.0, self.brake_timer)
+            self._set_friction(self.braked)
+
+    def _couple(self) -> None:
+        """Apply the spring-damper-with-dead-band forces between motors and links (one 1 ms step)."""
+        d = self.data
+        th = d.qpos[self.th_q]
+        thd = d.qvel[self.th_v]
+        stretch = d.qpos[self.m_q] - self.T_c @ th
+        rate = d.qvel[self.m_v] - self.T_c @ thd
+        e = stretch - np.clip(stretch, -self.h_c, self.h_c)
+        f = np.where(e != 0.0, self.k_c * e + self.d_c * rate, 0.0)
+        contact = self.h_c > 0.0  # with a dead band the teeth only push
+        f = np.where(contact & (e > 0.0), np.maximum(f, 0.0), np.where(contact & (e < 0.0), np.minimum(f, 0.0), f))
+        d.qfrc_applied[self.m_v] = -f
+        d.qfrc_applied[self.th_v] = self.T_c.T @ f
 
     def theta(self) -> np.ndarray:
         """Return the true DH angles (rad)."""
-        return np.array(self.data.qpos, dtype=float)
+        return np.array(self.data.qpos[self.th_q], dtype=float)
 
     def theta_dot(self) -> np.ndarray:
         """Return the true DH angle rates (rad/s)."""
-        return np.array(self.data.qvel, dtype=float)
+        return np.array(self.data.qvel[self.th_v], dtype=float)
+
+    def motor_angles(self) -> np.ndarray:
+        """Return the motor angles in link units (rad): phi for compliant joints, q = T theta otherwise."""
+        out = TRANSMISSION @ self.theta()
+        out[self.c_idx] = self.data.qpos[self.m_q]
+        return np.asarray(out, dtype=float)
 
     def _step(self, u: np.ndarray) -> None:
         target = self.driver.push(u)
-        self._brake(target)
         self.data.ctrl[:] = target
-        mujoco.mj_step(self.model, self.data, self.n_sub)
+        if not self.fine:
+            self._brake(target)
+            mujoco.mj_step(self.model, self.data, self.n_sub)
+            return
+        for _ in range(self.n_sub):
+            self._brake_lagged(target)
+            if len(self.c_idx):
+                self._couple()
+            mujoco.mj_step(self.model, self.data)
 
     def neutral(self) -> None:
-        """Driver input zero now (its output filter decays); the brake engages."""
+        """Driver input zero now (its output filter decays); the brake engages (after its lag)."""
         self.driver.stop()
         self.data.ctrl[:] = 0.0
-        self._brake(np.zeros(N_JOINTS))
+        if not self.fine:
+            self._brake(np.zeros(N_JOINTS))

@@ -11,7 +11,7 @@ prints where it is.
 Usage::
 
     graph [--plant physics|table2] [--feedforward none|fem|dbm] [--timing lockstep|realtime]
-          [--out DIR] [--models FILE] [--no-compare] [--domain-check-only] [-- MOVE ARGS...]
+          [--rig default|nominal|PATH] [--rig-seed N] [--out DIR] [--models FILE] [--no-compare] [--domain-check-only] [-- MOVE ARGS...]
 
 Unknown options and everything after ``--`` go to ``move`` (``--duration 4``, ``--goal X Y Z`` ...).
 Every node reads its defaults from ``config/<node>.yaml`` of this package (the same files the
@@ -22,7 +22,8 @@ Fast DDS discovery timing: unless ``FASTRTPS_DEFAULT_PROFILES_FILE`` is set, the
 LOCALHOST), so that every node matches every other before the move starts.
 
 Output folder (default ``runs/<UTC timestamp>/``): ``bag/`` (the rosbag2 recording),
-``summary.json`` (the move's summary), ``logs/<node>.log``, ``graph.json`` (what ran), and
+``summary.json`` (the move's summary), ``logs/<node>.log``, ``graph.json`` (what ran), ``rig.yaml``
+(the concrete simulated rig, physics plant), and
 ``report/`` (the comparison report).
 
 Exit status: 0 when the move succeeded and no node failed; 1 when a node failed or the move did
@@ -141,6 +142,10 @@ def argument_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", metavar="DIR", help="output folder (default runs/<UTC timestamp>/)")
     ap.add_argument("--models", metavar="FILE", help="DBM models file (default: depends on --plant)")
     ap.add_argument("--seed", type=int, default=None, help="simulation seed of the bridge")
+    ap.add_argument("--rig", metavar="default|nominal|PATH", default=None,
+                    help="simulated rig of the physics plant: the shipped default rig spec (default), the arm "
+                    "as drawn (nominal, the FEM's own arm) or a rig spec file (docs/DAQ.md)")
+    ap.add_argument("--rig-seed", type=int, default=None, metavar="N", help="seed of the rig (default 1)")
     ap.add_argument("--no-compare", action="store_true", help="do not write the comparison report")
     ap.add_argument("--wait-timeout", type=float, default=60.0, metavar="S",
                     help="how long move waits for the graph (s, default 60)")
@@ -192,6 +197,16 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
     }
     if ns.seed is not None:
         params["daq_bridge"]["seed"] = int(ns.seed)
+    rig = None
+    if ns.plant == "physics":  # the rig the bridge simulates; graph writes it to OUT/rig.yaml
+        from arm_daq_bridge.rig import RigError, rig_for_run
+        try:
+            rig, params["daq_bridge"]["rig"] = rig_for_run(ns.rig, ns.rig_seed)
+        except RigError as exc:
+            raise GraphError(str(exc)) from None
+        params["daq_bridge"]["rig_seed"] = rig.seed
+    elif ns.rig is not None or ns.rig_seed is not None:
+        raise GraphError(f"--rig/--rig-seed: the rig is simulated by --plant physics only, got --plant {ns.plant}")
     specs = []
     for node, (pkg, exe) in NODES.items():
         argv = [find_executable(pkg, exe, env)]
@@ -201,7 +216,9 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
         specs.append(ProcessSpec(node, tuple(argv), kind="task" if node == "move" else "daemon"))
     info = {"plant": ns.plant, "feedforward": ns.feedforward, "timing": ns.timing,
             "dbm_models": str(models), "dbm_models_note": models_note, "move_args": list(move_args),
-            "processes": {s.name: list(s.argv) for s in specs}}
+            "processes": {s.name: list(s.argv) for s in specs},
+            "rig": None if rig is None else {"name": rig.name, "seed": rig.seed, "file": "rig.yaml",
+                                             "sha256": rig.sha256(), "yaml": rig.to_yaml()}}
     return specs, info
 
 
@@ -248,6 +265,8 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"error: graph: {exc}", file=sys.stderr)
         return _exit(2, args)
     out.mkdir(parents=True, exist_ok=True)
+    if info["rig"] is not None:  # the concrete rig (arm_daq_bridge.rig.load_run_rig reads it back)
+        (out / "rig.yaml").write_text(info["rig"].pop("yaml"), encoding="utf-8")
     (out / "graph.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
     child_env = dict(env)
     profile = share_file(PACKAGE, "config/fastdds_discovery.xml", env)
@@ -258,6 +277,8 @@ def main(args: Sequence[str] | None = None) -> int:
                         task_grace=5.0)
     pm.say(f"plant {ns.plant}, timing {ns.timing}, feedforward {ns.feedforward}; output {out}")
     pm.say(f"DBM models: {info['dbm_models_note']}")
+    if info["rig"] is not None:
+        pm.say(f"rig: {info['rig']['name']}, seed {info['rig']['seed']} ({out / 'rig.yaml'})")
     result = pm.run()
     bag = out / "bag"
     if (bag / "metadata.yaml").is_file():

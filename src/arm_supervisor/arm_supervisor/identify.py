@@ -23,7 +23,8 @@ refused, bridge stopped, recorder or fit failed); 2 bad arguments; 130 interrupt
 deactivated and the recording finalised first).
 
 Arguments: ``--samples N``, ``--seed S``, ``--out DIR`` (default ``runs/identify_<UTC>``),
-``--models-out FILE``, ``--plant physics|table2``, ``--bridge-seed S``, ``--center DEG x4``,
+``--models-out FILE``, ``--plant physics|table2``, ``--rig default|nominal|PATH``, ``--rig-seed N``,
+``--bridge-seed S``, ``--center DEG x4``,
 ``--lookahead S``, ``--margin DEG``, ``--no-record``, ``--no-fit``, ``--sdp``, ``--wait-timeout S``,
 ``--joint-state-timeout S``. ROS arguments after ``--ros-args`` are passed to rclpy.
 """
@@ -92,6 +93,9 @@ class IdentifyConfig:
     service_timeout: float = 5.0
     settle: float = 1.5  # s between "graph ready" and activation when recording
     arm_file: str = ""
+    rig: str = ""  # the bridge's rig parameter (physics plant), its seed and the concrete rig.yaml text
+    rig_seed: int = 1
+    rig_yaml: str = ""
 
 
 def argument_parser() -> argparse.ArgumentParser:
@@ -103,6 +107,9 @@ def argument_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", help="output folder (default runs/identify_<UTC timestamp>)")
     ap.add_argument("--models-out", metavar="FILE", help="models file to write (default OUT/models.yaml)")
     ap.add_argument("--plant", choices=PLANTS, help="start a simulated bridge with this plant (lockstep)")
+    ap.add_argument("--rig", metavar="default|nominal|PATH", default=None,
+                    help="simulated rig of --plant physics (default: default, seed 1; docs/DAQ.md)")
+    ap.add_argument("--rig-seed", type=int, default=None, metavar="N", help="seed of the rig (default 1)")
     ap.add_argument("--bridge-seed", type=int, default=0, help="simulation seed of the started bridge")
     ap.add_argument("--center", type=float, nargs=4, metavar="DEG",
                     help="centre of the excitation bands, DH angles in degrees")
@@ -154,7 +161,18 @@ def build_config(argv: Sequence[str], now: _dt.datetime | None = None) -> tuple[
     if (out / "bag").exists() and not ns.no_record:
         raise UsageError(f"{out / 'bag'} already exists; choose another --out")
     models_out = Path(ns.models_out) if ns.models_out else out / "models.yaml"
+    rig, rig_seed, rig_yaml = "", 1, ""
+    if ns.plant == "physics":  # the rig the started bridge simulates (written to OUT/rig.yaml)
+        from arm_daq_bridge.rig import RigError, rig_for_run
+        try:
+            concrete, rig = rig_for_run(ns.rig, ns.rig_seed)
+        except RigError as exc:
+            raise UsageError(str(exc)) from None
+        rig_seed, rig_yaml = concrete.seed, concrete.to_yaml()
+    elif ns.rig is not None or ns.rig_seed is not None:
+        raise UsageError(f"--rig/--rig-seed: the rig is simulated by --plant physics only, got --plant {ns.plant}")
     cfg = IdentifyConfig(
+        rig=rig, rig_seed=rig_seed, rig_yaml=rig_yaml,
         experiment=exp, out=out, models_out=models_out, plant=ns.plant, bridge_seed=int(ns.bridge_seed),
         record=not ns.no_record, fit=not (ns.no_fit or ns.no_record), sdp=bool(ns.sdp),
         coordinates=(("joint" if ns.plant == "table2" else "motor") if ns.coordinates == "auto"
@@ -574,8 +592,13 @@ def main(args: list[str] | None = None) -> None:
             exe = find_executable("arm_daq_bridge", "daq_bridge")
             children.append(Child("daq_bridge", [exe, "--ros-args", "-r", "__node:=daq_bridge",
                                                  "-p", "backend:=sim", "-p", f"plant:={cfg.plant}",
-                                                 "-p", "timing:=lockstep", "-p", f"seed:={cfg.bridge_seed}"],
+                                                 "-p", "timing:=lockstep", "-p", f"seed:={cfg.bridge_seed}",
+                                                 *(["-p", f"rig:={cfg.rig}", "-p", f"rig_seed:={cfg.rig_seed}"]
+                                                   if cfg.rig else [])],
                                   cfg.out / "logs"))
+            if cfg.rig:
+                (cfg.out / "rig.yaml").write_text(cfg.rig_yaml, encoding="utf-8")
+                say(f"rig {cfg.rig} seed {cfg.rig_seed} ({cfg.out / 'rig.yaml'})")
             say(f"started daq_bridge (sim, plant {cfg.plant}, lockstep, seed {cfg.bridge_seed})")
         node = rclpy.create_node("identify")
         runner = IdentifyRun(node, cfg, arm, expect_recorder=cfg.record)
