@@ -197,15 +197,15 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
     }
     if ns.seed is not None:
         params["daq_bridge"]["seed"] = int(ns.seed)
-    rig = None
+    rig, rig_name, rig_seed = None, getattr(ns, "rig", None), getattr(ns, "rig_seed", None)
     if ns.plant == "physics":  # the rig the bridge simulates; graph writes it to OUT/rig.yaml
         from arm_daq_bridge.rig import RigError, rig_for_run
         try:
-            rig, params["daq_bridge"]["rig"] = rig_for_run(ns.rig, ns.rig_seed)
+            rig, params["daq_bridge"]["rig"] = rig_for_run(rig_name, rig_seed)
         except RigError as exc:
             raise GraphError(str(exc)) from None
         params["daq_bridge"]["rig_seed"] = rig.seed
-    elif ns.rig is not None or ns.rig_seed is not None:
+    elif rig_name is not None or rig_seed is not None:
         raise GraphError(f"--rig/--rig-seed: the rig is simulated by --plant physics only, got --plant {ns.plant}")
     specs = []
     for node, (pkg, exe) in NODES.items():
