@@ -68,6 +68,10 @@ TRANSMISSION = np.array(
     [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 1.0, 1.0, 0.0], [0.0, 1.0, 1.0, 1.0]]
 )
 
+#: the DH joints j entering each absolute angle q_i (the rows of TRANSMISSION; every coefficient is 1)
+TRANSMISSION_ROWS: tuple[tuple[int, ...], ...] = tuple(
+    tuple(int(j) for j in np.flatnonzero(row)) for row in TRANSMISSION)
+
 #: Mechanical end stops lie this far beyond the soft limits of arm.yaml (deg).
 END_STOP_EXTRA_DEG = 8.0
 
@@ -277,10 +281,13 @@ class PhysicsSim(SimBackend):
         self.k_c = np.asarray(self.cfg.stiffness, float)[self.c_idx]
         self.d_c = np.asarray(self.cfg.coupling_damping, float)[self.c_idx]
         self.h_c = np.asarray(self.cfg.backlash, float)[self.c_idx] / 2.0
-        self.lag_on = np.asarray(self.cfg.brake_engage, float)
-        self.lag_off = np.asarray(self.cfg.brake_release, float)
+        self.lag_on = [float(v) for v in self.cfg.brake_engage]
+        self.lag_off = [float(v) for v in self.cfg.brake_release]
+        self._thq, self._thv = [int(a) for a in self.th_q], [int(a) for a in self.th_v]
+        self._ci, self._mq, self._mv = [int(i) for i in self.c_idx], [int(a) for a in self.m_q], [int(a) for a in self.m_v]
+        self._k, self._c, self._h = self.k_c.tolist(), self.d_c.tolist(), self.h_c.tolist()
         # whole 1 ms steps are needed for the coupling force and for brake lags
-        self.fine = bool(len(self.c_idx) or np.any(self.lag_on > 0) or np.any(self.lag_off > 0))
+        self.fine = bool(len(self.c_idx) or max(self.lag_on) > 0 or max(self.lag_off) > 0)
 
     def reset_state(self) -> None:
         """Back to the initial pose, at rest, time 0, seed re-applied (compliant: static equilibrium)."""
@@ -296,12 +303,12 @@ class PhysicsSim(SimBackend):
         self.driver.reset()
         self.rng = np.random.default_rng(self.seed)
         self.k = 0
-        self.braked = np.ones(N_JOINTS, dtype=bool)
-        self.brake_timer = np.zeros(N_JOINTS)
+        self.braked = [True] * N_JOINTS
+        self.brake_timer = [0.0] * N_JOINTS
         self._set_friction(self.braked)
 
-    def _set_friction(self, engaged: np.ndarray) -> None:
-        fric = np.where(engaged, self.hold, self.coulomb)
+    def _set_friction(self, engaged: np.ndarray | list[bool]) -> None:
+        fric = np.where(np.asarray(engaged, dtype=bool), self.hold, self.coulomb)
         if len(self.r_idx):
             self.model.tendon_frictionloss[self.tendon_ids] = fric[self.r_idx]
         if len(self.c_idx):
@@ -309,34 +316,57 @@ class PhysicsSim(SimBackend):
 
     def _brake(self, target_volts: np.ndarray) -> None:
         engaged = target_volts == 0.0
-        self.braked = engaged
+        self.braked = [bool(b) for b in engaged]
         self._set_friction(engaged)
 
-    def _brake_lagged(self, target_volts: np.ndarray) -> None:
+    def _brake_lagged(self, want: list[bool]) -> None:
         """One physics step of the brakes: each changes state after its engage/release lag."""
-        want = target_volts == 0.0
-        differs = want != self.braked
-        self.brake_timer = np.where(differs, self.brake_timer + self.cfg.physics_dt, 0.0)
-        lag = np.where(want, self.lag_on, self.lag_off)
-        switch = differs & (self.brake_timer >= lag - 1e-12)
-        if np.any(switch):
-            self.braked = np.where(switch, want, self.braked)
-            self.brake_timer = np.where(switch, 0.0, self.brake_timer)
+        dt = self.cfg.physics_dt
+        switched = False
+        for i in range(N_JOINTS):
+            if want[i] == self.braked[i]:
+                self.brake_timer[i] = 0.0
+                continue
+            self.brake_timer[i] += dt
+            if self.brake_timer[i] >= (self.lag_on[i] if want[i] else self.lag_off[i]) - 1e-12:
+                self.braked[i] = want[i]
+                self.brake_timer[i] = 0.0
+                switched = True
+        if switched:
             self._set_friction(self.braked)
 
     def _couple(self) -> None:
-        """Apply the spring-damper-with-dead-band forces between motors and links (one 1 ms step)."""
-        d = self.data
-        th = d.qpos[self.th_q]
-        thd = d.qvel[self.th_v]
-        stretch = d.qpos[self.m_q] - self.T_c @ th
-        rate = d.qvel[self.m_v] - self.T_c @ thd
-        e = stretch - np.clip(stretch, -self.h_c, self.h_c)
-        f = np.where(e != 0.0, self.k_c * e + self.d_c * rate, 0.0)
-        contact = self.h_c > 0.0  # with a dead band the teeth only push
-        f = np.where(contact & (e > 0.0), np.maximum(f, 0.0), np.where(contact & (e < 0.0), np.minimum(f, 0.0), f))
-        d.qfrc_applied[self.m_v] = -f
-        d.qfrc_applied[self.th_v] = self.T_c.T @ f
+        """Apply the spring-damper-with-dead-band forces between motors and links (one 1 ms step).
+
+        Plain floats (4 joints): numpy's per-call overhead would dominate the 1 ms step's cost.
+        """
+        qp = self.data.qpos.tolist()
+        qv = self.data.qvel.tolist()
+        th = [qp[a] for a in self._thq]
+        thd = [qv[a] for a in self._thv]
+        f_th = [0.0, 0.0, 0.0, 0.0]
+        frc = [0.0] * len(qv)
+        for n, i in enumerate(self._ci):
+            row = TRANSMISSION_ROWS[i]
+            q = sum(th[j] for j in row)
+            qd = sum(thd[j] for j in row)
+            stretch = qp[self._mq[n]] - q
+            h = self._h[n]
+            if stretch > h:
+                e = stretch - h
+            elif stretch < -h:
+                e = stretch + h
+            else:
+                continue
+            f = self._k[n] * e + self._c[n] * (qv[self._mv[n]] - qd)
+            if h > 0.0:  # with a dead band the teeth only push
+                f = max(f, 0.0) if e > 0.0 else min(f, 0.0)
+            frc[self._mv[n]] = -f
+            for j in row:
+                f_th[j] += f
+        for j in range(N_JOINTS):
+            frc[self._thv[j]] += f_th[j]
+        self.data.qfrc_applied[:] = frc
 
     def theta(self) -> np.ndarray:
         """Return the true DH angles (rad)."""
@@ -359,8 +389,9 @@ class PhysicsSim(SimBackend):
             self._brake(target)
             mujoco.mj_step(self.model, self.data, self.n_sub)
             return
+        want = [bool(v == 0.0) for v in target]
         for _ in range(self.n_sub):
-            self._brake_lagged(target)
+            self._brake_lagged(want)
             if len(self.c_idx):
                 self._couple()
             mujoco.mj_step(self.model, self.data)
