@@ -129,7 +129,7 @@ class DaqBridgeNode(Node):
             f"daq_bridge: backend {self.bridge.backend.describe()}, timing {self.settings.timing}, "
             f"rate {self.settings.rate} Hz, K_m {self.bridge.arm.torque_constant}, "
             f"V_s {self.bridge.arm.supply_voltage} V")
-        if self.rig_status:
+        if rig is not None:
             self.get_logger().info(f"daq_bridge: rig {rig.name} (seed {rig.seed}, {rig.source}), "
                                    f"rig.yaml sha256 {self.rig_status['rig_sha256'][:12]}")
         self.thread.start()

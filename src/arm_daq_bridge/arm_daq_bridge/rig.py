@@ -157,7 +157,7 @@ class Rig:
 
     @property
     def compliant(self) -> bool:
-        """True when any transmission has a finite stiffness (motor and link are separate bodies)."""
+        """Tell whether any transmission has a finite stiffness (motor and link separate bodies)."""
         return any(math.isfinite(k) for k in self.stiffness)
 
     def to_dict(self) -> dict[str, Any]:
@@ -269,7 +269,8 @@ def parse_spec(data: Any, source: str = "<dict>", name: str | None = None) -> Ri
         raise RigError(f"{where}: format: expected {SPEC_FORMAT!r}, got {fmt!r}")
     unknown = sorted(set(map(str, data)) - {"format", "name", "description", *_SECTIONS})
     if unknown:
-        raise RigError(f"{where}: unknown key(s) {unknown}, expected {['format', 'name', 'description', *_SECTIONS]}")
+        top = ["format", "name", "description", *_SECTIONS]
+        raise RigError(f"{where}: unknown key(s) {unknown}, expected {top}")
     bounds: dict[str, Bounds] = {}
     for sec in _SECTIONS:
         node = data.get(sec, {})
@@ -289,7 +290,8 @@ def parse_spec(data: Any, source: str = "<dict>", name: str | None = None) -> Ri
                 elif isinstance(raw, Mapping):
                     extra = sorted(set(map(str, raw)) - set(JOINTS))
                     if extra:
-                        raise RigError(f"{where}: {key.path}: unknown joint(s) {extra}, expected {list(JOINTS)}")
+                        raise RigError(
+                            f"{where}: {key.path}: unknown joint(s) {extra}, expected {list(JOINTS)}")
                     missing = [j for j in JOINTS if j not in raw]
                     if missing:
                         raise RigError(f"{where}: {key.path}: missing joint(s) {missing}")
@@ -305,7 +307,8 @@ def parse_spec(data: Any, source: str = "<dict>", name: str | None = None) -> Ri
                     continue
                 bounds[key.path] = _bounds(key, f"{where}: {key.path}", v)
     for j in JOINTS:
-        if bounds[f"transmission.stiffness.{j}"] is None and (bounds[f"transmission.backlash_deg.{j}"] or (0, 0))[1] > 0:
+        backlash = bounds[f"transmission.backlash_deg.{j}"] or (0.0, 0.0)
+        if bounds[f"transmission.stiffness.{j}"] is None and backlash[1] > 0:
             raise RigError(f"{where}: transmission.backlash_deg.{j}: backlash needs a finite "
                            f"transmission.stiffness.{j} (the contact stiffness), got null (rigid)")
     nm = name if name is not None else str(data.get("name", Path(source).stem))
@@ -329,7 +332,7 @@ def load_spec(path: str | Path, name: str | None = None) -> RigSpec:
 
 
 def nominal_spec() -> RigSpec:
-    """The spec of the arm as drawn: every key at its nominal value."""
+    """Return the spec of the arm as drawn: every key at its nominal value."""
     return parse_spec({"format": SPEC_FORMAT}, "nominal", "nominal")
 
 
@@ -390,7 +393,8 @@ def make_rig(spec: RigSpec, seed: int, base: ArmParams) -> Rig:
             raise RigError(f"rig spec {spec.source}: links.com_factor.{lk.name}: puts the COM beyond the "
                            f"link ({com:g} m > {lengths[lk.name]:g} m)")
         links.append(Link(name=lk.name, mass=lk.mass * mass_f[i], com=com,
-                          inertia=Inertia(lk.inertia.x * in_f[i], lk.inertia.y * in_f[i], lk.inertia.z * in_f[i])))
+                          inertia=Inertia(lk.inertia.x * in_f[i], lk.inertia.y * in_f[i],
+                                          lk.inertia.z * in_f[i])))
     kf, rf = pj("motors.K_factor"), pj("motors.R_factor")
     motors = tuple(replace(m, K_m=m.K_m * kf[i], K_b=m.K_b * kf[i], K_m_printed=m.K_m_printed * kf[i],
                            R=m.R * rf[i]) for i, m in enumerate(base.motors))
@@ -398,7 +402,8 @@ def make_rig(spec: RigSpec, seed: int, base: ArmParams) -> Rig:
     arm = replace(base, links=tuple(links), motors=motors,
                   payload_mass=base.payload_mass if pm is None else float(pm),
                   source=f"rig {spec.name} (seed {seed}) from {base.source}")
-    arm_keys = [p for p in draws if p.split(".")[0] in ("links", "payload", "motors") and p != "payload.offset"]
+    arm_keys = [p for p in draws
+                if p.split(".")[0] in ("links", "payload", "motors") and p != "payload.offset"]
     if all(draws[p] == _nominal_of(p) for p in arm_keys):
         arm = base  # no deviation of the arm: the arm as drawn, exactly (source included)
     return Rig(

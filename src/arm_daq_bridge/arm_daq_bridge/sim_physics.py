@@ -169,7 +169,8 @@ def build_mjcf(arm: ArmParams, cfg: PhysicsConfig | None = None) -> str:
                             for j in range(N_JOINTS) if TRANSMISSION[i, j] != 0.0)
             tendons.append(
                 f'<fixed name="q_{name}" armature="{m.armature!r}" damping="{damping!r}" '
-                f'frictionloss="{cfg.coulomb[i]!r}" solreffriction="{sr}" solimpfriction="{si}">{parts}</fixed>')
+                f'frictionloss="{cfg.coulomb[i]!r}" solreffriction="{sr}" '
+                f'solimpfriction="{si}">{parts}</fixed>')
             target = f'tendon="q_{name}"'
         vs = arm.supply_voltage
         tau = float(cfg.driver_tau[i])
@@ -234,12 +235,14 @@ class PhysicsSim(SimBackend):
             raise BackendConfigError(f"coulomb: must be finite and >= 0, got {list(self.cfg.coulomb)}")
         for key in ("viscous", "coupling_damping", "backlash", "brake_engage", "brake_release"):
             if any(v < 0 or not math.isfinite(v) for v in getattr(self.cfg, key)):
-                raise BackendConfigError(f"{key}: must be finite and >= 0, got {list(getattr(self.cfg, key))}")
+                raise BackendConfigError(
+                    f"{key}: must be finite and >= 0, got {list(getattr(self.cfg, key))}")
         if any(not k > 0 for k in self.cfg.stiffness):
             raise BackendConfigError(f"stiffness: must be > 0 (inf = rigid), got {list(self.cfg.stiffness)}")
         if any(b > 0 and not math.isfinite(k) for b, k in zip(self.cfg.backlash, self.cfg.stiffness)):
-            raise BackendConfigError("backlash: needs a finite stiffness on the same joint, got "
-                                     f"backlash {list(self.cfg.backlash)}, stiffness {list(self.cfg.stiffness)}")
+            raise BackendConfigError(
+                "backlash: needs a finite stiffness on the same joint, got "
+                f"backlash {list(self.cfg.backlash)}, stiffness {list(self.cfg.stiffness)}")
         n_sub = self.sample_time / self.cfg.physics_dt
         if not (self.cfg.physics_dt > 0 and abs(n_sub - round(n_sub)) < 1e-9 and round(n_sub) >= 1):
             raise BackendConfigError(
@@ -284,7 +287,8 @@ class PhysicsSim(SimBackend):
         self.lag_on = [float(v) for v in self.cfg.brake_engage]
         self.lag_off = [float(v) for v in self.cfg.brake_release]
         self._thq, self._thv = [int(a) for a in self.th_q], [int(a) for a in self.th_v]
-        self._ci, self._mq, self._mv = [int(i) for i in self.c_idx], [int(a) for a in self.m_q], [int(a) for a in self.m_v]
+        self._ci = [int(i) for i in self.c_idx]
+        self._mq, self._mv = [int(a) for a in self.m_q], [int(a) for a in self.m_v]
         self._k, self._c, self._h = self.k_c.tolist(), self.d_c.tolist(), self.h_c.tolist()
         # whole 1 ms steps are needed for the coupling force and for brake lags
         self.fine = bool(len(self.c_idx) or max(self.lag_on) > 0 or max(self.lag_off) > 0)

@@ -95,7 +95,7 @@ def test_every_draw_lies_within_its_spec_bounds_and_spreads_over_them() -> None:
             kf, rf = r.draws[f"motors.K_factor.{j}"], r.draws[f"motors.R_factor.{j}"]
             assert m.K_m == pytest.approx(nom.K_m * kf) and m.K_b == pytest.approx(nom.K_b * kf)
             assert m.K_m == m.K_b  # one magnet: the corrected K_m = K_b stays so
-            assert m.R == pytest.approx(nom.R * rf)
+            assert pytest.approx(nom.R * rf) == m.R
             assert (m.J_m, m.B_m, m.r) == (nom.J_m, nom.B_m, nom.r)
         lo, hi = sp.bounds["payload.mass"] or (0, 0)
         assert lo <= r.arm.payload_mass <= hi
@@ -107,40 +107,45 @@ def test_default_spec_deviations_are_the_documented_plausible_amounts() -> None:
     b = R.spec_for("default").bounds
     for j in R.JOINTS:
         lo, hi = b[f"links.mass_factor.{j}"] or (1, 1)
-        assert 0.8 <= lo and hi <= 1.2
+        assert lo >= 0.8 and hi <= 1.2
         lo, hi = b[f"links.inertia_factor.{j}"] or (1, 1)
-        assert 0.8 <= lo and hi <= 1.2
+        assert lo >= 0.8 and hi <= 1.2
         for key in ("K_factor", "R_factor"):
             lo, hi = b[f"motors.{key}.{j}"] or (1, 1)
             assert 0.9 <= lo < 1.0 < hi <= 1.1
         lo, hi = b[f"transmission.backlash_deg.{j}"] or (0, 0)
-        assert 0.05 <= lo and hi <= 0.5
+        assert lo >= 0.05 and hi <= 0.5
     # belts (elbow, wrist) are an order of magnitude softer than the gearbox outputs
-    assert (b["transmission.stiffness.elbow"] or (0, 0))[1] * 4 < (b["transmission.stiffness.slew"] or (0, 0))[0]
+    belt = (b["transmission.stiffness.elbow"] or (0, 0))[1]
+    assert belt * 4 < (b["transmission.stiffness.slew"] or (0, 0))[0]
 
 
 @pytest.mark.parametrize("doc,needle", [
     ({}, "format: expected 'armlab-rig/1', got None"),
     ({"format": R.SPEC_FORMAT, "lnks": {}}, "unknown key(s) ['lnks']"),
     ({"format": R.SPEC_FORMAT, "links": {"mass": 1.0}}, "links: unknown key(s) ['mass']"),
-    ({"format": R.SPEC_FORMAT, "links": {"mass_factor": {"elbo": 1.0}}}, "links.mass_factor: unknown joint(s) ['elbo']"),
+    ({"format": R.SPEC_FORMAT, "links": {"mass_factor": {"elbo": 1.0}}},
+     "links.mass_factor: unknown joint(s) ['elbo']"),
     ({"format": R.SPEC_FORMAT, "links": {"mass_factor": {"slew": 1.0}}},
      "links.mass_factor: missing joint(s) ['shoulder', 'elbow', 'wrist']"),
-    ({"format": R.SPEC_FORMAT, "links": {"mass_factor": [1.2, 1.1]}}, "links.mass_factor.slew: range [lo, hi] needs lo <= hi"),
+    ({"format": R.SPEC_FORMAT, "links": {"mass_factor": [1.2, 1.1]}},
+     "links.mass_factor.slew: range [lo, hi] needs lo <= hi"),
     ({"format": R.SPEC_FORMAT, "links": {"mass_factor": -1}}, "links.mass_factor.slew: must be > 0, got -1"),
     ({"format": R.SPEC_FORMAT, "payload": {"mass": "heavy"}}, "payload.mass: must be a number or a range"),
     ({"format": R.SPEC_FORMAT, "payload": {"mass": [0.5, 0.6, 0.7]}}, "payload.mass: a range is [lo, hi]"),
-    ({"format": R.SPEC_FORMAT, "transmission": {"coulomb": {"slew": 0.1, "shoulder": float("nan"),
-                                                           "elbow": 0, "wrist": 0}}},
+    ({"format": R.SPEC_FORMAT,
+      "transmission": {"coulomb": {"slew": 0.1, "shoulder": float("nan"), "elbow": 0, "wrist": 0}}},
      "transmission.coulomb.shoulder: must be finite"),
     ({"format": R.SPEC_FORMAT, "transmission": {"backlash_deg": 0.2}},
      "transmission.backlash_deg.slew: backlash needs a finite transmission.stiffness.slew"),
-    ({"format": R.SPEC_FORMAT, "driver": {"input_delay": [0, 2]}}, "driver.input_delay.slew: must be a whole number (no range)"),
-    ({"format": R.SPEC_FORMAT, "driver": {"input_delay": 1.5}}, "driver.input_delay.slew: must be a whole number"),
+    ({"format": R.SPEC_FORMAT, "driver": {"input_delay": [0, 2]}},
+     "driver.input_delay.slew: must be a whole number (no range)"),
+    ({"format": R.SPEC_FORMAT, "driver": {"input_delay": 1.5}},
+     "driver.input_delay.slew: must be a whole number"),
     ({"format": R.SPEC_FORMAT, "driver": {"dead_zone": 100}}, "driver.dead_zone.slew: must be < 100"),
     ({"format": R.SPEC_FORMAT, "pot": {"bits": 0}}, "pot.bits: must be 1..24 bits"),
-    ({"format": R.SPEC_FORMAT, "transmission": {"stiffness": {"slew": 0, "shoulder": None, "elbow": None,
-                                                             "wrist": None}}},
+    ({"format": R.SPEC_FORMAT,
+      "transmission": {"stiffness": {"slew": 0, "shoulder": None, "elbow": None, "wrist": None}}},
      "transmission.stiffness.slew: must be > 0"),
     ([1, 2], "must be a mapping, got list"),
 ])
@@ -151,11 +156,11 @@ def test_bad_spec_names_the_key(doc: object, needle: str) -> None:
 
 
 def test_bad_spec_files_and_names(tmp_path: Path) -> None:
-    with pytest.raises(R.RigError, match="rig spec file not found: .*nope.yaml"):
+    with pytest.raises(R.RigError, match=r"rig spec file not found: .*nope\.yaml"):
         R.spec_for(str(tmp_path / "nope.yaml"))
     bad = tmp_path / "bad.yaml"
     bad.write_text("format: armlab-rig/1\nlinks: {mass_factor: [1, \n")
-    with pytest.raises(R.RigError, match="bad.yaml: not valid YAML"):
+    with pytest.raises(R.RigError, match=r"bad\.yaml: not valid YAML"):
         R.spec_for(str(bad))
     with pytest.raises(R.RigError, match="rig: must be 'nominal', 'default' or a rig spec file"):
         R.spec_for("")
@@ -163,7 +168,7 @@ def test_bad_spec_files_and_names(tmp_path: Path) -> None:
         R.make_rig(R.nominal_spec(), 1.5, ARM)  # type: ignore[arg-type]
     com = tmp_path / "com.yaml"
     com.write_text("format: armlab-rig/1\nlinks: {com_factor: {slew: 1, shoulder: 3, elbow: 1, wrist: 1}}\n")
-    with pytest.raises(R.RigError, match="links.com_factor.shoulder: puts the COM beyond the link"):
+    with pytest.raises(R.RigError, match=r"links\.com_factor\.shoulder: puts the COM beyond the link"):
         R.load_rig(str(com), 0, ARM)
 
 
@@ -191,7 +196,7 @@ def test_a_spec_file_round_trips_and_the_run_rig_reads_back(tmp_path: Path) -> N
 
 
 def _u_inverse(rig: R.Rig, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-    """u the rig needs along (q, qd, qdd): MuJoCo inverse dynamics of its rigid model + its Coulomb friction."""
+    """Return the u the rig needs along (q, qd, qdd): inverse dynamics of its rigid model + Coulomb."""
     cfg = replace(PhysicsConfig.from_rig(rig), stiffness=(math.inf,) * 4, backlash=(0.0,) * 4)
     sim = PhysicsSim(rig.arm, q[0], cfg=cfg)
     m, d = sim.model, sim.data

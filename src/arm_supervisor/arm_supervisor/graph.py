@@ -11,7 +11,8 @@ prints where it is.
 Usage::
 
     graph [--plant physics|table2] [--feedforward none|fem|dbm] [--timing lockstep|realtime]
-          [--rig default|nominal|PATH] [--rig-seed N] [--out DIR] [--models FILE] [--no-compare] [--domain-check-only] [-- MOVE ARGS...]
+          [--rig default|nominal|PATH] [--rig-seed N]
+          [--out DIR] [--models FILE] [--no-compare] [--domain-check-only] [-- MOVE ARGS...]
 
 Unknown options and everything after ``--`` go to ``move`` (``--duration 4``, ``--goal X Y Z`` ...).
 Every node reads its defaults from ``config/<node>.yaml`` of this package (the same files the
@@ -143,8 +144,8 @@ def argument_parser() -> argparse.ArgumentParser:
     ap.add_argument("--models", metavar="FILE", help="DBM models file (default: depends on --plant)")
     ap.add_argument("--seed", type=int, default=None, help="simulation seed of the bridge")
     ap.add_argument("--rig", metavar="default|nominal|PATH", default=None,
-                    help="simulated rig of the physics plant: the shipped default rig spec (default), the arm "
-                    "as drawn (nominal, the FEM's own arm) or a rig spec file (docs/DAQ.md)")
+                    help="simulated rig of the physics plant: the shipped default rig spec (default), the "
+                    "arm as drawn (nominal, the FEM's own arm) or a rig spec file (docs/DAQ.md)")
     ap.add_argument("--rig-seed", type=int, default=None, metavar="N", help="seed of the rig (default 1)")
     ap.add_argument("--no-compare", action="store_true", help="do not write the comparison report")
     ap.add_argument("--wait-timeout", type=float, default=60.0, metavar="S",
@@ -206,7 +207,8 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
             raise GraphError(str(exc)) from None
         params["daq_bridge"]["rig_seed"] = rig.seed
     elif rig_name is not None or rig_seed is not None:
-        raise GraphError(f"--rig/--rig-seed: the rig is simulated by --plant physics only, got --plant {ns.plant}")
+        raise GraphError(
+            f"--rig/--rig-seed: the rig is simulated by --plant physics only, got --plant {ns.plant}")
     specs = []
     for node, (pkg, exe) in NODES.items():
         argv = [find_executable(pkg, exe, env)]

@@ -170,7 +170,8 @@ def build_config(argv: Sequence[str], now: _dt.datetime | None = None) -> tuple[
             raise UsageError(str(exc)) from None
         rig_seed, rig_yaml = concrete.seed, concrete.to_yaml()
     elif ns.rig is not None or ns.rig_seed is not None:
-        raise UsageError(f"--rig/--rig-seed: the rig is simulated by --plant physics only, got --plant {ns.plant}")
+        raise UsageError(
+            f"--rig/--rig-seed: the rig is simulated by --plant physics only, got --plant {ns.plant}")
     cfg = IdentifyConfig(
         rig=rig, rig_seed=rig_seed, rig_yaml=rig_yaml,
         experiment=exp, out=out, models_out=models_out, plant=ns.plant, bridge_seed=int(ns.bridge_seed),
@@ -593,8 +594,8 @@ def main(args: list[str] | None = None) -> None:
             children.append(Child("daq_bridge", [exe, "--ros-args", "-r", "__node:=daq_bridge",
                                                  "-p", "backend:=sim", "-p", f"plant:={cfg.plant}",
                                                  "-p", "timing:=lockstep", "-p", f"seed:={cfg.bridge_seed}",
-                                                 *(["-p", f"rig:={cfg.rig}", "-p", f"rig_seed:={cfg.rig_seed}"]
-                                                   if cfg.rig else [])],
+                                                 *(["-p", f"rig:={cfg.rig}", "-p",
+                                                    f"rig_seed:={cfg.rig_seed}"] if cfg.rig else [])],
                                   cfg.out / "logs"))
             if cfg.rig:
                 (cfg.out / "rig.yaml").write_text(cfg.rig_yaml, encoding="utf-8")

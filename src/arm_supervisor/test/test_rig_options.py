@@ -49,10 +49,11 @@ def test_graph_rig_options_reach_the_bridge(tmp_path: Path, monkeypatch: pytest.
 @pytest.mark.parametrize("argv,needle", [
     (["--rig", "BAD"], "transmission.coulomb.shoulder: must be >= 0, got -3"),
     (["--rig", "/no/such/rig.yaml"], "rig spec file not found: /no/such/rig.yaml"),
-    (["--plant", "table2", "--rig", "default"], "--rig/--rig-seed: the rig is simulated by --plant physics only"),
+    (["--plant", "table2", "--rig", "default"],
+     "--rig/--rig-seed: the rig is simulated by --plant physics only"),
 ])
-def test_graph_bad_rig_exits_2_before_anything_starts(tmp_path: Path, argv: list[str], needle: str,
-                                                     capsys: pytest.CaptureFixture[str]) -> None:
+def test_graph_bad_rig_exits_2_before_anything_starts(
+        tmp_path: Path, argv: list[str], needle: str, capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text(BAD_SPEC)
     argv = [str(bad) if a == "BAD" else a for a in argv]
@@ -74,7 +75,7 @@ def test_identify_passes_the_rig_to_the_bridge_it_starts(tmp_path: Path) -> None
     assert cfg.rig == ""
     bad = tmp_path / "bad.yaml"
     bad.write_text(BAD_SPEC)
-    with pytest.raises(identify.UsageError, match="transmission.coulomb.shoulder: must be >= 0"):
+    with pytest.raises(identify.UsageError, match=r"transmission\.coulomb\.shoulder: must be >= 0"):
         identify.build_config(["--plant", "physics", "--rig", str(bad)])
     with pytest.raises(identify.UsageError, match="--plant physics only"):
         identify.build_config(["--rig", "default"])
@@ -86,7 +87,8 @@ def test_identify_bad_rig_exits_2(tmp_path: Path, ros_env: dict[str, str]) -> No
     bad = tmp_path / "bad.yaml"
     bad.write_text(BAD_SPEC)
     res = subprocess.run([exe("arm_supervisor", "identify"), "--plant", "physics", "--rig", str(bad),
-                          "--out", str(tmp_path / "id")], env=ros_env, capture_output=True, text=True, timeout=60)
+                          "--out", str(tmp_path / "id")],
+                         env=ros_env, capture_output=True, text=True, timeout=60)
     assert res.returncode == 2, res.stderr
     assert "error: identify:" in res.stderr and "transmission.coulomb.shoulder" in res.stderr
     assert "Traceback" not in res.stderr and not (tmp_path / "id").exists()
