@@ -22,13 +22,30 @@ Tracking error (reference vs measured joint angles, degrees): RMS and max |e| pe
 (eq. 1 via :func:`arm_description.kinematics.fk_batch`): RMS and max position error (mm) and, at the
 last sample of the window and at the end of the run, the position (mm) and pitch (deg) error.
 
-:func:`recompute_fem` and :func:`recompute_dbm` recompute both predictions offline from the bag's
-reference with other model files, so old runs can be re-compared. This module never imports rclpy.
+Two ways to predict the input (both are reported; docs/COMPARE.md):
+
+* **the paper's method** (section 6, "Given the path in Fig. 9 ..."; :func:`measured_predictions`):
+  each model's input along the path the arm really took. The recorded ``/joint_states`` angles are
+  smoothed and differentiated by a Savitzky-Golay filter (:func:`smooth_path`, window
+  :data:`SG_WINDOW` samples, order :data:`SG_POLYORDER`); the FEM (eq. 13-14 and 18-19, through
+  arm_fem_model's shared feedforward) is evaluated on them half a sample later (:func:`half_sample`:
+  applied u[k] is held over [t_k, t_k+1)), the DBM is inverted on the smoothed angles (through
+  arm_dbm_model's ``feedforward_sequence``, the same inverse the DBM node uses, knowing the whole
+  path: ``anticipate=True``). Metrics: ``input_prediction_measured``;
+* **plan-based feedforward** (what the FEM and DBM nodes publish): each model's input for the
+  *planned* trajectory. Its error against the applied input also holds the servo's tracking error.
+  Metrics: ``input_prediction``.
+
+:func:`recompute_fem` and :func:`recompute_dbm` recompute the plan-based predictions offline from the
+bag's reference with other model files, so old runs can be re-compared. This module never imports
+rclpy.
 """
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -47,6 +64,14 @@ FORMAT = "armlab-compare/1"
 MODELS: tuple[str, ...] = ("fem", "dbm")
 #: RMSEs closer than this fraction of the larger one count as a tie in the verdict.
 TIE_TOLERANCE = 0.05
+#: Savitzky-Golay window (samples; 0.44 s at 25 Hz) and polynomial order of the measured-path
+#: smoother (:func:`smooth_path`). Why these: docs/COMPARE.md "The paper's method".
+SG_WINDOW = 11
+SG_POLYORDER = 3
+#: DBM model kind for a run that does not say which one its DBM node used (no graph.json beside
+#: the bag): the node's default (``config/dbm_feedforward.yaml`` ``model: linear``), which every
+#: bag recorded before ``graph --dbm-model`` existed used.
+DEFAULT_DBM_KIND = "linear"
 
 
 class CompareError(ValueError):
@@ -197,6 +222,203 @@ def recompute_dbm(
     return np.asarray(u, dtype=np.float64), out
 
 
+def physics_models_file() -> Path:
+    """Return the shipped models identified from the physics sim (``config/physics_models.yaml``).
+
+    Looked up in the installed share directory first (``share/arm_supervisor/config``), then in
+    the source tree (``src/arm_supervisor/config``).
+    """
+    rel = Path("config") / "physics_models.yaml"
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix and (Path(prefix) / "share" / "arm_supervisor" / rel).is_file():
+            return Path(prefix) / "share" / "arm_supervisor" / rel
+    src = Path(__file__).resolve().parent.parent / rel
+    if src.is_file():
+        return src
+    raise CompareError("the physics-sim models file config/physics_models.yaml of arm_supervisor was not "
+                       "found; pass --models FILE (or run `identify --plant physics`)")
+
+
+def default_models_file(run: Run) -> Path:
+    """Return the models file matching the run's plant (Table 2 for ``table2``, else the physics models)."""
+    plant = run.status.get("plant", "")
+    if plant == "table2" or "table2" in run.status.get("backend", ""):
+        from arm_dbm_model.models_io import default_models_path
+
+        return Path(default_models_path())
+    return physics_models_file()
+
+
+def run_folder_file(run: Run, name: str) -> dict[str, Any]:
+    """Return the JSON file ``name`` of the run folder (``<run>/bag`` -> ``<run>/name``), {} if absent.
+
+    ``graph`` writes ``graph.json`` (what ran, the DBM models file and kind) and ``summary.json``
+    (the move's outcome) beside the bag. A file that is not valid JSON raises :class:`CompareError`.
+    """
+    path = Path(run.path).parent / name
+    if not path.is_file():
+        return {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise CompareError(f"{path}: not readable as JSON ({exc})") from None
+    return data if isinstance(data, dict) else {}
+
+
+def dbm_choice(run: Run, models: str | Path | None = None, kind: str | None = None) -> tuple[Path, str, str]:
+    """The DBM models file and kind to use for ``run``: (file, kind, where they come from).
+
+    Each is, in order: given here (the CLI's ``--models`` / ``--dbm-model``); what the run's DBM node
+    used (``graph.json`` beside the bag: ``dbm_models``, ``dbm_model``; a file that no longer exists
+    is skipped with a note); the plant's default (:func:`default_models_file`,
+    :data:`DEFAULT_DBM_KIND`).
+    """
+    info = run_folder_file(run, "graph.json")
+    notes = []
+    if models is not None:
+        path, m_note = Path(models), "given"
+    else:
+        rec = info.get("dbm_models")
+        if isinstance(rec, str) and rec and Path(rec).is_file():
+            path, m_note = Path(rec), "the run's (graph.json)"
+        else:
+            path, m_note = default_models_file(run), "the plant's default"
+            if isinstance(rec, str) and rec:
+                notes.append(f"graph.json names {display_path(rec)}, which is not here")
+    if kind is not None:
+        k, k_note = kind, "given"
+    elif info.get("dbm_model") in ("linear", "sdp"):
+        k, k_note = str(info["dbm_model"]), "the run's (graph.json)"
+    else:
+        k, k_note = DEFAULT_DBM_KIND, "default (the run does not say)"
+    note = f"models file {display_path(path)} ({m_note}), {k} models ({k_note})"
+    if notes:
+        note += "; " + "; ".join(notes)
+    return path, k, note
+
+
+# ----------------------------------------------------------------------------- the paper's method
+
+
+def _fill_gaps(q: FloatArray) -> tuple[FloatArray, int]:
+    """Columns of ``q`` with NaN samples linearly interpolated (held at the ends); (filled, count)."""
+    out = np.array(q, dtype=np.float64, copy=True)
+    bad = ~np.isfinite(out)
+    idx = np.arange(out.shape[0])
+    for j in range(out.shape[1]):
+        ok = ~bad[:, j]
+        if ok.sum() < 2:
+            raise CompareError(f"measured angles of joint {JOINT_NAMES[j] if j < len(JOINT_NAMES) else j}: "
+                               f"{int(ok.sum())} finite samples; the measured path cannot be smoothed")
+        if bad[:, j].any():
+            out[bad[:, j], j] = np.interp(idx[bad[:, j]], idx[ok], out[ok, j])
+    return out, int(bad.any(axis=1).sum())
+
+
+def smooth_path(
+    q: FloatArray, dt: float, window: int = SG_WINDOW, polyorder: int = SG_POLYORDER
+) -> tuple[FloatArray, FloatArray, FloatArray, int]:
+    """Savitzky-Golay smoothing of measured angles: (q, q dot, q double dot, samples filled).
+
+    ``q`` [N, J] (rad) sampled every ``dt`` s. Each column is fitted, in a sliding window of
+    ``window`` samples, by a polynomial of degree ``polyorder`` in least squares
+    (``scipy.signal.savgol_filter``, ``mode="interp"``: the first and last half-windows use the
+    polynomial fitted to the first and last whole window), and the fit and its first two
+    derivatives are taken at the window's centre. Exact for polynomials up to ``polyorder``
+    (tested). NaN samples are linearly interpolated first (their count is returned). A record
+    shorter than ``window`` uses the longest odd window it has (at least ``polyorder + 2``).
+    """
+    from scipy.signal import savgol_filter
+
+    arr = np.asarray(q, dtype=np.float64)
+    if arr.ndim != 2:
+        raise CompareError(f"measured angles: expected [N, joints], got shape {arr.shape}")
+    if not (math.isfinite(dt) and dt > 0):
+        raise CompareError(f"sample time: must be > 0, got {dt!r}")
+    if window < polyorder + 2 or window % 2 == 0:
+        raise CompareError(f"Savitzky-Golay window {window}: must be odd and >= polyorder + 2 = {polyorder + 2}")
+    n = arr.shape[0]
+    w = min(window, n if n % 2 else n - 1)
+    if w < polyorder + 2:
+        raise CompareError(f"measured angles: {n} samples, too few for a Savitzky-Golay fit of order {polyorder}")
+    filled, count = _fill_gaps(arr)
+    out = [np.asarray(savgol_filter(filled, w, polyorder, deriv=d, delta=dt, axis=0, mode="interp"),
+                      dtype=np.float64) for d in (0, 1, 2)]
+    return out[0], out[1], out[2], count
+
+
+def half_sample(x: FloatArray) -> FloatArray:
+    """Rows at t_k + dt/2: the mean of rows k and k+1 (the last row kept).
+
+    The applied input u[k] is held over [t_k, t_k+1) (:data:`runio.APPLIED_U_CONVENTION`); the
+    state at the middle of that interval is the one it acts on, to second order in dt.
+    """
+    arr = np.asarray(x, dtype=np.float64)
+    if arr.shape[0] < 2:
+        return arr.copy()
+    return np.vstack([0.5 * (arr[:-1] + arr[1:]), arr[-1:]])
+
+
+@dataclass
+class MeasuredPredictions:
+    """Both models' inputs along the measured path (the paper's method) and the path itself."""
+
+    fem_u: FloatArray
+    dbm_u: FloatArray
+    q: FloatArray  # smoothed measured angles (rad)
+    qd: FloatArray  # their rate (rad/s)
+    qdd: FloatArray  # their acceleration (rad/s^2)
+    sources: dict[str, str] = field(default_factory=dict)
+    details: dict[str, Any] = field(default_factory=dict)
+
+
+def measured_predictions(
+    run: Run, arm: ArmParams, models_file: str | Path, kind: str = DEFAULT_DBM_KIND,
+    window: int = SG_WINDOW, polyorder: int = SG_POLYORDER,
+) -> MeasuredPredictions:
+    """Both models' inputs along the run's measured path (the paper's method, module docstring).
+
+    FEM: :class:`arm_fem_model.feedforward.FemFeedforward` (the FEM node's function, ``arm``'s
+    constants) on the smoothed angles, rates and accelerations at t_k + dt/2. DBM:
+    :func:`arm_dbm_model.feedforward.feedforward_sequence` (the DBM node's inverse, any model type the
+    models file holds) of ``models_file``'s ``kind`` models on the smoothed angles of the whole run,
+    from rest at its first sample, with the whole path known (``anticipate=True``).
+    """
+    try:
+        from arm_dbm_model.feedforward import feedforward_sequence
+        from arm_fem_model.feedforward import FemFeedforward
+    except ImportError as exc:  # pragma: no cover - the packages are part of the workspace
+        raise CompareError(f"the model packages are not available: {exc}") from None
+    dt = _dt(run)
+    q, qd, qdd, filled = smooth_path(run.measured_q, dt, window, polyorder)
+    ff = FemFeedforward(arm)
+    fem = ff.batch(half_sample(q), half_sample(qd), half_sample(qdd))
+    try:
+        dbm_u, dbm_details = feedforward_sequence(np.degrees(q), models_file, dt=dt, model=kind,
+                                                  joints=JOINT_NAMES, anticipate=True)
+    except (ValueError, KeyError) as exc:  # ModelError, ModelFileError
+        raise CompareError(f"DBM along the measured path: {exc}") from None
+    w = min(window, run.n if run.n % 2 else run.n - 1)
+    smoother = {"method": "savgol", "window_samples": int(w), "window_s": float(w * dt),
+                "polyorder": int(polyorder), "filled_samples": filled}
+    fem_details: dict[str, Any] = dict(ff.describe())
+    fem_details["arm_file"] = display_path(str(fem_details.get("arm_file", arm.source)))
+    fem_details["saturated_samples"] = fem.saturation_report(JOINT_NAMES)
+    fem_details["evaluated_at"] = "t_k + dt/2"
+    dbm_out = dict(dbm_details)
+    dbm_out["models_file"] = display_path(models_file)
+    return MeasuredPredictions(
+        fem_u=np.asarray(fem.u, dtype=np.float64), dbm_u=np.asarray(dbm_u, dtype=np.float64),
+        q=q, qd=qd, qdd=qdd,
+        sources={
+            "fem": f"FEM inverse dynamics + motor model on the measured path (arm file "
+                   f"{display_path(arm.source)}, K_m {arm.torque_constant}, V_s {arm.supply_voltage:g} V, "
+                   f"payload {arm.payload_mass:g} kg)",
+            "dbm": f"inverse of the DBM on the measured path ({display_path(models_file)}, {kind} models)",
+        },
+        details={"smoother": smoother, "fem": fem_details, "dbm": dbm_out})
+
+
 def _dt(run: Run) -> float:
     if run.n < 2:
         return 0.04
@@ -212,7 +434,8 @@ def run_label(path: Path) -> str:
     return f"{p.parent.name}/{p.name}" if p.name == "bag" and p.parent.name else p.name
 
 
-def _window_metrics(run: Run, pred: Predictions, sl: slice, arm: ArmParams) -> dict[str, Any]:
+def _window_metrics(run: Run, pred: Predictions, sl: slice, arm: ArmParams,
+                    measured: MeasuredPredictions | None = None) -> dict[str, Any]:
     applied = run.applied_u[sl]
     out: dict[str, Any] = {"samples": len(range(*sl.indices(run.n)))}
     inputs: dict[str, Any] = {}
@@ -220,6 +443,13 @@ def _window_metrics(run: Run, pred: Predictions, sl: slice, arm: ArmParams) -> d
         inputs[model] = {name: input_metrics(u[sl, j], applied[:, j]) for j, name in enumerate(JOINT_NAMES)}
     out["input_prediction"] = inputs
     out["better_model"] = _verdict(inputs)
+    nan = np.full_like(run.applied_u, np.nan)
+    along: dict[str, Any] = {}
+    for model, u in (("fem", measured.fem_u if measured is not None else nan),
+                     ("dbm", measured.dbm_u if measured is not None else nan)):
+        along[model] = {name: input_metrics(u[sl, j], applied[:, j]) for j, name in enumerate(JOINT_NAMES)}
+    out["input_prediction_measured"] = along
+    out["better_model_measured"] = _verdict(along)
     out["tracking"] = tracking_metrics(run.ref_q[sl], run.measured_q[sl])
     out["end_effector"] = end_effector_metrics(run.ref_q[sl], run.measured_q[sl], arm)
     sat: dict[str, Any] = {}
@@ -227,9 +457,16 @@ def _window_metrics(run: Run, pred: Predictions, sl: slice, arm: ArmParams) -> d
         fin = np.isfinite(u)
         sat[label] = {name: (float(np.mean(np.abs(u[fin[:, j], j]) >= U_LIMIT - 1e-9)) if fin[:, j].any()
                              else None) for j, name in enumerate(JOINT_NAMES)}
+    if measured is not None:
+        for label, u in (("fem_measured", measured.fem_u[sl]), ("dbm_measured", measured.dbm_u[sl])):
+            sat[label] = {name: float(np.mean(np.abs(u[:, j]) >= U_LIMIT - 1e-9)) for j, name in
+                          enumerate(JOINT_NAMES)}
     out["saturated_fraction"] = sat
     ranges: dict[str, Any] = {}
-    for label, u in (("applied", applied), ("fem", pred.fem_u[sl]), ("dbm", pred.dbm_u[sl])):
+    series = [("applied", applied), ("fem", pred.fem_u[sl]), ("dbm", pred.dbm_u[sl])]
+    if measured is not None:
+        series += [("fem_measured", measured.fem_u[sl]), ("dbm_measured", measured.dbm_u[sl])]
+    for label, u in series:
         ranges[label] = {}
         for j, name in enumerate(JOINT_NAMES):
             col = u[:, j][np.isfinite(u[:, j])]
@@ -257,8 +494,33 @@ def _verdict(inputs: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def compare(run: Run, arm: ArmParams, pred: Predictions | None = None) -> dict[str, Any]:
-    """Metrics of a run (the content of metrics.json); see the module docstring."""
+def move_outcome(summary: dict[str, Any]) -> dict[str, Any]:
+    """The move's outcome from its summary (``summary.json``): completed, goal reached, how far off.
+
+    ``goal_missed`` is True when the move completed outside its goal tolerance (the supervisor's
+    exit status 3), ``failed`` when it did not complete (exit 1). {} for an empty summary.
+    """
+    if not summary:
+        return {}
+    keys = ("completed", "failure", "within_tolerance", "goal_position_error_mm", "goal_pitch_error_deg",
+            "goal_tolerance_mm", "goal_tolerance_deg", "final_joint_error_deg")
+    out = {k: summary[k] for k in keys if k in summary}
+    out["failed"] = summary.get("completed") is False
+    out["goal_missed"] = summary.get("completed") is True and summary.get("within_tolerance") is False
+    return out
+
+
+def compare(run: Run, arm: ArmParams, pred: Predictions | None = None,
+            measured: MeasuredPredictions | None = None, outcome: dict[str, Any] | None = None,
+            measured_problem: str = "") -> dict[str, Any]:
+    """Metrics of a run (the content of metrics.json); see the module docstring.
+
+    ``measured``: the predictions along the measured path; when None they are computed with the
+    run's DBM models (:func:`dbm_choice`), and if that fails the reason goes into the warnings and
+    the ``input_prediction_measured`` metrics are null (``measured_problem``: the caller already
+    tried and says why; then nothing is recomputed). ``outcome``: :func:`move_outcome` of the run's
+    summary (default: ``summary.json`` beside the bag, if there is one).
+    """
     if run.n == 0:
         raise CompareError(f"{run.path}: the run has no reference samples")
     pred = pred if pred is not None else recorded_predictions(run)
@@ -267,6 +529,21 @@ def compare(run: Run, arm: ArmParams, pred: Predictions | None = None) -> dict[s
             raise CompareError(f"{name}: shape {arr.shape} does not match the run {run.ref_q.shape}")
     if not np.isfinite(run.applied_u).any():
         raise CompareError(f"{run.path}: no applied input recorded (/joint_states effort is empty)")
+    warnings = list(run.warnings)
+    if measured is None and not measured_problem:
+        try:
+            models, kind, note = dbm_choice(run)
+            measured = measured_predictions(run, arm, models, kind)
+            measured.details["dbm_choice"] = note
+        except CompareError as exc:
+            measured_problem = str(exc)
+    if measured is None:
+        warnings.insert(0, f"no predictions along the measured path (the paper's method): {measured_problem}")
+    if outcome is None:
+        outcome = move_outcome(run_folder_file(run, "summary.json"))
+    window_problem = run.move_window_problem()
+    if window_problem:
+        warnings.insert(0, window_problem)
     move = run.move_window()
     whole = slice(0, run.n)
     cmd_diff: dict[str, float | None] = {}
@@ -283,6 +560,10 @@ def compare(run: Run, arm: ArmParams, pred: Predictions | None = None) -> dict[s
         "applied_u_convention": APPLIED_U_CONVENTION,
         "sources": dict(pred.sources),
         "source_details": dict(pred.details),
+        "sources_measured": dict(measured.sources) if measured is not None else {},
+        "source_details_measured": dict(measured.details) if measured is not None else {},
+        "move_outcome": dict(outcome),
+        "move_window_problem": window_problem or None,
         "plant": {k: v for k, v in run.status.items() if k in ("backend", "plant", "timing")},
         "bridge": {k: v for k, v in run.status.items()
                    if k in ("torque_constant", "supply_voltage", "limit_clamps", "watchdog_misses",
@@ -295,9 +576,9 @@ def compare(run: Run, arm: ArmParams, pred: Predictions | None = None) -> dict[s
             "move_window": [int(move.start), int(move.stop)],
             "move_start_stamp_ns": t0,
             "sample_time_s": _dt(run),
-            "warnings": list(run.warnings),
+            "warnings": warnings,
         },
         "applied_minus_command_max_abs": cmd_diff,
-        "move": _window_metrics(run, pred, move, arm),
-        "whole_run": _window_metrics(run, pred, whole, arm),
+        "move": _window_metrics(run, pred, move, arm, measured),
+        "whole_run": _window_metrics(run, pred, whole, arm, measured),
     }

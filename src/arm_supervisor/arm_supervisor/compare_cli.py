@@ -12,6 +12,15 @@ reference: the FEM with the arm file / K_m choice / V_s / payload given (default
 file), the DBM by inverting the models file given (default: the model file matching the recorded
 plant, i.e. Table 2 for the ``table2`` plant and ``config/physics_models.yaml`` otherwise).
 
+Both models' inputs are also computed along the measured path (the paper's method,
+:func:`arm_supervisor.compare.measured_predictions`), with the DBM models the run used: ``graph.json``
+beside the bag names the models file and kind (``graph --models``, ``--dbm-model``); without it, the
+plant's default models file and linear models. ``--models`` / ``--dbm-model`` (with ``--recompute``)
+apply to both methods. ``summary.json`` beside the bag gives the move's outcome: a missed goal is
+stated at the top of the report. A move window that is not the whole planned move (the bag ends
+early, samples lost, no plan recorded) is a warning at the top of the report, not an error: the
+metrics then cover the samples that were recorded.
+
 Exit status: 0 on success, 2 for a usage or data error (unreadable or truncated bag, missing
 topics, bad parameter or model file), with ``error: ...`` on stderr. No ROS process is needed.
 """
@@ -19,43 +28,28 @@ topics, bad parameter or model file), with ``error: ...`` on stderr. No ROS proc
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from arm_description.params import ParameterError, load_arm
 
-from .compare import CompareError, Predictions, compare, recompute_dbm, recompute_fem, recorded_predictions
+from .compare import (
+    CompareError,
+    Predictions,
+    compare,
+    dbm_choice,
+    default_models_file,
+    measured_predictions,
+    physics_models_file,
+    recompute_dbm,
+    recompute_fem,
+    recorded_predictions,
+)
 from .report import answer, write_report
-from .runio import Run, RunError, display_path, load_run
+from .runio import RunError, display_path, load_run
 
-
-def default_models_file(run: Run) -> Path:
-    """Return the models file matching the run's plant (Table 2 for ``table2``, else the physics models)."""
-    plant = run.status.get("plant", "")
-    if plant == "table2" or "table2" in run.status.get("backend", ""):
-        from arm_dbm_model.models_io import default_models_path
-
-        return Path(default_models_path())
-    return physics_models_file()
-
-
-def physics_models_file() -> Path:
-    """Return the shipped models identified from the physics sim (``config/physics_models.yaml``).
-
-    Looked up in the installed share directory first (``share/arm_supervisor/config``), then in
-    the source tree (``src/arm_supervisor/config``).
-    """
-    rel = Path("config") / "physics_models.yaml"
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        if prefix and (Path(prefix) / "share" / "arm_supervisor" / rel).is_file():
-            return Path(prefix) / "share" / "arm_supervisor" / rel
-    src = Path(__file__).resolve().parent.parent / rel
-    if src.is_file():
-        return src
-    raise CompareError("the physics-sim models file config/physics_models.yaml of arm_supervisor was not "
-                       "found; pass --models FILE (or run `identify --plant physics`)")
+__all__ = ["build_parser", "default_models_file", "main", "physics_models_file", "run_compare"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -76,7 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--models", metavar="MODELS.yaml", help="DBM models file for --recompute "
                    "(default: Table 2 for the table2 plant, config/physics_models.yaml otherwise)")
     p.add_argument("--dbm-model", choices=("linear", "sdp"), default=None,
-                   help="which part of the models file the DBM inversion uses (default linear)")
+                   help="which part of the models file the DBM inversion uses (default: the run's, "
+                   "from graph.json beside the bag, else linear)")
     return p
 
 
@@ -97,10 +92,9 @@ def run_compare(args: argparse.Namespace) -> tuple[Path, str]:
         raise CompareError("--fem-params/--torque-constant/--supply-voltage/--payload/--models/--dbm-model "
                            "only apply with --recompute")
     run = load_run(bag)
+    models, kind, choice_note = dbm_choice(run, args.models, args.dbm_model)
     if args.recompute:
         fem_u, fem_tq, fem_details = recompute_fem(run, arm)
-        models = Path(args.models) if args.models else default_models_file(run)
-        kind = args.dbm_model or "linear"
         dbm_u, dbm_details = recompute_dbm(run, models, kind)
         pred = Predictions(
             fem_u=fem_u, dbm_u=dbm_u, fem_torque=fem_tq,
@@ -116,9 +110,17 @@ def run_compare(args: argparse.Namespace) -> tuple[Path, str]:
         if missing:
             raise CompareError(f"{bag}: no messages on {' and '.join(missing)}; run with --recompute to "
                                "compute the predictions offline from the bag's reference")
-    metrics = compare(run, arm, pred)
+    problem = ""
+    try:
+        measured = measured_predictions(run, arm, models, kind)
+        measured.details["dbm_choice"] = choice_note
+    except CompareError as exc:
+        if args.models or args.dbm_model:
+            raise  # asked for explicitly: the error is the user's to fix
+        measured, problem = None, str(exc)  # the report says why at its top
+    metrics = compare(run, arm, pred, measured, measured_problem=problem)
     out = Path(args.out) if args.out else bag.resolve().parent / f"{bag.resolve().name}_report"
-    md = write_report(run, pred, metrics, arm, out)
+    md = write_report(run, pred, metrics, arm, out, measured)
     return md, answer(metrics)
 
 

@@ -11,7 +11,8 @@ prints where it is.
 Usage::
 
     graph [--plant physics|table2] [--feedforward none|fem|dbm] [--timing lockstep|realtime]
-          [--out DIR] [--models FILE] [--no-compare] [--domain-check-only] [-- MOVE ARGS...]
+          [--out DIR] [--models FILE] [--dbm-model linear|sdp] [--no-compare] [--domain-check-only]
+          [-- MOVE ARGS...]
 
 Unknown options and everything after ``--`` go to ``move`` (``--duration 4``, ``--goal X Y Z`` ...).
 Every node reads its defaults from ``config/<node>.yaml`` of this package (the same files the
@@ -22,11 +23,19 @@ Fast DDS discovery timing: unless ``FASTRTPS_DEFAULT_PROFILES_FILE`` is set, the
 LOCALHOST), so that every node matches every other before the move starts.
 
 Output folder (default ``runs/<UTC timestamp>/``): ``bag/`` (the rosbag2 recording),
-``summary.json`` (the move's summary), ``logs/<node>.log``, ``graph.json`` (what ran), and
-``report/`` (the comparison report).
+``summary.json`` (the move's summary), ``logs/<node>.log``, ``graph.json`` (what ran, with the DBM
+models file and kind the comparison reuses), and ``report/`` (the comparison report). The report
+is written whenever the run recorded a move (the bag is finalised and the move wrote its summary),
+also when the move missed its goal (stated at the report's top).
 
-Exit status: 0 when the move succeeded and no node failed; 1 when a node failed or the move did
-not succeed; 2 for usage errors, including an environment that breaks the network rule
+``--dbm-model``: which models of the models file the DBM node inverts; default ``sdp`` for
+``--plant table2`` (the plant *is* Table 2's SDP models), otherwise the node's configured default
+(``config/dbm_feedforward.yaml`` ``model:``, ``linear``). A models file without that kind for every
+joint is refused before anything starts (exit 2).
+
+Exit status: 0 when the move succeeded and no node failed; 3 when the move completed outside its
+goal tolerance (the move's own status) and no node failed; 1 when a node failed or the move did
+not succeed otherwise; 2 for usage errors, including an environment that breaks the network rule
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of its own are required);
 130 on Ctrl-C.
 """
@@ -52,6 +61,9 @@ PACKAGE = "arm_supervisor"
 PLANTS = ("physics", "table2")
 TIMINGS = ("lockstep", "realtime")
 FEEDFORWARDS = ("none", "fem", "dbm")
+DBM_MODELS = ("linear", "sdp")
+#: The move's exit status when it completed outside the goal tolerance (arm_supervisor.move).
+EXIT_GOAL = 3
 
 #: node name -> (package, executable); the order is the start order.
 NODES: dict[str, tuple[str, str]] = {
@@ -140,6 +152,9 @@ def argument_parser() -> argparse.ArgumentParser:
     ap.add_argument("--timing", choices=TIMINGS, default="lockstep", help="bridge timing (default lockstep)")
     ap.add_argument("--out", metavar="DIR", help="output folder (default runs/<UTC timestamp>/)")
     ap.add_argument("--models", metavar="FILE", help="DBM models file (default: depends on --plant)")
+    ap.add_argument("--dbm-model", choices=DBM_MODELS, default=None,
+                    help="models the DBM node inverts (default: sdp for --plant table2, else the node's "
+                    "config, linear)")
     ap.add_argument("--seed", type=int, default=None, help="simulation seed of the bridge")
     ap.add_argument("--no-compare", action="store_true", help="do not write the comparison report")
     ap.add_argument("--wait-timeout", type=float, default=60.0, metavar="S",
@@ -180,11 +195,13 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
         models, models_note = dbm_models_file(ns.plant, env)
     if models is None:
         raise GraphError("the DBM models file (arm_dbm_model config/table2.yaml) was not found; build first")
+    dbm_kind = dbm_model_kind(ns, env)
+    check_dbm_models(models, dbm_kind)
     params: dict[str, dict[str, Any]] = {
         "recorder": {"output": str((out / "bag").resolve())},
         "daq_bridge": {"backend": "sim", "plant": ns.plant, "timing": ns.timing},
         "fem_feedforward": {},
-        "dbm_feedforward": {"models_file": str(models)},
+        "dbm_feedforward": {"models_file": str(models), "model": dbm_kind},
         "servo": {"feedforward": ns.feedforward},
         "move": {"summary_file": str((out / "summary.json").resolve()), "wait_for_recorder": True,
                  "models": ["fem", "dbm"], "wait_timeout": float(ns.wait_timeout),
@@ -200,9 +217,44 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
         argv += _ros_args(node, env, params[node])
         specs.append(ProcessSpec(node, tuple(argv), kind="task" if node == "move" else "daemon"))
     info = {"plant": ns.plant, "feedforward": ns.feedforward, "timing": ns.timing,
-            "dbm_models": str(models), "dbm_models_note": models_note, "move_args": list(move_args),
+            "dbm_models": str(models), "dbm_models_note": models_note, "dbm_model": dbm_kind,
+            "move_args": list(move_args),
             "processes": {s.name: list(s.argv) for s in specs}}
     return specs, info
+
+
+def dbm_model_kind(ns: argparse.Namespace, env: dict[str, str] | None = None) -> str:
+    """The DBM node's ``model``: ``--dbm-model``, else sdp on the table2 plant, else the node's config."""
+    if ns.dbm_model:
+        return str(ns.dbm_model)
+    if ns.plant == "table2":
+        return "sdp"
+    cfg = config_file("dbm_feedforward", env)
+    if cfg is not None:
+        import yaml
+
+        try:
+            doc = yaml.safe_load(cfg.read_text(encoding="utf-8")) or {}
+            kind = doc.get("dbm_feedforward", {}).get("ros__parameters", {}).get("model")
+        except (OSError, yaml.YAMLError, AttributeError):
+            kind = None
+        if kind in DBM_MODELS:
+            return str(kind)
+    return "linear"
+
+
+def check_dbm_models(models: Path, kind: str) -> None:
+    """Refuse a models file that the DBM node could not load, or that lacks ``kind`` for a joint."""
+    from arm_dbm_model.models_io import ModelFileError, load_models
+
+    try:
+        ms = load_models(models)
+    except ModelFileError as exc:
+        raise GraphError(f"DBM models: {exc}") from None
+    missing = [name for name, jm in ms.joints.items() if getattr(jm, kind, None) is None]
+    if missing:
+        raise GraphError(f"--dbm-model {kind}: {models} has no {kind} model for joint(s) {missing}; "
+                         f"choose --dbm-model {'linear' if kind == 'sdp' else 'sdp'} or another --models")
 
 
 def run_compare(bag: Path, report: Path) -> tuple[Path | None, str]:
@@ -268,7 +320,12 @@ def main(args: Sequence[str] | None = None) -> int:
         pm.say("no bag was written")
     if (out / "summary.json").is_file():
         pm.say(f"summary: {out / 'summary.json'}")
-    if result.returncode == 0 and not ns.no_compare and (bag / "metadata.yaml").is_file():
+    code = result.returncode
+    others_ok = all(not c.failed for c in result.children if c.name != "move")
+    if code == 1 and others_ok and any(c.name == "move" and c.returncode == EXIT_GOAL for c in result.children):
+        code = EXIT_GOAL  # the move completed, outside its goal tolerance: its own status
+    recorded_move = code == 0 or (out / "summary.json").is_file()
+    if recorded_move and not ns.no_compare and (bag / "metadata.yaml").is_file():
         md, note = run_compare(bag, out / "report")
         if md is not None:
             for line in note.strip().splitlines():
@@ -276,9 +333,8 @@ def main(args: Sequence[str] | None = None) -> int:
             pm.say(f"report: {md}")
         else:
             pm.say(note)
-    pm.say("done" if result.returncode == 0 else f"FAILED ({result.reason or 'see above'}), exit "
-           f"{result.returncode}")
-    return _exit(result.returncode, args)
+    pm.say("done" if code == 0 else f"FAILED ({result.reason or 'see above'}), exit {code}")
+    return _exit(code, args)
 
 
 def _exit(code: int, args: Sequence[str] | None) -> int:

@@ -4,8 +4,15 @@ Figures (file names are stable; docs and tests refer to them):
 
 * ``fig8_joint_angles.png``: reference vs measured joint angles per joint (the paper's Fig. 8);
 * ``fig9_end_effector.png``: end-effector X, Y, Z from eq. (1), reference vs measured (Fig. 9);
-* ``fig10_inputs.png``: applied, FEM-predicted and DBM-predicted normalized input per joint (Fig. 10);
-* ``fig_input_errors.png``: prediction minus applied input per joint, FEM and DBM.
+* ``fig10_inputs_measured.png``: **the paper's method** (the Fig. 10 analogue): applied input and
+  both models' inputs along the measured path (:func:`arm_supervisor.compare.measured_predictions`);
+* ``fig_input_errors_measured.png``: its prediction minus applied input per joint, FEM and DBM;
+* ``fig10_inputs.png``: applied input and the plan-based feedforward the FEM and DBM nodes published
+  (each model's input for the *planned* trajectory; not the paper's method);
+* ``fig_input_errors.png``: the plan-based prediction minus applied input per joint, FEM and DBM.
+
+report.md states at its top when the move missed its goal or failed (from the run's summary) and
+when the move window is not the whole planned move.
 
 The time axis is seconds from the first sample of the planned move (t = 0 .. 3.2 s for the paper's
 move); the move window is shaded. This module never imports rclpy.
@@ -24,11 +31,12 @@ from arm_description.interfaces import JOINT_NAMES
 from arm_description.kinematics import fk_batch
 from arm_description.params import ArmParams
 
-from .compare import Predictions
+from .compare import MeasuredPredictions, Predictions
 from .runio import Run
 
 FIGURES: tuple[str, ...] = (
-    "fig8_joint_angles.png", "fig9_end_effector.png", "fig10_inputs.png", "fig_input_errors.png")
+    "fig8_joint_angles.png", "fig9_end_effector.png", "fig10_inputs.png", "fig_input_errors.png",
+    "fig10_inputs_measured.png", "fig_input_errors_measured.png")
 
 
 def _fmt(x: Any, digits: int = 3) -> str:
@@ -53,9 +61,10 @@ def _shade(ax: Any, t: np.ndarray, window: list[int]) -> None:
 
 
 def write_figures(
-    run: Run, pred: Predictions, metrics: dict[str, Any], arm: ArmParams, out: Path
+    run: Run, pred: Predictions, metrics: dict[str, Any], arm: ArmParams, out: Path,
+    measured: MeasuredPredictions | None = None,
 ) -> list[Path]:
-    """Draw the four figures into ``out``; returns their paths."""
+    """Draw the figures of :data:`FIGURES` into ``out``; returns their paths."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -111,54 +120,60 @@ def write_figures(
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
 
-    # Fig. 10: inputs.
-    mm = metrics["move"]["input_prediction"]
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
-    for j, (ax, name) in enumerate(zip(axes.flat, JOINT_NAMES)):
-        _shade(ax, t, win)
-        ax.plot(t, run.applied_u[:, j], "k", lw=1.4, label="applied")
-        ax.plot(t, pred.fem_u[:, j], "C3--", lw=1.2, label=f"FEM (RMSE {_fmt(mm['fem'][name]['rmse'], 1)})")
-        ax.plot(t, pred.dbm_u[:, j], "C2-.", lw=1.2, label=f"DBM (RMSE {_fmt(mm['dbm'][name]['rmse'], 1)})")
-        ax.set_title(f"joint {j + 1} {name}")
-        ax.set_ylabel("u (normalized)")
-        ax.grid(alpha=0.3)
-        ax.legend(loc="best", fontsize=7)
-    for ax in axes[-1]:
-        ax.set_xlabel("t (s) from move start")
-    fig.suptitle("Normalized input: applied vs FEM vs DBM (cf. paper Fig. 10): " + title, fontsize=10)
-    fig.tight_layout()
-    paths.append(out / FIGURES[2])
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    nan = np.full_like(run.applied_u, np.nan)
+    along = (measured.fem_u, measured.dbm_u) if measured is not None else (nan, nan)
+    for (fem_u, dbm_u), key, what, files in (
+            ((pred.fem_u, pred.dbm_u), "input_prediction", "plan-based feedforward (the nodes' inputs for "
+             "the planned trajectory; not the paper's method)", FIGURES[2:4]),
+            (along, "input_prediction_measured", "along the measured path (the paper's method, "
+             "Fig. 10 analogue)", FIGURES[4:6])):
+        mm = metrics["move"][key]
+        fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
+        for j, (ax, name) in enumerate(zip(axes.flat, JOINT_NAMES)):
+            _shade(ax, t, win)
+            ax.plot(t, run.applied_u[:, j], "k", lw=1.4, label="applied")
+            ax.plot(t, fem_u[:, j], "C3--", lw=1.2, label=f"FEM (RMSE {_fmt(mm['fem'][name]['rmse'], 1)})")
+            ax.plot(t, dbm_u[:, j], "C2-.", lw=1.2, label=f"DBM (RMSE {_fmt(mm['dbm'][name]['rmse'], 1)})")
+            ax.set_title(f"joint {j + 1} {name}")
+            ax.set_ylabel("u (normalized)")
+            ax.grid(alpha=0.3)
+            ax.legend(loc="best", fontsize=7)
+        for ax in axes[-1]:
+            ax.set_xlabel("t (s) from move start")
+        fig.suptitle(f"Normalized input, applied vs FEM vs DBM, {what}:\n{title}", fontsize=9)
+        fig.tight_layout()
+        paths.append(out / files[0])
+        fig.savefig(paths[-1], dpi=110)
+        plt.close(fig)
 
-    # Prediction errors.
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
-    for j, (ax, name) in enumerate(zip(axes.flat, JOINT_NAMES)):
-        _shade(ax, t, win)
-        ax.axhline(0.0, color="k", lw=0.8)
-        ax.plot(t, pred.fem_u[:, j] - run.applied_u[:, j], "C3--", lw=1.2, label="FEM − applied")
-        ax.plot(t, pred.dbm_u[:, j] - run.applied_u[:, j], "C2-.", lw=1.2, label="DBM − applied")
-        ax.set_title(f"joint {j + 1} {name}")
-        ax.set_ylabel("Δu")
-        ax.grid(alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("t (s) from move start")
-    axes.flat[0].legend(loc="best", fontsize=8)
-    fig.suptitle("Prediction error of the normalized input: " + title, fontsize=10)
-    fig.tight_layout()
-    paths.append(out / FIGURES[3])
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+        fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
+        for j, (ax, name) in enumerate(zip(axes.flat, JOINT_NAMES)):
+            _shade(ax, t, win)
+            ax.axhline(0.0, color="k", lw=0.8)
+            ax.plot(t, fem_u[:, j] - run.applied_u[:, j], "C3--", lw=1.2, label="FEM − applied")
+            ax.plot(t, dbm_u[:, j] - run.applied_u[:, j], "C2-.", lw=1.2, label="DBM − applied")
+            ax.set_title(f"joint {j + 1} {name}")
+            ax.set_ylabel("Δu")
+            ax.grid(alpha=0.3)
+        for ax in axes[-1]:
+            ax.set_xlabel("t (s) from move start")
+        axes.flat[0].legend(loc="best", fontsize=8)
+        fig.suptitle(f"Prediction error of the normalized input, {what}:\n{title}", fontsize=9)
+        fig.tight_layout()
+        paths.append(out / files[1])
+        fig.savefig(paths[-1], dpi=110)
+        plt.close(fig)
     return paths
 
 
-def _input_table(block: dict[str, Any]) -> list[str]:
+def _input_table(block: dict[str, Any], key: str = "input_prediction",
+                 verdict: str = "better_model") -> list[str]:
     lines = ["| joint | model | RMSE | max \\|e\\| | bias | R² | r | n | better |",
              "|---|---|---:|---:|---:|---:|---:|---:|---|"]
     for name in JOINT_NAMES:
         for model in ("fem", "dbm"):
-            m = block["input_prediction"][model][name]
-            better = block["better_model"][name]
+            m = block[key][model][name]
+            better = block[verdict][name]
             mark = "**✓**" if better == model else ("≈" if better == "tie" else "")
             lines.append(
                 f"| {name} | {model.upper()} | {_fmt(m['rmse'], 2)} | {_fmt(m['max_abs_error'], 2)} | "
@@ -167,10 +182,10 @@ def _input_table(block: dict[str, Any]) -> list[str]:
     return lines
 
 
-def answer(metrics: dict[str, Any]) -> str:
-    """One paragraph answering the paper's question from the move-window metrics."""
-    block = metrics["move"]
-    verdict = block["better_model"]
+def _verdict_text(block: dict[str, Any], key: str, verdict_key: str) -> str:
+    """Which model is closer on which joints, with the RMSEs (one clause list)."""
+    verdict = block[verdict_key]
+    inputs = block[key]
     dbm = [n for n in JOINT_NAMES if verdict[n] == "dbm"]
     fem = [n for n in JOINT_NAMES if verdict[n] == "fem"]
     ties = [n for n in JOINT_NAMES if verdict[n] == "tie"]
@@ -179,28 +194,71 @@ def answer(metrics: dict[str, Any]) -> str:
     for model, joints in (("DBM", dbm), ("FEM", fem)):
         if joints:
             vals = ", ".join(
-                f"{n} {_fmt(block['input_prediction'][model.lower()][n]['rmse'], 1)} vs "
-                f"{_fmt(block['input_prediction']['fem' if model == 'DBM' else 'dbm'][n]['rmse'], 1)}"
+                f"{n} {_fmt(inputs[model.lower()][n]['rmse'], 1)} vs "
+                f"{_fmt(inputs['fem' if model == 'DBM' else 'dbm'][n]['rmse'], 1)}"
                 for n in joints)
             other = "FEM" if model == "DBM" else "DBM"
             parts.append(f"{model} predicts the applied input better on {len(joints)} joint(s) "
                          f"(RMSE {model} vs {other}: {vals})")
     if ties:
         parts.append("about equal (RMSE within 5 %) on " + ", ".join(
-            f"{n} (FEM {_fmt(block['input_prediction']['fem'][n]['rmse'], 1)}, DBM "
-            f"{_fmt(block['input_prediction']['dbm'][n]['rmse'], 1)})" for n in ties))
+            f"{n} (FEM {_fmt(inputs['fem'][n]['rmse'], 1)}, DBM "
+            f"{_fmt(inputs['dbm'][n]['rmse'], 1)})" for n in ties))
     if undecided:
         parts.append("undecided on " + ", ".join(undecided) + " (a prediction is missing)")
+    return "; ".join(parts)
+
+
+def answer(metrics: dict[str, Any]) -> str:
+    """One paragraph answering the paper's question from the move-window metrics.
+
+    First by the paper's method (both models' inputs along the measured path), then by the
+    plan-based feedforward the nodes published.
+    """
+    block = metrics["move"]
     plant = metrics.get("plant") or {}
     where = ", ".join(f"{k} {v}" for k, v in plant.items()) or "plant not recorded"
     head = f"On this run ({where}), over the {block['samples']} samples of the move: "
-    return head + "; ".join(parts) + "."
+    text = head
+    if "input_prediction_measured" in block:
+        text += ("along the measured path (the paper's method): "
+                 + _verdict_text(block, "input_prediction_measured", "better_model_measured")
+                 + ". With the plan-based feedforward: ")
+    return text + _verdict_text(block, "input_prediction", "better_model") + "."
+
+
+def top_notices(metrics: dict[str, Any]) -> list[str]:
+    """What a reader must know before the numbers: a missed goal, a failed move, a short window."""
+    out: list[str] = []
+    oc = metrics.get("move_outcome") or {}
+    if oc.get("goal_missed"):
+        joints = oc.get("final_joint_error_deg") or {}
+        worst = max(joints.items(), key=lambda kv: abs(kv[1])) if joints else None
+        out.append(
+            f"**Goal missed.** The move completed outside its goal tolerance: the end effector ended "
+            f"{_fmt(oc.get('goal_position_error_mm'), 2)} mm / {_fmt(oc.get('goal_pitch_error_deg'), 3)}° "
+            f"from the goal (tolerance {_fmt(oc.get('goal_tolerance_mm'), 1)} mm / "
+            f"{_fmt(oc.get('goal_tolerance_deg'), 2)}°)"
+            + (f"; the largest joint error at the end is {worst[0]} {worst[1]:.2f}°" if worst else "")
+            + ". The supervisor exited with status 3.")
+    if oc.get("failed"):
+        out.append(f"**The move did not complete**: {oc.get('failure') or 'see the run logs'}. The metrics "
+                   "cover what was recorded.")
+    if not metrics.get("sources_measured"):
+        why = [w for w in metrics["run"]["warnings"] if w.startswith("no predictions along the measured path")]
+        out.append("**No predictions along the measured path** (the paper's method): "
+                   + (why[0].split(": ", 1)[-1] if why else "not computed") + ".")
+    if metrics.get("move_window_problem"):
+        out.append(f"**Move window shorter than the plan.** {metrics['move_window_problem']}.")
+    return out
 
 
 def write_markdown(metrics: dict[str, Any], out: Path) -> Path:
     """Write report.md from the metrics."""
     mv, wr = metrics["move"], metrics["whole_run"]
     lines = [f"# Comparison report: {metrics['bag']}", ""]
+    for notice in top_notices(metrics):
+        lines += [f"> {notice}", ""]
     lines += [answer(metrics), ""]
     lines += ["## Run", "",
               f"* reference samples: {metrics['run']['reference_samples']}; move window "
@@ -208,8 +266,10 @@ def write_markdown(metrics: dict[str, Any], out: Path) -> Path:
               f"{_fmt(metrics['run']['sample_time_s'], 3)} s",
               f"* plant: {metrics.get('plant') or 'not recorded in /arm/status'}; bridge at the end: "
               + (", ".join(f"{k} {v}" for k, v in (metrics.get("bridge") or {}).items()) or "not recorded"),
-              f"* FEM prediction: {metrics['sources'].get('fem')}",
-              f"* DBM prediction: {metrics['sources'].get('dbm')}",
+              f"* FEM along the measured path: {metrics.get('sources_measured', {}).get('fem', 'not computed')}",
+              f"* DBM along the measured path: {metrics.get('sources_measured', {}).get('dbm', 'not computed')}",
+              f"* FEM plan-based feedforward: {metrics['sources'].get('fem')}",
+              f"* DBM plan-based feedforward: {metrics['sources'].get('dbm')}",
               f"* arm file: {metrics['arm']['file']}, K_m {metrics['arm']['torque_constant']}, "
               f"V_s {metrics['arm']['supply_voltage']} V, payload {metrics['arm']['payload_mass']} kg",
               f"* applied input: {metrics['applied_u_convention']}",
@@ -219,11 +279,26 @@ def write_markdown(metrics: dict[str, Any], out: Path) -> Path:
         lines += ["Recompute details: `" + json.dumps(metrics["source_details"], sort_keys=True) + "`", ""]
     if metrics["run"]["warnings"]:
         lines += ["Warnings:", ""] + [f"* {w}" for w in metrics["run"]["warnings"]] + [""]
-    lines += ["## Predicted vs applied normalized input, move window (paper Fig. 10)", ""]
+    sm = (metrics.get("source_details_measured") or {}).get("smoother") or {}
+    lines += ["## The paper's method: both models' inputs along the measured path, move window "
+              "(Fig. 10 analogue)", "",
+              "As in the paper's section 6 (\"Given the path in Fig. 9 ...\"): the input each model says "
+              "the joints needed to follow the path they really took. The recorded joint angles are "
+              f"smoothed and differentiated by a Savitzky–Golay filter (window {sm.get('window_samples', '–')} "
+              f"samples = {_fmt(sm.get('window_s'), 2)} s, order {sm.get('polyorder', '–')}); the FEM runs on "
+              "them at t_k + dt/2 (the applied u[k] is held over [t_k, t_k+1)), the DBM is inverted on the "
+              "smoothed angles. **This is the figure to compare with the paper's Fig. 10.**", ""]
+    lines += [*_input_table(mv, "input_prediction_measured", "better_model_measured"), ""]
+    lines += ["![Fig. 10 analogue, the paper's method](fig10_inputs_measured.png)", "",
+              "![errors along the measured path](fig_input_errors_measured.png)", ""]
+    lines += ["## Plan-based feedforward vs applied input, move window (not the paper's method)", "",
+              "The inputs the FEM and DBM nodes published for the *planned* trajectory. Their error "
+              "against the applied input also holds the servo's tracking error (the applied input is "
+              "what the PI needed for the measured path).", ""]
     lines += [*_input_table(mv), ""]
     lines += ["RMSE, max |e| and bias in units of u (−100..100); e = predicted − applied; "
               "R² = 1 − Σe²/Σ(a − ā)²; r = Pearson correlation. Definitions: docs/COMPARE.md.", ""]
-    lines += ["![Fig. 10](fig10_inputs.png)", "", "![errors](fig_input_errors.png)", ""]
+    lines += ["![plan-based feedforward](fig10_inputs.png)", "", "![errors](fig_input_errors.png)", ""]
     lines += ["## Tracking (reference vs measured)", "",
               "| joint | RMS (deg) move | max (deg) move | RMS (deg) whole run | max (deg) whole run |",
               "|---|---:|---:|---:|---:|"]
@@ -241,19 +316,23 @@ def write_markdown(metrics: dict[str, Any], out: Path) -> Path:
               f"{_fmt(ee_w.get('final_pitch_error_deg'), 3)}°.", "",
               "![Fig. 8](fig8_joint_angles.png)", "", "![Fig. 9](fig9_end_effector.png)", ""]
     lines += ["## Saturation and input ranges (move window)", "",
-              "| joint | applied range | FEM range | DBM range | applied at ±100 | FEM at ±100 "
-              "| DBM at ±100 |",
-              "|---|---|---|---|---:|---:|---:|"]
+              "\"path\": along the measured path (the paper's method); \"plan\": plan-based feedforward.", "",
+              "| joint | applied range | FEM path range | DBM path range | FEM plan range | DBM plan range "
+              "| applied at ±100 | FEM path at ±100 | DBM path at ±100 | FEM plan at ±100 | DBM plan at ±100 |",
+              "|---|---|---|---|---|---|---:|---:|---:|---:|---:|"]
+    labels = ("applied", "fem_measured", "dbm_measured", "fem", "dbm")
     for name in JOINT_NAMES:
-        r = [mv["u_range"][s][name] for s in ("applied", "fem", "dbm")]
-        s = [mv["saturated_fraction"][x][name] for x in ("applied", "fem", "dbm")]
+        r = [mv["u_range"].get(x, {}).get(name) for x in labels]
+        s = [mv["saturated_fraction"].get(x, {}).get(name) for x in labels]
         rr = ["–" if x is None else f"{x[0]:.1f} .. {x[1]:.1f}" for x in r]
         ss = ["–" if x is None else f"{100 * x:.0f} %" for x in s]
         lines.append(f"| {name} | " + " | ".join(rr + ss) + " |")
     lines += ["", "Largest |applied − command| per joint over the run (bridge limits, watchdog, "
               "saturation): " + ", ".join(f"{k} {_fmt(v, 3)}" for k, v in
                                           metrics["applied_minus_command_max_abs"].items()), ""]
-    lines += ["## Whole run", "", *_input_table(wr), ""]
+    lines += ["## Whole run", "", "Along the measured path (the paper's method):", "",
+              *_input_table(wr, "input_prediction_measured", "better_model_measured"), "",
+              "Plan-based feedforward:", "", *_input_table(wr), ""]
     p = out / "report.md"
     p.write_text("\n".join(lines), encoding="utf-8")
     return p
@@ -271,10 +350,11 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
-def write_report(run: Run, pred: Predictions, metrics: dict[str, Any], arm: ArmParams, out: Path) -> Path:
+def write_report(run: Run, pred: Predictions, metrics: dict[str, Any], arm: ArmParams, out: Path,
+                 measured: MeasuredPredictions | None = None) -> Path:
     """Write the whole report folder ``out`` (created if needed); returns report.md's path."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(_jsonable(metrics), indent=2, allow_nan=False) + "\n",
                                       encoding="utf-8")
-    write_figures(run, pred, metrics, arm, out)
+    write_figures(run, pred, metrics, arm, out, measured)
     return write_markdown(metrics, out)

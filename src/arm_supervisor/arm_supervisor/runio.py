@@ -137,6 +137,38 @@ class Run:
         """
         return move_window(self.ref_q, self.planned)
 
+    def move_window_problem(self) -> str:
+        """Say why :meth:`move_window` is not the whole planned move ('' when it is).
+
+        See :func:`move_window_problem`.
+        """
+        return move_window_problem(self.ref_q, self.planned)
+
+
+def move_window_problem(ref_q: FloatArray, planned: Planned | None, tol: float = 1e-9) -> str:
+    """Why the move window of a run is not the planned move found whole ('' when it is).
+
+    :func:`move_window` falls back to where the reference moves when the planned trajectory is
+    missing or is not found whole in the recorded reference (the bag ends during the move, samples
+    were lost, the plan was replaced); the metrics then cover fewer (or other) samples than the
+    plan. This names the case and both lengths, so that reports can say so at their top.
+    """
+    n = ref_q.shape[0]
+    win = move_window(ref_q, planned, tol)
+    got = len(range(*win.indices(n)))
+    if planned is None or planned.q.shape[0] == 0:
+        return (f"no /arm/planned_trajectory in the bag: the move window [{win.start}, {win.stop}) "
+                f"({got} samples) is where the recorded reference moves, not a known plan")
+    m = planned.q.shape[0]
+    if m <= n:
+        for off in range(n - m + 1):
+            if np.nanmax(np.abs(ref_q[off:off + m] - planned.q)) <= tol:
+                return ""
+    return (f"the planned move ({m} samples) is not recorded whole: the bag has {n} reference samples "
+            f"and the plan is not found in them; the move window [{win.start}, {win.stop}) ({got} "
+            f"samples) is estimated from where the recorded reference moves, so the move metrics "
+            f"cover {got} of the plan's {m} samples")
+
 
 def move_window(ref_q: FloatArray, planned: Planned | None, tol: float = 1e-9) -> slice:
     """Locate the planned move inside a reference sequence (see :meth:`Run.move_window`)."""
