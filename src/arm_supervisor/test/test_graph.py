@@ -21,6 +21,7 @@ from arm_supervisor.servo import DEFAULT_KI, DEFAULT_KP
 PKG = Path(__file__).resolve().parents[1]
 SRC = PKG.parent
 CONFIG = PKG / "config"
+TABLE2 = SRC / "arm_dbm_model" / "arm_dbm_model" / "config" / "table2.yaml"
 LAUNCH = sorted((PKG / "launch").glob("*.launch.py"))
 NODE_SOURCES = {
     "daq_bridge": SRC / "arm_daq_bridge" / "arm_daq_bridge" / "node.py",
@@ -104,14 +105,15 @@ def fake_prefix(tmp_path: Path, with_physics_models: bool = False) -> dict[str, 
         (prefix / "lib" / pkg).mkdir(parents=True, exist_ok=True)
         (prefix / "lib" / pkg / exe).write_text("#!/bin/sh\n")
     (prefix / "share" / "arm_dbm_model" / "config").mkdir(parents=True)
-    (prefix / "share" / "arm_dbm_model" / "config" / "table2.yaml").write_text("joints: {}\n")
+    # Real models files: the graph checks that the DBM node can load them (--dbm-model).
+    (prefix / "share" / "arm_dbm_model" / "config" / "table2.yaml").write_text(TABLE2.read_text())
     cfg = prefix / "share" / "arm_supervisor" / "config"
     cfg.mkdir(parents=True)
     for f in CONFIG.glob("*.yaml"):
         if f.name != "physics_models.yaml":
             (cfg / f.name).write_text(f.read_text())
     if with_physics_models:
-        (cfg / "physics_models.yaml").write_text("joints: {}\n")
+        (cfg / "physics_models.yaml").write_text((CONFIG / "physics_models.yaml").read_text())
     return {"AMENT_PREFIX_PATH": str(prefix), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
             "ROS_DOMAIN_ID": "42"}
 
@@ -155,6 +157,39 @@ def test_physics_plant_uses_the_identified_models_when_shipped(tmp_path: Path) -
     _, info = specs_for(tmp_path, [], physics_models=True)
     assert info["dbm_models"].endswith("arm_supervisor/config/physics_models.yaml")
     assert "identified from the physics sim" in info["dbm_models_note"]
+
+
+def _dbm_argv(specs: list[ProcessSpec]) -> list[str]:
+    return list(next(s for s in specs if s.name == "dbm_feedforward").argv)
+
+
+def test_dbm_model_is_sdp_on_the_table2_plant_and_the_configs_otherwise(tmp_path: Path) -> None:
+    assert load("dbm_feedforward")["model"] == "linear"  # the node's configured default
+    specs, info = specs_for(tmp_path / "a", ["--plant", "table2"])
+    assert "model:=sdp" in _dbm_argv(specs) and info["dbm_model"] == "sdp"
+    specs, info = specs_for(tmp_path / "b", [], physics_models=True)
+    assert "model:=linear" in _dbm_argv(specs) and info["dbm_model"] == "linear"
+    specs, info = specs_for(tmp_path / "c", ["--plant", "table2", "--dbm-model", "linear"])
+    assert "model:=linear" in _dbm_argv(specs) and info["dbm_model"] == "linear"
+    specs, info = specs_for(tmp_path / "d", ["--dbm-model", "sdp"])  # physics plant, Table 2 fallback
+    assert "model:=sdp" in _dbm_argv(specs)
+
+
+def test_dbm_model_the_models_file_lacks_is_refused(tmp_path: Path) -> None:
+    # The physics models are linear only: sdp is refused before anything starts, naming the joints.
+    with pytest.raises(graph.GraphError, match=r"--dbm-model sdp: .*physics_models.yaml has no sdp model "
+                       r"for joint\(s\)") as info:
+        specs_for(tmp_path / "a", ["--dbm-model", "sdp"], physics_models=True)
+    assert all(repr(j) in str(info.value) for j in ("slew", "shoulder", "elbow", "wrist"))
+    assert "choose --dbm-model linear" in str(info.value)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("joints: {}\n")
+    with pytest.raises(graph.GraphError, match="DBM models: .*bad.yaml: joints"):
+        specs_for(tmp_path / "b", ["--models", str(bad)])
+    err = io.StringIO()
+    with redirect_stderr(err), pytest.raises(SystemExit) as exc:
+        graph.argument_parser().parse_known_args(["--dbm-model", "cubic"])
+    assert exc.value.code == 2 and "invalid choice: 'cubic'" in err.getvalue()
 
 
 def test_missing_executable_is_a_clear_error(tmp_path: Path) -> None:
