@@ -7,7 +7,7 @@
 #   bags/paper_move_table2    the same on the table2 plant (Table 2's models as the arm) + report
 #
 # Every ROS process runs under the network rule, inside one private network namespace per run.
-# Logs and graph.json (absolute paths of this machine) are not kept.
+# Logs are not kept; graph.json (absolute paths of this machine) is reduced to its portable keys.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source tools/ros_env.sh          # ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, a ROS_DOMAIN_ID of its own
@@ -30,8 +30,13 @@ for plant in ${PLANTS:-physics table2}; do
   tools/in_netns.sh "$bin/graph" --plant "$plant" --out "$out" ${extra:+-- $extra} \
     || echo "make_bags: graph exited $? for $plant (see $out/summary.json)"
   [ -f "$out/bag/metadata.yaml" ] || { echo "make_bags: no bag for $plant" >&2; exit 1; }
-  # graph writes the report only when the move succeeded; write it in any case.
+  # graph writes the report whenever the move was recorded; write it in any case.
   [ -f "$out/report/metrics.json" ] || "$bin/compare" "$out/bag" --out "$out/report"
+  # graph.json holds absolute paths of this machine: keep only what `compare` reads back portably
+  # (the DBM model kind the node inverted; the models file is then the plant's default).
+  .venv/bin/python -c 'import json, sys; p = sys.argv[1]; g = json.load(open(p))
+json.dump({k: g[k] for k in ("plant", "feedforward", "timing", "dbm_model") if k in g}, open(p, "w"), indent=2)' \
+    "$out/graph.json"
 done
-rm -rf bags/*/logs bags/*/graph.json
+rm -rf bags/*/logs
 du -sh bags/*/
