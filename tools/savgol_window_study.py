@@ -74,7 +74,8 @@ def recorded(bag: str, models: str, kind: str) -> None:
     print(f"| unsmoothed | {rmse(raw)} |")
     for w in (5, 7, 9, 11, 13, 15, 21):
         s, _, _, _ = smooth_path(run.measured_q, dt, w, 3)
-        u, _ = feedforward_sequence(np.degrees(s), models, dt=dt, model=kind, joints=JOINT_NAMES, anticipate=True)
+        u, _ = feedforward_sequence(np.degrees(s), models, dt=dt, model=kind, joints=JOINT_NAMES,
+                                    anticipate=True)
         print(f"| {w} | {rmse(u)} |")
 
 

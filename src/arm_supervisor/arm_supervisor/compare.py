@@ -215,8 +215,11 @@ def recompute_dbm(
     if not ok.all():
         raise CompareError(f"{run.path}: {int((~ok).sum())} reference samples are not finite; the DBM "
                            "inversion needs the whole sequence")
-    u, details = feedforward_sequence(np.degrees(run.ref_q), models_file, dt=_dt(run), model=model,
-                                      joints=JOINT_NAMES)
+    try:
+        u, details = feedforward_sequence(np.degrees(run.ref_q), models_file, dt=_dt(run), model=model,
+                                          joints=JOINT_NAMES)
+    except KeyError as exc:  # a joint or model kind the file lacks (ModelError/ModelFileError pass as is)
+        raise CompareError(f"{display_path(models_file)}: {exc.args[0] if exc.args else exc}") from None
     out = dict(details)
     out["models_file"] = display_path(models_file)
     return np.asarray(u, dtype=np.float64), out
@@ -266,7 +269,7 @@ def run_folder_file(run: Run, name: str) -> dict[str, Any]:
 
 
 def dbm_choice(run: Run, models: str | Path | None = None, kind: str | None = None) -> tuple[Path, str, str]:
-    """The DBM models file and kind to use for ``run``: (file, kind, where they come from).
+    """Return the DBM models file and kind to use for ``run``: (file, kind, where they come from).
 
     Each is, in order: given here (the CLI's ``--models`` / ``--dbm-model``); what the run's DBM node
     used (``graph.json`` beside the bag: ``dbm_models``, ``dbm_model``; a file that no longer exists
@@ -336,11 +339,13 @@ def smooth_path(
     if not (math.isfinite(dt) and dt > 0):
         raise CompareError(f"sample time: must be > 0, got {dt!r}")
     if window < polyorder + 2 or window % 2 == 0:
-        raise CompareError(f"Savitzky-Golay window {window}: must be odd and >= polyorder + 2 = {polyorder + 2}")
+        raise CompareError(f"Savitzky-Golay window {window}: must be odd and >= polyorder + 2 = "
+                           f"{polyorder + 2}")
     n = arr.shape[0]
     w = min(window, n if n % 2 else n - 1)
     if w < polyorder + 2:
-        raise CompareError(f"measured angles: {n} samples, too few for a Savitzky-Golay fit of order {polyorder}")
+        raise CompareError(f"measured angles: {n} samples, too few for a Savitzky-Golay fit of order "
+                           f"{polyorder}")
     filled, count = _fill_gaps(arr)
     out = [np.asarray(savgol_filter(filled, w, polyorder, deriv=d, delta=dt, axis=0, mode="interp"),
                       dtype=np.float64) for d in (0, 1, 2)]
@@ -396,8 +401,9 @@ def measured_predictions(
     try:
         dbm_u, dbm_details = feedforward_sequence(np.degrees(q), models_file, dt=dt, model=kind,
                                                   joints=JOINT_NAMES, anticipate=True)
-    except (ValueError, KeyError) as exc:  # ModelError, ModelFileError
-        raise CompareError(f"DBM along the measured path: {exc}") from None
+    except (ValueError, KeyError) as exc:  # ModelError, ModelFileError; KeyError: a kind the file lacks
+        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        raise CompareError(f"DBM along the measured path ({display_path(models_file)}): {msg}") from None
     w = min(window, run.n if run.n % 2 else run.n - 1)
     smoother = {"method": "savgol", "window_samples": int(w), "window_s": float(w * dt),
                 "polyorder": int(polyorder), "filled_samples": filled}
@@ -495,7 +501,7 @@ def _verdict(inputs: dict[str, Any]) -> dict[str, Any]:
 
 
 def move_outcome(summary: dict[str, Any]) -> dict[str, Any]:
-    """The move's outcome from its summary (``summary.json``): completed, goal reached, how far off.
+    """Return the move's outcome from its summary (``summary.json``): completed, goal reached, how far.
 
     ``goal_missed`` is True when the move completed outside its goal tolerance (the supervisor's
     exit status 3), ``failed`` when it did not complete (exit 1). {} for an empty summary.

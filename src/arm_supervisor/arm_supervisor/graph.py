@@ -224,7 +224,7 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
 
 
 def dbm_model_kind(ns: argparse.Namespace, env: dict[str, str] | None = None) -> str:
-    """The DBM node's ``model``: ``--dbm-model``, else sdp on the table2 plant, else the node's config."""
+    """Return the DBM node's ``model``: ``--dbm-model``, else sdp on table2, else the node's config."""
     if ns.dbm_model:
         return str(ns.dbm_model)
     if ns.plant == "table2":
@@ -322,7 +322,8 @@ def main(args: Sequence[str] | None = None) -> int:
         pm.say(f"summary: {out / 'summary.json'}")
     code = result.returncode
     others_ok = all(not c.failed for c in result.children if c.name != "move")
-    if code == 1 and others_ok and any(c.name == "move" and c.returncode == EXIT_GOAL for c in result.children):
+    move_goal = any(c.name == "move" and c.returncode == EXIT_GOAL for c in result.children)
+    if code == 1 and others_ok and move_goal:
         code = EXIT_GOAL  # the move completed, outside its goal tolerance: its own status
     recorded_move = code == 0 or (out / "summary.json").is_file()
     if recorded_move and not ns.no_compare and (bag / "metadata.yaml").is_file():

@@ -228,7 +228,7 @@ def answer(metrics: dict[str, Any]) -> str:
 
 
 def top_notices(metrics: dict[str, Any]) -> list[str]:
-    """What a reader must know before the numbers: a missed goal, a failed move, a short window."""
+    """Return what a reader must know before the numbers: a missed goal, a failed move, a short window."""
     out: list[str] = []
     oc = metrics.get("move_outcome") or {}
     if oc.get("goal_missed"):
@@ -245,7 +245,8 @@ def top_notices(metrics: dict[str, Any]) -> list[str]:
         out.append(f"**The move did not complete**: {oc.get('failure') or 'see the run logs'}. The metrics "
                    "cover what was recorded.")
     if not metrics.get("sources_measured"):
-        why = [w for w in metrics["run"]["warnings"] if w.startswith("no predictions along the measured path")]
+        why = [w for w in metrics["run"]["warnings"]
+               if w.startswith("no predictions along the measured path")]
         out.append("**No predictions along the measured path** (the paper's method): "
                    + (why[0].split(": ", 1)[-1] if why else "not computed") + ".")
     if metrics.get("move_window_problem"):
@@ -256,6 +257,7 @@ def top_notices(metrics: dict[str, Any]) -> list[str]:
 def write_markdown(metrics: dict[str, Any], out: Path) -> Path:
     """Write report.md from the metrics."""
     mv, wr = metrics["move"], metrics["whole_run"]
+    along = metrics.get("sources_measured") or {}
     lines = [f"# Comparison report: {metrics['bag']}", ""]
     for notice in top_notices(metrics):
         lines += [f"> {notice}", ""]
@@ -266,8 +268,8 @@ def write_markdown(metrics: dict[str, Any], out: Path) -> Path:
               f"{_fmt(metrics['run']['sample_time_s'], 3)} s",
               f"* plant: {metrics.get('plant') or 'not recorded in /arm/status'}; bridge at the end: "
               + (", ".join(f"{k} {v}" for k, v in (metrics.get("bridge") or {}).items()) or "not recorded"),
-              f"* FEM along the measured path: {metrics.get('sources_measured', {}).get('fem', 'not computed')}",
-              f"* DBM along the measured path: {metrics.get('sources_measured', {}).get('dbm', 'not computed')}",
+              f"* FEM along the measured path: {along.get('fem', 'not computed')}",
+              f"* DBM along the measured path: {along.get('dbm', 'not computed')}",
               f"* FEM plan-based feedforward: {metrics['sources'].get('fem')}",
               f"* DBM plan-based feedforward: {metrics['sources'].get('dbm')}",
               f"* arm file: {metrics['arm']['file']}, K_m {metrics['arm']['torque_constant']}, "
@@ -284,8 +286,9 @@ def write_markdown(metrics: dict[str, Any], out: Path) -> Path:
               "(Fig. 10 analogue)", "",
               "As in the paper's section 6 (\"Given the path in Fig. 9 ...\"): the input each model says "
               "the joints needed to follow the path they really took. The recorded joint angles are "
-              f"smoothed and differentiated by a Savitzky–Golay filter (window {sm.get('window_samples', '–')} "
-              f"samples = {_fmt(sm.get('window_s'), 2)} s, order {sm.get('polyorder', '–')}); the FEM runs on "
+              "smoothed and differentiated by a Savitzky–Golay filter (window "
+              f"{sm.get('window_samples', '–')} samples = {_fmt(sm.get('window_s'), 2)} s, order "
+              f"{sm.get('polyorder', '–')}); the FEM runs on "
               "them at t_k + dt/2 (the applied u[k] is held over [t_k, t_k+1)), the DBM is inverted on the "
               "smoothed angles. **This is the figure to compare with the paper's Fig. 10.**", ""]
     lines += [*_input_table(mv, "input_prediction_measured", "better_model_measured"), ""]
@@ -318,7 +321,8 @@ def write_markdown(metrics: dict[str, Any], out: Path) -> Path:
     lines += ["## Saturation and input ranges (move window)", "",
               "\"path\": along the measured path (the paper's method); \"plan\": plan-based feedforward.", "",
               "| joint | applied range | FEM path range | DBM path range | FEM plan range | DBM plan range "
-              "| applied at ±100 | FEM path at ±100 | DBM path at ±100 | FEM plan at ±100 | DBM plan at ±100 |",
+              "| applied at ±100 | FEM path at ±100 | DBM path at ±100 | FEM plan at ±100 "
+              "| DBM plan at ±100 |",
               "|---|---|---|---|---|---|---:|---:|---:|---:|---:|"]
     labels = ("applied", "fem_measured", "dbm_measured", "fem", "dbm")
     for name in JOINT_NAMES:

@@ -68,7 +68,8 @@ def _pots(theta: np.ndarray, seed: int, pot: PotModel | None = None) -> np.ndarr
     rng = np.random.default_rng(seed)
     volts = np.array([pot.volts(row, rng) for row in theta])
     cal = pot.calibration()
-    return np.column_stack([cal[n]["gain"] * volts[:, j] + cal[n]["offset"] for j, n in enumerate(JOINT_NAMES)])
+    return np.column_stack([cal[n]["gain"] * volts[:, j] + cal[n]["offset"]
+                            for j, n in enumerate(JOINT_NAMES)])
 
 
 def _planned(t_plan0_ns: int) -> Planned:
@@ -83,7 +84,8 @@ def _planned(t_plan0_ns: int) -> Planned:
 def test_smoother_is_exact_on_a_cubic_and_its_derivatives() -> None:
     n = 60
     t = np.arange(n) * DT
-    c = np.array([[0.3, -1.0, 0.5, 2.0], [-0.2, 0.7, -1.5, 0.1], [1.0, 0.0, 0.4, -0.8], [0.05, 0.2, -0.1, 0.3]])
+    c = np.array([[0.3, -1.0, 0.5, 2.0], [-0.2, 0.7, -1.5, 0.1], [1.0, 0.0, 0.4, -0.8],
+                  [0.05, 0.2, -0.1, 0.3]])
     q = np.column_stack([c[j, 0] + c[j, 1] * t + c[j, 2] * t**2 + c[j, 3] * t**3 for j in range(4)])
     qd = np.column_stack([c[j, 1] + 2 * c[j, 2] * t + 3 * c[j, 3] * t**2 for j in range(4)])
     qdd = np.column_stack([2 * c[j, 2] + 6 * c[j, 3] * t for j in range(4)])
@@ -137,7 +139,7 @@ def test_smoother_refuses_what_it_cannot_fit() -> None:
 
 @pytest.fixture(scope="module")
 def fem_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, np.ndarray]]:
-    """A run whose applied input is the FE model's along the true path (lagging the reference)."""
+    """Write a run whose applied input is the FE model's along the true path (lagging the reference)."""
     n = HOLD + MOVE + TAIL
     t = np.arange(n) * DT
     t_ref = HOLD * DT
@@ -190,7 +192,8 @@ def test_metrics_json_has_the_measured_keys_with_finite_values(
             for name in JOINT_NAMES:
                 entry = m[block]["input_prediction_measured"][model][name]
                 for key in ("rmse", "bias", "r2"):
-                    assert isinstance(entry[key], float) and math.isfinite(entry[key]), (block, model, name, key)
+                    value = entry[key]
+                    assert isinstance(value, float) and math.isfinite(value), (block, model, name, key)
                 # the same units as the plan-based block: u, and the same sample count
                 assert entry["n"] == m[block]["input_prediction"][model][name]["n"]
         assert set(m[block]["better_model_measured"]) == set(JOINT_NAMES)
@@ -206,7 +209,7 @@ def test_metrics_json_has_the_measured_keys_with_finite_values(
 
 @pytest.fixture(scope="module")
 def table2_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, np.ndarray]]:
-    """The bridge's Table 2 SDP plant driven by a known input from rest, read through its pots."""
+    """Drive the bridge's Table 2 SDP plant by a known input from rest, read it through its pots."""
     n = 150
     k = np.arange(n)
     amp = np.array([40.0, 60.0, 30.0, 20.0])
@@ -221,7 +224,8 @@ def table2_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str
         volts[i] = plant.read()
         plant.write(u[i])
     cal = plant.pot.calibration()
-    measured = np.column_stack([cal[j]["gain"] * volts[:, c] + cal[j]["offset"] for c, j in enumerate(JOINT_NAMES)])
+    measured = np.column_stack([cal[j]["gain"] * volts[:, c] + cal[j]["offset"]
+                                for c, j in enumerate(JOINT_NAMES)])
     ref = truth.copy()
     plan = Planned(stamp_ns=T0 + HOLD * DT_NS, t=np.arange(100) * DT, q=ref[HOLD:HOLD + 100],
                    qd=np.zeros((100, 4)), qdd=np.zeros((100, 4)))
@@ -245,7 +249,8 @@ def test_dbm_inverse_on_the_measured_path_recovers_the_input(
         assert abs(along[name]["bias"]) < 1.0, (name, along[name])
         assert along[name]["r2"] > 0.98, (name, along[name])
     # Unsmoothed, the 12-bit pots' steps would dominate the inverse (why the smoother is there):
-    raw = measured_predictions(run, ARM, default_models_path(), "sdp", window=SG_POLYORDER + 2, polyorder=SG_POLYORDER)
+    raw = measured_predictions(run, ARM, default_models_path(), "sdp", window=SG_POLYORDER + 2,
+                               polyorder=SG_POLYORDER)
     m_raw = compare(run, ARM, measured=raw)
     worse = sum(m_raw["move"]["input_prediction_measured"]["dbm"][n]["rmse"] for n in JOINT_NAMES)
     assert worse > 1.5 * sum(along[n]["rmse"] for n in JOINT_NAMES)
@@ -273,7 +278,7 @@ def test_the_dbm_models_come_from_graph_json_beside_the_bag(
         path, _, note = dbm_choice(run)
         assert Path(path).name == "table2.yaml" and "not here" in note
         (bag.parent / "graph.json").write_text("{not json")
-        with pytest.raises(CompareError, match="graph.json"):
+        with pytest.raises(CompareError, match=r"graph\.json"):
             dbm_choice(run)
     finally:
         (bag.parent / "graph.json").unlink()
@@ -282,8 +287,7 @@ def test_the_dbm_models_come_from_graph_json_beside_the_bag(
 # ----------------------------------------------------------------------------- warnings at the top
 
 
-def test_a_bag_shorter_than_its_plan_is_warned_at_the_top(tmp_path: Path, capsys: pytest.CaptureFixture[str]
-                                                           ) -> None:
+def test_a_bag_shorter_than_its_plan_is_warned_at_the_top(tmp_path: Path) -> None:
     n_rec = HOLD + 50  # the recording ends 31 samples before the plan does
     t = np.arange(n_rec) * DT
     ref_q, ref_qd, ref_qdd = _quintic(t, HOLD * DT)
@@ -309,7 +313,8 @@ def test_a_bag_shorter_than_its_plan_is_warned_at_the_top(tmp_path: Path, capsys
     assert "no /arm/planned_trajectory" in move_window_problem(full_q, None)
 
 
-def test_a_missed_goal_is_stated_at_the_top(fem_run: tuple[Path, dict[str, np.ndarray]], tmp_path: Path) -> None:
+def test_a_missed_goal_is_stated_at_the_top(fem_run: tuple[Path, dict[str, np.ndarray]],
+                                            tmp_path: Path) -> None:
     bag, _ = fem_run
     summary = {"completed": True, "failure": "", "within_tolerance": False, "goal_position_error_mm": 48.95,
                "goal_pitch_error_deg": 0.069, "goal_tolerance_mm": 5.0, "goal_tolerance_deg": 0.5,
@@ -326,3 +331,31 @@ def test_a_missed_goal_is_stated_at_the_top(fem_run: tuple[Path, dict[str, np.nd
         assert m["move_outcome"]["goal_missed"] is True and m["move_outcome"]["failed"] is False
     finally:
         (bag.parent / "summary.json").unlink()
+
+
+def test_without_a_measured_path_the_report_says_so_at_the_top(tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    n = HOLD + MOVE + 5
+    t = np.arange(n) * DT
+    ref_q, ref_qd, ref_qdd = _quintic(t, HOLD * DT)
+    applied = FemFeedforward(ARM).batch(ref_q, ref_qd, ref_qdd).u
+    stamps = T0 + np.arange(n, dtype=np.int64) * DT_NS
+    common = {"ref_qd": ref_qd, "ref_qdd": ref_qdd, "applied_u": applied, "command_u": applied,
+              "fem_u": applied, "fem_torque": np.zeros((n, 4)), "dbm_u": applied,
+              "planned": _planned(T0 + HOLD * DT_NS), "status": {"backend": "sim/table2", "plant": "table2"}}
+    bag = write_run(tmp_path / "nan" / "bag", stamps, ref_q, measured_q=np.full((n, 4), np.nan), **common)
+    out = tmp_path / "report"
+    assert compare_cli.main([str(bag), "--out", str(out)]) == 0  # the plan-based report still comes out
+    md = (out / "report.md").read_text()
+    first = md.split("\n\n")[1]
+    assert first.startswith("> **No predictions along the measured path**") and "finite samples" in first
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["move"]["input_prediction_measured"]["fem"]["slew"]["rmse"] is None
+    assert m["move"]["input_prediction"]["fem"]["slew"]["rmse"] == 0.0
+    # Asked for explicitly, a models kind the file lacks is an error (exit 2) naming it.
+    good = write_run(tmp_path / "good" / "bag", stamps, ref_q, measured_q=ref_q, **common)
+    models = Path(__file__).resolve().parents[1] / "config" / "physics_models.yaml"
+    capsys.readouterr()
+    assert compare_cli.main([str(good), "--out", str(tmp_path / "r2"), "--recompute", "--models", str(models),
+                             "--dbm-model", "sdp"]) == 2
+    assert "has no sdp model" in capsys.readouterr().err

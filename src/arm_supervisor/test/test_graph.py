@@ -184,7 +184,7 @@ def test_dbm_model_the_models_file_lacks_is_refused(tmp_path: Path) -> None:
     assert "choose --dbm-model linear" in str(info.value)
     bad = tmp_path / "bad.yaml"
     bad.write_text("joints: {}\n")
-    with pytest.raises(graph.GraphError, match="DBM models: .*bad.yaml: joints"):
+    with pytest.raises(graph.GraphError, match=r"DBM models: .*bad\.yaml: joints"):
         specs_for(tmp_path / "b", ["--models", str(bad)])
     err = io.StringIO()
     with redirect_stderr(err), pytest.raises(SystemExit) as exc:
