@@ -1,8 +1,35 @@
+import os
+import sys
 from glob import glob
 
 from setuptools import find_packages, setup
 
 package_name = 'arm_description'
+URDF_FILE = 'urdf/armlab_arm.urdf'
+
+
+def generate_urdf_file():
+    """Write urdf/armlab_arm.urdf from config/arm.yaml (REP 103 form) when it differs."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    sys.path.insert(0, here)
+    try:
+        from arm_description.params import load_arm
+        from arm_description.urdf import generate_urdf
+        text = generate_urdf(load_arm(os.path.join(here, package_name, 'config', 'arm.yaml')), rep103=True)
+    finally:
+        sys.path.remove(here)
+    path = os.path.join(here, URDF_FILE)
+    old = None
+    if os.path.isfile(path):
+        with open(path, encoding='utf-8') as f:
+            old = f.read()
+    if old != text:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        with open(path, 'w', encoding='utf-8') as f:
+            f.write(text)
+
+
+generate_urdf_file()
 
 setup(
     name=package_name,
@@ -14,6 +41,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob(package_name + '/config/*.yaml') + glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+        ('share/' + package_name + '/urdf', [URDF_FILE]),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -27,6 +55,7 @@ setup(
     entry_points={
         'console_scripts': [
             'kinematics = arm_description.kinematics_cli:main',
+            'description_publisher = arm_description.description_node:main',
         ],
     },
 )

@@ -35,6 +35,7 @@ setup(
             'compare = arm_supervisor.compare_cli:main',
             'graph = arm_supervisor.graph:main',
             'study = arm_supervisor.study_cli:main',
+            'foxglove_bridge = arm_supervisor.foxglove_node:main',
         ],
     },
 )

@@ -37,6 +37,19 @@ TOPIC_TYPES: dict[str, tuple[str, str]] = {
     CLOCK: ("rosgraph_msgs/msg/Clock", "clock"),
 }
 
+#: The arm in ROS tools (REP 103 frames, arm_description.frames): the URDF (std_msgs/String,
+#: reliable + transient local, published by arm_description's ``description_publisher``) and the
+#: link transforms, which the recorder synthesises into the bag from /joint_states (tf2_msgs is
+#: not installable here, so nothing publishes them over DDS; the Foxglove bridge serves them live).
+ROBOT_DESCRIPTION = "/robot_description"
+TF = "/tf"
+TF_STATIC = "/tf_static"
+DESCRIPTION_TOPIC_TYPES: dict[str, tuple[str, str]] = {
+    ROBOT_DESCRIPTION: ("std_msgs/msg/String", "latched"),
+    TF: ("tf2_msgs/msg/TFMessage", "tf"),
+    TF_STATIC: ("tf2_msgs/msg/TFMessage", "tf_static"),
+}
+
 U_LIMIT = 100.0  # the normalized motor input u lies in [-100, 100]
 
 

@@ -11,7 +11,11 @@ prints where it is.
 Usage::
 
     graph [--plant physics|table2] [--feedforward none|fem|dbm] [--timing lockstep|realtime]
-          [--out DIR] [--models FILE] [--no-compare] [--domain-check-only] [-- MOVE ARGS...]
+          [--out DIR] [--models FILE] [--no-compare] [--domain-check-only]
+          [--foxglove [--foxglove-port 8765]] [-- MOVE ARGS...]
+
+``--foxglove`` also starts ``foxglove_bridge`` (the live view, :mod:`arm_supervisor.foxglove_node`):
+open ``ws://localhost:8765`` in the Foxglove app (docs/RUNNING.md).
 
 Unknown options and everything after ``--`` go to ``move`` (``--duration 4``, ``--goal X Y Z`` ...).
 Every node reads its defaults from ``config/<node>.yaml`` of this package (the same files the
@@ -56,6 +60,7 @@ FEEDFORWARDS = ("none", "fem", "dbm")
 #: node name -> (package, executable); the order is the start order.
 NODES: dict[str, tuple[str, str]] = {
     "recorder": ("arm_supervisor", "recorder"),
+    "description_publisher": ("arm_description", "description_publisher"),
     "daq_bridge": ("arm_daq_bridge", "daq_bridge"),
     "fem_feedforward": ("arm_fem_model", "fem_feedforward"),
     "dbm_feedforward": ("arm_dbm_model", "dbm_feedforward"),
@@ -144,6 +149,10 @@ def argument_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-compare", action="store_true", help="do not write the comparison report")
     ap.add_argument("--wait-timeout", type=float, default=60.0, metavar="S",
                     help="how long move waits for the graph (s, default 60)")
+    ap.add_argument("--foxglove", action="store_true",
+                    help="serve the live view (Foxglove WebSocket, 127.0.0.1) while the graph runs")
+    ap.add_argument("--foxglove-port", type=int, default=8765, metavar="PORT",
+                    help="port of the live view (default 8765)")
     return ap
 
 
@@ -183,6 +192,7 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
     params: dict[str, dict[str, Any]] = {
         "recorder": {"output": str((out / "bag").resolve())},
         "daq_bridge": {"backend": "sim", "plant": ns.plant, "timing": ns.timing},
+        "description_publisher": {},
         "fem_feedforward": {},
         "dbm_feedforward": {"models_file": str(models)},
         "servo": {"feedforward": ns.feedforward},
@@ -199,6 +209,10 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
             argv += list(move_args)
         argv += _ros_args(node, env, params[node])
         specs.append(ProcessSpec(node, tuple(argv), kind="task" if node == "move" else "daemon"))
+    if getattr(ns, "foxglove", False):  # the live view, started before move
+        specs.insert(len(specs) - 1, ProcessSpec("foxglove_bridge", (
+            find_executable(PACKAGE, "foxglove_bridge", env),
+            *_ros_args("foxglove_bridge", env, {"port": int(ns.foxglove_port)})), kind="daemon"))
     info = {"plant": ns.plant, "feedforward": ns.feedforward, "timing": ns.timing,
             "dbm_models": str(models), "dbm_models_note": models_note, "move_args": list(move_args),
             "processes": {s.name: list(s.argv) for s in specs}}

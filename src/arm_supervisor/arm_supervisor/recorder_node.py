@@ -18,6 +18,9 @@ Parameters (``--ros-args -p name:=value``):
 * ``flush_interval`` (double, default 0.5 s): at most this much wall time of messages is lost
   when the recorder is killed with SIGKILL (``ros2 bag reindex`` recovers the rest).
 * ``queue_depth`` (int, default 1000): subscription history depth, so bursts are not dropped.
+* ``tf`` (bool, default true): write ``/tf`` (one message per ``/joint_states`` message) and
+  ``/tf_static`` computed from the joint angles (:mod:`arm_supervisor.tfbag`). ``/robot_description``
+  is recorded by default too.
 
 The bag is finalised (summary, footer, metadata.yaml) on SIGINT and SIGTERM, after taking what
 the middleware still queued for the recorder (:func:`drain`, at most 3 s). The node prints
@@ -36,9 +39,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from arm_description.interfaces import TOPIC_TYPES
+from arm_description.interfaces import ROBOT_DESCRIPTION, TOPIC_TYPES
 
 from .bagio import BagError, BagWriter, QosProfile, message_definition
+from .tfbag import TfSynthesizer
 
 IGNORED_BY_ALL = ("/rosout", "/parameter_events")
 BATCH_TAKE = 100  # messages taken from one subscription per callback when it has a backlog
@@ -137,6 +141,7 @@ def _make_node_class() -> type:
             self.declare_parameter("all", False)
             self.declare_parameter("flush_interval", 0.5)
             self.declare_parameter("queue_depth", 1000)
+            self.declare_parameter("tf", True)
             out = output or str(self.get_parameter("output").value or "") or str(default_output())
             try:
                 wanted = topics if topics is not None else self.get_parameter("topics").value
@@ -147,12 +152,13 @@ def _make_node_class() -> type:
             self.depth = int(self.get_parameter("queue_depth").value)
             if self.depth < 1:
                 raise BagError(f"parameter queue_depth={self.depth}: must be >= 1")
-            self.wanted: list[str] = list(wanted) if wanted else list(TOPIC_TYPES)
+            self.wanted: list[str] = list(wanted) if wanted else [*TOPIC_TYPES, ROBOT_DESCRIPTION]
             for t in self.wanted:
                 if not t.startswith("/"):
                     raise BagError(f"parameter topics: {t!r} is not an absolute topic name")
             self.writer = BagWriter(out, flush_interval=flush)
             self.output = self.writer.path
+            self.tf = TfSynthesizer(self.writer) if bool(self.get_parameter("tf").value) else None
             self._qos_for = qos_for
             self.subscribed: dict[str, str] = {}
             self.last_receive_ns = 0
@@ -208,6 +214,8 @@ def _make_node_class() -> type:
                 if not self.writer.has_topic(topic):
                     self._add_topic(topic, msgtype)
                 self.writer.write(topic, log, data, pub)
+                if self.tf is not None:
+                    self.tf.on_message(topic, log, data, pub)
 
             def cb(data: bytes, info: Any) -> None:
                 record(data, info)

@@ -39,6 +39,9 @@ def generate_launch_description() -> LaunchDescription:
 
     recorder = Node(package="arm_supervisor", executable="recorder", name="recorder", output="screen",
                     parameters=[_config("recorder"), {"output": PathJoinSubstitution([out, "bag"])}])
+    description = Node(package="arm_description", executable="description_publisher",
+                       name="description_publisher", output="screen",
+                       parameters=[_config("description_publisher")])
     bridge = Node(package="arm_daq_bridge", executable="daq_bridge", name="daq_bridge", output="screen",
                   parameters=[_config("daq_bridge"), {"backend": "sim", "plant": plant, "timing": timing}])
     fem = Node(package="arm_fem_model", executable="fem_feedforward", name="fem_feedforward", output="screen",
@@ -63,7 +66,7 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("out", default_value=os.path.join("runs", "launch"),
                               description="output folder (bag in OUT/bag)"),
         DeclareLaunchArgument("models_file", default_value=table2, description="DBM models file"),
-        recorder, bridge, fem, dbm, servo, move,
+        recorder, description, bridge, fem, dbm, servo, move,
         RegisterEventHandler(OnProcessExit(target_action=move, on_exit=[EmitEvent(event=Shutdown(
             reason="move finished"))])),
     ])

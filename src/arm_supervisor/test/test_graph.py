@@ -27,6 +27,7 @@ NODE_SOURCES = {
     "fem_feedforward": SRC / "arm_fem_model" / "arm_fem_model" / "node.py",
     "dbm_feedforward": SRC / "arm_dbm_model" / "arm_dbm_model" / "node.py",
     "recorder": PKG / "arm_supervisor" / "recorder_node.py",
+    "description_publisher": SRC / "arm_description" / "arm_description" / "description_node.py",
     "servo": PKG / "arm_supervisor" / "servo_node.py",
 }
 

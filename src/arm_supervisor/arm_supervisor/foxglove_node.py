@@ -1,0 +1,86 @@
+"""``ros2 run arm_supervisor foxglove_bridge``: the live view of a running graph in the Foxglove app.
+
+Subscribes (raw CDR) to armlab's topics and ``/robot_description`` and serves them, the arm's
+frame transforms computed from ``/joint_states`` and the URDF as an asset over the Foxglove
+WebSocket protocol (:class:`arm_supervisor.foxglove_view.LiveView`, the official foxglove-sdk).
+``graph --foxglove`` starts it beside the other nodes. Open it in the Foxglove app with
+"Open connection" -> Foxglove WebSocket -> ``ws://localhost:8765``.
+
+Parameters: ``host`` (string, default 127.0.0.1; loopback addresses only), ``port`` (int,
+default 8765; 0 = any free port). Prints ``foxglove: serving ws://localhost:PORT`` when ready.
+Exit status 0 after SIGINT/SIGTERM, 2 for a bad parameter or a port that cannot be bound.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from arm_description.interfaces import DESCRIPTION_TOPIC_TYPES, ROBOT_DESCRIPTION, TOPIC_TYPES
+from arm_description.ros_common import ParameterFailure, declare, init_ros, parameter_errors, qos_for
+
+from .foxglove_view import DEFAULT_HOST, DEFAULT_PORT, LiveView, LiveViewError, view_topics
+from .recorder_node import message_class
+
+NODE = "foxglove_bridge"
+
+
+class FoxgloveBridge(Node):  # type: ignore[misc]
+    """Raw subscriptions -> LiveView."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE)
+        host = str(declare(self, "host", DEFAULT_HOST))
+        port = int(declare(self, "port", DEFAULT_PORT))
+        desc_type = DESCRIPTION_TOPIC_TYPES[ROBOT_DESCRIPTION][0]
+        topics = view_topics(TOPIC_TYPES, [(ROBOT_DESCRIPTION, desc_type)])
+        try:
+            self.view = LiveView(topics, host=host, port=port)
+        except LiveViewError as exc:
+            raise ParameterFailure(NODE, str(exc)) from None
+        from arm_description.ros_common import latched_qos
+
+        self.subs = []
+        for topic, msgtype in topics.items():
+            qos = latched_qos() if topic == ROBOT_DESCRIPTION else qos_for(topic)
+            self.subs.append(self.create_subscription(message_class(msgtype), topic,
+                                                      self._callback(topic), qos, raw=True))
+        self.create_timer(0.5, self.view.tick)
+        print(f"foxglove: serving {self.view.url()}", flush=True)
+        self.get_logger().info(f"serving {len(topics)} topics and /tf on {self.view.url()}")
+
+    def _callback(self, topic: str) -> Any:
+        def cb(data: bytes) -> None:
+            self.view.feed(topic, data)
+        return cb
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the bridge until SIGINT/SIGTERM; exit status 2 on a bad parameter."""
+    try:
+        init_ros(args, NODE)
+    except ParameterFailure as exc:
+        return exc.report()
+    try:
+        with parameter_errors(NODE):
+            node = FoxgloveBridge()
+    except ParameterFailure as exc:
+        rclpy.try_shutdown()
+        return exc.report()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.view.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
