@@ -41,6 +41,10 @@ class DescriptionPublisher(Node):  # type: ignore[misc]
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM; exit status 2 on a bad parameter."""
+    argv = list(sys.argv[1:] if args is None else args)
+    if {"-h", "--help"} & set(argv[:argv.index("--ros-args")] if "--ros-args" in argv else argv):
+        print(__doc__)
+        return 0
     try:
         init_ros(args, "description_publisher")
     except ParameterFailure as exc:

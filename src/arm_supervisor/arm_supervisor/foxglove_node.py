@@ -61,6 +61,10 @@ class FoxgloveBridge(Node):  # type: ignore[misc]
 
 def main(args: list[str] | None = None) -> int:
     """Run the bridge until SIGINT/SIGTERM; exit status 2 on a bad parameter."""
+    argv = list(sys.argv[1:] if args is None else args)
+    if {"-h", "--help"} & set(argv[:argv.index("--ros-args")] if "--ros-args" in argv else argv):
+        print(__doc__)
+        return 0
     try:
         init_ros(args, NODE)
     except ParameterFailure as exc:
