@@ -16,7 +16,12 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-mujoco-pip</exec_depend>
+  <!-- from PyPI (requirements.txt), no rosdep key: LabJackPython (ue9), nidaqmx -->
+
   <test_depend>python3-pytest</test_depend>
+  <test_depend>pinocchio</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -17,7 +17,10 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
 
+  <exec_depend>python3-rosbags-pip</exec_depend>
+
   <test_depend>python3-pytest</test_depend>
+  <test_depend>builtin_interfaces</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -14,7 +14,12 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
+  <exec_depend>pinocchio</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
+
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-mujoco-pip</test_depend>
+  <test_depend>python3-scipy</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
