@@ -28,6 +28,7 @@ NODE_SOURCES = {
     "dbm_feedforward": SRC / "arm_dbm_model" / "arm_dbm_model" / "node.py",
     "recorder": PKG / "arm_supervisor" / "recorder_node.py",
     "description_publisher": SRC / "arm_description" / "arm_description" / "description_node.py",
+    "foxglove_bridge": PKG / "arm_supervisor" / "foxglove_node.py",
     "servo": PKG / "arm_supervisor" / "servo_node.py",
 }
 
@@ -127,7 +128,8 @@ def specs_for(tmp_path: Path, argv: list[str], physics_models: bool = False
 def test_specs_start_every_node_with_its_parameters(tmp_path: Path) -> None:
     specs, info = specs_for(tmp_path, ["--duration", "4"])
     assert [s.name for s in specs] == list(graph.NODES)
-    assert [s.kind for s in specs] == ["daemon"] * 5 + ["task"]
+    assert [s.kind for s in specs] == ["daemon"] * (len(graph.NODES) - 1) + ["task"]
+    assert "foxglove_bridge" not in graph.NODES  # only with --foxglove
     by = {s.name: list(s.argv) for s in specs}
     for name, argv in by.items():
         assert argv[0].endswith(f"/lib/{graph.NODES[name][0]}/{graph.NODES[name][1]}")
@@ -140,6 +142,21 @@ def test_specs_start_every_node_with_its_parameters(tmp_path: Path) -> None:
     assert "pace_models:=true" in by["move"] and "wait_for_recorder:=true" in by["move"]
     assert f"output:={(tmp_path / 'out' / 'bag').resolve()}" in by["recorder"]
     assert "using Table 2" in info["dbm_models_note"]  # no identified physics models in this prefix
+
+
+def test_foxglove_option_adds_the_live_view_before_move(tmp_path: Path) -> None:
+    env = fake_prefix(tmp_path)
+    exe = Path(env["AMENT_PREFIX_PATH"]) / "lib" / "arm_supervisor" / "foxglove_bridge"
+    exe.write_text("#!/bin/sh\n")
+    ns, unknown = graph.argument_parser().parse_known_args(["--foxglove", "--foxglove-port", "9001"])
+    specs, _ = graph.build_specs(ns, unknown, tmp_path / "out", env)
+    names = [s.name for s in specs]
+    assert names == [*list(graph.NODES)[:-1], "foxglove_bridge", "move"]
+    fox = next(s for s in specs if s.name == "foxglove_bridge")
+    assert fox.kind == "daemon" and fox.argv[0] == str(exe) and "port:=9001" in fox.argv
+    assert fox.argv[fox.argv.index("--params-file") + 1].endswith("config/foxglove_bridge.yaml")
+    ns, unknown = graph.argument_parser().parse_known_args([])
+    assert ns.foxglove is False and ns.foxglove_port == 8765
 
 
 def test_options_reach_the_nodes(tmp_path: Path) -> None:

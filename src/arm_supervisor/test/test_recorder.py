@@ -88,7 +88,9 @@ def test_recorder_finalises_on_signal(tmp_path: Path, ros_process: Any, ros2_exe
     assert f"bag written: {out}" in lines.text()
     with Reader(out) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-        assert counts == {"/joint_states": n, "/arm/planned_trajectory": 1, "/arm/status": 3}
+        # /tf (one per joint state) and /tf_static (once) are synthesised by the recorder (tfbag)
+        assert counts == {"/joint_states": n, "/arm/planned_trajectory": 1, "/arm/status": 3,
+                          "/tf": n, "/tf_static": 1}
         qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
         assert qos["/arm/planned_trajectory"][0].durability.name == "TRANSIENT_LOCAL"
         assert qos["/joint_states"][0].reliability.name == "RELIABLE"
@@ -186,10 +188,11 @@ def test_drain_takes_the_backlog_before_closing(tmp_path: Path, rclpy_context: A
     time.sleep(0.5)
     assert rec.writer.message_count == 0
     taken, seconds = drain(ex, rec)
-    assert taken == 300 and rec.writer.message_count == 300, (taken, seconds)
+    # 300 joint states + the 300 /tf messages and one /tf_static the recorder synthesises from them
+    assert taken == 601 and rec.writer.message_count == 601, (taken, seconds)
     assert seconds < 3.0
     path = rec.finish()
     rec.destroy_node()
     with Reader(path) as reader:
-        got = [round(reader_msg_pos(d)) for _c, _t, d in reader.messages()]
+        got = [round(reader_msg_pos(d)) for c, _t, d in reader.messages() if c.topic == "/joint_states"]
     assert got == list(range(300))
