@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from foxglove_proto import decode_frame_transforms
 from systest import exe, read_bag
 
 from arm_description import frames
@@ -41,61 +42,6 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
-
-
-# ----------------------------------------------------------------------------- protobuf, by hand
-# The FrameTransforms payload is protobuf (foxglove schema); protobuf itself is not installed, so
-# this reads the wire format directly: FrameTransforms{1: FrameTransform[]}, FrameTransform{1:
-# Timestamp{1: sec, 2: nsec}, 2: parent, 3: child, 4: Vector3{1..3: double}, 5: Quaternion{1..4}}.
-
-
-def _varint(b: bytes, i: int) -> tuple[int, int]:
-    out = shift = 0
-    while True:
-        c = b[i]
-        i += 1
-        out |= (c & 0x7F) << shift
-        shift += 7
-        if c < 0x80:
-            return out, i
-
-
-def _fields(b: bytes) -> dict[int, list[Any]]:
-    out: dict[int, list[Any]] = {}
-    i = 0
-    while i < len(b):
-        key, i = _varint(b, i)
-        num, wt = key >> 3, key & 7
-        if wt == 0:
-            v, i = _varint(b, i)
-        elif wt == 1:
-            v = struct.unpack_from("<d", b, i)[0]
-            i += 8
-        elif wt == 2:
-            n, i = _varint(b, i)
-            v = b[i:i + n]
-            i += n
-        elif wt == 5:
-            v = b[i:i + 4]
-            i += 4
-        else:
-            raise ValueError(f"wire type {wt}")
-        out.setdefault(num, []).append(v)
-    return out
-
-
-def _decode_frame_transforms(b: bytes) -> list[dict[str, Any]]:
-    out = []
-    for raw in _fields(b).get(1, []):
-        f = _fields(raw)
-        ts = _fields(f.get(1, [b""])[0])
-        tr = _fields(f.get(4, [b""])[0])
-        rot = _fields(f.get(5, [b""])[0])
-        out.append({"stamp": (ts.get(1, [0])[0], ts.get(2, [0])[0]),
-                    "parent": f[2][0].decode(), "child": f[3][0].decode(),
-                    "t": tuple(tr.get(k, [0.0])[0] for k in (1, 2, 3)),
-                    "q": tuple(rot.get(k, [0.0])[0] for k in (1, 2, 3, 4))})
-    return out
 
 
 def _compose(transforms: list[tuple[str, str, Any, Any]], child: str = "tool0") -> np.ndarray:
@@ -192,7 +138,8 @@ def live_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     with open(log, "w") as f:
         proc = subprocess.Popen([exe("arm_supervisor", "graph"), "--out", str(out), "--no-compare",
                                  "--foxglove", "--foxglove-port", str(port)],
-                                env=env, stdout=f, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                                env=env, stdout=f, stderr=subprocess.STDOUT, text=True,
+                                start_new_session=True)
         try:
             got = asyncio.run(_watch(port, proc, time.monotonic() + 150))
             proc.wait(timeout=60)
@@ -247,7 +194,7 @@ def test_live_transforms_are_eq1_of_the_live_joint_states(live_run: dict[str, An
     assert len(set(positions)) > 20, "the arm did not move while the client watched"
     checked = 0
     for raw in live_run["messages"]["/tf"]:
-        tfs = _decode_frame_transforms(raw)
+        tfs = decode_frame_transforms(raw)
         assert {t["child"] for t in tfs} == set(frames.frame_names(ARM)[1:])
         stamp = tfs[0]["stamp"]
         if stamp not in joints:
@@ -306,7 +253,8 @@ def test_bridge_refuses_bad_parameters_with_exit_2(ros_process: Any, ros2_exe: A
     assert "Traceback" not in out
 
 
-def test_description_publisher_refuses_a_missing_file(ros_process: Any, ros2_exe: Any, tmp_path: Path) -> None:
+def test_description_publisher_refuses_a_missing_file(ros_process: Any, ros2_exe: Any,
+                                                      tmp_path: Path) -> None:
     proc = ros_process([ros2_exe("arm_description", "description_publisher"), "--ros-args",
                         "-p", f"urdf_file:={tmp_path / 'none.urdf'}"])
     out, _ = proc.communicate(timeout=60)

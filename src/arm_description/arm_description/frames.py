@@ -99,8 +99,8 @@ def joint_tree(arm: ArmParams) -> tuple[JointSpec, ...]:
 
 
 def frame_names(arm: ArmParams) -> tuple[str, ...]:
-    """Every frame of the tree, root first."""
-    return (ROOT_FRAME,) + tuple(j.child for j in joint_tree(arm))
+    """Return every frame of the tree, root first."""
+    return (ROOT_FRAME, *(j.child for j in joint_tree(arm)))
 
 
 # ----------------------------------------------------------------------------- quaternions

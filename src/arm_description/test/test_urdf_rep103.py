@@ -81,7 +81,8 @@ def test_the_up_axis_of_the_base_is_z(arm: ArmParams, model: pin.Model) -> None:
                                [arm.a2 + arm.a3 + arm.a4, 0.0, arm.d], atol=1e-15)
 
 
-def test_gravity_minus_z_in_base_link_gives_the_paper_models_torques(arm: ArmParams, model: pin.Model) -> None:
+def test_gravity_minus_z_in_base_link_gives_the_paper_models_torques(arm: ArmParams,
+                                                                     model: pin.Model) -> None:
     """The REP 103 model with g along -Z has the Y-up model's inverse dynamics (same tree, rotated)."""
     ref = pin.buildModelFromXML(generate_urdf(arm))
     ref.gravity = pin.Motion(np.array([0.0, -arm.gravity, 0.0]), np.zeros(3))

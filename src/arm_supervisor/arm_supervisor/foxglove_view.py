@@ -130,7 +130,7 @@ class LiveView:
 
     @property
     def port(self) -> int:
-        """The port the server listens on."""
+        """Return the port the server listens on."""
         return int(self.server.port)
 
     def url(self) -> str:

@@ -68,8 +68,8 @@ def tfmessage_definition() -> tuple[str, str]:
             path = bagio._interface_file(dpkg, ns, name, ".msg")
             if path is None:
                 raise bagio.BagError(f"{TFMESSAGE}: the definition of {dep} is not installed")
-            result += "\n" + bagio.SEPARATOR + f"MSG: {dep}\n" + rec(path.read_text(encoding="utf-8"),
-                                                                    dpkg, depth - 1)
+            body = rec(path.read_text(encoding="utf-8"), dpkg, depth - 1)
+            result += "\n" + bagio.SEPARATOR + f"MSG: {dep}\n" + body
         return result
 
     return "ros2msg", rec(TFMESSAGE_MSG, "tf2_msgs", 50)
@@ -93,7 +93,7 @@ def serialize_tfmessage(transforms: Sequence[Transform], stamp: tuple[int, int])
 
 
 def transforms_of_joint_state(msg: Any, arm: ArmParams) -> list[Transform]:
-    """The /tf transforms of a decoded sensor_msgs/JointState (``ValueError`` if unusable)."""
+    """Return the /tf transforms of a decoded sensor_msgs/JointState (``ValueError`` if unusable)."""
     names = [str(n) for n in msg.name]
     pos = list(msg.position)
     if len(pos) != len(names):

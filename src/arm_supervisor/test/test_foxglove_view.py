@@ -6,18 +6,15 @@ import asyncio
 import json
 import socket
 import struct
-import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
 from bag_samples import STORE, joint_state
+from foxglove_proto import decode_frame_transforms
 
 from arm_description.interfaces import DESCRIPTION_TOPIC_TYPES, TOPIC_TYPES
 from arm_supervisor.foxglove_view import LiveView, LiveViewError, check_host, package_asset, view_topics
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "test"))
-from test_arm_in_3d import _decode_frame_transforms  # noqa: E402  (the system test's protobuf reader)
 
 TOPICS = view_topics(TOPIC_TYPES, [("/robot_description", DESCRIPTION_TOPIC_TYPES["/robot_description"][0])])
 
@@ -71,8 +68,8 @@ async def _client(view: LiveView, feed: Any) -> dict[str, Any]:
         adv = json.loads(await ws.recv())
         got["info"], got["channels"] = info, {c["topic"]: c for c in adv["channels"]}
         ids = {got["channels"]["/tf"]["id"]: "tf", got["channels"]["/joint_states"]["id"]: "js"}
-        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": cid, "channelId": cid}
-                                                                        for cid in ids]}))
+        subs = [{"id": cid, "channelId": cid} for cid in ids]
+        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
         await asyncio.sleep(0.3)  # the server registers the subscription
         feed()
         while len(got["tf"]) < 3 or len(got["js"]) < 3:
@@ -95,16 +92,18 @@ def test_joint_states_become_frame_transforms_for_a_real_client() -> None:
             for k in range(3):
                 view.feed("/joint_states", bytes(STORE.serialize_cdr(joint_state(k),
                                                                      "sensor_msgs/msg/JointState")))
-            view.feed("/joint_states", bytes(STORE.serialize_cdr(joint_state(3), "sensor_msgs/msg/JointState")))
+            view.feed("/joint_states", bytes(STORE.serialize_cdr(joint_state(3),
+                                                                 "sensor_msgs/msg/JointState")))
 
         got = asyncio.run(_client(view, feed))
     finally:
         view.close()
-    assert got["info"]["op"] == "serverInfo" and got["channels"]["/tf"]["schemaName"] == "foxglove.FrameTransforms"
+    assert got["info"]["op"] == "serverInfo"
+    assert got["channels"]["/tf"]["schemaName"] == "foxglove.FrameTransforms"
     assert view.skipped == 1 and view.tf_messages == 4
     js0 = STORE.deserialize_cdr(got["js"][1], "sensor_msgs/msg/JointState")  # [0] is the bad one
     assert list(js0.position) == list(joint_state(0).position)
-    tfs = _decode_frame_transforms(got["tf"][0])
+    tfs = decode_frame_transforms(got["tf"][0])
     slew = next(t for t in tfs if t["child"] == "slew_link")
     assert slew["parent"] == "paper_world" and slew["q"] == (0.0, 0.0, 0.0, 1.0)  # θ1 = 0 at k = 0
     assert got["time"][:3] == sorted(got["time"][:3])

@@ -63,9 +63,10 @@ def test_schema_is_rosbag2s_concatenation() -> None:
                     + "MSG: geometry_msgs/TransformStamped\n" + ts_text)
     # depth first, each level's dependencies in sorted order (rosbag2 keeps them in a std::set)
     assert [ln for ln in text.splitlines() if ln.startswith("MSG: ")] == [
-        "MSG: geometry_msgs/TransformStamped", "MSG: geometry_msgs/Transform", "MSG: geometry_msgs/Quaternion",
-        "MSG: geometry_msgs/Vector3", "MSG: std_msgs/Header", "MSG: builtin_interfaces/Time"]
-    assert tfbag.TFMESSAGE_HASH == get_typestore(Stores.ROS2_JAZZY).hash_rihs01(tfbag.TFMESSAGE)
+        "MSG: geometry_msgs/TransformStamped", "MSG: geometry_msgs/Transform",
+        "MSG: geometry_msgs/Quaternion", "MSG: geometry_msgs/Vector3", "MSG: std_msgs/Header",
+        "MSG: builtin_interfaces/Time"]
+    assert get_typestore(Stores.ROS2_JAZZY).hash_rihs01(tfbag.TFMESSAGE) == tfbag.TFMESSAGE_HASH
 
 
 def test_tf_in_the_bag_equals_eq1_for_every_joint_state(bag: Path) -> None:
