@@ -107,3 +107,37 @@ def test_joint_states_become_frame_transforms_for_a_real_client() -> None:
     slew = next(t for t in tfs if t["child"] == "slew_link")
     assert slew["parent"] == "paper_world" and slew["q"] == (0.0, 0.0, 0.0, 1.0)  # θ1 = 0 at k = 0
     assert got["time"][:3] == sorted(got["time"][:3])
+
+
+def test_robot_description_is_resent_for_late_subscribers(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The protocol has no latching: a client subscribing after the URDF was fed still gets it."""
+    import websockets
+
+    from arm_supervisor import foxglove_view
+
+    monkeypatch.setattr(foxglove_view, "DESCRIPTION_RESEND", 0.05)
+    text = "<robot name='x'/>"
+    data = bytes(STORE.serialize_cdr(STORE.types["std_msgs/msg/String"](data=text), "std_msgs/msg/String"))
+    view = LiveView(TOPICS, port=0)
+
+    async def client() -> bytes:
+        async with websockets.connect(view.url(), subprotocols=["foxglove.sdk.v1"]) as ws:
+            await ws.recv()
+            adv = {c["topic"]: c["id"] for c in json.loads(await ws.recv())["channels"]}
+            await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                {"id": 1, "channelId": adv["/robot_description"]}]}))
+            while True:
+                view.tick()
+                try:
+                    frame = await asyncio.wait_for(ws.recv(), 0.1)
+                except TimeoutError:
+                    continue
+                if isinstance(frame, bytes) and frame[0] == 1:
+                    return bytes(frame[13:])
+
+    try:
+        view.feed("/robot_description", data)  # before any client: lost without the re-send
+        got = asyncio.run(asyncio.wait_for(client(), 10))
+    finally:
+        view.close()
+    assert STORE.deserialize_cdr(got, "std_msgs/msg/String").data == text
