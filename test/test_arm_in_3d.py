@@ -70,7 +70,7 @@ async def _watch(port: int, proc: subprocess.Popen[Any], deadline: float) -> dic
         try:
             ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL],
                                           max_size=None, open_timeout=2)
-        except OSError:
+        except (OSError, websockets.exceptions.WebSocketException):  # not listening yet
             await asyncio.sleep(0.2)
     got: dict[str, Any] = {"subprotocol": ws.subprotocol, "server_info": None, "channels": {},
                            "messages": {}, "asset": None, "times": []}
