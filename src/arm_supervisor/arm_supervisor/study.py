@@ -55,7 +55,7 @@ class Interval:
     std: float
 
     def overlaps(self, other: Interval) -> bool:
-        """True if the two intervals share any point."""
+        """Return True if the two intervals share any point."""
         return not (self.high < other.low or other.high < self.low)
 
     def as_dict(self) -> dict[str, float | int]:
@@ -122,7 +122,7 @@ def read_metrics(path: Path) -> dict[str, Any]:
 
 
 def input_rmse(metrics: Mapping[str, Any]) -> dict[str, dict[str, dict[str, float | None]]]:
-    """method -> model -> joint -> RMSE of the predicted input against the applied one."""
+    """Return method -> model -> joint -> RMSE of the predicted input against the applied one."""
     out: dict[str, dict[str, dict[str, float | None]]] = {}
     for method, (key, _) in METHODS.items():
         out[method] = {m: {j: _finite(_get(metrics, "move", key, m, j, "rmse")) for j in JOINT_NAMES}
@@ -131,12 +131,12 @@ def input_rmse(metrics: Mapping[str, Any]) -> dict[str, dict[str, dict[str, floa
 
 
 def tracking_rms(metrics: Mapping[str, Any]) -> dict[str, float | None]:
-    """joint -> tracking RMS (deg) over the move."""
+    """Return joint -> tracking RMS (deg) over the move."""
     return {j: _finite(_get(metrics, "move", "tracking", j, "rms_deg")) for j in JOINT_NAMES}
 
 
 def saturation(metrics: Mapping[str, Any]) -> dict[str, dict[str, float | None]]:
-    """model -> joint -> saturated fraction of the prediction over the move (if the report has it)."""
+    """Return model -> joint -> saturated fraction of the prediction over the move (if the report has it)."""
     return {m: {j: _finite(_get(metrics, "move", "saturated_fraction", m, j)) for j in JOINT_NAMES}
             for m in MODELS}
 
@@ -145,9 +145,10 @@ def seed_result(seed: int, metrics_by_ff: Mapping[str, Mapping[str, Any] | None]
                 exit_codes: Mapping[str, int], notes: Sequence[str] = ()) -> SeedResult:
     """Combine one seed's three runs (``metrics_by_ff[ff]`` None where that run has no report)."""
     base = metrics_by_ff.get("none")
-    empty = {m: {j: None for j in JOINT_NAMES} for m in MODELS}
+    empty: dict[str, dict[str, float | None]] = {m: {j: None for j in JOINT_NAMES} for m in MODELS}
     rmse = input_rmse(base) if base is not None else {k: dict(empty) for k in METHODS}
-    track = {ff: (tracking_rms(met) if met is not None else {j: None for j in JOINT_NAMES})
+    nothing: dict[str, float | None] = {j: None for j in JOINT_NAMES}
+    track = {ff: (tracking_rms(met) if met is not None else dict(nothing))
              for ff, met in ((ff, metrics_by_ff.get(ff)) for ff in FEEDFORWARDS)}
     sat = saturation(base) if base is not None else dict(empty)
     return SeedResult(seed, rmse, track, dict(exit_codes), sat, tuple(notes))
@@ -215,12 +216,12 @@ def _fmt(iv: Mapping[str, Any] | None, digits: int = 2) -> str:
 
 def report_markdown(config: Mapping[str, Any], results: Sequence[SeedResult], agg: Mapping[str, Any],
                     figures: Sequence[str] = ()) -> str:
-    """The study's ``report.md``."""
+    """Return the study's ``report.md``."""
     lines = ["# FEM vs DBM across seeds", ""]
     lines.append(f"Rig `{config.get('rig')}`, seeds {', '.join(str(r.seed) for r in results)} "
-                 f"(K = {len(results)}), plant `{config.get('plant', 'physics')}`. Each seed: the identification "
-                 "experiment on that seed's rig, the SRIV fit, then the paper's move with feedforward "
-                 "none, fem and dbm. Values: mean [95 % Student-t interval] over the seeds.")
+                 f"(K = {len(results)}), plant `{config.get('plant', 'physics')}`. Each seed: the "
+                 "identification experiment on that seed's rig, the SRIV fit, then the paper's move "
+                 "with feedforward none, fem and dbm. Values: mean [95 % Student-t interval] over the seeds.")
     lines.append("")
     lines.append("## Conclusion")
     lines.append("")
@@ -238,8 +239,10 @@ def report_markdown(config: Mapping[str, Any], results: Sequence[SeedResult], ag
     lines += ["", "## Tracking RMS over the move (deg), by feedforward", "",
               "| joint | " + " | ".join(FEEDFORWARDS) + " |", "|---|" + "---|" * len(FEEDFORWARDS)]
     for j in JOINT_NAMES:
-        lines.append(f"| {j} | " + " | ".join(_fmt(agg["tracking_rms_deg"][ff][j]) for ff in FEEDFORWARDS) + " |")
-    lines += ["", "## Per seed", "", "| seed | exit none/fem/dbm | FEM RMSE measured (u) | DBM RMSE measured (u) | notes |",
+        cells = " | ".join(_fmt(agg["tracking_rms_deg"][ff][j]) for ff in FEEDFORWARDS)
+        lines.append(f"| {j} | {cells} |")
+    lines += ["", "## Per seed", "",
+              "| seed | exit none/fem/dbm | FEM RMSE measured (u) | DBM RMSE measured (u) | notes |",
               "|---|---|---|---|---|"]
     for r in results:
         fem = " / ".join(_num(r.input_rmse["measured"]["fem"][j]) for j in JOINT_NAMES)
@@ -256,8 +259,9 @@ def _num(x: float | None) -> str:
     return "—" if x is None else f"{x:.2f}"
 
 
-def study_json(config: Mapping[str, Any], results: Sequence[SeedResult], agg: Mapping[str, Any]) -> dict[str, Any]:
-    """The machine-readable study (``study.json``; strict JSON: no NaN or infinity)."""
+def study_json(config: Mapping[str, Any], results: Sequence[SeedResult],
+               agg: Mapping[str, Any]) -> dict[str, Any]:
+    """Return the machine-readable study (``study.json``; strict JSON: no NaN or infinity)."""
     doc = {"format": "armlab-study/1", "config": dict(config), "confidence": CONFIDENCE,
            "seeds": [{"seed": r.seed, "input_rmse": r.input_rmse, "tracking_rms_deg": r.tracking_rms,
                       "exit_codes": r.exit_codes, "saturated_fraction": r.saturation, "notes": list(r.notes)}

@@ -43,7 +43,7 @@ GRAPH_OK = (0, 3)
 
 
 def argument_parser() -> argparse.ArgumentParser:
-    """The study's options."""
+    """Build the study's option parser."""
     ap = argparse.ArgumentParser(
         prog="study", description="FEM vs DBM over K seeded simulated rigs: per seed, identify the DBM "
         "on the rig, then make the paper's move with feedforward none, fem and dbm; report means and "
@@ -155,7 +155,8 @@ def main(args: Sequence[str] | None = None) -> int:
     except GraphError as exc:
         print(f"error: study: {exc}", file=sys.stderr)
         return _exit(EXIT_USAGE, args)
-    out = Path(ns.out) if ns.out else Path("runs") / _dt.datetime.now(_dt.UTC).strftime("study_%Y%m%dT%H%M%SZ")
+    stamp = _dt.datetime.now(_dt.UTC).strftime("study_%Y%m%dT%H%M%SZ")
+    out = Path(ns.out) if ns.out else Path("runs") / stamp
     if (out / "study.json").exists():
         print(f"error: study: {out / 'study.json'} already exists; choose another --out", file=sys.stderr)
         return _exit(EXIT_USAGE, args)
@@ -182,7 +183,8 @@ def main(args: Sequence[str] | None = None) -> int:
         for i, seed in enumerate(seeds):
             if interrupted:
                 break
-            print(f"[study] seed {seed} ({i + 1}/{len(seeds)}), {time.monotonic() - t0:.0f} s so far", flush=True)
+            print(f"[study] seed {seed} ({i + 1}/{len(seeds)}), {time.monotonic() - t0:.0f} s so far",
+                  flush=True)
             results.append(run_seed(runner, exe, ns, seed, out))
     finally:
         for s, h in old.items():

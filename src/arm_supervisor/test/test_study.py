@@ -14,7 +14,7 @@ from arm_supervisor import study
 
 def metrics(fem: float, dbm: float, fem_plan: float | None = None, track: float = 1.0,
             measured: bool = True) -> dict:
-    """A compare report's move section with the given per-joint RMSEs (same on every joint)."""
+    """Return a compare report's move section with the given per-joint RMSEs (same on every joint)."""
     def pred(v: float) -> dict:
         return {j: {"n": 81, "rmse": v, "bias": 0.0, "r2": 0.5} for j in JOINT_NAMES}
 
@@ -84,8 +84,9 @@ def test_methods_are_kept_apart_and_tracking_is_per_feedforward() -> None:
 
 
 def test_report_and_json_are_complete_and_strict(tmp_path) -> None:
-    res = [study.seed_result(s, {"none": metrics(2.0 + s, 3.0 + s), "fem": metrics(0, 0), "dbm": metrics(0, 0)},
-                             {"none": 0, "fem": 0, "dbm": 3}, ["dbm: goal missed (exit 3)"]) for s in (1, 2)]
+    runs = {"fem": metrics(0, 0), "dbm": metrics(0, 0)}
+    res = [study.seed_result(s, {"none": metrics(2.0 + s, 3.0 + s), **runs}, {"none": 0, "fem": 0, "dbm": 3},
+                             ["dbm: goal missed (exit 3)"]) for s in (1, 2)]
     one = [study.seed_result(9, {"none": metrics(1.0, 1.0)}, {"none": 0})]
     for rs in (res, one):
         agg = study.aggregate(rs)
