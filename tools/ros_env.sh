@@ -6,3 +6,11 @@ if [ -z "${ROS_DOMAIN_ID:-}" ]; then
   export ROS_DOMAIN_ID=$(( ( $(id -u) % 100 ) + 1 ))
 fi
 export RMW_IMPLEMENTATION=${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}
+# The discovery range limits announcements, not who can connect: the Fast DDS profile binds the
+# UDP receive sockets to loopback only (arm_supervisor/config/fastdds_discovery.xml, docs/DEPLOY.md
+# for two hosts). A profile already set (e.g. the two-host one) is kept.
+if [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ] && [ "$RMW_IMPLEMENTATION" = rmw_fastrtps_cpp ]; then
+  _armlab_root=$(cd "$(dirname "${BASH_SOURCE[0]:-$0}")/.." && pwd)
+  export FASTRTPS_DEFAULT_PROFILES_FILE="$_armlab_root/src/arm_supervisor/config/fastdds_discovery.xml"
+  unset _armlab_root
+fi

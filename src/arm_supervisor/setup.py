@@ -34,6 +34,7 @@ setup(
             'bag = arm_supervisor.bag_cli:main',
             'compare = arm_supervisor.compare_cli:main',
             'graph = arm_supervisor.graph:main',
+            'dds_profile = arm_supervisor.ddsprofile:main',
         ],
     },
 )
