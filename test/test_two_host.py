@@ -60,6 +60,19 @@ def _ip(*args: str, netns_pid: int | None = None) -> None:
         raise RuntimeError(f"{' '.join(cmd)}: {res.stderr.strip()}")
 
 
+def host_profiles(tmp_path: Path) -> tuple[Path, Path]:
+    """The two-host profiles of A and B (``dds_profile --interface <own address>``)."""
+    from arm_supervisor.ddsprofile import allowed_addresses, main
+
+    paths = []
+    for name, addr in (("a", ADDR_A), ("b", ADDR_B)):
+        p = tmp_path / f"fastdds_{name}.xml"
+        assert main(["--interface", addr, "--out", str(p)]) == 0
+        assert allowed_addresses(p.read_text()) == ["127.0.0.1", addr]
+        paths.append(p)
+    return paths[0], paths[1]
+
+
 @pytest.fixture
 def host_b() -> Any:
     """A second network namespace joined to this one by a veth pair; yields the pid holding it."""
@@ -105,12 +118,11 @@ def test_bridge_on_host_b_rest_of_graph_on_host_a_makes_the_move(host_b: int, tm
     if problem is not None:
         pytest.fail(f"refusing to start a ROS process: {problem}", pytrace=False)
     env.update({"PYTHONUNBUFFERED": "1", "MPLBACKEND": "Agg", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
-    # the graph's Fast DDS profile (faster discovery announcements; discovery range unchanged), as
-    # `graph` gives its children: without it the recorder matched the remote bridge's /joint_states
-    # up to 1.3 s after the servo did in 1 of 3 runs and missed the first samples of the move
-    profile = graph.share_file("arm_supervisor", "config/fastdds_discovery.xml", env)
-    if profile is not None:
-        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(profile))
+    # each host's two-host Fast DDS profile (docs/DEPLOY.md): UDP on loopback and its own address
+    # on the link only, with the graph's discovery timing (without that timing the recorder matched
+    # the remote bridge's /joint_states up to 1.3 s after the servo did in 1 of 3 runs)
+    prof_a, prof_b = host_profiles(tmp_path)
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(prof_a)
     out = tmp_path / "run"
     ns = argparse.Namespace(
         plant="physics",
@@ -131,7 +143,7 @@ def test_bridge_on_host_b_rest_of_graph_on_host_a_makes_the_move(host_b: int, tm
                     spec.name,
                     ("nsenter", "-t", str(host_b), "-n", *spec.argv),
                     spec.kind,
-                    env={"ROS_STATIC_PEERS": ADDR_A},
+                    env={"ROS_STATIC_PEERS": ADDR_A, "FASTRTPS_DEFAULT_PROFILES_FILE": str(prof_b)},
                 )
             )
         else:  # host A
@@ -163,7 +175,7 @@ def test_bridge_on_host_b_rest_of_graph_on_host_a_makes_the_move(host_b: int, tm
     assert msgs.get("/clock"), "no /clock crossed from B"
 
 
-def test_host_b_cannot_be_reached_without_static_peers(host_b: int) -> None:
+def test_host_b_cannot_be_reached_without_static_peers(host_b: int, tmp_path: Path) -> None:
     """Control experiment: with the discovery range LOCALHOST and no ROS_STATIC_PEERS, B's talker
     is not heard in A (so the move above really went over the configured unicast peers)."""
     from arm_description.rosenv import network_env_problem
@@ -173,6 +185,9 @@ def test_host_b_cannot_be_reached_without_static_peers(host_b: int) -> None:
         pytest.fail("network rule not met", pytrace=False)
     env.pop("ROS_STATIC_PEERS", None)
     env["PYTHONUNBUFFERED"] = "1"
+    prof_a, prof_b = host_profiles(tmp_path)  # the deployed set-up: each host's two-host profile
+    env_a = {**env, "FASTRTPS_DEFAULT_PROFILES_FILE": str(prof_a)}
+    env_b = {**env, "FASTRTPS_DEFAULT_PROFILES_FILE": str(prof_b)}
     py = os.environ.get(
         "ARMLAB_PYTHON", str(Path(__file__).resolve().parents[1] / ".venv" / "bin" / "python")
     )
@@ -191,13 +206,13 @@ def test_host_b_cannot_be_reached_without_static_peers(host_b: int) -> None:
     )
     tp = subprocess.Popen(
         ["nsenter", "-t", str(host_b), "-n", py, "-c", talker],
-        env=env,
+        env=env_b,
         start_new_session=True,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
     try:
-        res = subprocess.run([py, "-c", listener], env=env, capture_output=True, text=True, timeout=60)
+        res = subprocess.run([py, "-c", listener], env=env_a, capture_output=True, text=True, timeout=60)
     finally:
         tp.kill()
         tp.wait(timeout=5)
@@ -205,7 +220,7 @@ def test_host_b_cannot_be_reached_without_static_peers(host_b: int) -> None:
     # and with the peers set, the same pair talks
     tp = subprocess.Popen(
         ["nsenter", "-t", str(host_b), "-n", py, "-c", talker],
-        env={**env, "ROS_STATIC_PEERS": ADDR_A},
+        env={**env_b, "ROS_STATIC_PEERS": ADDR_A},
         start_new_session=True,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -213,7 +228,7 @@ def test_host_b_cannot_be_reached_without_static_peers(host_b: int) -> None:
     try:
         res = subprocess.run(
             [py, "-c", listener],
-            env={**env, "ROS_STATIC_PEERS": ADDR_B},
+            env={**env_a, "ROS_STATIC_PEERS": ADDR_B},
             capture_output=True,
             text=True,
             timeout=60,
