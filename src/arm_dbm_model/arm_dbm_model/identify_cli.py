@@ -45,6 +45,10 @@ from .sriv import DataError, SrivResult, operating_point, sriv
 from .tf import ModelError
 
 MIN_SAMPLES = 50
+#: Largest n and m (``--structure``, ``--max-n``, ``--max-m``) and delay (samples) accepted: the
+#: paper's models have n <= 2, m = 1, d <= 4 and its search goes to [3, 3, 6].
+MAX_ORDER = 10
+MAX_DELAY = 50
 
 
 class UsageError(Exception):
@@ -162,6 +166,39 @@ def check_series(joint: str, u: np.ndarray, y: np.ndarray) -> None:
         raise UsageError(f"joint {joint!r}: constant output (y = {y[0]:g} deg in every sample)")
 
 
+def check_args(args: argparse.Namespace) -> None:
+    """Bounds of the numeric options (an absurd structure is refused before any data is read)."""
+    if not (math.isfinite(args.dt) and args.dt > 0):
+        raise UsageError(f"--dt: must be > 0, got {args.dt}")
+    if args.structure is not None:
+        n, m, d = args.structure
+        if not (0 <= n <= MAX_ORDER and 1 <= m <= MAX_ORDER and 0 <= d <= MAX_DELAY):
+            raise UsageError(
+                f"--structure {n} {m} {d}: need 0 <= n <= {MAX_ORDER}, 1 <= m <= {MAX_ORDER}, "
+                f"0 <= d <= {MAX_DELAY} (the paper's models are [2 1 1] .. [1 1 4])"
+            )
+    for opt, v, lo, hi in (("--max-n", args.max_n, 1, MAX_ORDER), ("--max-m", args.max_m, 1, MAX_ORDER),
+                           ("--max-delay", args.max_delay, 0, MAX_DELAY), ("--top", args.top, 1, 10_000)):
+        if not lo <= v <= hi:
+            raise UsageError(f"{opt} {v}: must lie in {lo}..{hi}")
+    if not 0 <= args.min_delay <= args.max_delay:
+        raise UsageError(f"--min-delay {args.min_delay}: must lie in 0..--max-delay ({args.max_delay})")
+    if not (math.isfinite(args.rt2_tol) and 0 <= args.rt2_tol <= 1):
+        raise UsageError(f"--rt2-tol {args.rt2_tol}: must lie in 0..1")
+
+
+def check_joints(names: Sequence[str], where: str) -> None:
+    """Refuse joint names that are not the arm's, listing the valid ones."""
+    if not names:
+        raise UsageError(f"{where}: no joint names given (valid names: {', '.join(JOINT_NAMES)})")
+    bad = [j for j in names if j not in JOINT_NAMES]
+    if bad:
+        raise UsageError(
+            f"{where}: {', '.join(repr(j) for j in bad)} not a joint of the arm "
+            f"(valid names: {', '.join(JOINT_NAMES)})"
+        )
+
+
 def sdp_terms_for(joint: str) -> tuple[tuple[int, int, int], list[SDPTermSpec], list[SDPTermSpec]]:
     """Return the SDP layout (structure and state terms) of Table 2's model of ``joint``."""
     table = load_models()
@@ -247,11 +284,10 @@ def build_parser() -> argparse.ArgumentParser:
 def run(argv: Sequence[str] | None = None) -> int:
     """Parse, identify, write; raises UsageError for bad input."""
     args = build_parser().parse_args(argv)
-    if not (math.isfinite(args.dt) and args.dt > 0):
-        raise UsageError(f"--dt: must be > 0, got {args.dt}")
-    if not 0 <= args.min_delay <= args.max_delay:
-        raise UsageError(f"--min-delay {args.min_delay}: must lie in 0..--max-delay ({args.max_delay})")
+    check_args(args)
     joints = [j.strip() for j in args.joints.split(",") if j.strip()] if args.joints else None
+    if args.joints is not None:
+        check_joints(joints or [], "--joints")
     data = Path(args.data)
     if not data.exists():
         raise UsageError(f"{data}: no such file or directory")
@@ -265,6 +301,7 @@ def run(argv: Sequence[str] | None = None) -> int:
     else:
         series = read_csv(data, joints)
         source = f"CSV {data.name}"
+    check_joints(list(series), "the data")
     for j, (u, y) in series.items():
         check_series(j, u, y)
     if args.coordinates == "motor":
@@ -276,10 +313,6 @@ def run(argv: Sequence[str] | None = None) -> int:
         )
         series = {j: (series[j][0], ys[:, c]) for c, j in enumerate(names)}
         print("motor coordinates: y = the absolute angle each motor drives (q = th2+th3 for the elbow ...)")
-    if args.structure is not None:
-        n, m, d = args.structure
-        if n < 0 or m < 1 or d < 0:
-            raise UsageError(f"--structure: need n >= 0, m >= 1, d >= 0, got {args.structure}")
     form = "absolute" if args.absolute else "deviation"
     joint_models: dict[str, JointModels] = {}
     figs = {}
@@ -387,6 +420,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return run(argv if argv is not None else sys.argv[1:])
     except UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except (DataError, ModelError) as exc:  # e.g. a fitted model whose simulation diverges
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -29,8 +29,12 @@ with ``y_k = -a1 y_{k-1} - ... + b1 u_{k-d} + ... + bm u_{k-d-m+1}``. The keys t
   ``c0 + c2 u_{k-1}^2``; optional ``rt2``, ``se`` (standard errors of the coefficients in
   file order), ``condition`` (identifiability condition number), ``sigma2``, ``n_samples``.
 
-Unknown keys inside a joint are refused (a typo must not silently drop a model). Errors
-raise :class:`ModelFileError` naming the file and the key path.
+Unknown keys inside a joint are refused (a typo must not silently drop a model), and so are
+joint names that are not the arm's (``wirst``: the message lists the valid names). A file may
+hold a subset of the joints (``dbm_identify --joints slew`` writes one); a consumer that needs
+every joint asks for them (``require_joints``: the DBM feedforward node needs all four), and a
+file without one of them is refused on load naming the missing joint. Errors raise
+:class:`ModelFileError` naming the file and the key path.
 
 This module knows nothing of ROS.
 """
@@ -258,8 +262,10 @@ def _sdp_from(d: Any, where: str, dt: float) -> tuple[SDPModel, dict[str, Any]]:
         raise ModelFileError(f"{where}: {exc}") from None
 
 
-def models_from_dict(data: Any, source: str = "<dict>") -> ModelSet:
-    """Validate a parsed model file."""
+def models_from_dict(
+    data: Any, source: str = "<dict>", require_joints: Sequence[str] | None = None
+) -> ModelSet:
+    """Validate a parsed model file; ``require_joints``: joints it must have models for."""
     if not isinstance(data, dict):
         raise ModelFileError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
     _check_keys(data, TOP_KEYS, source)
@@ -278,6 +284,18 @@ def models_from_dict(data: Any, source: str = "<dict>") -> ModelSet:
     joints_raw = data.get("joints")
     if not isinstance(joints_raw, dict) or not joints_raw:
         raise ModelFileError(f"{source}: joints: expected a non-empty mapping of joint name -> models")
+    unknown = [str(n) for n in joints_raw if n not in JOINT_NAMES]
+    if unknown:
+        raise ModelFileError(
+            f"{source}: joints: {', '.join(repr(n) for n in unknown)} not a joint of the arm "
+            f"(valid names: {', '.join(JOINT_NAMES)})"
+        )
+    missing = [j for j in (require_joints or ()) if j not in joints_raw]
+    if missing:
+        raise ModelFileError(
+            f"{source}: joints: no models for {', '.join(repr(j) for j in missing)} "
+            f"(needed: {', '.join(require_joints or ())}; the file has {', '.join(map(str, joints_raw))})"
+        )
     joints: dict[str, JointModels] = {}
     for name, jd in joints_raw.items():
         where = f"{source}: joints.{name}"
@@ -310,8 +328,8 @@ def models_from_dict(data: Any, source: str = "<dict>") -> ModelSet:
     return ModelSet(joints, dt, units_s, dict(prov), str(form), str(coords))
 
 
-def load_models(path: str | Path | None = None) -> ModelSet:
-    """Read a model file (default: the shipped Table 2 file)."""
+def load_models(path: str | Path | None = None, require_joints: Sequence[str] | None = None) -> ModelSet:
+    """Read a model file (default: the shipped Table 2 file); see :func:`models_from_dict`."""
     p = Path(path) if path is not None else default_models_path()
     try:
         text = p.read_text()
@@ -321,7 +339,7 @@ def load_models(path: str | Path | None = None) -> ModelSet:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ModelFileError(f"{p}: not valid YAML ({exc})") from None
-    return models_from_dict(data, str(p))
+    return models_from_dict(data, str(p), require_joints)
 
 
 def _flow_list(v: list[float]) -> list[float]:

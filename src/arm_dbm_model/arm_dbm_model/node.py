@@ -1,6 +1,7 @@
 """``dbm_feedforward``: the inverted DBM as a feedforward node (thin shell around feedforward.py).
 
-Parameters: ``models_file`` (default: the shipped Table 2 file), ``model`` (``linear`` | ``sdp``),
+Parameters: ``models_file`` (default: the shipped Table 2 file; it must hold models for all four
+joints, a file without one is refused naming it, exit 2), ``model`` (``linear`` | ``sdp``),
 ``position_tolerance_deg`` (0.05: how far a reference may be from the plan).
 
 Subscribes ``/arm/planned_trajectory`` (latched; positions converted from rad to degrees, the
@@ -28,7 +29,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from arm_description.interfaces import DBM_FEEDFORWARD, PLANNED_TRAJECTORY, REFERENCE
+from arm_description.interfaces import DBM_FEEDFORWARD, JOINT_NAMES, PLANNED_TRAJECTORY, REFERENCE
 from arm_description.ros_common import ParameterFailure, control_qos, init_ros, latched_qos, parameter_errors
 
 from .feedforward import FeedforwardPlanner
@@ -52,7 +53,7 @@ class DbmFeedforwardNode(Node):
         path = str(self.get_parameter("models_file").value) or str(default_models_path())
         kind = str(self.get_parameter("model").value)
         tol = float(self.get_parameter("position_tolerance_deg").value)
-        models = load_models(path)
+        models = load_models(path, require_joints=JOINT_NAMES)  # the feedforward drives all four
         self.planner = FeedforwardPlanner(models, kind, position_tol_deg=tol)
         self.get_logger().info(f"models {path} ({kind}), joints {list(self.planner.joints)}")
         self.pub = self.create_publisher(JointState, DBM_FEEDFORWARD, control_qos())

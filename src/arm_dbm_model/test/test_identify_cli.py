@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -194,3 +196,76 @@ def test_min_delay_out_of_range_is_a_usage_error(tmp_path: Path, capsys: pytest.
     assert code == 2
     assert "--min-delay 5" in capsys.readouterr().err
     assert not (tmp_path / "m.yaml").exists()
+
+
+def _slew_csv(tmp_path: Path) -> Path:
+    u, y, _ = simulate(MODELS["slew"])
+    csv = tmp_path / "d.csv"
+    write_csv(csv, {"slew": (u, y)})
+    return csv
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["--structure", "50", "50", "50"], "--structure 50 50 50: need 0 <= n <= 10"),
+        (["--structure", "0", "0", "0"], "--structure 0 0 0: need"),
+        (["--structure", "-1", "1", "1"], "--structure -1 1 1: need"),
+        (["--structure", "2", "1", "-3"], "--structure 2 1 -3: need"),
+        (["--structure", "2", "1", "400"], "0 <= d <= 50"),
+        (["--max-n", "0"], "--max-n 0: must lie in 1..10"),
+        (["--max-m", "-2"], "--max-m -2: must lie in 1..10"),
+        (["--max-delay", "1000"], "--max-delay 1000: must lie in 0..50"),
+        (["--top", "0"], "--top 0: must lie in 1.."),
+        (["--rt2-tol", "nan"], "--rt2-tol nan: must lie in 0..1"),
+        (["--dt", "0"], "--dt: must be > 0"),
+    ],
+)
+def test_absurd_numeric_options_are_usage_errors(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], match: str
+) -> None:
+    """Expected: exit 2, one ``error:`` line naming the option and its bounds, nothing written."""
+    out = tmp_path / "m.yaml"
+    assert main([str(_slew_csv(tmp_path)), "--out", str(out), *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and match in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_structure_50_50_50_exits_2_without_a_traceback(tmp_path: Path, ros2_exe: Any) -> None:
+    """The installed executable, as the issue ran it: a raw traceback before, exit 2 and one line now."""
+    out = tmp_path / "m.yaml"
+    res = subprocess.run(
+        [ros2_exe("arm_dbm_model", "dbm_identify"), str(_slew_csv(tmp_path)), "--out", str(out),
+         "--structure", "50", "50", "50"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert res.returncode == 2, res.stderr
+    assert "Traceback" not in res.stderr and res.stderr.startswith("error: --structure 50 50 50")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("joints", ["wirst", "slew,wirst", ","])
+def test_joints_that_are_not_the_arms_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], joints: str
+) -> None:
+    out = tmp_path / "m.yaml"
+    assert main([str(_slew_csv(tmp_path)), "--out", str(out), "--joints", joints]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --joints: ") and "valid names: slew, shoulder, elbow, wrist" in err
+    assert ("'wirst' not a joint of the arm" in err) == ("wirst" in joints)
+    assert not out.exists()
+
+
+def test_a_joint_column_that_is_not_the_arms_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A CSV whose header names ``wirst``: refused, not written as a model of a joint that does not exist."""
+    u, y, _ = simulate(MODELS["wrist"])
+    csv = tmp_path / "typo.csv"
+    write_csv(csv, {"wirst": (u, y)})
+    out = tmp_path / "m.yaml"
+    assert main([str(csv), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "the data: 'wirst' not a joint of the arm (valid names: slew, shoulder, elbow, wrist)" in err
+    assert not out.exists()

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from arm_dbm_model.models_io import ModelFileError, load_models, models_from_dict, save_models
+from arm_dbm_model.models_io import ModelFileError, default_models_path, load_models, models_from_dict, save_models
 
 
 def test_table2_file() -> None:
@@ -76,3 +76,24 @@ def test_unreadable(tmp_path: Path) -> None:
     bad.write_text("joints: [unclosed")
     with pytest.raises(ModelFileError, match="not valid YAML"):
         load_models(bad)
+
+
+def test_joint_names_that_are_not_the_arms_are_refused() -> None:
+    data = {"joints": {"wirst": {"linear": {"structure": [1, 1, 1], "a": [-0.9], "b": [0.1]}}}}
+    with pytest.raises(ModelFileError, match=r"f.yaml: joints: 'wirst' not a joint of the arm "
+                       r"\(valid names: slew, shoulder, elbow, wrist\)"):
+        models_from_dict(data, "f.yaml")
+
+
+def test_required_joints_missing_are_named_and_a_subset_file_loads_otherwise(tmp_path: Path) -> None:
+    """A file without ``slew``: fine for dbm_identify's output, refused where all four are required."""
+    raw = yaml.safe_load(default_models_path().read_text())
+    del raw["joints"]["slew"]
+    p = tmp_path / "no_slew.yaml"
+    p.write_text(yaml.safe_dump(raw, sort_keys=False))
+    assert sorted(load_models(p).joints) == ["elbow", "shoulder", "wrist"]
+    with pytest.raises(ModelFileError, match=r"no_slew.yaml: joints: no models for 'slew' \(needed: slew, "
+                       r"shoulder, elbow, wrist; the file has shoulder, elbow, wrist\)"):
+        load_models(p, require_joints=("slew", "shoulder", "elbow", "wrist"))
+    assert sorted(load_models(require_joints=("slew", "shoulder", "elbow", "wrist")).joints) == [
+        "elbow", "shoulder", "slew", "wrist"]

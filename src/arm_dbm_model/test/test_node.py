@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -120,3 +121,28 @@ def test_node_bad_parameters(
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 2
     assert "error: dbm_feedforward:" in out and match in out
+
+
+@pytest.mark.parametrize("case", ["no_slew", "wirst"])
+def test_node_refuses_a_models_file_without_all_four_joints(
+    ros2_exe: Callable[[str, str], str], ros_process: Callable[..., Any], tmp_path: Path, case: str
+) -> None:
+    """A models file without ``slew`` (or with ``wirst`` for ``wrist``): exit 2 naming the joint."""
+    import yaml
+
+    from arm_dbm_model.models_io import default_models_path
+
+    raw = yaml.safe_load(default_models_path().read_text())
+    if case == "no_slew":
+        del raw["joints"]["slew"]
+        match = "joints: no models for 'slew'"
+    else:
+        raw["joints"]["wirst"] = raw["joints"].pop("wrist")
+        match = "'wirst' not a joint of the arm (valid names: slew, shoulder, elbow, wrist)"
+    models = tmp_path / f"{case}.yaml"
+    models.write_text(yaml.safe_dump(raw))
+    proc = ros_process([ros2_exe("arm_dbm_model", "dbm_feedforward"), "--ros-args", "-p",
+                        f"models_file:={models}"])
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 2, out
+    assert "error: dbm_feedforward:" in out and match in out and "Traceback" not in out
