@@ -123,3 +123,22 @@ def test_frontend_forwards_sigterm_to_the_executable_and_keeps_its_status(tmp_pa
     proc.send_signal(signal.SIGTERM)  # only the front-end's PID, not its process group
     assert proc.wait(timeout=20) == 5
     assert marker.read_text() == "term"
+
+
+def test_frontend_gives_executables_the_loopback_dds_profile_unless_one_is_set(tmp_path: Path) -> None:
+    """``ros2 run`` / ``topic`` / ``bag`` from a shell without tools/ros_env.sh still bind DDS to loopback."""
+    pre = tmp_path / "prefix"
+    (pre / "share/ament_index/resource_index/packages").mkdir(parents=True)
+    (pre / "share/ament_index/resource_index/packages/envdump").write_text("")
+    exe = pre / "lib/envdump/envdump"
+    exe.parent.mkdir(parents=True)
+    exe.write_text("#!/bin/sh\necho \"profile=$FASTRTPS_DEFAULT_PROFILES_FILE\"\n")
+    exe.chmod(0o755)
+    env = {k: v for k, v in os.environ.items() if k != "FASTRTPS_DEFAULT_PROFILES_FILE"}
+    env["AMENT_PREFIX_PATH"] = f"{pre}{os.pathsep}{env.get('AMENT_PREFIX_PATH', '')}"
+    out = frontend("run", "envdump", "envdump", env=env)
+    assert out.returncode == 0, out.stderr
+    shipped = install_prefix("arm_supervisor") / "share/arm_supervisor/config/fastdds_discovery.xml"
+    assert out.stdout.strip() == f"profile={shipped}" and shipped.is_file()
+    out = frontend("run", "envdump", "envdump", env={**env, "FASTRTPS_DEFAULT_PROFILES_FILE": "/x/two.xml"})
+    assert out.stdout.strip() == "profile=/x/two.xml"
