@@ -60,13 +60,18 @@ LISTENER = (
     "end = time.monotonic() + float(sys.argv[2])\nwhile time.monotonic() < end:\n"
     "    rclpy.spin_once(n, timeout_sec=0.1)\nprint('received', len(got), flush=True)\n"
 )
-#: From C: one datagram to each port of ADDR_A; "refused" (ICMP port unreachable) or "accepted".
+#: From C: datagrams to each port of ADDR_A (three rounds, 0.7 s apart); "refused" when an ICMP
+#: port-unreachable came back (nothing bound there), else "accepted".
 UDP_PROBE = (
-    "import json, socket, sys\nres = {}\nfor port in map(int, sys.argv[2:]):\n"
-    "    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)\n    s.settimeout(0.5)\n"
-    "    s.connect((sys.argv[1], port))\n    try:\n        s.send(b'armlab-probe')\n        s.recv(64)\n"
-    "        res[port] = 'accepted'\n    except ConnectionRefusedError:\n        res[port] = 'refused'\n"
-    "    except socket.timeout:\n        res[port] = 'accepted'\n    s.close()\nprint(json.dumps(res))\n"
+    "import json, socket, sys, time\nports = [int(p) for p in sys.argv[2:]]\nsocks = {}\n"
+    "for p in ports:\n    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)\n"
+    "    s.connect((sys.argv[1], p))\n    socks[p] = s\nres = {p: 'accepted' for p in ports}\n"
+    "for _ in range(3):\n    for p, s in socks.items():\n        try:\n"
+    "            s.send(b'armlab-probe')\n        except ConnectionRefusedError:\n"
+    "            res[p] = 'refused'\n    time.sleep(0.7)\n    for p, s in socks.items():\n        try:\n"
+    "            s.recv(64, socket.MSG_DONTWAIT)\n        except ConnectionRefusedError:\n"
+    "            res[p] = 'refused'\n        except BlockingIOError:\n            pass\n"
+    "print(json.dumps(res))\n"
 )
 #: The discovery timing of the shipped profile without its transport part: the negative control.
 CONTROL_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
@@ -192,10 +197,11 @@ def scenario(
     env_a = {"FASTRTPS_DEFAULT_PROFILES_FILE": str(profile_a), "PYTHONUNBUFFERED": "1"}
     env_c = {"FASTRTPS_DEFAULT_PROFILES_FILE": str(profile_c), "PYTHONUNBUFFERED": "1",
              "ROS_STATIC_PEERS": ADDR_A}
-    a_talk = ros_process([py, "-c", TALKER, "/probe_from_a", "12"], env=env_a)
-    a_listen = ros_process([py, "-c", LISTENER, "/probe_from_c", "11"], env=env_a)
-    c_talk = ros_process([*in_c, py, "-c", TALKER, "/probe_from_c", "12"], env=env_c)
-    c_listen = ros_process([*in_c, py, "-c", LISTENER, "/probe_from_a", "11"], env=env_c)
+    # the talkers outlive the measurements (stopped by the fixture); the listeners count for 16 s
+    a_talk = ros_process([py, "-c", TALKER, "/probe_from_a", "60"], env=env_a)
+    a_listen = ros_process([py, "-c", LISTENER, "/probe_from_c", "16"], env=env_a)
+    ros_process([*in_c, py, "-c", TALKER, "/probe_from_c", "60"], env=env_c)
+    c_listen = ros_process([*in_c, py, "-c", LISTENER, "/probe_from_a", "16"], env=env_c)
     time.sleep(6.0)  # both sides up, discovery announcements sent, matching (if any) done
     socks = {p.pid: udp_sockets(p.pid) for p in (a_talk, a_listen)}
     shm = {p.pid: any("/dev/shm/fastrtps_" in ln for ln in Path(f"/proc/{p.pid}/maps").read_text().splitlines())
