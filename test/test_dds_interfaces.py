@@ -204,8 +204,7 @@ def scenario(
     c_listen = ros_process([*in_c, py, "-c", LISTENER, "/probe_from_a", "16"], env=env_c)
     time.sleep(6.0)  # both sides up, discovery announcements sent, matching (if any) done
     socks = {p.pid: udp_sockets(p.pid) for p in (a_talk, a_listen)}
-    shm = {p.pid: any("/dev/shm/fastrtps_" in ln for ln in Path(f"/proc/{p.pid}/maps").read_text().splitlines())
-           for p in (a_talk, a_listen)}
+    shm = {p.pid: "/dev/shm/fastrtps_" in Path(f"/proc/{p.pid}/maps").read_text() for p in (a_talk, a_listen)}
     domain = int(ros_env["ROS_DOMAIN_ID"])
     recv_ports = sorted({s["port"] for ss in socks.values() for s in ss
                          if s["port"] in dds_ports(domain) or s["port"] not in ephemeral_range()})
@@ -270,7 +269,8 @@ def test_without_the_allowlist_dds_listens_on_every_interface_and_the_third_host
     control.write_text(CONTROL_PROFILE)
     r = scenario(host_c, ros_process, ros_env, control, control)
     dds = dds_ports(r["domain"])
-    wild = [s for ss in r["sockets"].values() for s in ss if s["port"] in dds and s["addr"] in ("0.0.0.0", "::")]
+    wild = [s for ss in r["sockets"].values() for s in ss
+            if s["port"] in dds and s["addr"] in ("0.0.0.0", "::")]
     assert wild, r["sockets"]
     assert any(r["probe"][str(s["port"])] == "accepted" for s in wild), r["probe"]
     assert r["counts"]["a_heard_c"] > 10 and r["counts"]["c_heard_a"] > 10, r["counts"]

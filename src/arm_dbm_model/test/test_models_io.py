@@ -7,7 +7,13 @@ from pathlib import Path
 import pytest
 import yaml
 
-from arm_dbm_model.models_io import ModelFileError, default_models_path, load_models, models_from_dict, save_models
+from arm_dbm_model.models_io import (
+    ModelFileError,
+    default_models_path,
+    load_models,
+    models_from_dict,
+    save_models,
+)
 
 
 def test_table2_file() -> None:

@@ -23,8 +23,9 @@ def test_shipped_file_is_the_generated_loopback_profile() -> None:
     assert text == profile_xml(), "config/fastdds_discovery.xml differs from ddsprofile.profile_xml()"
     assert allowed_addresses(text) == ["127.0.0.1"]
     root = ET.fromstring(text.split("?>", 1)[1])
+    part = root.find(f"{NS}participant")
     rtps = root.find(f"{NS}participant/{NS}rtps")
-    assert rtps is not None and root.find(f"{NS}participant").get("is_default_profile") == "true"  # type: ignore[union-attr]
+    assert part is not None and rtps is not None and part.get("is_default_profile") == "true"
     # the builtin transports (every interface) are off; the one user transport is the allowlisted UDPv4
     assert rtps.findtext(f"{NS}useBuiltinTransports") == "false"
     ids = [e.text for e in rtps.iter(f"{NS}transport_id")]
@@ -77,4 +78,5 @@ def test_ros_env_exports_the_shipped_profile_and_keeps_one_already_set() -> None
     assert got["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     assert _ros_env({**base, "FASTRTPS_DEFAULT_PROFILES_FILE": "/x/two_host.xml"})[
         "FASTRTPS_DEFAULT_PROFILES_FILE"] == "/x/two_host.xml"
-    assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in _ros_env({**base, "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"})
+    cyclone = _ros_env({**base, "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"})
+    assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in cyclone
