@@ -36,6 +36,7 @@ setup(
             'graph = arm_supervisor.graph:main',
             'study = arm_supervisor.study_cli:main',
             'foxglove_bridge = arm_supervisor.foxglove_node:main',
+            'dds_profile = arm_supervisor.ddsprofile:main',
         ],
     },
 )
