@@ -9,6 +9,20 @@ Each sample k (stamp t_k), in this order (DESIGN.md section 2 / ros2_control rea
 
 Lockstep: :meth:`Bridge.command_for` tells the node whether the command stamped t_k is in.
 Real time: the newest valid command not older than the last applied one is used.
+
+Which commands may be applied at sample k (stamp t_k): a command stamped s with
+
+* ``s <= t_k`` (none from the future),
+* ``s > `` the stamp of the last applied command (none applied twice, none older),
+* ``s >= t_k - command_max_age`` (default one sample period: the command of this sample or of
+  the previous one; a command older than its sample's window is never applied),
+* ``s >= `` the *floor*: the stamp of the sample at which the bridge last changed state
+  (activation, deactivation, e-stop, reset, watchdog trip). A command stamped before the bridge
+  was (re)activated or re-armed, e.g. one replayed from an old bag or one delayed past a watchdog
+  trip, cannot drive the arm.
+
+Others are ignored and counted (``ignored_commands``; the old ones also in ``stale_commands``).
+The lockstep handshake's command is stamped exactly t_k, so it always qualifies.
 """
 
 from __future__ import annotations
@@ -46,6 +60,7 @@ class Counters:
     commands: int = 0
     bad_commands: int = 0
     ignored_commands: int = 0
+    stale_commands: int = 0  # ignored because older than the window or than the floor
     watchdog_misses: int = 0
     limit_clamps: int = 0
     io_errors: int = 0
@@ -56,8 +71,12 @@ class Bridge:
     """Backend + calibration + safety: one sample at a time."""
 
     def __init__(self, backend: Backend, calibration: Calibration, arm: ArmParams,
-                 safety: SafetyConfig | None = None) -> None:
-        """Wire the parts; call :meth:`open` next."""
+                 safety: SafetyConfig | None = None, command_max_age: float | None = None) -> None:
+        """Wire the parts; call :meth:`open` next.
+
+        ``command_max_age`` (s, default one sample period): a command stamped more than this before
+        the current sample is ignored.
+        """
         self.backend = backend
         self.cal = calibration
         self.arm = arm
@@ -70,6 +89,12 @@ class Bridge:
         self.pending: Command | None = None
         self._held = np.zeros(4)  # the last applied command, held for one missed sample
         self.last_applied_stamp = -1
+        age = self.dt if command_max_age is None else float(command_max_age)
+        if not (math.isfinite(age) and age >= 0.0):
+            raise ValueError(f"command_max_age: must be a finite number >= 0 s, got {command_max_age!r}")
+        self.max_age_ns = round(age * 1e9)
+        self.floor_ns = -1  # commands stamped before this are ignored (moved on every state change)
+        self._transitions = 0
         self.prev_position: np.ndarray | None = None
         self.last: Sample | None = None
         self.fault = ""  # a present (not latched) fault, e.g. a pot at a rail
@@ -106,23 +131,42 @@ class Bridge:
             return False, f"fault present: {self.fault}"
         self.pending = None
         self._held = np.zeros(4)
-        return self.safety.activate()
+        result = self.safety.activate()
+        self._sync_floor()
+        return result
 
     def deactivate(self) -> tuple[bool, str]:
         """Service /arm/deactivate: outputs neutral at once."""
         ok, msg = self.safety.deactivate()
         self._neutral()
+        self._sync_floor()
         return ok, msg
 
     def estop(self, reason: str = "e-stop requested") -> tuple[bool, str]:
         """Service /arm/estop: latch and go neutral at once."""
         self.safety.estop(reason)
         self._neutral()
+        self._sync_floor()
         return True, f"e-stop latched: {self.safety.reason}"
 
     def reset(self) -> tuple[bool, str]:
         """Service /arm/reset."""
-        return self.safety.reset(self.fault or None)
+        result = self.safety.reset(self.fault or None)
+        self._sync_floor()
+        return result
+
+    def _sync_floor(self) -> None:
+        """After any state change, move the floor to the current sample (older commands never apply)."""
+        if self.safety.transitions != self._transitions:
+            self._transitions = self.safety.transitions
+            self.floor_ns = max(self.floor_ns, self.stamp_ns)
+            if self.pending is not None and self.pending.stamp_ns < self.floor_ns:
+                self.pending = None
+
+    def _too_old(self, stamp_ns: int) -> bool:
+        """Return True if a command stamped ``stamp_ns`` may not be applied at the current sample."""
+        return (stamp_ns <= self.last_applied_stamp or stamp_ns < self.floor_ns
+                or stamp_ns < self.stamp_ns - self.max_age_ns)
 
     @property
     def state(self) -> State:
@@ -143,6 +187,7 @@ class Bridge:
             self.safety.estop(f"I/O error on read: {exc}")
             self._neutral()
             self.fault = f"read failed: {exc}"
+            self._sync_floor()
             return None
         rails = self.cal.rails(volts)
         if rails:
@@ -151,6 +196,7 @@ class Bridge:
             self._neutral()
         else:
             self.fault = ""
+        self._sync_floor()
         position = self.cal.angles(volts)
         # a railed joint keeps its last good angle so the published state stays finite
         if rails and self.prev_position is not None:
@@ -173,10 +219,15 @@ class Bridge:
             self.counters.bad_commands += 1
             self.safety.estop(f"bad command: {exc}")
             self._neutral()
+            self._sync_floor()
             return False
         self.safety.note_command(cmd)
-        if cmd.stamp_ns <= self.last_applied_stamp or cmd.stamp_ns > self.stamp_ns:
-            self.counters.ignored_commands += 1  # stale or from the future
+        if cmd.stamp_ns > self.stamp_ns:
+            self.counters.ignored_commands += 1  # from the future
+            return False
+        if self._too_old(cmd.stamp_ns):
+            self.counters.ignored_commands += 1
+            self.counters.stale_commands += 1
             return False
         self.counters.commands += 1
         if self.pending is None or cmd.stamp_ns >= self.pending.stamp_ns:
@@ -194,6 +245,11 @@ class Bridge:
         if self.safety.state in (State.ACTIVE, State.WATCHDOG):
             cmd = self.pending
             self.pending = None
+            if cmd is not None and self._too_old(cmd.stamp_ns):
+                # submitted in time, but this sample came before it was applied (outside its window now)
+                self.counters.ignored_commands += 1
+                self.counters.stale_commands += 1
+                cmd = None
             if cmd is not None and not timeout:
                 self.safety.fresh()
                 self.last_applied_stamp = cmd.stamp_ns
@@ -220,8 +276,10 @@ class Bridge:
             self.counters.io_errors += 1
             self.safety.estop(f"I/O error on write: {exc}")
             self._neutral()
+            self._sync_floor()
             return np.zeros(4)
         self.applied = u
+        self._sync_floor()
         return u
 
     def cycle(self, stamp_ns: int, command: tuple[Sequence[str], Sequence[float]] | None = None,

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from arm_description.bounds import Bound, BoundError, check_value
 from arm_description.params import ArmParams, ParameterError, load_arm
 
 from .backend import Backend, BackendConfigError
@@ -23,6 +24,24 @@ PLANTS = ("physics", "table2")
 TIMINGS = ("realtime", "lockstep")
 #: the paper move's start pose theta (deg), DESIGN.md section 4
 PAPER_START_DEG = (0.0, -5.79, -62.46, -19.25)
+#: the longest the bridge may go on without a valid command, or overrunning, before it reacts (s)
+MAX_REACTION_S = 0.5
+
+#: every safety-relevant knob of the bridge (node parameters of the same names; docs/DAQ.md).
+#: Checked by the node when it declares them and by :func:`check` for :class:`Settings`.
+BOUNDS: dict[str, Bound] = {
+    "rate": Bound(2.0, 2000.0, "Hz"),
+    "limit_margin_deg": Bound(0.0, 20.0, "deg"),
+    "stop_time": Bound(0.0, 10.0, "s"),
+    "watchdog_samples": Bound(1, 1000, "samples", integer=True),
+    "overrun_limit": Bound(1, 1000, "samples", integer=True),
+    "lockstep_timeout": Bound(0.0, 10.0, "s", lo_open=True),
+    "physics_dt": Bound(1e-5, 0.5, "s"),
+    "command_max_age": Bound(0.0, MAX_REACTION_S, "s"),
+    "command_deadline": Bound(0.0, 1.0, "of the sample period", lo_open=True, hi_open=True),
+    "discovery_wait": Bound(0.1, 10.0, "s"),
+    "pot_noise_volts": Bound(0.0, 0.5, "V"),
+}
 
 
 @dataclass
@@ -52,6 +71,7 @@ class Settings:
     limit_margin_deg: float = 2.0
     stop_time: tuple[float, ...] = SafetyConfig.stop_time
     lockstep_timeout: float = 1.0
+    command_max_age: float | None = None  # s; None: one sample period
     labjack_ip: str = ""
     nidaqmx_device: str = "Dev1"
     extra: dict[str, Any] = field(default_factory=dict)
@@ -80,13 +100,33 @@ def load_arm_for(s: Settings) -> ArmParams:
             arm = arm.with_supply_voltage(s.supply_voltage)
     except ParameterError as exc:
         raise BackendConfigError(str(exc)) from None
-    if not (math.isfinite(s.rate) and s.rate > 0):
-        raise BackendConfigError(f"rate: must be > 0, got {s.rate!r}")
+    _bounded("rate", s.rate)
     return replace(arm, sample_time=1.0 / s.rate)
 
 
+def _bounded(key: str, value: Any) -> None:
+    try:
+        check_value(key, value, BOUNDS)
+    except BoundError as exc:
+        raise BackendConfigError(str(exc)) from None
+
+
 def check(s: Settings) -> None:
-    """Validate the choices (raises BackendConfigError naming the key)."""
+    """Validate the choices and bounds (raises BackendConfigError naming the key and the range)."""
+    for key in ("rate", "limit_margin_deg", "stop_time", "watchdog_samples", "overrun_limit",
+                "lockstep_timeout", "physics_dt", "pot_noise_volts"):
+        _bounded(key, getattr(s, key))
+    if s.command_max_age is not None:
+        _bounded("command_max_age", s.command_max_age)
+    period = 1.0 / s.rate
+    for key in ("watchdog_samples", "overrun_limit"):
+        n = int(getattr(s, key))
+        if n * period > MAX_REACTION_S + 1e-12:
+            raise BackendConfigError(
+                f"{key}: {n} samples at {s.rate:g} Hz is {n * period:g} s; at most {MAX_REACTION_S:g} s "
+                f"(here at most {max(0, math.floor(MAX_REACTION_S * s.rate + 1e-9))} samples)")
+    if s.backend == "sim" and s.plant == "physics" and s.physics_dt > period + 1e-12:
+        raise BackendConfigError(f"physics_dt: must be <= the sample period {period:g} s, got {s.physics_dt!r}")
     _choice("backend", s.backend, BACKENDS)
     _choice("plant", s.plant, PLANTS)
     _choice("timing", s.timing, TIMINGS)
@@ -99,12 +139,6 @@ def check(s: Settings) -> None:
             f"input_delay: need 4 whole numbers of samples >= 0, got {list(s.input_delay)}")
     if s.timing == "lockstep" and s.backend != "sim":
         raise BackendConfigError(f"timing: lockstep needs the simulated backend, got backend {s.backend!r}")
-    if not (math.isfinite(s.lockstep_timeout) and s.lockstep_timeout > 0):
-        raise BackendConfigError(f"lockstep_timeout: must be > 0 s, got {s.lockstep_timeout!r}")
-    if s.watchdog_samples < 1 or s.overrun_limit < 1:
-        raise BackendConfigError("watchdog_samples and overrun_limit must be >= 1")
-    if not (math.isfinite(s.pot_noise_volts) and s.pot_noise_volts >= 0):
-        raise BackendConfigError(f"pot_noise_volts: must be >= 0, got {s.pot_noise_volts!r}")
 
 
 def make_backend(s: Settings, arm: ArmParams) -> tuple[Backend, PotModel | None]:
@@ -177,4 +211,4 @@ def make_bridge(s: Settings) -> Bridge:
     cal = make_calibration(s, pot)
     safety = SafetyConfig(watchdog_samples=int(s.watchdog_samples), overrun_limit=int(s.overrun_limit),
                           limit_margin=math.radians(s.limit_margin_deg), stop_time=tuple(s.stop_time))
-    return Bridge(backend, cal, arm, safety)
+    return Bridge(backend, cal, arm, safety, command_max_age=s.command_max_age)

@@ -11,9 +11,17 @@ Timing ``lockstep`` (simulated backend only): /clock = t_k, then /joint_states(t
 active it waits for the command stamped t_k (wall-clock ``lockstep_timeout``, a timeout is a
 watchdog: neutral, state watchdog) and then steps at once; inactive, it free-runs at wall pace.
 
+Parameters with a safety meaning are finite and bounded (:data:`arm_daq_bridge.factory.BOUNDS`:
+e.g. ``limit_margin_deg`` in [0, 20], ``rate`` in [2, 2000] Hz, ``watchdog_samples`` x period
+<= 0.5 s, ``command_deadline`` in (0, 1), ``command_max_age`` in [0, 0.5] s, default one period).
+
+One bridge per graph: before it opens the backend or publishes anything, the node listens for
+``discovery_wait`` s (default 1) on /joint_states and /arm/status; another bridge there makes it
+refuse to start (exit 3); activation is refused while another publisher of those topics exists.
+
 Exit status: 0 normal shutdown; 1 the sample loop failed (logged, e-stop latched, outputs neutral);
 2 bad parameters (message on stderr); 3 the backend could not be opened (missing driver, library
-or device: the node ran inactive, reporting the error).
+or device: the node ran inactive, reporting the error), or another bridge is on the graph.
 
 Shutdown (SIGINT, SIGTERM, ``max_samples``): the node owns the signals (rclpy's own handlers,
 which would invalidate the context under the running sample loop, are not installed). A signal
@@ -47,52 +55,76 @@ from arm_description.ros_common import clock_qos, control_qos, joint_state, ns_t
 
 from .backend import BackendError, BackendUnavailable
 from .bridge import Bridge
-from .factory import Settings, make_bridge
+from .factory import BOUNDS, Settings, make_bridge
 from .safety import State
 
 EXIT_LOOP_FAILED = 1
 EXIT_BAD_PARAMS = 2
-EXIT_BACKEND_UNAVAILABLE = 3
+EXIT_BACKEND_UNAVAILABLE = 3  # also: another bridge owns the arm
 LOCKSTEP_T0_NS = 1_000_000_000  # lockstep time starts at 1 s (0 means "unset" to sim-time clocks)
+#: how long a silent publisher of the bridge's topics may stay on the graph before the bridge refuses
+#: to start (s): a bridge killed a moment ago stays there until its DDS lease (20 s) runs out
+SILENT_PEER_WAIT = 25.0
+BRIDGE_TOPICS = (ifc.JOINT_STATES, ifc.STATUS)
+
+
+class OtherBridge(RuntimeError):
+    """Another bridge (a publisher of /joint_states or /arm/status) is on the graph."""
+
+
+class StartInterrupted(RuntimeError):
+    """A signal arrived while the node was still starting."""
 
 
 class DaqBridgeNode(Node):
     """ROS shell: parameters, topics, services, the sample loop thread."""
 
-    def __init__(self, **kw: Any) -> None:
-        """Declare parameters, build the bridge, open the backend (errors leave it inactive)."""
+    def __init__(self, stop: threading.Event | None = None, **kw: Any) -> None:
+        """Declare parameters, build the bridge, check it is alone, open the backend.
+
+        Bad parameters raise ParameterFailure or BackendConfigError (exit 2); another bridge on the
+        graph raises :class:`OtherBridge` (exit 3); ``stop`` (set by a signal) ends the check early.
+        A backend that cannot be opened leaves the node running inactive, reporting the error.
+        """
         super().__init__("daq_bridge", **kw)
         d = Settings()
-        p = self.declare_parameter
+
+        def p(name: str, default: Any) -> Any:  # every knob with a bound is checked where it is declared
+            return rc.declare(self, name, default, bound=BOUNDS.get(name))
+
+        rate = float(p("rate", d.rate))
         self.settings = Settings(
-            backend=p("backend", d.backend).value, plant=p("plant", d.plant).value,
-            table2_model=p("table2_model", d.table2_model).value, timing=p("timing", d.timing).value,
-            rate=float(p("rate", d.rate).value), seed=int(p("seed", d.seed).value),
-            arm_file=p("arm_file", d.arm_file).value, channel_map_file=p("channel_map_file", "").value,
-            calibration_file=p("calibration_file", "").value,
-            initial_positions=tuple(p("initial_positions", list(d.initial_positions)).value),
-            torque_constant=p("torque_constant", "").value,
-            supply_voltage=float(p("supply_voltage", 0.0).value),
-            pot_noise_volts=float(p("pot_noise_volts", d.pot_noise_volts).value),
-            coulomb=tuple(p("coulomb", list(d.coulomb)).value),
-            dead_zone=tuple(p("dead_zone", list(d.dead_zone)).value),
-            driver_tau=tuple(p("driver_tau", list(d.driver_tau)).value),
-            input_delay=tuple(p("input_delay", list(d.input_delay)).value),
-            physics_dt=float(p("physics_dt", d.physics_dt).value),
-            watchdog_samples=int(p("watchdog_samples", d.watchdog_samples).value),
-            overrun_limit=int(p("overrun_limit", d.overrun_limit).value),
-            limit_margin_deg=float(p("limit_margin_deg", d.limit_margin_deg).value),
-            stop_time=tuple(p("stop_time", list(d.stop_time)).value),
-            lockstep_timeout=float(p("lockstep_timeout", d.lockstep_timeout).value),
-            labjack_ip=p("labjack_ip", "").value, nidaqmx_device=p("nidaqmx_device", d.nidaqmx_device).value,
+            backend=p("backend", d.backend), plant=p("plant", d.plant),
+            table2_model=p("table2_model", d.table2_model), timing=p("timing", d.timing),
+            rate=rate, seed=int(p("seed", d.seed)),
+            arm_file=p("arm_file", d.arm_file), channel_map_file=p("channel_map_file", ""),
+            calibration_file=p("calibration_file", ""),
+            initial_positions=tuple(p("initial_positions", list(d.initial_positions))),
+            torque_constant=p("torque_constant", ""),
+            supply_voltage=float(p("supply_voltage", 0.0)),
+            pot_noise_volts=float(p("pot_noise_volts", d.pot_noise_volts)),
+            coulomb=tuple(p("coulomb", list(d.coulomb))),
+            dead_zone=tuple(p("dead_zone", list(d.dead_zone))),
+            driver_tau=tuple(p("driver_tau", list(d.driver_tau))),
+            input_delay=tuple(p("input_delay", list(d.input_delay))),
+            physics_dt=float(p("physics_dt", d.physics_dt)),
+            watchdog_samples=int(p("watchdog_samples", d.watchdog_samples)),
+            overrun_limit=int(p("overrun_limit", d.overrun_limit)),
+            limit_margin_deg=float(p("limit_margin_deg", d.limit_margin_deg)),
+            stop_time=tuple(p("stop_time", list(d.stop_time))),
+            lockstep_timeout=float(p("lockstep_timeout", d.lockstep_timeout)),
+            command_max_age=float(p("command_max_age", 1.0 / rate)),  # default: one sample period
+            labjack_ip=p("labjack_ip", ""), nidaqmx_device=p("nidaqmx_device", d.nidaqmx_device),
         )
-        self.command_deadline = float(p("command_deadline", 0.5).value)
-        self.max_samples = int(p("max_samples", 0).value)
-        self.status_every = int(p("status_every", 25).value)
-        self.start_active = bool(p("start_active", False).value)
+        self.command_deadline = float(p("command_deadline", 0.5))
+        self.discovery_wait = float(p("discovery_wait", 1.0))
+        self.max_samples = int(p("max_samples", 0))
+        self.status_every = int(p("status_every", 25))
+        self.start_active = bool(p("start_active", False))
         self.bridge: Bridge = make_bridge(self.settings)  # raises BackendConfigError on bad params
         self.lockstep = self.settings.timing == "lockstep"
         self.period_ns = round(1e9 / self.settings.rate)
+        self._check_alone(stop)  # before the backend is opened or anything is published
         self.open_error = ""
         try:
             self.bridge.open()
@@ -111,7 +143,7 @@ class DaqBridgeNode(Node):
         self.pub_status = self.create_publisher(DiagnosticArray, ifc.STATUS, qos)
         self.pub_clock = self.create_publisher(Clock, ifc.CLOCK, clock_qos()) if self.lockstep else None
         self.create_subscription(JointState, ifc.COMMAND, self._on_command, qos)
-        for name, fn in ((ifc.SRV_ACTIVATE, self.bridge.activate),
+        for name, fn in ((ifc.SRV_ACTIVATE, self._activate),
                          (ifc.SRV_DEACTIVATE, self.bridge.deactivate),
                          (ifc.SRV_ESTOP, self.bridge.estop), (ifc.SRV_RESET, self.bridge.reset)):
             self.create_service(Trigger, name, self._service(fn))
@@ -126,14 +158,78 @@ class DaqBridgeNode(Node):
             f"V_s {self.bridge.arm.supply_voltage} V")
         self.thread.start()
 
+    # ------------------------------------------------------------------ one bridge per graph
+    def _publishers(self, own: int = 0) -> list[str]:
+        """Return the nodes publishing the bridge's topics (one line each), ``own`` of ours left out."""
+        out = []
+        for topic in BRIDGE_TOPICS:
+            infos = self.get_publishers_info_by_topic(topic)
+            if len(infos) > own:
+                names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+                out.append(f"{topic} has {len(infos)} publisher(s) ({', '.join(names)})")
+        return out
+
+    def _check_alone(self, stop: threading.Event | None) -> None:
+        """Refuse to start while another bridge is on the graph (two would both apply commands).
+
+        Listen to /joint_states and /arm/status for ``discovery_wait`` s before publishing anything:
+        a message from anyone is another live bridge (or a replay of one): OtherBridge. Publishers
+        that stay silent are waited for, at most :data:`SILENT_PEER_WAIT` s, to leave the graph (a
+        killed bridge stays in DDS discovery until its lease ends), then OtherBridge too.
+        """
+        heard: list[str] = []
+        qos = control_qos()
+        subs = [self.create_subscription(JointState, ifc.JOINT_STATES,
+                                         lambda _m: heard.append(ifc.JOINT_STATES), qos),
+                self.create_subscription(DiagnosticArray, ifc.STATUS, lambda _m: heard.append(ifc.STATUS), qos)]
+        executor = SingleThreadedExecutor(context=self.context)
+        executor.add_node(self)
+        start = time.monotonic()
+        said = False
+        try:
+            while True:
+                executor.spin_once(timeout_sec=0.02)
+                if stop is not None and stop.is_set():
+                    raise StartInterrupted("interrupted while checking for another bridge")
+                others = self._publishers()
+                waited = time.monotonic() - start
+                if heard:
+                    raise OtherBridge(
+                        f"another bridge is running: a message arrived on {heard[0]} ({'; '.join(others)}); "
+                        "refusing to start (two bridges would both apply commands): stop it first")
+                if waited < self.discovery_wait:
+                    continue
+                if not others:
+                    return
+                if waited > self.discovery_wait + SILENT_PEER_WAIT:
+                    raise OtherBridge(
+                        f"another bridge is on the graph: {'; '.join(others)}, silent for {waited:.0f} s; "
+                        "refusing to start (two bridges would both apply commands): stop it first")
+                if not said:
+                    said = True
+                    self.get_logger().warning(
+                        f"{'; '.join(others)} but nothing is published: waiting up to {SILENT_PEER_WAIT:g} s "
+                        "for it to leave the graph (a bridge killed moments ago stays until its DDS lease ends)")
+        finally:
+            executor.remove_node(self)
+            executor.shutdown(timeout_sec=0)
+            for sub in subs:
+                self.destroy_subscription(sub)
+
+    def _activate(self) -> tuple[bool, str]:
+        """Activation, refused while another bridge publishes the bridge's topics."""
+        if self.open_error:
+            return False, f"backend unavailable: {self.open_error}"
+        others = self._publishers(own=1)
+        if others:
+            return False, f"another bridge is on the graph ({'; '.join(others)}): not activating"
+        return self.bridge.activate()
+
     # ------------------------------------------------------------------ callbacks
     def _service(self, fn: Any) -> Any:
         def handle(req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
             with self.lock:
-                if self.open_error and fn == self.bridge.activate:
-                    ok, msg = False, f"backend unavailable: {self.open_error}"
-                else:
-                    ok, msg = fn()
+                ok, msg = fn()
             resp.success, resp.message = bool(ok), str(msg)
             self._publish_status()
             self.cmd_event.set()  # wake a waiting lockstep loop so the state change takes effect
@@ -161,7 +257,7 @@ class DaqBridgeNode(Node):
         if self.stopping.wait(0.2):  # let the matched endpoints finish their handshake
             return
         with self.lock:
-            _ok, msg = self.bridge.activate()
+            _ok, msg = self._activate()
         self.get_logger().info(f"start_active: {msg}")
 
     def _loop(self) -> None:
@@ -274,6 +370,7 @@ class DaqBridgeNode(Node):
             "io_mean_ms": f"{io.mean():.3f}", "io_max_ms": f"{io.max():.3f}",
             "overruns": str(self.overruns), "samples": str(c.samples), "commands": str(c.commands),
             "bad_commands": str(c.bad_commands), "ignored_commands": str(c.ignored_commands),
+            "stale_commands": str(c.stale_commands),
             "watchdog_misses": str(c.watchdog_misses), "limit_clamps": str(c.limit_clamps),
             "io_errors": str(c.io_errors), "limits": ",".join(c.last_limits), "error": self.open_error,
         }
@@ -334,9 +431,15 @@ def main(args: list[str] | None = None) -> int:
     try:
         try:
             with rc.parameter_errors("daq_bridge"):
-                node = DaqBridgeNode()
+                node = DaqBridgeNode(stop=stop)
         except rc.ParameterFailure as exc:
             status = exc.report()
+            return status
+        except OtherBridge as exc:
+            print(f"error: daq_bridge: {exc}", file=sys.stderr, flush=True)
+            status = EXIT_BACKEND_UNAVAILABLE
+            return status
+        except StartInterrupted:
             return status
         except (BackendError, ValueError, TypeError) as exc:
             if isinstance(exc, BackendUnavailable):

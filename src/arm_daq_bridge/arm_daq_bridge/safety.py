@@ -10,7 +10,9 @@ States follow ros2_control's lifecycle idea (DESIGN.md section 6):
   a NaN/inf/out-of-range/wrongly named command (in any state), or ``overrun_limit``
   consecutive overruns while active. Left only by :meth:`Safety.reset`, which requires that the
   fault is gone and that the latest command since the latch is all zero (or there was none);
-  reset leads to ``inactive`` (activate again to move).
+  reset leads to ``inactive`` (activate again to move). The reason is the first fault's (at most
+  :data:`REASON_MAX` characters) and a count of the further ones while latched ("... (+N more)"):
+  it stays short however many faults follow.
 
 Soft limits (:func:`limit_clamp`) are one-sided: near a DH limit, only inputs that move the
 joint away from it pass. "Near" includes the stopping distance: joint j is near its upper
@@ -29,6 +31,9 @@ from enum import StrEnum
 import numpy as np
 
 from arm_description.interfaces import JOINT_NAMES, U_LIMIT
+
+#: the longest reason kept (characters); a longer one is cut with "..."
+REASON_MAX = 300
 
 #: theta = T_INV q (d theta_j / d q_i)
 T_INV = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, -1.0, 1.0, 0.0], [0.0, 0.0, -1.0, 1.0]])
@@ -113,6 +118,11 @@ def limit_clamp(u: np.ndarray, theta: np.ndarray, omega: np.ndarray, lower: np.n
     return out, hits
 
 
+def _short(reason: str) -> str:
+    """Return the reason cut to :data:`REASON_MAX` characters."""
+    return reason if len(reason) <= REASON_MAX else reason[: REASON_MAX - 3] + "..."
+
+
 class Safety:
     """The state machine; every transition is recorded in ``events``."""
 
@@ -122,15 +132,22 @@ class Safety:
         self.state = State.INACTIVE
         self.reason = ""
         self.events: list[tuple[str, str, str]] = []
+        self.transitions = 0  # state changes so far (the bridge moves its command floor on each)
+        self.more_reasons = 0  # further e-stop reasons while latched (counted, not kept)
+        self._first = ""
         self.misses = 0
         self.overruns = 0
         self.cmd_since_latch: Command | None = None
 
     def _go(self, new: State, why: str) -> None:
+        why = _short(why)
+        self._first = why
         if new != self.state:
             self.events.append((self.state.value, new.value, why))
+            self.transitions += 1
         self.state = new
         self.reason = why
+        self.more_reasons = 0
 
     @property
     def moving_allowed(self) -> bool:
@@ -159,8 +176,9 @@ class Safety:
         """Latch the e-stop."""
         self.cmd_since_latch = None
         if self.state == State.ESTOP:
-            if reason not in self.reason:
-                self.reason += f"; {reason}"
+            if _short(reason) != self._first:  # the same fault again (a railed pot each sample) is no news
+                self.more_reasons += 1
+                self.reason = f"{self._first} (+{self.more_reasons} more)"
             return
         self._go(State.ESTOP, reason)
 

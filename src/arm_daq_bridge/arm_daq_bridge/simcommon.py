@@ -12,10 +12,12 @@ brakes) and saturation at +-V_s; the dead zone is re-scaled so that u = 100 stil
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -113,9 +115,29 @@ class DriverModel:
 
 
 class SimBackend(Backend):
-    """Base of the simulated backends: pots + ZOH stepping by one sample in :meth:`write`."""
+    """Base of the simulated backends: pots + ZOH stepping by one sample in :meth:`write`.
+
+    ``last_u`` is the input the outputs hold now: what :meth:`write` applied, zero after
+    :meth:`neutral` (each subclass's ``neutral`` is wrapped to record that, so a plant cannot
+    forget it and the bridge's shutdown line reports what the outputs really are).
+    """
 
     simulated = True
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Wrap a subclass's own ``neutral`` so that it also sets ``last_u`` to zero."""
+        super().__init_subclass__(**kwargs)
+        own = cls.__dict__.get("neutral")
+        if own is None or getattr(own, "_records_neutral", False):
+            return
+
+        @functools.wraps(own)
+        def neutral(self: SimBackend) -> None:
+            own(self)
+            self.last_u = np.zeros(N_JOINTS)  # only once the outputs really went neutral
+
+        neutral._records_neutral = True  # type: ignore[attr-defined]
+        cls.neutral = neutral  # type: ignore[method-assign]
 
     def __init__(self, sample_time: float, pot: PotModel, seed: int) -> None:
         """Set the sample period, pot model and random seed."""

@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[3]
     ({"backend": "arduino"}, "backend: must be one of"),
     ({"timing": "lockstep", "backend": "nidaqmx"}, "lockstep needs the simulated backend"),
     ({"initial_positions": (0.0, 1.0)}, "initial_positions: need 4"),
-    ({"rate": 0.0}, "rate: must be > 0"),
+    ({"rate": 0.0}, r"rate: must be a finite number in \[2, 2000\] Hz"),
     ({"input_delay": (0, 1.5, 0, 0)}, "input_delay"),
     ({"plant": "table2", "rate": 50.0}, "identified at 0.04 s"),
     ({"backend": "composite"}, "channel_map_file: required"),

@@ -154,9 +154,9 @@ def test_check_u_refuses_bad_inputs(u: list[float], match: str) -> None:
     ({"plant": "analytic"}, "plant: must be one of"),
     ({"timing": "fast"}, "timing: must be one of"),
     ({"coulomb": (0.0, -0.1, 0.0, 0.0)}, "coulomb: values must be >= 0"),
-    ({"lockstep_timeout": 0.0}, "lockstep_timeout: must be > 0 s"),
-    ({"watchdog_samples": 0}, "watchdog_samples and overrun_limit must be >= 1"),
-    ({"pot_noise_volts": -1e-3}, "pot_noise_volts: must be >= 0"),
+    ({"lockstep_timeout": 0.0}, r"lockstep_timeout: must be a finite number in \(0, 10\] s"),
+    ({"watchdog_samples": 0}, r"watchdog_samples: must be a whole number in \[1, 1000\]"),
+    ({"pot_noise_volts": -1e-3}, r"pot_noise_volts: must be a finite number in \[0, 0.5\] V"),
     ({"supply_voltage": -12.0}, "supply_voltage"),
 ])
 def test_more_bad_settings_name_the_key(kw: dict[str, Any], match: str) -> None:

@@ -16,6 +16,7 @@ import yaml
 from builtin_interfaces.msg import Time
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from .bounds import Bound, BoundError, check_value
 from .interfaces import TOPIC_TYPES, ns_to_stamp, stamp_to_ns
 
 
@@ -224,9 +225,21 @@ def parameter_errors(node_name: str) -> Iterator[None]:
         raise ParameterFailure(node_name, describe_parameter_error(exc)) from None
 
 
-def declare(node: Any, name: str, default: Any, descriptor: Any = None) -> Any:
-    """``node.declare_parameter(name, default, descriptor).value``; ParameterFailure on a bad value."""
+def declare(node: Any, name: str, default: Any, descriptor: Any = None, bound: Bound | None = None) -> Any:
+    """``node.declare_parameter(name, default, descriptor).value``; ParameterFailure on a bad value.
+
+    With ``bound`` (:class:`arm_description.bounds.Bound`) the value, or each element of a list,
+    must be finite and inside it: else ParameterFailure naming the key and the allowed range
+    (the node exits 2 before it publishes anything).
+    """
     with parameter_errors(node.get_name()):
         if descriptor is None:
-            return node.declare_parameter(name, default).value
-        return node.declare_parameter(name, default, descriptor).value
+            value = node.declare_parameter(name, default).value
+        else:
+            value = node.declare_parameter(name, default, descriptor).value
+    if bound is not None:
+        try:
+            check_value(name, value, {name: bound})
+        except BoundError as exc:
+            raise ParameterFailure(node.get_name(), str(exc)) from None
+    return value

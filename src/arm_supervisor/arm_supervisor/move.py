@@ -5,7 +5,8 @@ The paper's move of section 6 by default. In order:
 1. plan (:func:`arm_supervisor.supervisor.plan_move`): an unreachable pose, a joint-limit, speed
    limit or motor-speed violation is refused before anything moves (``error: ...``, exit 2);
 2. wait until the graph is up and matched (timeout ``wait_timeout``, then a clear error listing what
-   is missing, exit 1): the bridge publishes ``/joint_states`` and subscribes ``/arm/command``,
+   is missing, exit 1; more than one publisher of ``/joint_states`` or ``/arm/status``, i.e. more
+   than one bridge, is refused, exit 1): the bridge publishes ``/joint_states`` and subscribes ``/arm/command``,
    its services ``/arm/activate`` and ``/arm/deactivate`` answer, the servo publishes
    ``/arm/command``, the model nodes publish their feedforward, and ``/arm/reference`` has the
    expected number of matched subscribers (servo + model nodes + recorder);
@@ -69,6 +70,7 @@ from arm_description.interfaces import (
     SRV_DEACTIVATE,
     STATUS,
 )
+from arm_description.bounds import Bound
 from arm_description.params import ArmParams, ParameterError, load_arm
 from arm_description.ros_common import (
     ParameterFailure,
@@ -171,14 +173,34 @@ def argument_parser() -> argparse.ArgumentParser:
     return ap
 
 
+#: upper bounds of the move's numbers (parameters and the arguments that override them): a duration
+#: of 1e9 s would plan 2.5e10 samples (186 GiB); timeouts of hours leave a dead graph unnoticed
+BOUNDS: dict[str, Bound] = {
+    "duration": Bound(0.0, 600.0, "s", lo_open=True),
+    "hold_start": Bound(0.0, 600.0, "s"), "hold_goal": Bound(0.0, 600.0, "s"),
+    "wait_timeout": Bound(0.0, 3600.0, "s", lo_open=True),
+    "joint_state_timeout": Bound(0.0, 10.0, "s", lo_open=True),
+    "service_timeout": Bound(0.0, 60.0, "s", lo_open=True),
+    "start_tolerance_deg": Bound(0.0, 20.0, "deg", lo_open=True),
+    "goal_tolerance_mm": Bound(0.0, 1000.0, "mm", lo_open=True),
+    "goal_tolerance_deg": Bound(0.0, 180.0, "deg", lo_open=True),
+    "speed_margin": Bound(0.0, 1.0, "of the motors' no-load speed", lo_open=True),
+    "pace_timeout": Bound(0.0, 10.0, "s", lo_open=True),
+}
+
+
 def _finite(name: str, value: Any, positive: bool = False, nonneg: bool = False) -> float:
+    """Return ``value`` as a float: finite, > 0 / >= 0 if asked, inside ``BOUNDS[name]`` if listed."""
+    bound = BOUNDS.get(name)
+    within = f", in {bound.describe()}" if bound is not None else ""
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise UsageError(f"{name}: expected a number, got {value!r}") from None
-    if not math.isfinite(v) or (positive and v <= 0.0) or (nonneg and v < 0.0):
+        raise UsageError(f"{name}: expected a number{within}, got {value!r}") from None
+    bad = not math.isfinite(v) or (positive and v <= 0.0) or (nonneg and v < 0.0)
+    if bad or (bound is not None and not bound.contains(v)):
         need = "> 0" if positive else ">= 0" if nonneg else "finite"
-        raise UsageError(f"{name}: must be {need}, got {value!r}")
+        raise UsageError(f"{name}: must be {need}{within}, got {value!r}")
     return v
 
 
@@ -463,6 +485,16 @@ class MoveRun:
             out += [f"the node {name!r}" for name in self.cfg.wait_for_nodes if name not in present]
         return out
 
+    def extra_bridges(self) -> list[str]:
+        """Describe the bridge topics with more than one publisher (empty with exactly one bridge)."""
+        out = []
+        for topic in (JOINT_STATES, STATUS):
+            infos = self.node.get_publishers_info_by_topic(topic)
+            if len(infos) > 1:
+                names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+                out.append(f"{topic} has {len(infos)} publishers: {', '.join(names)}")
+        return out
+
     def wait_ready(self) -> None:
         """Block until :meth:`missing` is empty; raise :class:`RunFailure` on timeout."""
         self.say(f"waiting up to {self.cfg.wait_timeout:g} s for the graph (bridge, servo"
@@ -477,6 +509,10 @@ class MoveRun:
                 # parallel: give it a moment to settle in every direction.
                 self.spin(self.cfg.settle)
                 if not self.missing():
+                    extra = self.extra_bridges()
+                    if extra:
+                        raise RunFailure(f"more than one bridge on the graph ({'; '.join(extra)}): refusing "
+                                         "to move (each would apply the commands); stop all but one")
                     self.say(f"graph ready after {time.monotonic() - start:.1f} s")
                     return
             if time.monotonic() - start > self.cfg.wait_timeout:

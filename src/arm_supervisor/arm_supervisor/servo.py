@@ -38,7 +38,18 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from arm_description.bounds import Bound, BoundError, check
+
 U_LIMIT = 100.0
+#: the servo's knobs (ROS parameters of the same names): finite and bounded, checked where declared
+BOUNDS: dict[str, Bound] = {
+    "u_limit": Bound(0.0, U_LIMIT, lo_open=True),
+    "sample_time": Bound(0.0005, 1.0, "s"),
+    "joint_state_timeout": Bound(0.0, 10.0, "s", lo_open=True),
+    "reset_gap": Bound(0.0, 60.0, "s", lo_open=True),
+    "kp": Bound(0.0, 1e5, "u/rad"),
+    "ki": Bound(0.0, 1e5, "u/(rad s)"),
+}
 FEEDFORWARD_CHOICES = ("none", "fem", "dbm")
 COORDINATE_CHOICES = ("motor", "dh")
 
@@ -104,10 +115,11 @@ class PIServo:
 
     def __post_init__(self) -> None:
         """Check the sample time and zero the integrators."""
-        if not math.isfinite(self.dt) or self.dt <= 0.0:
-            raise ServoError(f"sample_time: must be > 0, got {self.dt!r}")
-        if not math.isfinite(self.u_limit) or self.u_limit <= 0.0:
-            raise ServoError(f"u_limit: must be > 0, got {self.u_limit!r}")
+        try:
+            check("sample_time", self.dt, BOUNDS["sample_time"])
+            check("u_limit", self.u_limit, BOUNDS["u_limit"])
+        except BoundError as exc:
+            raise ServoError(str(exc)) from None
         if self.coordinates not in COORDINATE_CHOICES:
             raise ServoError(f"coordinates: must be one of {'|'.join(COORDINATE_CHOICES)}, "
                              f"got {self.coordinates!r}")

@@ -14,6 +14,8 @@ ROS parameters:
   feedforward (string, none|fem|dbm, default none), kp, ki (double[4], u/rad and u/(rad s)),
   sample_time (double, s, 0.04), u_limit (double, 100), joint_state_timeout (double, s, 1.0),
   reset_gap (double, s, 1.0: a gap this long between samples starts a new run: integrators reset).
+  Each number must be finite and inside its range (:data:`arm_supervisor.servo.BOUNDS`, e.g.
+  u_limit in (0, 100]); otherwise the node exits 2 naming the key and the range.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from arm_description.interfaces import (
 from arm_description.ros_common import (
     ParameterFailure,
     control_qos,
+    declare,
     init_ros,
     joint_state,
     parameter_errors,
@@ -48,6 +51,7 @@ from arm_description.ros_common import (
 )
 
 from .servo import (
+    BOUNDS,
     DEFAULT_KI,
     DEFAULT_KP,
     U_LIMIT,
@@ -68,13 +72,10 @@ class ServoNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         """Declare parameters, validate them, create the subscriptions and the publisher."""
         super().__init__("servo", **kwargs)
-        self.declare_parameter("feedforward", "none")
-        self.declare_parameter("kp", list(DEFAULT_KP))
-        self.declare_parameter("ki", list(DEFAULT_KI))
-        self.declare_parameter("sample_time", 0.04)
-        self.declare_parameter("u_limit", U_LIMIT)
-        self.declare_parameter("joint_state_timeout", 1.0)
-        self.declare_parameter("reset_gap", 1.0)
+        for name, default in (("feedforward", "none"), ("kp", list(DEFAULT_KP)), ("ki", list(DEFAULT_KI)),
+                              ("sample_time", 0.04), ("u_limit", U_LIMIT), ("joint_state_timeout", 1.0),
+                              ("reset_gap", 1.0)):
+            declare(self, name, default, bound=BOUNDS.get(name))  # bounded knobs: exit 2 naming the range
         p = self.get_parameter
         self.feedforward = validate_feedforward(str(p("feedforward").value))
         gains = gains_from_parameters({"kp": _floats(p("kp")), "ki": _floats(p("ki"))}, len(JOINT_NAMES))
