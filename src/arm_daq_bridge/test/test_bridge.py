@@ -245,3 +245,190 @@ def test_limit_clamp_couples_absolute_motor_angles() -> None:
     assert u.tolist() == [10.0, 0.0, 0.0, 50.0]
     u, _ = limit_clamp(np.array([10.0, 50, -50, 50]), theta, np.zeros(4), lower, upper, SafetyConfig())
     assert u.tolist() == [10.0, 50.0, -50.0, 50.0]
+
+
+# ---------------------------------------------------------------------- old and replayed commands
+
+def test_replayed_old_commands_never_apply_to_a_freshly_activated_bridge() -> None:
+    """Commands stamped long before the current sample (a replayed bag): ignored, counted, u = 0."""
+    b = make()
+    start = b.backend.theta().copy()  # type: ignore[attr-defined]
+    k0 = 1000  # the bridge has been running 40 s; the bag's commands are stamped 1 s + j T
+    for k in range(k0, k0 + 3):
+        run(b, k, None)
+    assert b.activate()[0]
+    for j in range(64):
+        k = k0 + 3 + j
+        b.sense(k * T)
+        assert not b.submit(NAMES, [21.4, 21.4, 0, 0], 25 * T + j * T)  # recorded at 1 s + j T
+        b.actuate()
+        assert not np.any(b.applied), f"an old command was applied at sample {k}"
+    assert b.counters.stale_commands == 64 and b.counters.ignored_commands == 64
+    assert b.counters.commands == 0 and b.state == State.WATCHDOG
+    assert np.allclose(b.backend.theta(), start, atol=1e-3)  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("max_age,accepted", [(None, [0, 1]), (0.0, [0]), (0.12, [0, 1, 2, 3])])
+def test_command_max_age_is_the_window(max_age: float | None, accepted: list[int]) -> None:
+    """A command stamped ``lag`` samples before t_k applies iff lag T <= command_max_age (default T)."""
+    for lag in range(5):
+        b = make(command_max_age=max_age)
+        b.sense(0)
+        b.activate()
+        k = 10
+        b.sense(k * T)
+        ok = b.submit(NAMES, [10, 0, 0, 0], (k - lag) * T)
+        b.actuate()
+        assert ok == (lag in accepted), (max_age, lag)
+        assert (b.applied[0] == 10) == (lag in accepted)
+        assert b.counters.stale_commands == (0 if lag in accepted else 1)
+
+
+def test_activation_moves_the_floor_to_the_current_sample() -> None:
+    """With a wide window (0.5 s) a command stamped before the activation sample is still refused."""
+    b = make(command_max_age=0.5)
+    for k in range(10):
+        run(b, k, [10, 0, 0, 0])  # inactive: nothing applied, nothing remembered
+    b.sense(10 * T)
+    assert b.activate()[0]
+    for old in (7, 8, 9):
+        assert not b.submit(NAMES, [30, 0, 0, 0], old * T)
+    b.actuate()
+    assert not np.any(b.applied)
+    b.sense(11 * T)
+    assert b.submit(NAMES, [30, 0, 0, 0], 10 * T)  # stamped at the activation sample: fresh
+    b.actuate()
+    assert b.applied[0] == 30
+    assert b.counters.stale_commands == 3
+
+
+def test_lockstep_command_of_the_activation_sample_still_applies() -> None:
+    """Activated between sense(t_k) and the command stamped t_k (the lockstep handshake): applied."""
+    b = make(timing="lockstep")
+    b.sense(5 * T)
+    assert b.activate()[0]
+    assert b.submit(NAMES, [15, 0, 0, 0], 5 * T) and b.command_for(5 * T)
+    b.actuate()
+    assert b.applied[0] == 15 and b.state == State.ACTIVE
+
+
+def _tripped(max_age: float | None) -> Bridge:
+    """Commands applied up to sample 104, none at 105 and 106: the watchdog trips at 106."""
+    b = make(command_max_age=max_age)
+    b.sense(100 * T)
+    b.activate()
+    for k in range(100, 105):
+        run(b, k, [20, 0, 0, 0])
+    run(b, 105, None)
+    run(b, 106, None)
+    assert b.state == State.WATCHDOG
+    return b
+
+
+@pytest.mark.parametrize("max_age", [None, 0.5])
+def test_a_command_delayed_past_a_watchdog_trip_does_not_rearm(max_age: float | None) -> None:
+    """The command of sample 105 arrives 400 ms late (at sample 115): it neither re-arms nor moves.
+
+    Newer than the last applied one (104), so only its age (default window) or, with the window
+    widened to 0.5 s, the floor moved at the trip (106) keeps it out.
+    """
+    b = _tripped(max_age)
+    for k in range(107, 115):
+        run(b, k, None)
+    b.sense(115 * T)
+    assert not b.submit(NAMES, [20, 0, 0, 0], 105 * T)  # 10 T = 400 ms old
+    b.actuate()
+    assert b.state == State.WATCHDOG and not np.any(b.applied)
+    assert b.counters.stale_commands == 1
+    run(b, 116, [5, 0, 0, 0])  # a fresh one re-arms (the watchdog is not a latch)
+    assert b.state == State.ACTIVE and b.applied[0] == 5
+
+
+@pytest.mark.parametrize("how", ["estop-reset", "deactivate"])
+def test_reset_and_deactivation_move_the_floor(how: str) -> None:
+    b = make(command_max_age=0.5)
+    b.activate()
+    for k in range(5):
+        run(b, k, [20, 0, 0, 0])
+    b.sense(5 * T)
+    if how == "estop-reset":
+        b.estop()
+        b.submit(NAMES, [0, 0, 0, 0], 5 * T)
+        assert b.reset()[0]
+    else:
+        assert b.deactivate()[0]
+    b.actuate()
+    b.sense(6 * T)
+    assert b.activate()[0]
+    assert not b.submit(NAMES, [20, 0, 0, 0], 4 * T)  # from before the reset / deactivation
+    b.actuate()
+    assert not np.any(b.applied)
+
+
+def test_a_pending_command_that_aged_out_before_actuate_is_dropped() -> None:
+    """Submitted in its window, but the next sample came first: at actuate it is too old."""
+    b = make(command_max_age=0.0)
+    b.activate()
+    b.sense(3 * T)
+    assert b.submit(NAMES, [20, 0, 0, 0], 3 * T)
+    b.sense(4 * T)  # the loop moved on before actuating (a late sample)
+    b.actuate()
+    assert not np.any(b.applied) and b.counters.stale_commands == 1
+
+
+def test_command_max_age_must_be_finite_and_bounded() -> None:
+    from arm_daq_bridge.backend import BackendConfigError
+
+    for bad in (math.nan, math.inf, -0.01, 0.6):
+        with pytest.raises(BackendConfigError, match=r"command_max_age: .*\[0, 0.5\] s"):
+            make_bridge(Settings(command_max_age=bad))
+
+
+# ---------------------------------------------------------------------- e-stop reason, neutral outputs
+
+def test_estop_reason_keeps_the_first_and_counts_the_rest() -> None:
+    """5058 distinct bad commands: the reason stays the first one plus a count (not 326 KB)."""
+    b = make()
+    b.activate()
+    run(b, 0, [10, 0, 0, 0])
+    for i in range(5058):
+        b.sense((i + 1) * T)
+        b.submit(NAMES, [0, 0, 100.0 + (i + 1) * 1e-3, 0], (i + 1) * T)
+        b.actuate()
+    reason = b.safety.reason
+    assert reason.startswith("bad command: command outside [-100, 100]: [0.0, 0.0, 100.001, 0.0]")
+    assert reason.endswith("(+5057 more)") and len(reason) < 200, reason
+    assert b.counters.bad_commands == 5058
+
+
+def test_estop_reason_same_fault_again_is_not_counted_and_long_reasons_are_cut() -> None:
+    from arm_daq_bridge.safety import REASON_MAX, Safety
+
+    s = Safety()
+    s.estop("elbow pot at a rail (5.000 V)")
+    for _ in range(100):
+        s.estop("elbow pot at a rail (5.000 V)")  # every sample while the wiper is open
+    assert s.reason == "elbow pot at a rail (5.000 V)"
+    s.estop("I/O error on write: x")
+    assert s.reason == "elbow pot at a rail (5.000 V) (+1 more)"
+    assert s.reset(None)[0] and s.reason == "reset requested"
+    s.estop("bad command: " + "x" * 100_000)
+    assert len(s.reason) == REASON_MAX and s.reason.endswith("...")
+
+
+@pytest.mark.parametrize("plant", ["physics", "table2"])
+def test_neutral_clears_the_last_output_the_node_reports(plant: str) -> None:
+    """After deactivate/close the simulated outputs are zero and last_u says so (the shutdown line)."""
+    b = make(plant=plant)
+    b.activate()
+    run(b, 0, [40, -30, 20, 10])
+    assert b.backend.last_u.tolist() == [40, -30, 20, 10]  # type: ignore[attr-defined]
+    b.deactivate()
+    assert b.backend.last_u.tolist() == [0, 0, 0, 0]  # type: ignore[attr-defined]
+    run(b, 1, [40, 0, 0, 0])  # inactive: writes zero
+    b.activate()
+    run(b, 2, [40, 0, 0, 0])
+    b.estop()
+    assert b.backend.last_u.tolist() == [0, 0, 0, 0]  # type: ignore[attr-defined]
+    b.close()
+    assert b.backend.last_u.tolist() == [0, 0, 0, 0]  # type: ignore[attr-defined]
