@@ -72,6 +72,7 @@ def _run_bridge(
             Parameter("backend", value="sim"),
             Parameter("timing", value=timing),
             Parameter("plant", value="table2"),
+            Parameter("discovery_wait", value=0.1),  # the one-bridge check: not the subject here
         ],
     )
     listener = rclpy.create_node("clock_listener", context=rclpy_context)

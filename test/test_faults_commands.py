@@ -14,6 +14,9 @@ fault. Expected behaviour per fault:
   ``ignored_commands``), the watchdog trips after ``watchdog_samples`` (2) samples: state
   ``watchdog``, reason "no valid command for 2 samples", outputs neutral; a fresh command
   re-arms it (not a latch: a late network packet must not need a human to reset).
+* Old commands replayed from a bag (``bag play`` of the shipped paper move's ``/arm/command``,
+  142 commands up to u = 98) into the freshly activated bridge: none is applied (every
+  ``/joint_states`` effort stays 0, each counted in ``stale_commands``), the watchdog stays tripped.
 """
 
 from __future__ import annotations
@@ -23,10 +26,11 @@ import os
 import subprocess
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 import pytest
-from systest import exe
+from systest import exe, read_bag, stamp
 
 pytestmark = pytest.mark.ros
 
@@ -243,3 +247,42 @@ def test_stale_commands_are_ignored_and_the_watchdog_goes_neutral(rig: FakeServo
     assert rig.last_status().get("state") == "active"
     assert any(e == GOOD for _, e in back[2:]), back
     rig.mode = "silent"
+
+
+def test_commands_replayed_from_an_old_bag_are_never_applied(rig: FakeServo) -> None:
+    """Expected: a freshly activated real-time bridge applies none of a bag's old commands."""
+    bag = Path(__file__).resolve().parents[1] / "bags" / "paper_move_physics" / "bag"
+    recorded = read_bag(bag)["/arm/command"]
+    assert len(recorded) > 100 and max(max(abs(e) for e in m.effort) for _, m in recorded) > 50
+    if rig.last_status().get("state") == "estop":
+        _arm(rig)
+    rig.mode = "silent"  # nothing but the replay commands the bridge
+    ok, msg = rig.call("activate")
+    assert ok, msg
+    rig.wait_states(4)
+    before = rig.last_status()
+    assert before.get("state") == "watchdog", before  # activated, no command yet
+    with rig.lock:
+        first, first_status = len(rig.states), len(rig.status)
+    play = subprocess.run(
+        [exe("arm_supervisor", "bag"), "play", str(bag), "--topics", "/arm/command",
+         "--wait-for-subscribers", "1", "--wait-timeout", "10"],
+        env=dict(os.environ), capture_output=True, text=True, timeout=60,
+    )
+    assert play.returncode == 0, play.stderr[-2000:]
+    assert f"published {len(recorded)} messages" in play.stderr, play.stderr[-2000:]
+    rig.wait_states(5)  # the last replayed commands have been handled
+    with rig.lock:
+        during = rig.states[first:]
+        statuses = rig.status[first_status:]
+    assert len(during) >= 20, f"only {len(during)} samples while the bag played"
+    assert all(e == [0.0] * 4 for _, e in during), [e for _, e in during if any(e)][:5]
+    # never re-armed by a replayed command (on a loaded machine an overrun e-stop may also latch)
+    assert statuses and all(st.get("state") in ("watchdog", "estop") for st in statuses), statuses[-1]
+    assert all(st.get("state") == "watchdog" or "overruns" in st.get("reason", "") for st in statuses)
+    st = statuses[-1]
+    stale = int(st.get("stale_commands", "0")) - int(before.get("stale_commands", "0"))
+    assert stale == len(recorded), st
+    assert int(st.get("commands", "0")) == int(before.get("commands", "0")), st
+    # the stamps were the old run's: not one of them lies in this bridge's sample windows
+    assert max(stamp(m) for _, m in recorded) < during[0][0] - 10**9

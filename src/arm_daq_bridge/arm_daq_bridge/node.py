@@ -68,6 +68,13 @@ SILENT_PEER_WAIT = 25.0
 BRIDGE_TOPICS = (ifc.JOINT_STATES, ifc.STATUS)
 
 
+def _node_name(info: Any) -> str:
+    """``/namespace/name`` of an endpoint's node ("a node not yet named" before discovery has it)."""
+    if "_UNKNOWN_" in info.node_name:
+        return "a node not yet named"
+    return f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+
+
 class OtherBridge(RuntimeError):
     """Another bridge (a publisher of /joint_states or /arm/status) is on the graph."""
 
@@ -159,13 +166,13 @@ class DaqBridgeNode(Node):
         self.thread.start()
 
     # ------------------------------------------------------------------ one bridge per graph
-    def _publishers(self, own: int = 0) -> list[str]:
+    def _bridge_publishers(self, own: int = 0) -> list[str]:
         """Return the nodes publishing the bridge's topics (one line each), ``own`` of ours left out."""
         out = []
         for topic in BRIDGE_TOPICS:
             infos = self.get_publishers_info_by_topic(topic)
             if len(infos) > own:
-                names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+                names = sorted(_node_name(i) for i in infos)
                 out.append(f"{topic} has {len(infos)} publisher(s) ({', '.join(names)})")
         return out
 
@@ -191,9 +198,9 @@ class DaqBridgeNode(Node):
                 executor.spin_once(timeout_sec=0.02)
                 if stop is not None and stop.is_set():
                     raise StartInterrupted("interrupted while checking for another bridge")
-                others = self._publishers()
+                others = self._bridge_publishers()
                 waited = time.monotonic() - start
-                if heard:
+                if heard and waited >= self.discovery_wait:  # (by then the graph knows its node's name)
                     raise OtherBridge(
                         f"another bridge is running: a message arrived on {heard[0]} ({'; '.join(others)}); "
                         "refusing to start (two bridges would both apply commands): stop it first")
@@ -220,7 +227,7 @@ class DaqBridgeNode(Node):
         """Activation, refused while another bridge publishes the bridge's topics."""
         if self.open_error:
             return False, f"backend unavailable: {self.open_error}"
-        others = self._publishers(own=1)
+        others = self._bridge_publishers(own=1)
         if others:
             return False, f"another bridge is on the graph ({'; '.join(others)}): not activating"
         return self.bridge.activate()
