@@ -16,7 +16,7 @@ e.g. ``limit_margin_deg`` in [0, 20], ``rate`` in [2, 2000] Hz, ``watchdog_sampl
 <= 0.5 s, ``command_deadline`` in (0, 1), ``command_max_age`` in [0, 0.5] s, default one period).
 
 One bridge per graph: before it opens the backend or publishes anything, the node listens for
-``discovery_wait`` s (default 1) on /joint_states and /arm/status; another bridge there makes it
+``discovery_wait`` s (default 3.5) on /joint_states and /arm/status; another bridge there makes it
 refuse to start (exit 3); activation is refused while another publisher of those topics exists.
 
 Exit status: 0 normal shutdown; 1 the sample loop failed (logged, e-stop latched, outputs neutral);
@@ -65,6 +65,9 @@ LOCKSTEP_T0_NS = 1_000_000_000  # lockstep time starts at 1 s (0 means "unset" t
 #: how long a silent publisher of the bridge's topics may stay on the graph before the bridge refuses
 #: to start (s): a bridge killed a moment ago stays there until its DDS lease (20 s) runs out
 SILENT_PEER_WAIT = 25.0
+#: how long to listen for another bridge before starting (s): Fast DDS finds an existing participant
+#: between 0 and ~3 s after start (its announcement period; 20 trials here: 0.01 to 2.74 s)
+DISCOVERY_WAIT = 3.5
 BRIDGE_TOPICS = (ifc.JOINT_STATES, ifc.STATUS)
 
 
@@ -124,7 +127,7 @@ class DaqBridgeNode(Node):
             labjack_ip=p("labjack_ip", ""), nidaqmx_device=p("nidaqmx_device", d.nidaqmx_device),
         )
         self.command_deadline = float(p("command_deadline", 0.5))
-        self.discovery_wait = float(p("discovery_wait", 1.0))
+        self.discovery_wait = float(p("discovery_wait", DISCOVERY_WAIT))
         self.max_samples = int(p("max_samples", 0))
         self.status_every = int(p("status_every", 25))
         self.start_active = bool(p("start_active", False))

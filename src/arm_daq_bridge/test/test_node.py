@@ -180,10 +180,13 @@ def test_bad_parameter_exits_2(ros2_exe: Any, ros_env: dict[str, str]) -> None:
     assert "error: plant: must be one of ['physics', 'table2'], got 'fem'" in res.stderr
 
 
-@pytest.mark.parametrize("sig,timing", [(signal.SIGINT, "realtime"), (signal.SIGTERM, "realtime"),
-                                        (signal.SIGINT, "lockstep"), (signal.SIGTERM, "lockstep")])
+@pytest.mark.parametrize("sig,timing,plant", [
+    (signal.SIGINT, "realtime", "table2"), (signal.SIGTERM, "realtime", "table2"),
+    (signal.SIGINT, "lockstep", "table2"), (signal.SIGTERM, "lockstep", "table2"),
+    (signal.SIGINT, "realtime", "physics"),  # its neutral() once left last_u set: "neutral" with u != 0
+])
 def test_signal_while_active_stops_cleanly(ros2_exe: Any, ros_process: Any, rclpy_context: Any,
-                                           sig: int, timing: str) -> None:
+                                           sig: int, timing: str, plant: str) -> None:
     """Active, moving and still commanded, then SIGINT/SIGTERM: loop stopped, neutral, exit 0, no fault."""
     from rclpy.executors import SingleThreadedExecutor
 
@@ -191,7 +194,7 @@ def test_signal_while_active_stops_cleanly(ros2_exe: Any, ros_process: Any, rclp
     ex = SingleThreadedExecutor(context=rclpy_context)
     ex.add_node(servo.node)
     proc = ros_process([ros2_exe("arm_daq_bridge", "daq_bridge"), "--ros-args", "-p", "status_every:=5",
-                        "-p", f"timing:={timing}", "-p", "plant:=table2"])
+                        "-p", f"timing:={timing}", "-p", f"plant:={plant}"])
     try:
         assert _spin_until(ex, lambda: len(servo.states) > 2, 20.0)
         assert servo.call(ex, "/arm/activate").success
@@ -241,3 +244,126 @@ def test_lockstep_timeout_is_watchdog_and_fresh_command_resumes(
     finally:
         ex.remove_node(servo.node)
         servo.node.destroy_node()
+
+
+def _stamp(msg: Any) -> int:
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+def test_a_second_bridge_refuses_to_start_and_the_first_runs_on(ros2_exe: Any, ros_process: Any,
+                                                                 rclpy_context: Any) -> None:
+    """Expected: a bridge started while another runs exits 3 naming it, publishing nothing."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    servo = Servo(rclpy_context, target_deg=None)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(servo.node)
+    bridge = ros2_exe("arm_daq_bridge", "daq_bridge")
+    ros_process([bridge, "--ros-args", "-p", "status_every:=5"])
+    try:
+        assert _spin_until(ex, lambda: len(servo.states) > 5, 20.0)
+        second = ros_process([bridge, "--ros-args", "-p", "status_every:=5", "-p", "plant:=table2"])
+        assert _spin_until(ex, lambda: second.poll() is not None, 30.0), "the second bridge kept running"
+        out, _ = second.communicate(timeout=10)
+        assert second.returncode == 3, out
+        assert "error: daq_bridge: another bridge is running" in out and "(/daq_bridge)" in out, out
+        assert "Traceback" not in out and "sim/table2" not in out, out  # never got as far as its backend
+        n = len(servo.states)
+        assert _spin_until(ex, lambda: len(servo.states) > n + 10, 5.0)
+        stamps = [_stamp(m) for m in servo.states]
+        assert all(b - a == 40_000_000 for a, b in zip(stamps, stamps[1:])), "a second stream of states"
+        assert servo.call(ex, "/arm/activate").success  # the first bridge is unaffected
+    finally:
+        ex.remove_node(servo.node)
+        servo.node.destroy_node()
+
+
+def test_with_a_second_publisher_of_the_bridge_topics_nothing_activates_and_move_refuses(
+        ros2_exe: Any, ros_process: Any, rclpy_context: Any) -> None:
+    """A second node named daq_bridge publishing /joint_states and /arm/status joins a running bridge.
+
+    (Two real bridges cannot both get past the start check above unless they finish it within
+    the same few milliseconds; this is the state they would leave.) Expected: every /arm/activate
+    is refused naming the other publisher, so no command is ever applied (efforts stay 0), and
+    ``move`` refuses to run (exit 1, "more than one bridge").
+    """
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
+
+    from arm_description.ros_common import control_qos
+
+    servo = Servo(rclpy_context, target_deg=[0.0, -5.79, -62.46, -19.25])  # commands every sample
+    servo.node.create_subscription(JointTrajectory, "/arm/reference", lambda _m: None, control_qos())
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(servo.node)
+    ros_process([ros2_exe("arm_daq_bridge", "daq_bridge"), "--ros-args", "-p", "status_every:=5"])
+    other = None
+    try:
+        assert _spin_until(ex, lambda: len(servo.states) > 5, 20.0)
+        other = rclpy.create_node("daq_bridge", namespace="/rig2", context=rclpy_context)
+        other.create_publisher(JointState, "/joint_states", control_qos())
+        other.create_publisher(DiagnosticArray, "/arm/status", control_qos())
+        ex.add_node(other)
+        assert _spin_until(ex, lambda: servo.node.count_publishers("/arm/status") == 2, 10.0)
+        _spin_until(ex, lambda: False, 0.5)  # let the bridge's graph see it too
+        for _ in range(3):
+            resp = servo.call(ex, "/arm/activate")
+            assert not resp.success and "another bridge is on the graph" in resp.message, resp.message
+        assert "/rig2/daq_bridge" in resp.message or "not yet named" in resp.message, resp.message
+        move = ros_process([ros2_exe("arm_supervisor", "move"), "--ros-args", "-p", "models:=['']",
+                            "-p", "wait_timeout:=30.0"])
+        assert _spin_until(ex, lambda: move.poll() is not None, 60.0), "move kept running"
+        out, _ = move.communicate(timeout=10)
+        assert move.returncode == 1, out
+        assert "more than one bridge on the graph" in out and "/joint_states has 2 publishers" in out, out
+        assert "Traceback" not in out
+        assert all(list(m.effort) == [0.0] * 4 for m in servo.states), "the bridge applied a command"
+        assert all(_status_values(st)["state"] == "inactive" for st in servo.status)
+        ex.remove_node(other)
+        other.destroy_node()
+        other = None
+        assert _spin_until(ex, lambda: servo.node.count_publishers("/arm/status") == 1, 10.0)
+        _spin_until(ex, lambda: False, 0.5)
+        assert servo.call(ex, "/arm/activate").success  # alone again: activation works
+    finally:
+        if other is not None:
+            ex.remove_node(other)
+            other.destroy_node()
+        ex.remove_node(servo.node)
+        servo.node.destroy_node()
+
+
+def test_a_silent_publisher_of_the_bridge_topics_is_waited_for(ros2_exe: Any, ros_process: Any,
+                                                                rclpy_context: Any) -> None:
+    """A publisher of /arm/status that publishes nothing (a bridge killed moments ago stays in DDS
+    discovery until its lease ends): the new bridge waits, publishing nothing, and starts once it left."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+
+    from arm_description.ros_common import control_qos
+
+    servo = Servo(rclpy_context, target_deg=None)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(servo.node)
+    ghost = rclpy.create_node("daq_bridge", context=rclpy_context)
+    ghost.create_publisher(DiagnosticArray, "/arm/status", control_qos())
+    ex.add_node(ghost)
+    proc = ros_process([ros2_exe("arm_daq_bridge", "daq_bridge"), "--ros-args", "-p", "status_every:=5"],
+                       env={"PYTHONUNBUFFERED": "1"})
+    try:
+        _spin_until(ex, lambda: False, 9.0)  # > start-up + discovery_wait (3.5 s)
+        assert proc.poll() is None and servo.states == [] and servo.status == []
+        ex.remove_node(ghost)
+        ghost.destroy_node()
+        assert _spin_until(ex, lambda: len(servo.states) > 3, 15.0), "the bridge did not start"
+    finally:
+        ex.remove_node(servo.node)
+        servo.node.destroy_node()
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=10)
+    assert proc.returncode == 0, out
+    assert "but nothing is published: waiting up to 25 s" in out, out
