@@ -9,7 +9,9 @@ missing or broken):
   that could command it is running), with a non-zero status: 2 (usage/data error);
 * stderr says ``error: ...`` and names the parameter or the file; no Python traceback.
 
-All cases run at once (in parallel, one process each) in a module fixture; each case is one test.
+All cases run in a module fixture (one process each, ``PARALLEL`` at a time); each case is one
+test. The safety knobs of the bridge, the servo and ``move`` (``BOUNDED``) are each tried with NaN,
+infinity, a negative and a huge value; the message must also state the allowed range.
 Cases that currently fail the "exit 2, no traceback" rule are marked ``xfail(strict=True)`` with
 the bug (see docs/RELIABILITY.md): they turn into failures the day the bug is fixed, so the marker
 gets removed then.
@@ -121,8 +123,82 @@ CASES.update(
         ),
     }
 )
+
+# Safety knobs (issue 12 item 2): every one finite and bounded. Each key with NaN, +inf, a negative
+# and a huge value: exit 2, the key named and, for a number of the right type, the allowed range
+# (the expected ranges below are the specification, docs/DAQ.md; whole-number keys given NaN/inf
+# are refused as a double for an integer parameter, naming the key).
+BOUNDED: dict[str, dict[str, str]] = {
+    "daq_bridge": {
+        "rate": "[2, 2000] Hz", "limit_margin_deg": "[0, 20] deg", "lockstep_timeout": "(0, 10] s",
+        "physics_dt": "[1e-05, 0.5] s", "command_max_age": "[0, 0.5] s",
+        "command_deadline": "(0, 1) of the sample period", "discovery_wait": "[0.1, 10] s",
+        "watchdog_samples": "[1, 1000] samples", "overrun_limit": "[1, 1000] samples",
+        "stop_time": "[0, 10] s",
+    },
+    "servo": {
+        "u_limit": "(0, 100]", "sample_time": "[0.0005, 1] s", "joint_state_timeout": "(0, 10] s",
+        "reset_gap": "(0, 60] s", "kp": "[0, 100000] u/rad", "ki": "[0, 100000] u/(rad s)",
+    },
+    "move": {
+        "duration": "(0, 600] s", "hold_start": "[0, 600] s", "hold_goal": "[0, 600] s",
+        "wait_timeout": "(0, 3600] s", "joint_state_timeout": "(0, 10] s", "service_timeout": "(0, 60] s",
+        "start_tolerance_deg": "(0, 20] deg", "goal_tolerance_mm": "(0, 1000] mm",
+        "goal_tolerance_deg": "(0, 180] deg", "speed_margin": "(0, 1]", "pace_timeout": "(0, 10] s",
+    },
+}
+INTEGER_KEYS = {"watchdog_samples", "overrun_limit"}
+LIST_KEYS = {"stop_time": 4, "kp": 4, "ki": 4}
+BAD_VALUES = {"nan": ".nan", "inf": ".inf", "negative": "-1.0", "huge": "1.0e9"}
+RANGE_TEXT: dict[str, str] = {}  # case id -> the range its message must state
+for _node, _keys in BOUNDED.items():
+    for _key, _range in _keys.items():
+        for _kind, _yaml in BAD_VALUES.items():
+            _val = _yaml
+            if _key in INTEGER_KEYS and _kind in ("negative", "huge"):
+                _val = {"negative": "-1", "huge": "1000000"}[_kind]
+            if _key in LIST_KEYS:
+                _val = "[" + ", ".join([_val] + ["0.3"] * (LIST_KEYS[_key] - 1)) + "]"
+            _cid = f"{_node}-{_key}-{_kind}"
+            CASES[_cid] = (_node, f"{_node}:\n  ros__parameters:\n    {_key}: {_val}\n", _key)
+            if not (_key in INTEGER_KEYS and _kind in ("nan", "inf")):
+                RANGE_TEXT[_cid] = _range
+# The cases the issue reported, and the rules that join two keys (the reaction times and the
+# physics step are bounded by the sample period).
+CASES.update(
+    {
+        "daq_bridge-limit-margin-minus-1000": (
+            "daq_bridge", "daq_bridge:\n  ros__parameters:\n    limit_margin_deg: -1000.0\n", "limit_margin_deg"),
+        "daq_bridge-rate-0.001": ("daq_bridge", "daq_bridge:\n  ros__parameters:\n    rate: 0.001\n", "rate"),
+        "daq_bridge-watchdog-over-0.5s": (
+            "daq_bridge", "daq_bridge:\n  ros__parameters:\n    watchdog_samples: 13\n", "watchdog_samples: 13 "
+            "samples at 25 Hz is 0.52 s; at most 0.5 s"),
+        "daq_bridge-overrun-over-0.5s-at-100Hz": (
+            "daq_bridge", "daq_bridge:\n  ros__parameters:\n    rate: 100.0\n    overrun_limit: 51\n",
+            "overrun_limit: 51 samples at 100 Hz"),
+        "daq_bridge-physics-dt-zero": (
+            "daq_bridge", "daq_bridge:\n  ros__parameters:\n    physics_dt: 0.0\n", "physics_dt"),
+        "daq_bridge-physics-dt-over-the-period": (
+            "daq_bridge", "daq_bridge:\n  ros__parameters:\n    physics_dt: 0.05\n",
+            "physics_dt: must be <= the sample period 0.04 s"),
+        "daq_bridge-command-deadline-one": (
+            "daq_bridge", "daq_bridge:\n  ros__parameters:\n    command_deadline: 1.0\n", "command_deadline"),
+        "servo-u-limit-150": ("servo", "servo:\n  ros__parameters:\n    u_limit: 150.0\n", "u_limit"),
+    }
+)
+RANGE_TEXT.update({"daq_bridge-limit-margin-minus-1000": "[0, 20] deg", "daq_bridge-rate-0.001": "[2, 2000] Hz",
+                   "daq_bridge-physics-dt-zero": "[1e-05, 0.5] s", "servo-u-limit-150": "(0, 100]",
+                   "daq_bridge-command-deadline-one": "(0, 1)"})
+# Command-line arguments of ``move`` override its parameters: bounded the same way.
+EXTRA_ARGS: dict[str, list[str]] = {"move-duration-argument-1e9": ["--duration", "1e9"],
+                                    "move-hold-goal-argument-nan": ["--hold-goal", "nan"]}
+CASES["move-duration-argument-1e9"] = ("move", "", "duration")
+CASES["move-hold-goal-argument-nan"] = ("move", "", "hold_goal")
+RANGE_TEXT.update({"move-duration-argument-1e9": "(0, 600] s", "move-hold-goal-argument-nan": "[0, 600] s"})
+
 # Fixed (arm_description.ros_common.init_ros / parameter_errors in every main): RCL_INIT_BUG, TYPE_BUG.
 XFAIL: dict[str, str] = {}
+PARALLEL = 8  # processes at a time (the machine is shared)
 
 
 @pytest.fixture(scope="module")
@@ -138,40 +214,50 @@ def outcomes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[int | 
     tmp = tmp_path_factory.mktemp("params")
     (tmp / "broken_arm.yaml").write_text("links: [1, 2\n")
     (tmp / "garbage_models.yaml").write_text("joints: [1, 2\n")
-    procs: dict[str, tuple[subprocess.Popen[str], float]] = {}
-    for cid, (node, text, _want) in CASES.items():
+    def start(cid: str) -> tuple[subprocess.Popen[str], float]:
+        node, text, _want = CASES[cid]
         pkg, name = NODES[node]
         if text is None:
             pfile = tmp / "nonexistent_params.yaml"
         else:
             pfile = tmp / f"{cid}.yaml"
             pfile.write_text(text.replace("{tmp}", str(tmp)))
-        argv = [exe(pkg, name), "--ros-args", "--params-file", str(pfile)]
+        argv = [exe(pkg, name), *EXTRA_ARGS.get(cid, []), "--ros-args", "--params-file", str(pfile)]
         if node == "recorder":
             argv += ["-p", f"output:={tmp / cid / 'bag'}"]
-        if node == "move":
+        if node == "move" and "wait_timeout" not in cid:
             argv += ["-p", "wait_timeout:=3.0"]
-        procs[cid] = (
-            subprocess.Popen(
-                argv,
-                env=env,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.STDOUT,
-                text=True,
-                start_new_session=True,
-            ),
-            time.monotonic(),
-        )
-    results: dict[str, tuple[int | None, str, float]] = {}
-    for cid, (p, t0) in procs.items():
+        proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                start_new_session=True)
+        return proc, time.monotonic()
+
+    def finish(cid: str, p: subprocess.Popen[str], t0: float) -> None:
         try:
             out, _ = p.communicate(timeout=60)
         except subprocess.TimeoutExpired:
             p.kill()
             out, _ = p.communicate()
             results[cid] = (None, out, time.monotonic() - t0)
-            continue
+            return
         results[cid] = (p.returncode, out, time.monotonic() - t0)
+
+    results: dict[str, tuple[int | None, str, float]] = {}
+    queue = list(CASES)
+    running: dict[str, tuple[subprocess.Popen[str], float]] = {}
+    while queue or running:
+        while queue and len(running) < PARALLEL:
+            cid = queue.pop(0)
+            running[cid] = start(cid)
+        done = [cid for cid, (p, _t0) in running.items() if p.poll() is not None]
+        if not done:
+            oldest = min(running, key=lambda c: running[c][1])
+            if time.monotonic() - running[oldest][1] > 60:
+                done = [oldest]
+            else:
+                time.sleep(0.05)
+                continue
+        for cid in done:
+            finish(cid, *running.pop(cid))
     return results
 
 
@@ -196,3 +282,15 @@ def test_bad_parameters_stop_the_node_with_a_clear_error(
     assert "Traceback" not in text, f"{node}: a traceback instead of an error message:\n{text[-2000:]}"
     assert "error:" in text, text[-2000:]
     assert code == 2, f"{node}: exit {code}, expected 2 (usage/data error):\n{text[-1500:]}"
+
+
+@pytest.mark.parametrize("case", sorted(RANGE_TEXT))
+def test_bounded_parameters_state_the_allowed_range(
+    case: str, outcomes: dict[str, tuple[int | None, str, float]]
+) -> None:
+    """Expected: the message of a refused safety knob names the key and its allowed range."""
+    code, text, _secs = outcomes[case]
+    _node, _content, key = CASES[case]
+    assert code == 2, text[-1500:]
+    line = next((ln for ln in text.splitlines() if ln.startswith("error:")), "")
+    assert key in line and RANGE_TEXT[case] in line, f"expected {key!r} and {RANGE_TEXT[case]!r} in {line!r}"
