@@ -168,11 +168,12 @@ for _node, _keys in BOUNDED.items():
 CASES.update(
     {
         "daq_bridge-limit-margin-minus-1000": (
-            "daq_bridge", "daq_bridge:\n  ros__parameters:\n    limit_margin_deg: -1000.0\n", "limit_margin_deg"),
+            "daq_bridge", "daq_bridge:\n  ros__parameters:\n    limit_margin_deg: -1000.0\n",
+            "limit_margin_deg"),
         "daq_bridge-rate-0.001": ("daq_bridge", "daq_bridge:\n  ros__parameters:\n    rate: 0.001\n", "rate"),
         "daq_bridge-watchdog-over-0.5s": (
-            "daq_bridge", "daq_bridge:\n  ros__parameters:\n    watchdog_samples: 13\n", "watchdog_samples: 13 "
-            "samples at 25 Hz is 0.52 s; at most 0.5 s"),
+            "daq_bridge", "daq_bridge:\n  ros__parameters:\n    watchdog_samples: 13\n",
+            "watchdog_samples: 13 samples at 25 Hz is 0.52 s; at most 0.5 s"),
         "daq_bridge-overrun-over-0.5s-at-100Hz": (
             "daq_bridge", "daq_bridge:\n  ros__parameters:\n    rate: 100.0\n    overrun_limit: 51\n",
             "overrun_limit: 51 samples at 100 Hz"),
@@ -186,9 +187,9 @@ CASES.update(
         "servo-u-limit-150": ("servo", "servo:\n  ros__parameters:\n    u_limit: 150.0\n", "u_limit"),
     }
 )
-RANGE_TEXT.update({"daq_bridge-limit-margin-minus-1000": "[0, 20] deg", "daq_bridge-rate-0.001": "[2, 2000] Hz",
-                   "daq_bridge-physics-dt-zero": "[1e-05, 0.5] s", "servo-u-limit-150": "(0, 100]",
-                   "daq_bridge-command-deadline-one": "(0, 1)"})
+RANGE_TEXT.update({"daq_bridge-limit-margin-minus-1000": "[0, 20] deg",
+                   "daq_bridge-rate-0.001": "[2, 2000] Hz", "daq_bridge-physics-dt-zero": "[1e-05, 0.5] s",
+                   "servo-u-limit-150": "(0, 100]", "daq_bridge-command-deadline-one": "(0, 1)"})
 # Command-line arguments of ``move`` override its parameters: bounded the same way.
 EXTRA_ARGS: dict[str, list[str]] = {"move-duration-argument-1e9": ["--duration", "1e9"],
                                     "move-hold-goal-argument-nan": ["--hold-goal", "nan"]}
@@ -214,6 +215,7 @@ def outcomes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[int | 
     tmp = tmp_path_factory.mktemp("params")
     (tmp / "broken_arm.yaml").write_text("links: [1, 2\n")
     (tmp / "garbage_models.yaml").write_text("joints: [1, 2\n")
+
     def start(cid: str) -> tuple[subprocess.Popen[str], float]:
         node, text, _want = CASES[cid]
         pkg, name = NODES[node]

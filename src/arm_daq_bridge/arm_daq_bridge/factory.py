@@ -126,7 +126,8 @@ def check(s: Settings) -> None:
                 f"{key}: {n} samples at {s.rate:g} Hz is {n * period:g} s; at most {MAX_REACTION_S:g} s "
                 f"(here at most {max(0, math.floor(MAX_REACTION_S * s.rate + 1e-9))} samples)")
     if s.backend == "sim" and s.plant == "physics" and s.physics_dt > period + 1e-12:
-        raise BackendConfigError(f"physics_dt: must be <= the sample period {period:g} s, got {s.physics_dt!r}")
+        raise BackendConfigError(
+            f"physics_dt: must be <= the sample period {period:g} s, got {s.physics_dt!r}")
     _choice("backend", s.backend, BACKENDS)
     _choice("plant", s.plant, PLANTS)
     _choice("timing", s.timing, TIMINGS)

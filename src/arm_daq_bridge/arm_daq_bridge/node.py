@@ -191,7 +191,8 @@ class DaqBridgeNode(Node):
         qos = control_qos()
         subs = [self.create_subscription(JointState, ifc.JOINT_STATES,
                                          lambda _m: heard.append(ifc.JOINT_STATES), qos),
-                self.create_subscription(DiagnosticArray, ifc.STATUS, lambda _m: heard.append(ifc.STATUS), qos)]
+                self.create_subscription(DiagnosticArray, ifc.STATUS,
+                                         lambda _m: heard.append(ifc.STATUS), qos)]
         executor = SingleThreadedExecutor(context=self.context)
         executor.add_node(self)
         start = time.monotonic()
@@ -219,7 +220,8 @@ class DaqBridgeNode(Node):
                     said = True
                     self.get_logger().warning(
                         f"{'; '.join(others)} but nothing is published: waiting up to {SILENT_PEER_WAIT:g} s "
-                        "for it to leave the graph (a bridge killed moments ago stays until its DDS lease ends)")
+                        "for it to leave the graph (a bridge killed moments ago stays until its DDS "
+                        "lease ends)")
         finally:
             executor.remove_node(self)
             executor.shutdown(timeout_sec=0)

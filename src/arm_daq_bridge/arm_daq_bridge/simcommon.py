@@ -137,7 +137,7 @@ class SimBackend(Backend):
             self.last_u = np.zeros(N_JOINTS)  # only once the outputs really went neutral
 
         neutral._records_neutral = True  # type: ignore[attr-defined]
-        cls.neutral = neutral  # type: ignore[method-assign]
+        cls.neutral = neutral  # type: ignore[method-assign,assignment]
 
     def __init__(self, sample_time: float, pot: PotModel, seed: int) -> None:
         """Set the sample period, pot model and random seed."""

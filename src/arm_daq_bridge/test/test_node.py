@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import signal
 import subprocess
@@ -250,8 +251,8 @@ def _stamp(msg: Any) -> int:
     return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
-def test_a_second_bridge_refuses_to_start_and_the_first_runs_on(ros2_exe: Any, ros_process: Any,
-                                                                 rclpy_context: Any) -> None:
+def test_a_second_bridge_refuses_to_start_and_the_first_runs_on(
+        ros2_exe: Any, ros_process: Any, rclpy_context: Any) -> None:
     """Expected: a bridge started while another runs exits 3 naming it, publishing nothing."""
     from rclpy.executors import SingleThreadedExecutor
 
@@ -271,7 +272,8 @@ def test_a_second_bridge_refuses_to_start_and_the_first_runs_on(ros2_exe: Any, r
         n = len(servo.states)
         assert _spin_until(ex, lambda: len(servo.states) > n + 10, 5.0)
         stamps = [_stamp(m) for m in servo.states]
-        assert all(b - a == 40_000_000 for a, b in zip(stamps, stamps[1:])), "a second stream of states"
+        steps = [b - a for a, b in itertools.pairwise(stamps)]  # one stream: t0 + k T, increasing
+        assert all(d > 0 and d % 40_000_000 == 0 for d in steps), "a second stream of states"
         assert servo.call(ex, "/arm/activate").success  # the first bridge is unaffected
     finally:
         ex.remove_node(servo.node)
@@ -336,10 +338,13 @@ def test_with_a_second_publisher_of_the_bridge_topics_nothing_activates_and_move
         servo.node.destroy_node()
 
 
-def test_a_silent_publisher_of_the_bridge_topics_is_waited_for(ros2_exe: Any, ros_process: Any,
-                                                                rclpy_context: Any) -> None:
-    """A publisher of /arm/status that publishes nothing (a bridge killed moments ago stays in DDS
-    discovery until its lease ends): the new bridge waits, publishing nothing, and starts once it left."""
+def test_a_silent_publisher_of_the_bridge_topics_is_waited_for(
+        ros2_exe: Any, ros_process: Any, rclpy_context: Any) -> None:
+    """A publisher of /arm/status that publishes nothing: the bridge waits, then starts once it left.
+
+    (A bridge killed moments ago stays in DDS discovery until its lease ends.) Expected: nothing
+    published while it is there, the warning, a normal start after it left.
+    """
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor

@@ -6,7 +6,8 @@ The paper's move of section 6 by default. In order:
    limit or motor-speed violation is refused before anything moves (``error: ...``, exit 2);
 2. wait until the graph is up and matched (timeout ``wait_timeout``, then a clear error listing what
    is missing, exit 1; more than one publisher of ``/joint_states`` or ``/arm/status``, i.e. more
-   than one bridge, is refused, exit 1): the bridge publishes ``/joint_states`` and subscribes ``/arm/command``,
+   than one bridge, is refused, exit 1): the bridge publishes ``/joint_states`` and subscribes
+   ``/arm/command``,
    its services ``/arm/activate`` and ``/arm/deactivate`` answer, the servo publishes
    ``/arm/command``, the model nodes publish their feedforward, and ``/arm/reference`` has the
    expected number of matched subscribers (servo + model nodes + recorder);
@@ -58,6 +59,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from arm_description import kinematics as kin
+from arm_description.bounds import Bound
 from arm_description.interfaces import (
     COMMAND,
     DBM_FEEDFORWARD,
@@ -70,7 +72,6 @@ from arm_description.interfaces import (
     SRV_DEACTIVATE,
     STATUS,
 )
-from arm_description.bounds import Bound
 from arm_description.params import ArmParams, ParameterError, load_arm
 from arm_description.ros_common import (
     ParameterFailure,
