@@ -25,15 +25,21 @@ from __future__ import annotations
 import importlib.metadata
 import json
 import os
+import logging
 import re
+import shutil
+import stat
 import struct
 import sys
+import tempfile
 import time
 import zlib
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from arm_description.safefile import UnsafePathError, create_exclusive, write_replace
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 ROSBAG2_VERSION = 9
@@ -79,6 +85,17 @@ class BagTruncatedError(BagError):
 
 class BagCorruptError(BagError):
     """Bytes inside the MCAP file are damaged (bad length, checksum or compressed data)."""
+
+
+class BagUnsafePathError(BagFormatError):
+    """A path inside a bag leads outside it: absolute, with ``..``, or a symbolic link.
+
+    Bags come from other people; armlab reads, writes, renames and deletes only plain files and
+    folders inside the bag directory and never follows a symbolic link found in a bag.
+    """
+
+
+_log = logging.getLogger(__name__)
 
 
 # --------------------------------------------------------------------------------------------
@@ -537,9 +554,7 @@ class BagWriter:
         os.fsync(self._fh.fileno())
         self._fh.close()
         self._closed = True
-        tmp = self.path / "metadata.yaml.tmp"
-        tmp.write_text(dump_metadata(meta), encoding="utf-8")
-        tmp.replace(self.path / "metadata.yaml")
+        _write_bag_file(self.path / "metadata.yaml", dump_metadata(meta))
         return self.path
 
     def _check_open(self) -> None:
@@ -617,11 +632,14 @@ class ScanResult:
     problem: str = ""  # why scanning stopped early ('' when the file is complete)
     truncated: bool = False
     lost_in_corrupt_chunks: int = 0  # messages counted by message indexes of unreadable chunks
+    index_problems: list[str] = field(default_factory=list)  # indexes that disagree with intact data
+    _index_offsets: dict[int, int] = field(default_factory=dict, repr=False)  # message index offset: channel
 
     @property
     def complete(self) -> bool:
-        """Tell whether the file has its summary and footer and no damaged chunk."""
-        return self.footer and not self.problem and not any(c.error for c in self.chunks)
+        """Tell whether the file has its summary and footer, no damaged chunk and correct indexes."""
+        return (self.footer and not self.problem and not any(c.error for c in self.chunks)
+                and not self.index_problems)
 
 
 class _Buf:
@@ -687,8 +705,13 @@ def _decompress(kind: str, data: bytes, size: int) -> bytes:
     raise ValueError(f"unsupported chunk compression {kind!r}")
 
 
-def _parse_records(res: ScanResult, body: memoryview, base: int, in_chunk: bool) -> int:
-    """Parse schema/channel/message records of ``body``; returns the number of messages."""
+def _parse_records(res: ScanResult, body: memoryview, base: int, in_chunk: bool,
+                   index: dict[int, list[tuple[int, int]]] | None = None) -> int:
+    """Parse schema/channel/message records of ``body``; returns the number of messages.
+
+    With ``index``, each message's ``(log_time, offset in body)`` is appended under its channel
+    (what a correct message index of the chunk must list).
+    """
     p, n, count = 0, len(body), 0
     while p < n:
         if p + 9 > n:
@@ -711,6 +734,8 @@ def _parse_records(res: ScanResult, body: memoryview, base: int, in_chunk: bool)
             log = rb.u64()
             pub = rb.u64()
             res.messages.append((cid, seq, log, pub, bytes(body[rb.p:p + 9 + length])))
+            if index is not None:
+                index.setdefault(cid, []).append((log, p))
             count += 1
         elif in_chunk:
             raise ValueError(f"unexpected {_OP_NAMES.get(op, hex(op))} record inside a chunk")
@@ -718,24 +743,285 @@ def _parse_records(res: ScanResult, body: memoryview, base: int, in_chunk: bool)
     return count
 
 
-def scan_mcap(path: str | os.PathLike[str]) -> ScanResult:
-    """Read an MCAP file record by record, tolerating a missing tail and damaged chunks."""
-    path = Path(path)
+def _read_plain_file(path: Path) -> bytes:
+    """Read a regular file without following a symbolic link (``O_NOFOLLOW``, then ``fstat``).
+
+    A link, a FIFO or a device is refused before a byte is read (a FIFO would block, a link may
+    point anywhere).
+    """
     try:
-        blob = path.read_bytes()
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
+                     | getattr(os, "O_CLOEXEC", 0))
     except OSError as exc:
+        if os.path.islink(path):
+            raise BagUnsafePathError(f"{path}: is a symbolic link; armlab does not follow links inside "
+                                     "a bag (replace the link by the file)") from None
         raise BagNotFoundError(f"{path}: cannot read ({exc.strerror})") from None
+    with os.fdopen(fd, "rb") as fh:
+        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+            raise BagFormatError(f"{path}: not a regular file")
+        try:
+            return fh.read()
+        except OSError as exc:
+            raise BagNotFoundError(f"{path}: cannot read ({exc.strerror})") from None
+
+
+def _read_chunk(res: ScanResult, body: memoryview, p: int,
+                index: dict[int, list[tuple[int, int]]] | None) -> ChunkStat:
+    """Parse the Chunk record whose body is ``body`` (at file offset ``p``) into ``res``.
+
+    A chunk that does not decompress, fails its CRC or holds a broken record gets ``error`` set
+    and contributes no message. Raises ValueError when the chunk header itself is cut.
+    """
+    rb = _Buf(body)
+    start, stop, usize, crc = rb.u64(), rb.u64(), rb.u64(), rb.u32()
+    comp = rb.string()
+    csize = rb.u64()
+    cdata = rb.raw(csize)
+    stat_ = ChunkStat(p, comp, csize, usize, 0, start, stop)
+    res.chunks.append(stat_)
+    try:
+        if usize > _MAX_RECORD:
+            raise ValueError(f"uncompressed size {usize} is not plausible")
+        raw = _decompress(comp, cdata, usize)
+        if len(raw) != usize:
+            raise ValueError(f"decompressed to {len(raw)} bytes, header says {usize}")
+        if crc and zlib.crc32(raw) != crc:
+            raise ValueError("checksum mismatch")
+        n_before = len(res.messages)
+        try:
+            stat_.message_count = _parse_records(res, memoryview(raw), 0, True, index)
+        except ValueError:
+            del res.messages[n_before:]
+            if index is not None:
+                index.clear()
+            raise
+    except Exception as exc:  # zstd/lz4 raise their own error types
+        stat_.error = f"chunk at byte {p}: {exc}"
+    return stat_
+
+
+def _message_index_entries(body: memoryview) -> tuple[int, list[tuple[int, int]]]:
+    rb = _Buf(body)
+    cid = rb.u16()
+    n = rb.u32()
+    if n % 16 or n > len(body):
+        raise ValueError(f"entries length {n} is not a multiple of 16 within the record")
+    entries = [(rb.u64(), rb.u64()) for _ in range(n // 16)]
+    return cid, entries
+
+
+def _check_chunk_indexes(res: ScanResult, found: dict[int, dict[int, list[tuple[int, int]]]],
+                         index_records: dict[int, list[tuple[int, list[tuple[int, int]] | None]]]) -> None:
+    """Compare each chunk's message index records with the messages the chunk holds."""
+    for off, msgs in found.items():
+        recs = index_records.get(off, [])
+        if not recs:
+            continue  # a writer may leave message indexes out (MCAP spec); not a fault
+        listed: dict[int, list[tuple[int, int]]] = {}
+        for cid, entries in recs:
+            if entries is None:
+                res.index_problems.append(f"a message index record after the chunk at byte {off} "
+                                          "cannot be parsed")
+                return
+            listed[cid] = sorted(entries)
+        for cid in sorted(set(msgs) | set(listed)):
+            if sorted(msgs.get(cid, [])) != listed.get(cid, []):
+                res.index_problems.append(
+                    f"message index of channel {cid} after the chunk at byte {off} lists "
+                    f"{len(listed.get(cid, []))} entries that do not match the chunk's "
+                    f"{len(msgs.get(cid, []))} messages")
+                return
+
+
+def _read_summary(res: ScanResult, blob: bytes) -> _Summary | None:
+    """Parse the footer and the summary section of a complete file (None if there is none).
+
+    A summary whose CRC fails or whose records do not parse is reported in
+    ``res.index_problems`` and None is returned.
+    """
+    n = len(blob)
+    foot = n - 8 - 29
+    if n < 8 + 29 + 8 or blob[n - 8:] != MCAP_MAGIC or blob[foot] != OP_FOOTER:
+        return None
+    summary_start, offset_start, crc = struct.unpack_from("<QQI", blob, foot + 9)
+    if summary_start == 0:
+        return None
+    if not 8 <= summary_start <= foot:
+        res.index_problems.append(f"footer: summary start {summary_start} is outside the file")
+        return None
+    if crc and zlib.crc32(blob[summary_start:foot + 9 + 16]) != crc:
+        res.index_problems.append("summary section: CRC mismatch (the summary is damaged)")
+        return None
+    s = _Summary(summary_start)
+    mv = memoryview(blob)
+    p = summary_start
+    try:
+        while p < foot:
+            op = blob[p]
+            length = struct.unpack_from("<Q", blob, p + 1)[0]
+            end = p + 9 + length
+            if end > foot:
+                raise ValueError(f"record at byte {p} runs past the footer")
+            body = mv[p + 9:end]
+            rb = _Buf(body)
+            if op == OP_CHUNK_INDEX:
+                t0, t1, off, clen = rb.u64(), rb.u64(), rb.u64(), rb.u64()
+                mlen = rb.u32()
+                mend = rb.p + mlen
+                rb.need(mlen)
+                idx: dict[int, int] = {}
+                while rb.p < mend:
+                    cid = rb.u16()
+                    idx[cid] = rb.u64()
+                rb.u64()  # message_index_length
+                comp = rb.string()
+                s.chunk_indexes.append((off, clen, t0, t1, comp, idx))
+            elif op == OP_STATISTICS:
+                count = rb.u64()
+                rb.u16()
+                rb.u32()
+                rb.u32()
+                rb.u32()
+                chunk_count = rb.u32()
+                rb.u64()
+                rb.u64()
+                mlen = rb.u32()
+                mend = rb.p + mlen
+                rb.need(mlen)
+                per: dict[int, int] = {}
+                while rb.p < mend:
+                    cid = rb.u16()
+                    per[cid] = rb.u64()
+                s.statistics = (count, chunk_count, per)
+            elif op == OP_METADATA_INDEX:
+                s.metadata_offsets.append(rb.u64())
+            elif op in (OP_SCHEMA, OP_CHANNEL):
+                s.records.append((p, end))
+            p = end
+    except (ValueError, struct.error) as exc:
+        res.index_problems.append(f"summary section: {exc}")
+        return None
+    return s
+
+
+@dataclass
+class _Summary:
+    start: int
+    chunk_indexes: list[tuple[int, int, int, int, str, dict[int, int]]] = field(default_factory=list)
+    statistics: tuple[int, int, dict[int, int]] | None = None
+    metadata_offsets: list[int] = field(default_factory=list)
+    records: list[tuple[int, int]] = field(default_factory=list)  # schema/channel records (start, end)
+
+
+def _check_summary(res: ScanResult, s: _Summary, index_offsets: dict[int, int]) -> None:
+    """Compare the summary's chunk indexes and statistics with what the scan found."""
+    chunks = {c.offset: c for c in res.chunks}
+    listed = {ci[0] for ci in s.chunk_indexes}
+    if s.chunk_indexes and listed != set(chunks):
+        res.index_problems.append(f"chunk index lists {len(listed)} chunks, the file holds {len(chunks)} "
+                                  f"({len(listed - set(chunks))} listed offsets are not chunks)")
+        return
+    for off, _clen, t0, t1, comp, idx in s.chunk_indexes:
+        c = chunks[off]
+        if (c.compression, c.start, c.end) != (comp, t0, t1):
+            res.index_problems.append(f"chunk index of the chunk at byte {off} disagrees with the chunk")
+            return
+        for cid, ioff in idx.items():
+            if index_offsets.get(ioff) != cid:
+                res.index_problems.append(f"chunk index of the chunk at byte {off}: message index of "
+                                          f"channel {cid} is not at byte {ioff}")
+                return
+    if s.statistics is not None and not any(c.error for c in res.chunks):
+        count, chunk_count, per = s.statistics
+        have: dict[int, int] = {}
+        for cid, *_ in res.messages:
+            have[cid] = have.get(cid, 0) + 1
+        if count != len(res.messages) or chunk_count != len(res.chunks) or (
+                per and {k: v for k, v in per.items() if v} != have):
+            res.index_problems.append(f"statistics list {count} messages in {chunk_count} chunks, the file "
+                                      f"holds {len(res.messages)} in {len(res.chunks)}")
+
+
+def _scan_by_chunk_index(path: Path, blob: bytes, s: _Summary) -> ScanResult | None:
+    """Read a complete file through its summary (schemas, channels, chunk indexes, metadata).
+
+    The way back when the linear scan lost its way (a damaged record between chunks); returns
+    None unless every indexed chunk header is where the index says and the message count agrees
+    with the statistics (so nothing was lost or invented by skipping the damaged bytes).
+    """
+    if not s.chunk_indexes or s.statistics is None:
+        return None
+    res = ScanResult(path, len(blob))
+    mv = memoryview(blob)
+    try:
+        for a, b in s.records:
+            _parse_records(res, mv[a:b], a, False)
+        for off, *_ in sorted(s.chunk_indexes):
+            if blob[off] != OP_CHUNK:
+                return None
+            length = struct.unpack_from("<Q", blob, off + 1)[0]
+            if off + 9 + length > s.start:
+                return None
+            _read_chunk(res, mv[off + 9:off + 9 + length], off, None)
+        for off in s.metadata_offsets:
+            if blob[off] == OP_METADATA:
+                length = struct.unpack_from("<Q", blob, off + 1)[0]
+                rb = _Buf(mv, off + 9, off + 9 + length)
+                name = rb.string()
+                res.metadata[name] = rb.map()
+    except (ValueError, IndexError, struct.error, UnicodeDecodeError):
+        return None
+    if any(c.error for c in res.chunks) or s.statistics[0] != len(res.messages):
+        return None
+    res.data_end = res.footer = True
+    res.good_bytes = len(blob)
+    return res
+
+
+def scan_mcap(path: str | os.PathLike[str]) -> ScanResult:
+    """Read an MCAP file record by record, tolerating a missing tail and damaged chunks.
+
+    The data are read by a linear pass (the indexes are not needed to find them). The indexes are
+    checked against the data: each chunk's message index records, the summary's chunk indexes
+    and statistics, the summary CRC; disagreements go to ``index_problems`` (the data are intact,
+    ``reindex`` rebuilds the indexes). When the linear pass hits damaged bytes between chunks
+    (e.g. a message index record with a garbage length) and the file has an intact summary, the
+    chunks are read through the summary's chunk index instead, provided the statistics' message
+    count then agrees; that is reported in ``index_problems`` too.
+    """
+    path = Path(path)
+    blob = _read_plain_file(path)
     res = ScanResult(path, len(blob))
     if len(blob) == 0:
         raise BagTruncatedError(f"{path}: file is empty (the recorder died before writing anything)")
     if blob[:8] != MCAP_MAGIC[:min(8, len(blob))]:
-        raise BagFormatError(f"{path}: not an MCAP file (bad magic {blob[:8]!r})")
+        # the bytes are not quoted: a file that is not an MCAP file may be anything
+        raise BagFormatError(f"{path}: not an MCAP file (it does not start with the MCAP magic)")
     if len(blob) < 8:
         raise BagTruncatedError(f"{path}: file ends inside the MCAP magic ({len(blob)} bytes)")
+    _linear_scan(res, blob)
+    summary = _read_summary(res, blob) if res.footer or res.problem else None
+    if res.footer and summary is not None:
+        _check_summary(res, summary, res._index_offsets)
+    if summary is not None and (res.problem or res.index_problems):
+        alt = _scan_by_chunk_index(path, blob, summary)
+        if alt is not None and (res.problem or len(alt.messages) != len(res.messages)
+                                or any(c.error for c in res.chunks)):
+            why = res.problem or (res.index_problems[0] if res.index_problems else "")
+            alt.index_problems = [f"the linear scan found {why}; the data were read through the summary's "
+                                  "chunk index instead (all chunks intact, message count as in the statistics)"]
+            return alt
+    return res
+
+
+def _linear_scan(res: ScanResult, blob: bytes) -> None:
     mv = memoryview(blob)
     p, n = 8, len(blob)
     res.good_bytes = 8
     pending_chunk: ChunkStat | None = None
+    found: dict[int, dict[int, list[tuple[int, int]]]] = {}
+    index_records: dict[int, list[tuple[int, list[tuple[int, int]] | None]]] = {}
     while p < n:
         if p + 9 > n:
             res.truncated, res.problem = True, f"file ends inside a record header at byte {p}"
@@ -755,28 +1041,10 @@ def scan_mcap(path: str | os.PathLike[str]) -> ScanResult:
         body = mv[p + 9:end]
         try:
             if op == OP_CHUNK:
-                rb = _Buf(body)
-                start, stop, usize, crc = rb.u64(), rb.u64(), rb.u64(), rb.u32()
-                comp = rb.string()
-                csize = rb.u64()
-                cdata = rb.raw(csize)
-                stat = ChunkStat(p, comp, csize, usize, 0, start, stop)
-                res.chunks.append(stat)
-                pending_chunk = stat
-                try:
-                    raw = _decompress(comp, cdata, usize)
-                    if len(raw) != usize:
-                        raise ValueError(f"decompressed to {len(raw)} bytes, header says {usize}")
-                    if crc and zlib.crc32(raw) != crc:
-                        raise ValueError("checksum mismatch")
-                    n_before = len(res.messages)
-                    try:
-                        stat.message_count = _parse_records(res, memoryview(raw), 0, True)
-                    except ValueError:
-                        del res.messages[n_before:]
-                        raise
-                except Exception as exc:  # zstd/lz4 raise their own error types
-                    stat.error = f"chunk at byte {p}: {exc}"
+                idx: dict[int, list[tuple[int, int]]] = {}
+                pending_chunk = _read_chunk(res, body, p, idx)
+                if not pending_chunk.error:
+                    found[p] = idx
             elif op == OP_MESSAGE_INDEX:
                 if pending_chunk is not None and pending_chunk.error:
                     rb = _Buf(body)
@@ -784,6 +1052,13 @@ def scan_mcap(path: str | os.PathLike[str]) -> ScanResult:
                     lost = rb.u32() // 16
                     pending_chunk.message_count += lost
                     res.lost_in_corrupt_chunks += lost
+                elif pending_chunk is not None:
+                    try:
+                        cid, entries = _message_index_entries(body)
+                        res._index_offsets[p] = cid
+                        index_records.setdefault(pending_chunk.offset, []).append((cid, entries))
+                    except ValueError:
+                        index_records.setdefault(pending_chunk.offset, []).append((-1, None))
             elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
                 pending_chunk = None
                 _parse_records(res, mv[p:end], p, False)
@@ -797,21 +1072,21 @@ def scan_mcap(path: str | os.PathLike[str]) -> ScanResult:
                 if end == n - 8 and blob[n - 8:] == MCAP_MAGIC:
                     res.footer = True
                     res.good_bytes = n
-                    return res
+                    break
                 res.problem = f"footer at byte {p} is not followed by the closing magic"
                 break
             elif op == OP_HEADER and p != 8:
                 res.problem = f"second MCAP header at byte {p}"
                 break
-        except ValueError as exc:
+        except (ValueError, UnicodeDecodeError) as exc:
             res.problem = f"damaged {_OP_NAMES[op]} record at byte {p}: {exc}"
             break
         p = end
         res.good_bytes = p
-    if not res.problem:
+    _check_chunk_indexes(res, found, index_records)
+    if not res.problem and not res.footer:
         res.truncated = True
         res.problem = "file ends without its summary and footer"
-    return res
 
 
 # --------------------------------------------------------------------------------------------
@@ -828,44 +1103,154 @@ def resolve_bag(path: str | os.PathLike[str]) -> Path:
     return p
 
 
+def _short(v: Any) -> str:
+    """``repr`` of a metadata value, cut to 60 characters (a crafted value may be huge)."""
+    r = repr(v)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+def _type_name(v: Any) -> str:
+    return {"str": "a string", "int": "an integer", "bool": "a boolean", "list": "a list",
+            "dict": "a mapping", "NoneType": "empty", "float": "a number"}.get(type(v).__name__,
+                                                                             type(v).__name__)
+
+
+def bag_member(d: Path, rel: Any, *, where: str = "relative_file_paths") -> Path:
+    """Return ``d / rel`` after checking it stays inside the bag directory ``d``.
+
+    A bag's own list of its files is not trusted: ``rel`` must be a relative path without ``..``
+    that resolves (``os.path.realpath``) inside ``d``, and the file must be a regular file that is
+    not a symbolic link (links in a bag are refused outright, also when they point inside).
+    Raises :class:`BagUnsafePathError`, :class:`BagFormatError` or :class:`BagNotFoundError`;
+    nothing outside ``d`` is opened to find out.
+    """
+    mpath = d / "metadata.yaml"
+    if not isinstance(rel, str) or not rel or "\x00" in rel:
+        raise BagFormatError(f"{mpath}: {where}: {_short(rel)} is not a file name")
+    if os.path.isabs(rel):
+        raise BagUnsafePathError(f"{mpath}: {where}: {_short(rel)} is an absolute path; a bag's files "
+                                 "must be inside its directory (refused, nothing read)")
+    if ".." in Path(rel).parts:
+        raise BagUnsafePathError(f"{mpath}: {where}: {_short(rel)} climbs out of the bag with '..' "
+                                 "(refused, nothing read)")
+    p = d / rel
+    real_d = os.path.realpath(d)
+    real_p = os.path.realpath(p)
+    if os.path.commonpath([real_d, real_p]) != real_d:
+        raise BagUnsafePathError(f"{mpath}: {where}: {_short(rel)} leads outside the bag through a "
+                                 "symbolic link (refused, nothing read)")
+    try:
+        st = os.lstat(p)
+    except FileNotFoundError:
+        raise BagNotFoundError(f"{p}: listed in metadata.yaml but missing") from None
+    except OSError as exc:
+        raise BagNotFoundError(f"{p}: cannot read ({exc.strerror})") from None
+    if stat.S_ISLNK(st.st_mode):
+        raise BagUnsafePathError(f"{p}: is a symbolic link; armlab does not follow links inside a bag "
+                                 "(replace the link by the file)")
+    if not stat.S_ISREG(st.st_mode):
+        raise BagFormatError(f"{p}: listed in metadata.yaml but not a regular file")
+    return p
+
+
+def _check_key(mpath: Path, where: str, v: Any, types: tuple[type, ...], *, optional: bool = False) -> None:
+    if optional and v is None:
+        return
+    if isinstance(v, bool) and bool not in types or not isinstance(v, types):
+        want = " or ".join(_type_name(t()) for t in types)
+        raise BagFormatError(f"{mpath}: {where}: expected {want}, got {_type_name(v)} {_short(v)}")
+
+
+def _check_count(mpath: Path, where: str, v: Any) -> None:
+    _check_key(mpath, where, v, (int,))
+    if v < 0:
+        raise BagFormatError(f"{mpath}: {where}: {v} is negative")
+
+
+def _check_metadata(d: Path, info: dict[str, Any]) -> None:
+    """Check the keys of ``rosbag2_bagfile_information`` that armlab uses (types and ranges)."""
+    mpath = d / "metadata.yaml"
+    for key in ("version", "storage_identifier", "relative_file_paths", "topics_with_message_count"):
+        if key not in info:
+            raise BagFormatError(f"{mpath}: key '{key}' missing")
+    v = info["version"]
+    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= ROSBAG2_VERSION:
+        raise BagFormatError(f"{mpath}: version {_short(v)} unsupported (1..{ROSBAG2_VERSION})")
+    if info["storage_identifier"] != STORAGE_ID:
+        raise BagFormatError(f"{mpath}: storage_identifier {_short(info['storage_identifier'])}: only "
+                             "'mcap' bags are supported here")
+    if info.get("compression_mode") not in (None, "", "none", "NONE"):
+        raise BagFormatError(f"{mpath}: compression_mode {_short(info['compression_mode'])} (file/message "
+                             "compression) is not supported; chunk compression inside MCAP is")
+    files = info["relative_file_paths"]
+    if not isinstance(files, list) or not files:
+        raise BagFormatError(f"{mpath}: relative_file_paths must be a non-empty list, got "
+                             f"{_type_name(files)} {_short(files)}")
+    for i, f in enumerate(files):
+        bag_member(d, f, where=f"relative_file_paths[{i}]")
+    if "message_count" in info:
+        _check_count(mpath, "message_count", info["message_count"])
+    _check_key(mpath, "ros_distro", info.get("ros_distro"), (str,), optional=True)
+    for key, sub in (("duration", "nanoseconds"), ("starting_time", "nanoseconds_since_epoch")):
+        if info.get(key) is not None:
+            _check_key(mpath, key, info[key], (dict,))
+            if sub in info[key]:
+                _check_key(mpath, f"{key}.{sub}", info[key][sub], (int,))
+    topics = info["topics_with_message_count"]
+    _check_key(mpath, "topics_with_message_count", topics, (list,))
+    seen: set[str] = set()
+    for i, t in enumerate(topics):
+        where = f"topics_with_message_count[{i}]"
+        _check_key(mpath, where, t, (dict,))
+        if "topic_metadata" not in t:
+            raise BagFormatError(f"{mpath}: {where}: key 'topic_metadata' missing")
+        tm = t["topic_metadata"]
+        _check_key(mpath, f"{where}.topic_metadata", tm, (dict,))
+        for key in ("name", "type"):
+            if key not in tm:
+                raise BagFormatError(f"{mpath}: {where}.topic_metadata: key '{key}' missing")
+            _check_key(mpath, f"{where}.topic_metadata.{key}", tm[key], (str,))
+        for key in ("serialization_format", "type_description_hash"):
+            _check_key(mpath, f"{where}.topic_metadata.{key}", tm.get(key), (str,), optional=True)
+        if "message_count" not in t:
+            raise BagFormatError(f"{mpath}: {where}: key 'message_count' missing")
+        _check_count(mpath, f"{where}.message_count", t["message_count"])
+        if tm["name"] in seen:
+            raise BagFormatError(f"{mpath}: {where}: topic {_short(tm['name'])} is listed twice")
+        seen.add(tm["name"])
+        parse_qos_profiles(tm.get("offered_qos_profiles"),
+                           where=f"{mpath}: {where}.topic_metadata.offered_qos_profiles")
+
+
 def load_metadata(bag: str | os.PathLike[str]) -> dict[str, Any]:
-    """Parse and check ``metadata.yaml`` of a bag; returns ``rosbag2_bagfile_information``."""
+    """Parse and check ``metadata.yaml`` of a bag; returns ``rosbag2_bagfile_information``.
+
+    Every key armlab uses is checked for its type (a clear :class:`BagFormatError` naming the
+    key otherwise) and every storage path must stay inside the bag (:func:`bag_member`).
+    A ``metadata.yaml`` that is a symbolic link is refused (:class:`BagUnsafePathError`).
+    """
     import yaml
 
     d = resolve_bag(bag)
     mpath = d / "metadata.yaml"
-    if not mpath.is_file():
+    if not os.path.lexists(mpath):
         raise BagNotFoundError(f"{mpath}: missing (the recording was not finalised; "
                                f"run `ros2 bag reindex {d}` to repair it)")
+    raw = _read_plain_file(mpath)
     try:
-        doc = yaml.safe_load(mpath.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        doc = yaml.safe_load(raw.decode("utf-8"))
+    except (UnicodeDecodeError, yaml.YAMLError) as exc:
         raise BagFormatError(f"{mpath}: not valid YAML ({exc})") from None
     info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
     if not isinstance(info, dict):
         raise BagFormatError(f"{mpath}: key 'rosbag2_bagfile_information' missing")
-    for key in ("version", "storage_identifier", "relative_file_paths", "topics_with_message_count"):
-        if key not in info:
-            raise BagFormatError(f"{mpath}: key '{key}' missing")
-    if not isinstance(info["version"], int) or not 1 <= info["version"] <= ROSBAG2_VERSION:
-        raise BagFormatError(f"{mpath}: version {info['version']!r} unsupported (1..{ROSBAG2_VERSION})")
-    if info["storage_identifier"] != STORAGE_ID:
-        raise BagFormatError(f"{mpath}: storage_identifier {info['storage_identifier']!r}: only 'mcap' "
-                             "bags are supported here")
-    if info.get("compression_mode") not in (None, "", "none", "NONE"):
-        raise BagFormatError(f"{mpath}: compression_mode {info['compression_mode']!r} (file/message "
-                             "compression) is not supported; chunk compression inside MCAP is")
-    files = info["relative_file_paths"]
-    if not isinstance(files, list) or not files:
-        raise BagFormatError(f"{mpath}: relative_file_paths must be a non-empty list")
-    for f in files:
-        if not (d / str(f)).is_file():
-            raise BagNotFoundError(f"{d / str(f)}: listed in metadata.yaml but missing")
+    _check_metadata(d, info)
     return info
 
 
 def _storage_files(d: Path, info: Mapping[str, Any]) -> list[Path]:
-    return [d / str(f) for f in info["relative_file_paths"]]
+    return [bag_member(d, f, where=f"relative_file_paths[{i}]")
+            for i, f in enumerate(info["relative_file_paths"])]
 
 
 def _checked_scan(path: Path, bag: Path) -> ScanResult:
@@ -879,6 +1264,11 @@ def _checked_scan(path: Path, bag: Path) -> ScanResult:
     if bad:
         raise BagCorruptError(f"{path}: {bad[0]}" + (f" (and {len(bad) - 1} more damaged chunks)"
                                                      if len(bad) > 1 else ""))
+    if res.index_problems:
+        _log.warning("warning: %s: %s; every message was read and checked (chunk CRCs%s), the data are "
+                     "intact; readers that use the indexes (rosbags, rosbag2) may not be: "
+                     "`ros2 bag reindex %s` rebuilds them", path, res.index_problems[0],
+                     ", statistics" if res.footer else "", bag)
     return res
 
 
@@ -925,7 +1315,9 @@ def bag_info(bag: str | os.PathLike[str]) -> BagInfo:
         res = _checked_scan(f, d)
         chunks += res.chunks
         for cid, _seq, log, _pub, _data in res.messages:
-            ch = res.channels[cid]
+            ch = res.channels.get(cid)
+            if ch is None:
+                raise BagCorruptError(f"{f}: message on unknown channel id {cid}")
             counts[ch.topic] = counts.get(ch.topic, 0) + 1
             start, end, total = min(start, log), max(end, log), total + 1
         for ch in res.channels.values():
@@ -945,11 +1337,21 @@ def bag_info(bag: str | os.PathLike[str]) -> BagInfo:
                                 str(tm.get("type_description_hash", ""))))
     comps = sorted({c.compression or "none" for c in chunks})
     return BagInfo(d, tuple(files), int(info["version"]), str(info["storage_identifier"]),
-                   sum(p.stat().st_size for p in d.iterdir() if p.is_file()),
+                   _plain_files_size(d),
                    start if total else 0, end if total else 0, total, tuple(topics),
                    "/".join(comps) if comps else "none", len(chunks),
                    sum(c.compressed_size for c in chunks), sum(c.uncompressed_size for c in chunks),
                    str(info.get("ros_distro") or ""))
+
+
+def _plain_files_size(d: Path) -> int:
+    """Bytes of the regular files directly in ``d`` (symbolic links are not followed)."""
+    total = 0
+    with os.scandir(d) as it:
+        for e in it:
+            if e.is_file(follow_symlinks=False):
+                total += e.stat(follow_symlinks=False).st_size
+    return total
 
 
 def _fmt_size(n: float) -> str:
@@ -1080,7 +1482,9 @@ class ReindexReport:
                  f"{(self.end - self.start) / 1e9 if self.messages else 0.0:.3f} s of recording"]
         for t in self.topics:
             lines.append(f"    {t.name}: {t.message_count}")
-        if self.repaired:
+        if self.repaired and not (self.lost_bytes or self.lost_chunks or self.lost_messages_known):
+            lines.append("  lost: nothing (every message of the original is in the rewritten file)")
+        elif self.repaired:
             lines.append(f"  lost: {self.lost_bytes} bytes of unfinished tail (messages after the last "
                          f"flushed chunk), {self.lost_chunks} damaged chunks"
                          + (f" holding {self.lost_messages_known} messages" if self.lost_chunks else ""))
@@ -1090,15 +1494,29 @@ class ReindexReport:
 
 
 def _find_storage(d: Path) -> Path:
-    if (d / "metadata.yaml").is_file():
+    """The storage file to repair: the one metadata.yaml lists, else the single ``*.mcap`` file.
+
+    A listed path that leads outside the bag, or a symbolic link among the candidates, is an
+    error (:class:`BagUnsafePathError`), not a reason to look elsewhere.
+    """
+    if os.path.lexists(d / "metadata.yaml"):
         try:
             info = load_metadata(d)
             files = _storage_files(d, info)
             if len(files) == 1:
                 return files[0]
+        except BagUnsafePathError:
+            raise
         except BagError:
             pass
-    cands = sorted(p for p in d.glob("*.mcap") if p.is_file())
+    cands = []
+    for p in sorted(d.glob("*.mcap")):
+        st = os.lstat(p)
+        if stat.S_ISLNK(st.st_mode):
+            raise BagUnsafePathError(f"{p}: is a symbolic link; armlab does not follow links inside a bag "
+                                     "(replace the link by the file)")
+        if stat.S_ISREG(st.st_mode):
+            cands.append(p)
     if not cands:
         raise BagNotFoundError(f"{d}: no .mcap file to reindex")
     if len(cands) > 1:
@@ -1110,69 +1528,105 @@ def _find_storage(d: Path) -> Path:
     return cands[0]
 
 
+def _keep_original(storage: Path) -> Path:
+    """Keep ``storage`` as ``<name>.orig`` (``.orig1``, ...) under a name that did not exist.
+
+    A hard link is made (``os.link`` fails on any existing entry, a symbolic link included, and
+    never follows one), so the original stays in place until the repaired file replaces it.
+    Where hard links are not supported the file is copied into an exclusively created file.
+    """
+    n = 0
+    while True:
+        backup = storage.with_name(storage.name + (".orig" if n == 0 else f".orig{n}"))
+        n += 1
+        if os.path.lexists(backup):
+            continue
+        try:
+            os.link(storage, backup, follow_symlinks=False)
+            return backup
+        except FileExistsError:
+            continue
+        except OSError:
+            break
+    fd, tmp = create_exclusive(storage.parent, f".{storage.name}.orig.")
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(_read_plain_file(storage))
+    while True:
+        backup = storage.with_name(storage.name + (".orig" if n == 0 else f".orig{n}"))
+        n += 1
+        if not os.path.lexists(backup):
+            os.replace(tmp, backup)
+            return backup
+
+
 def reindex(bag: str | os.PathLike[str], *, keep_backup: bool = True) -> ReindexReport:
     """Repair a bag directory (``ros2 bag reindex``).
 
     A complete storage file only gets a fresh metadata.yaml. A truncated one (writer killed:
-    no summary, no footer, the last chunk cut) or one with damaged chunks is rewritten from
-    every complete record, keeping schemas, channels with their QoS metadata, and each message's
-    bytes and timestamps; the damaged original is kept as ``<file>.orig`` unless
-    ``keep_backup`` is False. Raises :class:`BagError` when nothing at all can be recovered.
+    no summary, no footer, the last chunk cut), one with damaged chunks, or one whose indexes
+    (message indexes, chunk indexes, statistics) disagree with its data is rewritten from every
+    complete record, keeping schemas, channels with their QoS metadata, and each message's
+    bytes and timestamps; the damaged original is kept as ``<file>.orig`` unless ``keep_backup``
+    is False. Raises :class:`BagError` when nothing at all can be recovered.
+
+    Nothing outside the bag directory is read or written: the storage path must pass
+    :func:`bag_member`, the work folder is a fresh ``tempfile.mkdtemp`` inside the bag, and
+    metadata.yaml is written to an exclusively created temp file renamed over it.
     """
     d = resolve_bag(bag)
     if not d.is_dir():
         raise BagNotFoundError(f"{d}: not a directory")
     storage = _find_storage(d)
+    rel = storage.relative_to(d).as_posix()
+    meta_path = d / "metadata.yaml"
+    if os.path.islink(meta_path):
+        raise BagUnsafePathError(f"{meta_path}: is a symbolic link; armlab does not follow or replace "
+                                 "links inside a bag (remove it; reindex writes a new metadata.yaml)")
     res = scan_mcap(storage)
     damaged = [c for c in res.chunks if c.error]
-    if res.problem == "" and res.footer and not damaged:
+    if res.problem == "" and res.footer and not damaged and not res.index_problems:
         topics, start, end = _topics_of(res)
-        _write_metadata_for(d, storage.name, res, topics, start, end)
+        _write_metadata_for(d, rel, res, topics, start, end)
         return ReindexReport(d, False, len(res.messages), tuple(topics), start, end, 0, 0, 0, "", None)
     if not res.channels and not res.messages:
         raise BagCorruptError(f"{storage}: nothing recoverable ({res.problem or 'damaged chunks'}): "
                               "no complete channel or message record")
-    problem = res.problem if res.problem else f"{len(damaged)} damaged chunks"
-    if damaged and res.problem:
-        problem += f"; {len(damaged)} damaged chunks"
-    tmpdir = d / f".{d.name}.reindex"
-    if tmpdir.exists():
-        for p in tmpdir.iterdir():
-            p.unlink()
-        tmpdir.rmdir()
-    w = BagWriter(tmpdir)
-    for ch in sorted(res.channels.values(), key=lambda c: c.id):
-        sch = res.schemas.get(ch.schema_id)
-        if sch is None:
-            continue
-        w.add_topic(ch.topic, sch.name, offered_qos_profiles=parse_qos_profiles(
-            ch.metadata.get("offered_qos_profiles", ""), where=f"{storage}: channel {ch.topic}"),
-            type_description_hash=ch.metadata.get("topic_type_hash", ""),
-            msgdef=(sch.encoding, sch.data.decode("utf-8")), serialization_format=ch.encoding)
-    skipped = 0
-    for cid, seq, log, pub, data in res.messages:
-        mch = res.channels.get(cid)
-        if mch is None or not w.has_topic(mch.topic):
-            skipped += 1
-            continue
-        w.write(mch.topic, log, data, pub, seq)
-    w.close()
-    backup: Path | None = None
-    new_file = tmpdir / w.file_name
-    if keep_backup:
-        backup = storage.with_name(storage.name + ".orig")
-        n = 1
-        while backup.exists():
-            backup = storage.with_name(f"{storage.name}.orig{n}")
-            n += 1
-        os.replace(storage, backup)
-    target = storage
-    os.replace(new_file, target)
-    res2 = scan_mcap(target)
+    problems = []
+    if res.problem:
+        problems.append(res.problem)
+    if damaged:
+        problems.append(f"{len(damaged)} damaged chunks")
+    if res.index_problems:
+        problems.append(f"indexes rebuilt: {res.index_problems[0]}"
+                        + (f" (and {len(res.index_problems) - 1} more)" if len(res.index_problems) > 1 else ""))
+    problem = "; ".join(problems)
+    tmpdir = Path(tempfile.mkdtemp(prefix=f".{d.name}.reindex-", dir=storage.parent))
+    try:
+        w = BagWriter(tmpdir / "bag")
+        for ch in sorted(res.channels.values(), key=lambda c: c.id):
+            sch = res.schemas.get(ch.schema_id)
+            if sch is None:
+                continue
+            w.add_topic(ch.topic, sch.name, offered_qos_profiles=parse_qos_profiles(
+                ch.metadata.get("offered_qos_profiles", ""), where=f"{storage}: channel {ch.topic}"),
+                type_description_hash=ch.metadata.get("topic_type_hash", ""),
+                msgdef=(sch.encoding, sch.data.decode("utf-8", errors="replace")),
+                serialization_format=ch.encoding)
+        skipped = 0
+        for cid, seq, log, pub, data in res.messages:
+            mch = res.channels.get(cid)
+            if mch is None or not w.has_topic(mch.topic):
+                skipped += 1
+                continue
+            w.write(mch.topic, log, data, pub, seq)
+        w.close()
+        backup = _keep_original(storage) if keep_backup else None
+        os.replace(tmpdir / "bag" / w.file_name, storage)
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)
+    res2 = scan_mcap(storage)
     topics, start, end = _topics_of(res2)
-    _write_metadata_for(d, target.name, res2, topics, start, end)
-    (tmpdir / "metadata.yaml").unlink()
-    tmpdir.rmdir()
+    _write_metadata_for(d, rel, res2, topics, start, end)
     lost_known = res.lost_in_corrupt_chunks + skipped
     return ReindexReport(d, True, len(res2.messages), tuple(topics), start, end, len(damaged), lost_known,
                          res.size - res.good_bytes, problem, backup)
@@ -1213,9 +1667,20 @@ def _write_metadata_for(d: Path, fname: str, res: ScanResult, topics: Sequence[T
     meta = _metadata_dict(files=[fname], start=start, duration=end - start, topics=topics,
                           file_stats=[(fname, start, end - start, len(res.messages))], custom_data=custom,
                           ros_distro=distro)
-    tmp = d / "metadata.yaml.tmp"
-    tmp.write_text(dump_metadata(meta), encoding="utf-8")
-    tmp.replace(d / "metadata.yaml")
+    _write_bag_file(d / "metadata.yaml", dump_metadata(meta))
+
+
+def _write_bag_file(path: Path, text: str) -> None:
+    """Write a file of a bag through an exclusively created temp file renamed over it.
+
+    The temp file gets a fresh random name (``O_CREAT | O_EXCL | O_NOFOLLOW``), so an entry
+    planted under the old fixed name ``metadata.yaml.tmp`` (or any other) is never opened, and
+    the rename replaces a symbolic link ``metadata.yaml`` instead of writing through it.
+    """
+    try:
+        write_replace(path, text, refuse_symlink=True, what="bag file")
+    except UnsafePathError as exc:
+        raise BagUnsafePathError(str(exc)) from None
 
 
 __all__ = [
