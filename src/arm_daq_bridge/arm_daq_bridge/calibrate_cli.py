@@ -14,16 +14,23 @@ from ``--base`` (an existing calibration file) or are an error.
 
 Usage: ``calibrate --poses poses.yaml --out calibration.yaml [--base old.yaml] [--travel 0.02 4.98]``
 Exit status: 0 written; 2 usage or data error (``error: ...`` on stderr, nothing written).
+``--out`` is replaced atomically (written in a fresh private folder beside it, then renamed); a
+``--out`` that is a symbolic link is refused rather than written through.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
+import shutil
 import sys
+import tempfile
+from pathlib import Path
 from typing import Any
 
 from arm_description.interfaces import JOINT_NAMES
+from arm_description.safefile import UnsafePathError, check_not_symlink
 
 from .backend import BackendConfigError, read_yaml
 from .calibration import Calibration, JointCalibration, fit_joint, load_calibration, save_calibration
@@ -80,9 +87,33 @@ def run(argv: list[str] | None = None) -> int:
         print(f"{name}: gain {math.degrees(fit.calibration.gain):.4f} deg/V, offset "
               f"{math.degrees(fit.calibration.offset):.3f} deg, rms {math.degrees(fit.rms):.4f} deg "
               f"({fit.points} poses)")
-    save_calibration(Calibration(tuple(out)), args.out)
+    _write_out(Calibration(tuple(out)), args.out)
     print(f"wrote {args.out}")
     return 0
+
+
+def _write_out(cal: Calibration, out: str) -> None:
+    """Write ``--out`` without following a symbolic link planted there or at a temp name.
+
+    The file is written by ``save_calibration`` inside a fresh private folder
+    (``tempfile.mkdtemp`` next to ``--out``) and then renamed over ``--out``; a ``--out`` that is a
+    symbolic link (or a directory, a device) is refused, nothing is written.
+    """
+    target = Path(out)
+    try:
+        check_not_symlink(target, "--out")
+        work = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    except UnsafePathError as exc:
+        raise BackendConfigError(str(exc)) from None
+    except OSError as exc:
+        raise BackendConfigError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+    try:
+        save_calibration(cal, work / "calibration.yaml")
+        os.replace(work / "calibration.yaml", target)
+    except OSError as exc:
+        raise BackendConfigError(f"--out {out}: cannot write ({exc.strerror or exc})") from None
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,6 +22,7 @@ bag that is missing, truncated, damaged or stale (the message names the file and
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import time
@@ -40,23 +41,56 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_USAGE)
 
 
+def _number(text: str, lo: float, hi: float, *, lo_open: bool = False) -> float:
+    """A finite float in [lo, hi] (or (lo, hi] with ``lo_open``); argparse error otherwise."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    low_ok = v > lo if lo_open else v >= lo
+    if not (math.isfinite(v) and low_ok and v <= hi):
+        rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number in {rng}")
+    return v
+
+
+MAX_RATE = 1000.0  # --rate range: 1000x plays a 10 min run in 0.6 s
+MIN_RATE = 1e-3  # a 10 s bag at the lowest rate plays for 2.8 h
+MAX_CLOCK_HZ = 1000.0
+MAX_WAIT = 86400.0  # s: --delay and --wait-timeout (time.sleep overflows on huge values)
+
+
 def _positive(text: str) -> float:
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not v > 0 or v != v or v == float("inf"):
+    if not v > 0 or not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number > 0")
     return v
 
 
+def _rate(text: str) -> float:
+    """Rate factor: finite, in [MIN_RATE, MAX_RATE] (0, NaN and inf are refused)."""
+    _positive(text)
+    return _number(text, MIN_RATE, MAX_RATE)
+
+
+def _clock_hz(text: str) -> float:
+    return _number(text, 0.0, MAX_CLOCK_HZ, lo_open=True)
+
+
 def _nonneg(text: str) -> float:
+    return _number(text, 0.0, MAX_WAIT)
+
+
+def _count(text: str) -> int:
     try:
-        v = float(text)
+        v = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not v >= 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number >= 0")
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 0 <= v <= 1000:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be an integer in [0, 1000]")
     return v
 
 
@@ -68,13 +102,13 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("bag")
     pl = sub.add_parser("play", help="replay a bag at its recorded timing")
     pl.add_argument("bag")
-    pl.add_argument("-r", "--rate", type=_positive, default=1.0, help="playback rate factor (default 1)")
-    pl.add_argument("--clock", nargs="?", type=_positive, const=40.0, default=None, metavar="HZ",
+    pl.add_argument("-r", "--rate", type=_rate, default=1.0, help="playback rate factor (default 1)")
+    pl.add_argument("--clock", nargs="?", type=_clock_hz, const=40.0, default=None, metavar="HZ",
                     help="publish /clock from the bag time at HZ (default 40)")
     pl.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="play only these topics")
     pl.add_argument("-l", "--loop", action="store_true", help="replay until interrupted")
     pl.add_argument("-d", "--delay", type=_nonneg, default=0.0, help="wait S seconds before playing")
-    pl.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
+    pl.add_argument("--wait-for-subscribers", type=_count, default=0, metavar="N",
                     help="wait until every played topic has N matched subscriptions")
     pl.add_argument("--wait-timeout", type=_nonneg, default=10.0, metavar="S",
                     help="give up waiting for subscribers after S seconds (default 10)")
@@ -149,6 +183,7 @@ def cmd_play(args: argparse.Namespace) -> int:
     classes = {}
     for t in chosen:
         try:
+            bagio.check_interface_type(topics[t].msgtype)
             classes[t] = message_class(topics[t].msgtype)
         except bagio.BagError as exc:
             print(f"bag play: skipping {t}: {exc}", file=sys.stderr)
@@ -196,7 +231,7 @@ def cmd_play(args: argparse.Namespace) -> int:
         sent = 0
         while True:
             sent += _play_once(msgs, pubs, clock_pub, args.rate, args.clock)
-            if not args.loop:
+            if not args.loop or not msgs:
                 break
         for p in pubs.values():
             if p.get_subscription_count():
@@ -251,6 +286,12 @@ def main(argv: list[str] | None = None) -> int:
         return handlers[args.verb](args)
     except bagio.BagError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:  # e.g. a bag folder that may not be read or written
+        if isinstance(exc, BrokenPipeError):
+            return EXIT_OK
+        where = exc.filename or getattr(args, "bag", "") or "bag"
+        print(f"error: {where}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         return EXIT_OK

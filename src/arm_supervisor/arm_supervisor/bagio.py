@@ -255,6 +255,26 @@ def _interface_file(pkg: str, ns: str, name: str, ext: str) -> Path | None:
     return None
 
 
+def check_interface_type(msgtype: Any) -> None:
+    """Raise :class:`BagError` unless ``msgtype`` names a message of an installed ROS interface package.
+
+    A type name read from a bag decides which Python module a player imports; importing
+    ``<pkg>.msg`` runs ``<pkg>/__init__.py`` of any installed package. Only ``pkg/msg/Name`` (or
+    ``pkg/Name``) with ``pkg`` registered in the ament index as a ``rosidl_interfaces`` package is
+    accepted (``share/ament_index/resource_index/rosidl_interfaces/<pkg>`` under
+    ``AMENT_PREFIX_PATH`` or this interpreter's prefix).
+    """
+    if not isinstance(msgtype, str) or not re.fullmatch(r"[a-zA-Z][a-zA-Z0-9_]*(/msg)?/[a-zA-Z][a-zA-Z0-9_]*",
+                                                        msgtype):
+        raise BagError(f"message type {_short(msgtype)} is not of the form pkg/msg/Name")
+    pkg = msgtype.split("/")[0]
+    for share in _share_dirs():
+        if (share / "ament_index" / "resource_index" / "rosidl_interfaces" / pkg).is_file():
+            return
+    raise BagError(f"message type {msgtype!r}: {pkg!r} is not an installed ROS interface package "
+                   "(not in the ament index); not imported")
+
+
 def _split_type(msgtype: str) -> tuple[str, str, str]:
     m = _PKG_TYPE.match(msgtype)
     if not m:
@@ -1660,8 +1680,11 @@ def _write_metadata_for(d: Path, fname: str, res: ScanResult, topics: Sequence[T
         try:
             prev = yaml.safe_load(old)
             if isinstance(prev, dict):
-                custom = prev.get("custom_data") or None
-                distro = str(prev.get("ros_distro") or distro)
+                cd = prev.get("custom_data")
+                if isinstance(cd, dict) and cd:  # anything else is dropped, not trusted
+                    custom = {str(k): str(v) for k, v in cd.items()}
+                if isinstance(prev.get("ros_distro"), str) and prev["ros_distro"]:
+                    distro = prev["ros_distro"]
         except yaml.YAMLError:
             pass
     meta = _metadata_dict(files=[fname], start=start, duration=end - start, topics=topics,
@@ -1685,8 +1708,8 @@ def _write_bag_file(path: Path, text: str) -> None:
 
 __all__ = [
     "BagCorruptError", "BagError", "BagFormatError", "BagInfo", "BagNotFoundError", "BagTruncatedError",
-    "BagWriter", "QosProfile", "RawMessage", "ReindexReport", "ScanResult", "TopicInfo", "bag_info",
-    "bag_topics", "deserialize_messages", "dump_metadata", "dump_qos_profiles", "format_info",
-    "load_metadata", "message_definition", "parse_qos_profiles", "read_messages", "reindex",
-    "scan_mcap", "type_hash",
+    "BagUnsafePathError", "BagWriter", "QosProfile", "RawMessage", "ReindexReport", "ScanResult",
+    "TopicInfo", "bag_info", "bag_member", "bag_topics", "check_interface_type", "deserialize_messages",
+    "dump_metadata", "dump_qos_profiles", "format_info", "load_metadata", "message_definition",
+    "parse_qos_profiles", "read_messages", "reindex", "scan_mcap", "type_hash",
 ]

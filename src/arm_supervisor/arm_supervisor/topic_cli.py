@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import array
+import math
 import signal
 import sys
 import time
@@ -39,6 +40,34 @@ class _Parser(argparse.ArgumentParser):
 
 class TopicError(Exception):
     """A usage or data problem the tool reports as ``error: ...``."""
+
+
+MAX_SECONDS = 86400.0  # --timeout / --spin-time: a day; NaN, inf and negatives are refused
+MAX_DEPTH = 10000  # --qos-depth (the middleware may reserve memory for every slot)
+
+
+def _seconds(text: str) -> float:
+    """A finite number of seconds in [0, MAX_SECONDS] (argparse type)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (math.isfinite(v) and 0 <= v <= MAX_SECONDS):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number of seconds in [0, {MAX_SECONDS:g}]")
+    return v
+
+
+def _int_in(lo: int, hi: int | None) -> Any:
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if v < lo or (hi is not None and v > hi):
+            raise argparse.ArgumentTypeError(f"{text!r}: must be an integer >= {lo}"
+                                             + (f" and <= {hi}" if hi is not None else ""))
+        return v
+    return parse
 
 
 def _convert(value: Any, truncate: int | None, no_arr: bool, no_str: bool) -> Any:
@@ -118,21 +147,21 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="verb", required=True, parser_class=_Parser)
     ls = sub.add_parser("list", help="topics in the graph")
     ls.add_argument("-t", "--show-types", action="store_true", help="also print each topic's type")
-    ls.add_argument("--spin-time", type=float, default=1.0, help="seconds to wait for discovery (default 1)")
+    ls.add_argument("--spin-time", type=_seconds, default=1.0, help="seconds to wait for discovery (default 1)")
     ls.add_argument("--include-hidden-topics", action="store_true")
     e = sub.add_parser("echo", help="print messages of a topic as YAML")
     e.add_argument("topic")
     e.add_argument("type", nargs="?", default=None, help="pkg/msg/Name (default: from the graph)")
     e.add_argument("--once", action="store_true", help="print one message and exit")
-    e.add_argument("--count", type=int, default=None, metavar="N", help="print N messages and exit")
+    e.add_argument("--count", type=_int_in(1, None), default=None, metavar="N", help="print N messages and exit")
     e.add_argument("--field", default=None, help="print only this field (a.b.c)")
-    e.add_argument("--timeout", type=float, default=None, metavar="S",
+    e.add_argument("--timeout", type=_seconds, default=None, metavar="S",
                    help="give up when nothing arrived (or the type is unknown) after S seconds")
     e.add_argument("--qos-reliability", choices=("reliable", "best_effort", "system_default"))
     e.add_argument("--qos-durability", choices=("volatile", "transient_local", "system_default"))
-    e.add_argument("--qos-depth", type=int, default=10)
+    e.add_argument("--qos-depth", type=_int_in(1, MAX_DEPTH), default=10)
     e.add_argument("--full-length", "-f", action="store_true", help="do not truncate long arrays/strings")
-    e.add_argument("--truncate-length", "-l", type=int, default=TRUNCATE)
+    e.add_argument("--truncate-length", "-l", type=_int_in(0, None), default=TRUNCATE)
     e.add_argument("--no-arr", action="store_true", help="print sequence sizes instead of contents")
     e.add_argument("--no-str", action="store_true", help="print string lengths instead of contents")
     return p
