@@ -22,6 +22,7 @@ bag that is missing, truncated, damaged or stale (the message names the file and
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import signal
 import sys
@@ -278,9 +279,24 @@ def _play_once(msgs: Sequence[bagio.RawMessage], pubs: dict[str, Any], clock_pub
     return n
 
 
+class _StderrHandler(logging.Handler):
+    """Print bagio's warnings (e.g. damaged indexes read past) as plain lines on the current stderr."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        print(record.getMessage(), file=sys.stderr)
+
+
+def _show_bagio_warnings() -> None:
+    log = logging.getLogger("arm_supervisor.bagio")
+    if not any(isinstance(h, _StderrHandler) for h in log.handlers):
+        log.addHandler(_StderrHandler(logging.WARNING))
+        log.propagate = False
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``bag`` executable."""
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
+    _show_bagio_warnings()
     handlers = {"info": cmd_info, "play": cmd_play, "record": cmd_record, "reindex": cmd_reindex}
     try:
         return handlers[args.verb](args)

@@ -199,6 +199,14 @@ def _yaml_lines(obj: Any, indent: int) -> list[str]:
     return out
 
 
+def _safe_yaml(text: str) -> Any:
+    """``yaml.safe_load`` with libyaml's C parser where PyYAML has it (same safe constructor, ~10x faster)."""
+    import yaml
+
+    loader = yaml.CSafeLoader if getattr(yaml, "__with_libyaml__", False) else yaml.SafeLoader
+    return yaml.load(text, Loader=loader)  # noqa: S506 (a safe loader)
+
+
 def dump_qos_profiles(profiles: Sequence[QosProfile]) -> str:
     """Return the ``offered_qos_profiles`` channel metadata string (yaml-cpp ``YAML::Dump`` layout)."""
     if not profiles:
@@ -214,7 +222,7 @@ def parse_qos_profiles(value: Any, *, where: str = "offered_qos_profiles") -> li
         return []
     if isinstance(value, str):
         try:
-            value = yaml.safe_load(value)
+            value = _safe_yaml(value)
         except yaml.YAMLError as exc:
             raise BagFormatError(f"{where}: not valid YAML ({exc})") from None
         if value is None:
@@ -1079,6 +1087,15 @@ def _linear_scan(res: ScanResult, blob: bytes) -> None:
                         index_records.setdefault(pending_chunk.offset, []).append((cid, entries))
                     except ValueError:
                         index_records.setdefault(pending_chunk.offset, []).append((-1, None))
+            elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE) and res.data_end:
+                # the summary repeats schemas and channels: it may add, never replace, what the
+                # data section defined (a damaged summary must not override intact records)
+                extra = ScanResult(res.path, 0)
+                _parse_records(extra, mv[p:end], p, False)
+                for sid, sch in extra.schemas.items():
+                    res.schemas.setdefault(sid, sch)
+                for cid, ch in extra.channels.items():
+                    res.channels.setdefault(cid, ch)
             elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
                 pending_chunk = None
                 _parse_records(res, mv[p:end], p, False)
@@ -1258,7 +1275,7 @@ def load_metadata(bag: str | os.PathLike[str]) -> dict[str, Any]:
                                f"run `ros2 bag reindex {d}` to repair it)")
     raw = _read_plain_file(mpath)
     try:
-        doc = yaml.safe_load(raw.decode("utf-8"))
+        doc = _safe_yaml(raw.decode("utf-8"))
     except (UnicodeDecodeError, yaml.YAMLError) as exc:
         raise BagFormatError(f"{mpath}: not valid YAML ({exc})") from None
     info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
@@ -1678,7 +1695,7 @@ def _write_metadata_for(d: Path, fname: str, res: ScanResult, topics: Sequence[T
         import yaml
 
         try:
-            prev = yaml.safe_load(old)
+            prev = _safe_yaml(old)
             if isinstance(prev, dict):
                 cd = prev.get("custom_data")
                 if isinstance(cd, dict) and cd:  # anything else is dropped, not trusted
