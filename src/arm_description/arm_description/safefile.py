@@ -29,7 +29,8 @@ class UnsafePathError(ValueError):
     """A path is a symbolic link (or otherwise not a plain file) where a tool would write."""
 
 
-def create_exclusive(directory: str | os.PathLike[str], prefix: str, suffix: str = ".tmp") -> tuple[int, Path]:
+def create_exclusive(directory: str | os.PathLike[str], prefix: str,
+                     suffix: str = ".tmp") -> tuple[int, Path]:
     """Create a new empty file ``directory/<prefix><random><suffix>``; return ``(fd, path)``.
 
     The name is fresh (48 random bits, retried on a collision) and the file is created with

@@ -43,7 +43,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _number(text: str, lo: float, hi: float, *, lo_open: bool = False) -> float:
-    """A finite float in [lo, hi] (or (lo, hi] with ``lo_open``); argparse error otherwise."""
+    """Parse a finite float in [lo, hi] (or (lo, hi] with ``lo_open``); argparse error otherwise."""
     try:
         v = float(text)
     except ValueError:

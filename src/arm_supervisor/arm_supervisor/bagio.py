@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import importlib.metadata
 import json
-import os
 import logging
+import os
 import re
 import shutil
 import stat
@@ -204,7 +204,7 @@ def _safe_yaml(text: str) -> Any:
     import yaml
 
     loader = yaml.CSafeLoader if getattr(yaml, "__with_libyaml__", False) else yaml.SafeLoader
-    return yaml.load(text, Loader=loader)  # noqa: S506 (a safe loader)
+    return yaml.load(text, Loader=loader)
 
 
 def dump_qos_profiles(profiles: Sequence[QosProfile]) -> str:
@@ -872,7 +872,7 @@ def _read_summary(res: ScanResult, blob: bytes) -> _Summary | None:
     foot = n - 8 - 29
     if n < 8 + 29 + 8 or blob[n - 8:] != MCAP_MAGIC or blob[foot] != OP_FOOTER:
         return None
-    summary_start, offset_start, crc = struct.unpack_from("<QQI", blob, foot + 9)
+    summary_start, _offset_start, crc = struct.unpack_from("<QQI", blob, foot + 9)
     if summary_start == 0:
         return None
     if not 8 <= summary_start <= foot:
@@ -1038,7 +1038,8 @@ def scan_mcap(path: str | os.PathLike[str]) -> ScanResult:
                                 or any(c.error for c in res.chunks)):
             why = res.problem or (res.index_problems[0] if res.index_problems else "")
             alt.index_problems = [f"the linear scan found {why}; the data were read through the summary's "
-                                  "chunk index instead (all chunks intact, message count as in the statistics)"]
+                                  "chunk index instead (all chunks intact, message count as in the "
+                                  "statistics)"]
             return alt
     return res
 
@@ -1147,9 +1148,9 @@ def _short(v: Any) -> str:
 
 
 def _type_name(v: Any) -> str:
-    return {"str": "a string", "int": "an integer", "bool": "a boolean", "list": "a list",
-            "dict": "a mapping", "NoneType": "empty", "float": "a number"}.get(type(v).__name__,
-                                                                             type(v).__name__)
+    names = {"str": "a string", "int": "an integer", "bool": "a boolean", "list": "a list",
+             "dict": "a mapping", "NoneType": "empty", "float": "a number"}
+    return names.get(type(v).__name__, type(v).__name__)
 
 
 def bag_member(d: Path, rel: Any, *, where: str = "relative_file_paths") -> Path:
@@ -1193,7 +1194,7 @@ def bag_member(d: Path, rel: Any, *, where: str = "relative_file_paths") -> Path
 def _check_key(mpath: Path, where: str, v: Any, types: tuple[type, ...], *, optional: bool = False) -> None:
     if optional and v is None:
         return
-    if isinstance(v, bool) and bool not in types or not isinstance(v, types):
+    if (isinstance(v, bool) and bool not in types) or not isinstance(v, types):
         want = " or ".join(_type_name(t()) for t in types)
         raise BagFormatError(f"{mpath}: {where}: expected {want}, got {_type_name(v)} {_short(v)}")
 
@@ -1531,7 +1532,7 @@ class ReindexReport:
 
 
 def _find_storage(d: Path) -> Path:
-    """The storage file to repair: the one metadata.yaml lists, else the single ``*.mcap`` file.
+    """Return the storage file to repair: the one metadata.yaml lists, else the single ``*.mcap``.
 
     A listed path that leads outside the bag, or a symbolic link among the candidates, is an
     error (:class:`BagUnsafePathError`), not a reason to look elsewhere.
@@ -1634,8 +1635,8 @@ def reindex(bag: str | os.PathLike[str], *, keep_backup: bool = True) -> Reindex
     if damaged:
         problems.append(f"{len(damaged)} damaged chunks")
     if res.index_problems:
-        problems.append(f"indexes rebuilt: {res.index_problems[0]}"
-                        + (f" (and {len(res.index_problems) - 1} more)" if len(res.index_problems) > 1 else ""))
+        more = len(res.index_problems) - 1
+        problems.append(f"indexes rebuilt: {res.index_problems[0]}" + (f" (and {more} more)" if more else ""))
     problem = "; ".join(problems)
     tmpdir = Path(tempfile.mkdtemp(prefix=f".{d.name}.reindex-", dir=storage.parent))
     try:

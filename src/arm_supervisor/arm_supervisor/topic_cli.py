@@ -47,13 +47,14 @@ MAX_DEPTH = 10000  # --qos-depth (the middleware may reserve memory for every sl
 
 
 def _seconds(text: str) -> float:
-    """A finite number of seconds in [0, MAX_SECONDS] (argparse type)."""
+    """Parse a finite number of seconds in [0, MAX_SECONDS] (argparse type)."""
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
     if not (math.isfinite(v) and 0 <= v <= MAX_SECONDS):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number of seconds in [0, {MAX_SECONDS:g}]")
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number of seconds in "
+                                         f"[0, {MAX_SECONDS:g}]")
     return v
 
 
@@ -147,13 +148,15 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="verb", required=True, parser_class=_Parser)
     ls = sub.add_parser("list", help="topics in the graph")
     ls.add_argument("-t", "--show-types", action="store_true", help="also print each topic's type")
-    ls.add_argument("--spin-time", type=_seconds, default=1.0, help="seconds to wait for discovery (default 1)")
+    ls.add_argument("--spin-time", type=_seconds, default=1.0,
+                    help="seconds to wait for discovery (default 1)")
     ls.add_argument("--include-hidden-topics", action="store_true")
     e = sub.add_parser("echo", help="print messages of a topic as YAML")
     e.add_argument("topic")
     e.add_argument("type", nargs="?", default=None, help="pkg/msg/Name (default: from the graph)")
     e.add_argument("--once", action="store_true", help="print one message and exit")
-    e.add_argument("--count", type=_int_in(1, None), default=None, metavar="N", help="print N messages and exit")
+    e.add_argument("--count", type=_int_in(1, None), default=None, metavar="N",
+                   help="print N messages and exit")
     e.add_argument("--field", default=None, help="print only this field (a.b.c)")
     e.add_argument("--timeout", type=_seconds, default=None, metavar="S",
                    help="give up when nothing arrived (or the type is unknown) after S seconds")

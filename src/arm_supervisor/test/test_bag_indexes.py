@@ -8,6 +8,7 @@ record of its channel with its log time inside the decompressed chunk.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import random
 import shutil
@@ -39,12 +40,14 @@ def independent_index_problem(path: Path) -> str:
             for rec in StreamReader(fh, emit_chunks=True, validate_crcs=True).records:
                 if isinstance(rec, Chunk):
                     assert rec.compression == "zstd"
-                    chunk = zstandard.ZstdDecompressor().decompress(rec.data, max_output_size=rec.uncompressed_size)
+                    chunk = zstandard.ZstdDecompressor().decompress(
+                        rec.data, max_output_size=rec.uncompressed_size)
                 elif isinstance(rec, MessageIndex) and chunk is not None:
                     for ts, off in rec.records:
                         if off + 23 > len(chunk) or chunk[off] != 0x05:
                             return f"entry at {off} is not a message"
-                        cid, log = struct.unpack_from("<H", chunk, off + 9)[0], struct.unpack_from("<Q", chunk, off + 15)[0]
+                        cid = struct.unpack_from("<H", chunk, off + 9)[0]
+                        log = struct.unpack_from("<Q", chunk, off + 15)[0]
                         if (cid, log) != (rec.channel_id, ts):
                             return f"entry at {off} disagrees"
     except Exception as exc:  # the mcap library raises several types on damaged files
@@ -95,9 +98,11 @@ HOWS = ("entries", "length-huge", "length-short", "opcode", "garbage64")
 @pytest.mark.parametrize("how", HOWS)
 def test_a_bad_message_index_is_read_past_with_a_warning_and_reindex_rebuilds_it(
         tmp_path: Path, how: str, capsys: pytest.CaptureFixture[str]) -> None:
-    """Expected: every message read (same bytes, same order) with a warning naming the fix;
+    """Expected: every message read (same bytes, same order) with a warning naming the fix.
+
     ``bag info`` exit 0; ``reindex`` rewrites the file (nothing lost) and the mcap library then
-    finds correct indexes; a second reindex has nothing to do."""
+    finds correct indexes; a second reindex has nothing to do.
+    """
     written = S.write_bag(tmp_path / "run", TOPICS, chunk_size=16 * 1024)
     bag, mcap = tmp_path / "run", tmp_path / "run" / "run_0.mcap"
     expected = sorted((s, t, d) for t, v in written.items() for s, d in v)
@@ -165,10 +170,12 @@ def _no_invention(got: list[tuple[str, int, bytes]], expected: list[tuple[str, i
 
 
 def test_truncated_at_any_byte_is_a_clear_error_and_reindex_recovers_a_prefix(tmp_path: Path) -> None:
-    """A partly written MCAP (cut anywhere: in the magic, a record header, a chunk, the summary):
-    ``bag info`` and the reader raise a BagError (truncated/corrupt, naming the file) and nothing
-    else; ``reindex`` recovers exactly the chunks completed before the cut, or says nothing is
-    recoverable."""
+    """A partly written MCAP (cut anywhere) is a clear error, and reindex recovers a prefix.
+
+    Cut in the magic, a record header, a chunk, the summary: ``bag info`` and the reader raise a
+    BagError (truncated/corrupt, naming the file) and nothing else; ``reindex`` recovers exactly
+    the chunks completed before the cut, or says nothing is recoverable.
+    """
     written = S.write_bag(tmp_path / "full", SMALL, chunk_size=4 * 1024)
     expected = sorted(((t, s, d) for t, v in written.items() for s, d in v), key=lambda m: m[1])
     blob = (tmp_path / "full" / "full_0.mcap").read_bytes()
@@ -203,9 +210,12 @@ def test_truncated_at_any_byte_is_a_clear_error_and_reindex_recovers_a_prefix(tm
 
 
 def test_random_byte_damage_never_gives_a_traceback_or_an_invented_message(tmp_path: Path) -> None:
-    """200 seeds, 1-8 random bytes overwritten anywhere in the file: ``bag_info``, the reader and
-    ``reindex`` either succeed or raise a BagError. The reader returns every message unchanged or
-    refuses (never a partial bag); what reindex recovers was written, in order."""
+    """200 seeds, 1-8 random bytes overwritten anywhere in the file: no traceback, nothing invented.
+
+    ``bag_info``, the reader and ``reindex`` either succeed or raise a BagError. The reader
+    returns every message unchanged or refuses (never a partial bag); what reindex recovers was
+    written, in order.
+    """
     written = S.write_bag(tmp_path / "full", SMALL, chunk_size=4 * 1024)
     expected = sorted(((t, s, d) for t, v in written.items() for s, d in v), key=lambda m: m[1])
     blob = (tmp_path / "full" / "full_0.mcap").read_bytes()
@@ -229,10 +239,8 @@ def test_random_byte_damage_never_gives_a_traceback_or_an_invented_message(tmp_p
             kind = "read"
         except bagio.BagError:
             kind = "refused"
-        try:
+        with contextlib.suppress(bagio.BagError):
             bagio.bag_info(d)
-        except bagio.BagError:
-            pass
         try:
             bagio.reindex(d)
             _no_invention(_messages(d), expected)
@@ -240,4 +248,4 @@ def test_random_byte_damage_never_gives_a_traceback_or_an_invented_message(tmp_p
             kind += "+reindex-refused"
         outcomes[kind] = outcomes.get(kind, 0) + 1
     assert sum(outcomes.values()) == 200, outcomes
-    assert outcomes.get("read", 0) >= 10 and outcomes.get("refused", 0) >= 50, outcomes  # both paths exercised
+    assert outcomes.get("read", 0) >= 10 and outcomes.get("refused", 0) >= 50, outcomes  # both paths

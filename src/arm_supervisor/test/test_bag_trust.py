@@ -106,7 +106,7 @@ def snapshot(root: Path) -> dict[str, tuple[str, bytes]]:
 
 @pytest.fixture
 def world(tmp_path: Path) -> dict[str, Path]:
-    """A good bag, and an outside folder with an MCAP file, a secret and a folder of files."""
+    """Make a good bag, and an outside folder with an MCAP file, a secret and a folder of files."""
     S.write_bag(tmp_path / "good", {"/joint_states": 30, "/arm/reference": 30}, chunk_size=4096)
     outside = tmp_path / "outside"
     outside.mkdir()
@@ -237,8 +237,8 @@ def test_a_fifo_as_storage_file_is_refused_without_blocking(world: dict[str, Pat
         bagio.scan_mcap(bag / "bag_0.mcap")
 
 
-def test_reindex_refuses_a_symlinked_mcap_when_metadata_is_missing(world: dict[str, Path],
-                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+def test_reindex_refuses_a_symlinked_mcap_when_metadata_is_missing(
+        world: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
     """Without metadata.yaml reindex looks for ``*.mcap``; a link among them is refused, not followed."""
     bag, outside = world["bag"], world["outside"]
     (bag / "metadata.yaml").unlink()
@@ -264,9 +264,11 @@ def _truncate(bag: Path) -> None:
 @pytest.mark.parametrize("plant", ["reindex-folder", "metadata-tmp", "orig-backup", "metadata-tmp-dangling"])
 def test_planted_temp_names_are_never_followed(world: dict[str, Path], plant: str, damaged: bool,
                                                capsys: pytest.CaptureFixture[str]) -> None:
-    """Links planted under the names reindex used to write (``.<bag>.reindex``, ``metadata.yaml.tmp``,
-    ``<file>.orig``): reindex works (exit 0), writes nothing through them, deletes nothing outside,
-    and leaves no work folder or temp file behind."""
+    """Links planted under the names reindex used to write are never followed.
+
+    Names: ``.<bag>.reindex``, ``metadata.yaml.tmp``, ``<file>.orig``. Reindex works (exit 0),
+    writes nothing through them, deletes nothing outside, and leaves no work folder or temp file.
+    """
     bag, outside = world["bag"], world["outside"]
     if damaged:
         _truncate(bag)
@@ -294,8 +296,11 @@ def test_planted_temp_names_are_never_followed(world: dict[str, Path], plant: st
 
 def test_calibrate_out_is_not_written_through_planted_links(tmp_path: Path,
                                                             capsys: pytest.CaptureFixture[str]) -> None:
-    """``calibrate --out`` that is a link: refused (exit 2), target untouched; a link planted at
-    the old temp name ``<out>.tmp``: not followed, ``--out`` written."""
+    """``calibrate --out`` is never written through a link.
+
+    A ``--out`` that is a link: refused (exit 2), target untouched; a link planted at the old temp
+    name ``<out>.tmp``: not followed, ``--out`` written.
+    """
     from arm_daq_bridge.calibrate_cli import main
     from arm_daq_bridge.calibration import load_calibration
 
@@ -337,8 +342,10 @@ def _info(doc: dict[str, Any]) -> dict[str, Any]:
 
 
 MALFORMED = {
-    "topics-not-a-list": (lambda d: _info(d).update(topics_with_message_count=5), "topics_with_message_count"),
-    "topics-mapping": (lambda d: _info(d).update(topics_with_message_count={"a": 1}), "topics_with_message_count"),
+    "topics-not-a-list": (lambda d: _info(d).update(topics_with_message_count=5),
+                          "topics_with_message_count"),
+    "topics-mapping": (lambda d: _info(d).update(topics_with_message_count={"a": 1}),
+                       "topics_with_message_count"),
     "topic-entry-int": (lambda d: _info(d)["topics_with_message_count"].__setitem__(0, 7),
                         "topics_with_message_count[0]"),
     "topic-metadata-missing": (lambda d: _topic(d).pop("topic_metadata"), "'topic_metadata' missing"),
@@ -364,7 +371,8 @@ MALFORMED = {
     "version-bool": (lambda d: _info(d).update(version=True), "version"),
     "total-count-string": (lambda d: _info(d).update(message_count="x"), "message_count"),
     "duration-int": (lambda d: _info(d).update(duration=5), "duration"),
-    "start-string": (lambda d: _info(d).update(starting_time={"nanoseconds_since_epoch": "x"}), "starting_time"),
+    "start-string": (lambda d: _info(d).update(starting_time={"nanoseconds_since_epoch": "x"}),
+                     "starting_time"),
     "distro-list": (lambda d: _info(d).update(ros_distro=[1]), "ros_distro"),
     "info-list": (lambda d: d.update(rosbag2_bagfile_information=[1]), "rosbag2_bagfile_information"),
     "document-list": (lambda d: (d.clear(), d.update(rosbag2_bagfile_information="x")),
@@ -389,7 +397,8 @@ def test_malformed_metadata_names_the_key(world: dict[str, Path], case: str, ver
     assert text.startswith("error: ") and "metadata.yaml" in text and key in text, text
 
 
-def test_installed_bag_info_on_malformed_topics_has_no_traceback(world: dict[str, Path], ros2_exe: Any) -> None:
+def test_installed_bag_info_on_malformed_topics_has_no_traceback(
+        world: dict[str, Path], ros2_exe: Any) -> None:
     import subprocess
 
     bag = world["bag"]

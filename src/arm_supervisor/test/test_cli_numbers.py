@@ -16,7 +16,8 @@ import pytest
 from arm_supervisor import bag_cli, topic_cli
 
 TOPIC_BAD = [
-    (["echo", "/x", f"--timeout={v}"], "finite number of seconds") for v in ("nan", "inf", "-inf", "-1", "1e300")
+    (["echo", "/x", f"--timeout={v}"], "finite number of seconds")
+    for v in ("nan", "inf", "-inf", "-1", "1e300")
 ] + [
     (["list", "--spin-time", v], "finite number of seconds") for v in ("nan", "inf", "-0.5")
 ] + [
@@ -60,8 +61,8 @@ def test_bag_play_refuses_bad_numbers(tmp_path: Any, opts: list[str], message: s
     assert message in err
 
 
-@pytest.mark.parametrize("opts", [["--rate", "0.001"], ["--rate", "1000"], ["--clock", "0.5"], ["--delay", "0"],
-                                  ["--wait-for-subscribers", "3"]])
+@pytest.mark.parametrize("opts", [["--rate", "0.001"], ["--rate", "1000"], ["--clock", "0.5"],
+                                  ["--delay", "0"], ["--wait-for-subscribers", "3"]])
 def test_bag_play_accepts_the_range_ends(opts: list[str]) -> None:
     args = bag_cli.build_parser().parse_args(["play", "bag", *opts])
     assert args.verb == "play"
