@@ -59,6 +59,8 @@ _OP_NAMES = {OP_HEADER: "Header", OP_FOOTER: "Footer", OP_SCHEMA: "Schema", OP_C
              OP_METADATA: "Metadata", OP_METADATA_INDEX: "MetadataIndex",
              OP_SUMMARY_OFFSET: "SummaryOffset", OP_DATA_END: "DataEnd"}
 _MAX_RECORD = 1 << 34  # a record longer than 16 GiB means the length field is garbage
+_MAX_CHUNK = 1 << 30  # uncompressed chunk bytes armlab decompresses (a crafted header could ask for 16 GiB)
+_MAX_METADATA = 64 << 20  # bytes of metadata.yaml read (armlab's are ~10 kB)
 
 INFINITE_SEC, INFINITE_NSEC = 9223372036, 854775807  # RMW_DURATION_INFINITE as rosbag2 writes it
 
@@ -223,7 +225,7 @@ def parse_qos_profiles(value: Any, *, where: str = "offered_qos_profiles") -> li
     if isinstance(value, str):
         try:
             value = _safe_yaml(value)
-        except yaml.YAMLError as exc:
+        except (yaml.YAMLError, RecursionError) as exc:
             raise BagFormatError(f"{where}: not valid YAML ({exc})") from None
         if value is None:
             return []
@@ -771,11 +773,11 @@ def _parse_records(res: ScanResult, body: memoryview, base: int, in_chunk: bool,
     return count
 
 
-def _read_plain_file(path: Path) -> bytes:
+def _read_plain_file(path: Path, max_bytes: int | None = None) -> bytes:
     """Read a regular file without following a symbolic link (``O_NOFOLLOW``, then ``fstat``).
 
     A link, a FIFO or a device is refused before a byte is read (a FIFO would block, a link may
-    point anywhere).
+    point anywhere); so is a file longer than ``max_bytes``.
     """
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
@@ -786,8 +788,11 @@ def _read_plain_file(path: Path) -> bytes:
                                      "a bag (replace the link by the file)") from None
         raise BagNotFoundError(f"{path}: cannot read ({exc.strerror})") from None
     with os.fdopen(fd, "rb") as fh:
-        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+        st = os.fstat(fh.fileno())
+        if not stat.S_ISREG(st.st_mode):
             raise BagFormatError(f"{path}: not a regular file")
+        if max_bytes is not None and st.st_size > max_bytes:
+            raise BagFormatError(f"{path}: {st.st_size} bytes, more than the {max_bytes} armlab reads")
         try:
             return fh.read()
         except OSError as exc:
@@ -809,8 +814,9 @@ def _read_chunk(res: ScanResult, body: memoryview, p: int,
     stat_ = ChunkStat(p, comp, csize, usize, 0, start, stop)
     res.chunks.append(stat_)
     try:
-        if usize > _MAX_RECORD:
-            raise ValueError(f"uncompressed size {usize} is not plausible")
+        if usize > _MAX_CHUNK:
+            raise ValueError(f"uncompressed size {usize} exceeds armlab's limit of {_MAX_CHUNK} bytes "
+                             "per chunk")
         raw = _decompress(comp, cdata, usize)
         if len(raw) != usize:
             raise ValueError(f"decompressed to {len(raw)} bytes, header says {usize}")
@@ -1274,10 +1280,10 @@ def load_metadata(bag: str | os.PathLike[str]) -> dict[str, Any]:
     if not os.path.lexists(mpath):
         raise BagNotFoundError(f"{mpath}: missing (the recording was not finalised; "
                                f"run `ros2 bag reindex {d}` to repair it)")
-    raw = _read_plain_file(mpath)
+    raw = _read_plain_file(mpath, _MAX_METADATA)
     try:
         doc = _safe_yaml(raw.decode("utf-8"))
-    except (UnicodeDecodeError, yaml.YAMLError) as exc:
+    except (UnicodeDecodeError, yaml.YAMLError, RecursionError) as exc:
         raise BagFormatError(f"{mpath}: not valid YAML ({exc})") from None
     info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
     if not isinstance(info, dict):
@@ -1703,7 +1709,7 @@ def _write_metadata_for(d: Path, fname: str, res: ScanResult, topics: Sequence[T
                     custom = {str(k): str(v) for k, v in cd.items()}
                 if isinstance(prev.get("ros_distro"), str) and prev["ros_distro"]:
                     distro = prev["ros_distro"]
-        except yaml.YAMLError:
+        except (yaml.YAMLError, RecursionError):
             pass
     meta = _metadata_dict(files=[fname], start=start, duration=end - start, topics=topics,
                           file_stats=[(fname, start, end - start, len(res.messages))], custom_data=custom,

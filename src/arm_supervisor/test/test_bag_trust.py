@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import shutil
 import stat
+import struct
 import sys
 import threading
 from collections.abc import Iterator
@@ -235,6 +236,24 @@ def test_a_fifo_as_storage_file_is_refused_without_blocking(world: dict[str, Pat
     assert code == 2 and "not a regular file" in text, text
     with pytest.raises(bagio.BagFormatError, match="not a regular file"):
         bagio.scan_mcap(bag / "bag_0.mcap")
+
+
+def test_oversized_claims_are_refused_before_memory_is_taken(world: dict[str, Path],
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """A chunk header claiming 16 GiB of messages, a metadata.yaml of 65 MiB (sparse): exit 2."""
+    bag = world["bag"]
+    mcap = bag / "bag_0.mcap"
+    data = bytearray(mcap.read_bytes())
+    chunk = bagio.scan_mcap(mcap).chunks[0].offset
+    data[chunk + 9 + 16:chunk + 9 + 24] = struct.pack("<Q", 1 << 34)  # uncompressed_size
+    mcap.write_bytes(bytes(data))
+    code, text, _rec = run_tool("info", bag, capsys)
+    assert code == 2 and "exceeds armlab's limit" in text, text
+    meta = bag / "metadata.yaml"
+    with meta.open("r+b") as fh:
+        fh.truncate(65 << 20)
+    code, text, _rec = run_tool("info", bag, capsys)
+    assert code == 2 and "more than the" in text and "metadata.yaml" in text, text
 
 
 def test_reindex_refuses_a_symlinked_mcap_when_metadata_is_missing(
