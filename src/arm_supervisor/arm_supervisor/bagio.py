@@ -18,6 +18,13 @@ payloads stored exactly as they came off the wire.
 
 Errors are :class:`BagError` subclasses with messages that name the file, the byte offset and
 what to do; the command-line tools print them instead of tracebacks.
+
+Bags come from other people, so nothing in one is trusted (docs/RECORDING.md, "Bags from other
+people"): every storage path must stay inside the bag directory and no symbolic link in a bag is
+followed (:func:`bag_member`, ``O_NOFOLLOW``); every metadata key used is type-checked; files
+are written only as fresh exclusively created temp files renamed into place; the indexes of an
+MCAP file are checked against its data (``ScanResult.index_problems``: read past with a warning,
+rebuilt by :func:`reindex`).
 """
 
 from __future__ import annotations
@@ -1437,14 +1444,17 @@ def format_info(info: BagInfo) -> str:
     return "\n".join(lines)
 
 
-def read_messages(bag: str | os.PathLike[str], topics: Iterable[str] | None = None) -> Iterator[RawMessage]:
-    """Yield the bag's raw messages in receive-time (log time) order, optionally only ``topics``."""
+def _scan_bag(bag: str | os.PathLike[str], topics: Iterable[str] | None
+              ) -> tuple[Path, list[ScanResult], list[RawMessage]]:
+    """Check and scan every storage file once: (bag dir, scans, raw messages in log-time order)."""
     d = resolve_bag(bag)
     info = load_metadata(d)
     want = set(topics) if topics is not None else None
+    scans: list[ScanResult] = []
     msgs: list[RawMessage] = []
     for f in _storage_files(d, info):
         res = _checked_scan(f, d)
+        scans.append(res)
         for cid, seq, log, pub, data in res.messages:
             ch = res.channels.get(cid)
             if ch is None:
@@ -1454,7 +1464,12 @@ def read_messages(bag: str | os.PathLike[str], topics: Iterable[str] | None = No
             name = res.schemas[ch.schema_id].name if ch.schema_id in res.schemas else ""
             msgs.append(RawMessage(ch.topic, name, log, pub, data, seq))
     msgs.sort(key=lambda m: m.log_time)
-    yield from msgs
+    return d, scans, msgs
+
+
+def read_messages(bag: str | os.PathLike[str], topics: Iterable[str] | None = None) -> Iterator[RawMessage]:
+    """Yield the bag's raw messages in receive-time (log time) order, optionally only ``topics``."""
+    yield from _scan_bag(bag, topics)[2]
 
 
 def bag_topics(bag: str | os.PathLike[str]) -> list[TopicInfo]:
@@ -1477,17 +1492,15 @@ def deserialize_messages(bag: str | os.PathLike[str],
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.ROS2_JAZZY)
-    d = resolve_bag(bag)
-    info = load_metadata(d)
-    for f in _storage_files(d, info):
-        res = _checked_scan(f, d)
+    d, scans, msgs = _scan_bag(bag, topics)
+    for res in scans:
         for s in res.schemas.values():
             if s.encoding == "ros2msg" and s.data:
                 try:
                     store.register(get_types_from_msg(s.data.decode("utf-8"), s.name))
                 except Exception as exc:
-                    raise BagFormatError(f"{f}: schema {s.name!r} cannot be parsed ({exc})") from None
-    for raw in read_messages(d, topics):
+                    raise BagFormatError(f"{res.path}: schema {s.name!r} cannot be parsed ({exc})") from None
+    for raw in msgs:
         try:
             yield raw, store.deserialize_cdr(raw.data, raw.msgtype)
         except Exception as exc:

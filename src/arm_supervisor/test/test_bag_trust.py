@@ -238,8 +238,8 @@ def test_a_fifo_as_storage_file_is_refused_without_blocking(world: dict[str, Pat
         bagio.scan_mcap(bag / "bag_0.mcap")
 
 
-def test_oversized_claims_are_refused_before_memory_is_taken(world: dict[str, Path],
-                                                            capsys: pytest.CaptureFixture[str]) -> None:
+def test_oversized_claims_are_refused_before_memory_is_taken(
+        world: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
     """A chunk header claiming 16 GiB of messages, a metadata.yaml of 65 MiB (sparse): exit 2."""
     bag = world["bag"]
     mcap = bag / "bag_0.mcap"
