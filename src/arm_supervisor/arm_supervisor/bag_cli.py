@@ -15,8 +15,15 @@ skips a recorded ``/clock``. ``--wait-for-subscribers N`` (an armlab extension) 
 until every played topic has N matched subscriptions (at most ``--wait-timeout`` s).
 At the end ``play`` waits until reliable subscribers acknowledged everything (≤ 2 s).
 
+Numbers are checked: ``--rate`` in [0.001, 1000], ``--clock`` in (0, 1000] Hz, ``--delay`` and
+``--wait-timeout`` in [0, 86400] s, ``--wait-for-subscribers`` in [0, 1000] (NaN/inf refused).
+A bag is not trusted: paths leading out of it, links in it and malformed metadata are refused
+(``bagio.bag_member``, ``bagio.load_metadata``); ``play`` imports message classes only of
+installed ROS interface packages (``bagio.check_interface_type``). Indexes that disagree with
+intact data are read past with a ``warning:`` line on stderr.
+
 Exit status: 0 success (also when stopped with Ctrl-C); 1 runtime failure; 2 usage error or a
-bag that is missing, truncated, damaged or stale (the message names the file and the fix).
+bag that is missing, truncated, damaged, stale or unsafe (the message names the file and the fix).
 """
 
 from __future__ import annotations
