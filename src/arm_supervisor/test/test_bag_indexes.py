@@ -249,3 +249,58 @@ def test_random_byte_damage_never_gives_a_traceback_or_an_invented_message(tmp_p
         outcomes[kind] = outcomes.get(kind, 0) + 1
     assert sum(outcomes.values()) == 200, outcomes
     assert outcomes.get("read", 0) >= 10 and outcomes.get("refused", 0) >= 50, outcomes  # both paths
+
+
+def _summary_records(data: bytes) -> tuple[int, dict[int, list[int]]]:
+    """(footer offset, {opcode: [offsets]}) of the summary section."""
+    foot = len(data) - 8 - 29
+    start = struct.unpack_from("<Q", data, foot + 9)[0]
+    out: dict[int, list[int]] = {}
+    pos = start
+    while pos < foot:
+        out.setdefault(data[pos], []).append(pos)
+        pos += 9 + int.from_bytes(data[pos + 1:pos + 9], "little")
+    return foot, out
+
+
+@pytest.mark.parametrize("how", ["summary-byte", "chunk-index-time", "chunk-index-offset",
+                                 "statistics-count"])
+def test_a_damaged_summary_is_read_past_and_rebuilt(
+        tmp_path: Path, how: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """A damaged summary is read past with a warning and rebuilt by reindex.
+
+    Damage: a byte under the summary CRC; with the CRC switched off, a chunk index's time or
+    offset, or the statistics' message count. The data are read in full, ``reindex`` rebuilds
+    the summary, and the mcap library's indexed reader then reads every message.
+    """
+    from mcap.reader import make_reader
+
+    written = S.write_bag(tmp_path / "run", TOPICS, chunk_size=16 * 1024)
+    bag, mcap = tmp_path / "run", tmp_path / "run" / "run_0.mcap"
+    expected = sorted(((t, s, d) for t, v in written.items() for s, d in v), key=lambda m: m[1])
+    data = bytearray(mcap.read_bytes())
+    foot, recs = _summary_records(bytes(data))
+    if how == "summary-byte":
+        data[recs[0x08][1] + 9 + 3] ^= 0xFF  # in a chunk index's start time; the CRC catches it
+    else:
+        data[foot + 9 + 16:foot + 9 + 20] = bytes(4)  # summary_crc = 0: "not computed"
+        if how == "chunk-index-time":
+            data[recs[0x08][1] + 9 + 3] ^= 0xFF
+        elif how == "chunk-index-offset":
+            off = recs[0x08][1] + 9 + 16
+            data[off:off + 8] = struct.pack("<Q", struct.unpack_from("<Q", data, off)[0] + 5)
+        else:
+            off = recs[0x0B][0] + 9
+            data[off:off + 8] = struct.pack("<Q", 699)
+    mcap.write_bytes(bytes(data))
+    res = bagio.scan_mcap(mcap)
+    assert res.index_problems and not res.problem, res.index_problems
+    assert [(m.topic, m.log_time, m.data) for m in bagio.read_messages(bag)] == expected
+    assert bag_cli.main(["info", str(bag)]) == 0 and "warning:" in capsys.readouterr().err
+    report = bagio.reindex(bag)
+    assert report.repaired and report.messages == 700 and "indexes rebuilt" in report.summary()
+    assert not bagio.scan_mcap(mcap).index_problems
+    with mcap.open("rb") as fh:
+        reader = make_reader(fh)
+        assert reader.get_summary().statistics.message_count == 700
+        assert sum(1 for _ in reader.iter_messages()) == 700
