@@ -470,7 +470,7 @@ class BagWriter:
         from mcap.writer import CompressionType, Writer
 
         self.path = Path(path)
-        if self.path.exists():
+        if os.path.lexists(self.path):  # also a (dangling) symbolic link: never written through
             raise BagError(f"{self.path}: exists already; a bag is never overwritten")
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE,
                 "": CompressionType.NONE}.get(compression)

@@ -448,3 +448,11 @@ def test_play_does_not_import_a_type_named_by_the_bag(world: dict[str, Path], ms
     assert code == 2 and "nothing to play" in text, text
     assert "skipping" in text and ("not imported" in text or "not of the form" in text), text
     assert "antigravity" not in sys.modules and "this" not in sys.modules
+
+
+def test_writer_refuses_a_dangling_link_as_its_bag_folder(tmp_path: Path) -> None:
+    """``bag record -o DIR`` where DIR is a planted link to a folder that does not exist yet."""
+    (tmp_path / "run").symlink_to(tmp_path / "elsewhere")
+    with pytest.raises(bagio.BagError, match="exists already"):
+        bagio.BagWriter(tmp_path / "run")
+    assert not (tmp_path / "elsewhere").exists()
