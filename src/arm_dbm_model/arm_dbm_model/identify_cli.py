@@ -12,15 +12,25 @@ DATA is either
 
 Deviation form (default; docs/DBM.md "Deviation form"): per experiment the models are fitted on
 x = y - y0, y0 the angle at the first sample whose input is non-zero (the release angle; y[0]
-when u[0] != 0), the reading of Table 2 the rig and the table2 plant follow. ``--absolute`` fits
-the angles as they are (for comparison); the models file records ``form``.
+when u[0] != 0), the reading of Table 2 the rig and the table2 plant follow, with an offset
+nuisance parameter (``--no-offset`` drops it) that absorbs the noise of that one sample and gives
+the input operating point u0 (written per model). ``--gravity JOINTS`` adds the state-dependent
+input offset u_g(q) (:mod:`arm_dbm_model.opinput`) for those joints. ``--absolute`` fits
+the angles as they are (for comparison); the models file records ``form``. ``--skip N`` leaves out
+the first N samples (the transient from the release pose into the excitation band).
+
+Sanity checks (:func:`arm_dbm_model.opinput.sanity_flags`): a pole outside the unit circle and a
+step-test speed more than 30 % off eq. 19's no-load speed (motor constants of ``--arm-file``, the
+shipped arm by default; ``--no-speed-check`` skips it) are printed as warnings and written in the
+model's ``flags``; ``--strict`` refuses to write a models file with an unstable model (exit 3).
 
 For each joint it runs the SRIV structure search (or ``--structure n m d``), prints the ranked
 table, optionally fits the SDP model (``--sdp``: the state terms of Table 2's model of that
 joint, structure from Table 2), writes the models file (``--out``) and a Fig. 7-style figure
 (``--figure``: data, simulated model, input).
 
-Exit status: 0 success; 2 usage or data error (``error: ...`` on stderr, nothing written).
+Exit status: 0 success; 2 usage or data error (``error: ...`` on stderr, nothing written);
+3 ``--strict`` and an unstable model (nothing written).
 """
 
 from __future__ import annotations
@@ -39,8 +49,17 @@ import numpy as np
 from arm_description.interfaces import JOINT_NAMES
 
 from .models_io import COORDINATES, DEFAULT_COORDINATES, JointModels, ModelSet, load_models, save_models
+from .opinput import (
+    OperatingInput,
+    eq19_speed,
+    gravity_angles,
+    gravity_regressors,
+    operating_input,
+    sanity_flags,
+    terms_from_fit,
+)
 from .sdp import SDPResult, SDPTermSpec, sdp_fit
-from .search import candidates, structure_search
+from .search import KAPPA, candidates, structure_search
 from .sriv import DataError, SrivResult, operating_point, sriv
 from .tf import ModelError
 
@@ -49,6 +68,10 @@ MIN_SAMPLES = 50
 
 class UsageError(Exception):
     """Bad arguments or data; printed as ``error: ...`` with exit status 2."""
+
+
+class RefusedError(Exception):
+    """``--strict``: a model failed a sanity check; printed as ``error: ...`` with exit status 3."""
 
 
 def read_csv(path: Path, joints: Sequence[str] | None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -226,7 +249,20 @@ def build_parser() -> argparse.ArgumentParser:
         "--min-delay", type=int, default=1,
         help="search: smallest delay (default 1: the input applied during [t_k, t_k+1) cannot move y_k)",
     )
-    ap.add_argument("--rt2-tol", type=float, default=0.002, help="selection rule tolerance (default 0.002)")
+    ap.add_argument("--kappa", type=float, default=KAPPA,
+                    help=f"selection rule: residual variance within (1 + kappa) of the best, then the most "
+                    f"negative YIC (default {KAPPA:g})")
+    ap.add_argument("--no-offset", action="store_true",
+                    help="deviation form without the offset nuisance parameter (no input operating point u0)")
+    ap.add_argument("--gravity", default="", metavar="JOINTS",
+                    help="comma-separated joints that get the state-dependent input offset u_g(q) (cos/sin of "
+                    "the joint's own and, in motor coordinates, the distal motors' angles; default none)")
+    ap.add_argument("--skip", type=int, default=0, metavar="N",
+                    help="leave out the first N samples (the transient from the release pose)")
+    ap.add_argument("--arm-file", default="", help="arm parameters for the eq. 19 speed check (default: shipped)")
+    ap.add_argument("--no-speed-check", action="store_true", help="skip the eq. 19 step-speed check")
+    ap.add_argument("--strict", action="store_true",
+                    help="refuse (exit 3, nothing written) when a model has a pole outside the unit circle")
     ap.add_argument("--sdp", action="store_true", help="also fit SDP models (Table 2's state terms)")
     ap.add_argument("--figure", metavar="PATH", help="write a Fig. 7-style figure (PNG/PDF/SVG)")
     ap.add_argument(
@@ -251,7 +287,16 @@ def run(argv: Sequence[str] | None = None) -> int:
         raise UsageError(f"--dt: must be > 0, got {args.dt}")
     if not 0 <= args.min_delay <= args.max_delay:
         raise UsageError(f"--min-delay {args.min_delay}: must lie in 0..--max-delay ({args.max_delay})")
+    if not (math.isfinite(args.kappa) and args.kappa >= 0):
+        raise UsageError(f"--kappa: must be finite and >= 0, got {args.kappa}")
+    if args.skip < 0:
+        raise UsageError(f"--skip: must be >= 0, got {args.skip}")
     joints = [j.strip() for j in args.joints.split(",") if j.strip()] if args.joints else None
+    gravity = [j.strip() for j in args.gravity.split(",") if j.strip()]
+    if gravity and args.absolute:
+        raise UsageError("--gravity needs the deviation form (not --absolute)")
+    if gravity and args.no_offset:
+        raise UsageError("--gravity needs the offset (not --no-offset): u_g comes with a constant u0")
     data = Path(args.data)
     if not data.exists():
         raise UsageError(f"{data}: no such file or directory")
@@ -265,8 +310,14 @@ def run(argv: Sequence[str] | None = None) -> int:
     else:
         series = read_csv(data, joints)
         source = f"CSV {data.name}"
+    if args.skip:
+        series = {j: (u[args.skip :], y[args.skip :]) for j, (u, y) in series.items()}
+        print(f"skipping the first {args.skip} samples (the transient into the excitation band)")
     for j, (u, y) in series.items():
         check_series(j, u, y)
+    unknown = [g for g in gravity if g not in series]
+    if unknown:
+        raise UsageError(f"--gravity: joints {unknown} are not in the data (has {sorted(series)})")
     if args.coordinates == "motor":
         if sorted(series) != sorted(JOINT_NAMES):
             raise UsageError(f"--coordinates motor needs all of {list(JOINT_NAMES)}, got {sorted(series)}")
@@ -281,21 +332,35 @@ def run(argv: Sequence[str] | None = None) -> int:
         if n < 0 or m < 1 or d < 0:
             raise UsageError(f"--structure: need n >= 0, m >= 1, d >= 0, got {args.structure}")
     form = "absolute" if args.absolute else "deviation"
+    offset = form == "deviation" and not args.no_offset
+    speeds = {} if args.no_speed_check else _eq19_speeds(args.arm_file)
+    names = [j for j in JOINT_NAMES if j in series] + [j for j in series if j not in JOINT_NAMES]  # base first
+    q_all = {j: series[j][1] for j in names}
     joint_models: dict[str, JointModels] = {}
     figs = {}
+    all_flags: list[str] = []
     for j, (u, y) in series.items():
         y0 = operating_point(u, y) if form == "deviation" else 0.0
         print(
             f"== {j}: {u.size} samples, "
             + (
                 f"deviation form: y - y0, y0 = {y0:.4f} deg (angle at the first non-zero input)"
+                + (", offset estimated (input operating point u0)" if offset else "")
                 if form == "deviation"
                 else "absolute angles (--absolute)"
             )
         )
+        angles = gravity_angles(j, names, args.coordinates) if j in gravity else []
+        if angles:
+            print(f"state-dependent input offset u_g: cos, sin of the angles of {angles}")
+
+        def exo_for(d: int) -> list[np.ndarray] | None:
+            return [gravity_regressors(q_all, angles, d)[0]] if angles else None
+
         try:
             if args.structure is not None:
-                res: SrivResult = sriv(u, y, tuple(args.structure), sample_time=args.dt, form=form)
+                res: SrivResult = sriv(u, y, tuple(args.structure), sample_time=args.dt, form=form,
+                                       offset=offset, exo=exo_for(args.structure[2]))
                 print(
                     f"fixed structure {list(res.structure)}: R_T^2 {res.rt2:.4f}  YIC {res.yic:.3f}  "
                     f"AIC {res.aic:.3f}  theta {np.round(res.model.theta, 6).tolist()}  se {res.se.tolist()}"
@@ -306,30 +371,57 @@ def run(argv: Sequence[str] | None = None) -> int:
                     range(1, args.max_m + 1),
                     range(args.min_delay, args.max_delay + 1),
                 )
-                sr = structure_search(u, y, cands, sample_time=args.dt, rt2_tol=args.rt2_tol, form=form)
+                # u_g at lag 1 for every candidate (it changes little over d samples); the chosen
+                # structure is refitted with its own lag d below.
+                sr = structure_search(u, y, cands, sample_time=args.dt, kappa=args.kappa, form=form,
+                                      offset=offset, exo=exo_for(1))
                 print(sr.table(args.top))
                 res = sr.best
+                if angles and res.structure[2] != 1:
+                    res = sriv(u, y, res.structure, sample_time=args.dt, form=form, offset=offset,
+                               exo=exo_for(res.structure[2]))
                 print(
-                    f"chosen: {list(res.structure)} (R_T^2 within {args.rt2_tol:g} of the best, then most "
-                    "negative YIC)"
+                    f"chosen: {list(res.structure)} (residual variance within (1 + {args.kappa:g}) of the "
+                    "best, then the most negative YIC)"
                 )
         except (DataError, ModelError) as exc:
             raise UsageError(f"joint {j!r}: {exc}") from None
-        jm = JointModels(
-            linear=res.model,
-            linear_stats={
-                "rt2": round(res.rt2, 6),
-                "yic": round(res.yic, 4),
-                "aic": round(res.aic, 4),
-                "a_se": res.a_se,
-                "b_se": res.b_se,
-                "sigma2": res.sigma2,
-                "n_samples": res.n_samples,
-                "method": "sriv",
-                "y0": [round(y0, 6)],
-            },
-        )
-        xh = res.model.simulate_data(u, y - y0)
+        stats: dict[str, Any] = {
+            "rt2": round(res.rt2, 6),
+            "yic": round(res.yic, 4),
+            "aic": round(res.aic, 4),
+            "a_se": res.a_se,
+            "b_se": res.b_se,
+            "sigma2": res.sigma2,
+            "n_samples": res.n_samples,
+            "method": "sriv",
+            "y0": [round(y0, 6)],
+        }
+        op: OperatingInput | None = None
+        if offset and res.u0:
+            stats["u0"] = [round(v, 6) for v in res.u0]
+            if angles:
+                labels = gravity_regressors(q_all, angles, 1)[1]
+                stats["u_g_terms"] = terms_from_fit(res.model, res.exo_coef, res.exo_se, labels)
+            op = operating_input(j, res.model, stats)
+            assert op is not None
+            print(f"input operating point: u0 = {op.u0:.4g}"
+                  + ("".join(f", {t.coeff:+.4g}({t.se:.2g}) {t.fn}(q_{t.angle})" for t in op.terms)))
+        flags, checks = sanity_flags(j, res.model, speeds.get(j))
+        if "speed_ratio" in checks:
+            print(f"step test: {checks['step_speed']:.4g} deg/s per unit u, eq. 19 no-load "
+                  f"{checks['eq19_speed']:.4g} (ratio {checks['speed_ratio']:.3f})")
+        print(f"largest pole modulus {checks['max_pole']:.6f}")
+        for f in flags:
+            print(f"warning: {f}", file=sys.stderr)
+            print(f"warning: {f}")
+        all_flags += flags
+        stats["checks"] = {k: round(float(v), 6) for k, v in checks.items()}
+        if flags:
+            stats["flags"] = flags
+        jm = JointModels(linear=res.model, linear_stats=stats)
+        u_dev = u - op.u0 - (op.u_g(q_all, u.size) if op.terms else 0.0) if op is not None else u
+        xh = res.model.simulate_data(u_dev, y - y0)
         label = f"linear {list(res.structure)}, R_T^2 = {res.rt2:.3f}"
         if args.sdp:
             structure, a_t, b_t = sdp_terms_for(j)
@@ -357,6 +449,9 @@ def run(argv: Sequence[str] | None = None) -> int:
             label = f"SDP {list(structure)}, R_T^2 = {sres.rt2:.3f}"
         joint_models[j] = jm
         figs[j] = (u, y, xh, label, y0)
+    unstable = [f for f in all_flags if "unstable" in f]
+    if args.strict and unstable:
+        raise RefusedError("--strict: not writing " + str(args.out) + ": " + "; ".join(unstable))
     ms = ModelSet(
         joint_models,
         args.dt,
@@ -382,13 +477,27 @@ def run(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
+def _eq19_speeds(arm_file: str) -> dict[str, float]:
+    """Eq. 19's no-load speed per unit u (deg/s) of every joint of the arm file (default: shipped)."""
+    from arm_description.params import ParameterError, load_arm
+
+    try:
+        arm = load_arm(arm_file or None)
+    except (ParameterError, OSError) as exc:
+        raise UsageError(f"--arm-file: {exc}") from None
+    return {name: eq19_speed(m.gain, m.damping, arm.supply_voltage) for name, m in zip(arm.joint_names, arm.motors)}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point: ``error: ...`` and exit status 2 on bad input."""
+    """Entry point: ``error: ...`` and exit status 2 on bad input (3: ``--strict`` refused)."""
     try:
         return run(argv if argv is not None else sys.argv[1:])
     except UsageError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except RefusedError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 3
     except KeyboardInterrupt:
         return 130
 

@@ -24,6 +24,13 @@ with ``y_k = -a1 y_{k-1} - ... + b1 u_{k-d} + ... + bm u_{k-d-m+1}``. The keys t
 * in ``linear`` and ``sdp``: ``y0`` (the operating points subtracted, deg, one per experiment);
 * in ``linear``: ``yic``, ``aic``, ``a_se``/``b_se`` (standard errors), ``sigma2`` (response
   error variance, deg^2), ``n_samples``, ``method`` (sriv / arx / table);
+  ``u0`` (the input operating point, u, one per experiment: the model reads
+  ``A (y - y0) = B (u - u0 - u_g(q))``, :mod:`arm_dbm_model.opinput`); ``u_g`` (the
+  state-dependent input offset, a list of ``{fn: cos|sin, angle: <joint>, coeff: g, se: s}``,
+  u_g = sum g fn(q_angle) with q the angle in the file's coordinates, degrees, absolute);
+  ``flags`` (sanity warnings of the identification, strings: unstable poles, step speed against
+  eq. 19); ``checks`` (the figures behind them: ``max_pole``, ``step_speed``, ``eq19_speed``,
+  ``speed_ratio``);
 * ``sdp``: the eq. (16) model: ``structure``, ``a``/``b`` lists of parameters, each either a
   number (a constant) or ``{state: "u[k-1]", powers: [0, 2], coeffs: [c0, c2]}`` meaning
   ``c0 + c2 u_{k-1}^2``; optional ``rt2``, ``se`` (standard errors of the coefficients in
@@ -50,6 +57,7 @@ import yaml
 from arm_description.interfaces import JOINT_NAMES
 from arm_description.kinematics import motor_angles
 
+from .opinput import GravityTerm, OperatingInput, operating_input
 from .sdp import SDPModel, SDPParam, State
 from .tf import FloatArray, ModelError, TransferFunction
 
@@ -67,7 +75,12 @@ LINEAR_KEYS = {
     "n_samples",
     "method",
     "y0",
+    "u0",
+    "u_g",
+    "flags",
+    "checks",
 }
+U_G_KEYS = {"fn", "angle", "coeff", "se"}
 SDP_KEYS = {"structure", "a", "b", "rt2", "se", "condition", "sigma2", "n_samples", "method", "y0"}
 TOP_KEYS = {"format", "form", "coordinates", "sample_time", "units", "provenance", "joints"}
 #: ``coordinates``: which angle y is (docs/DBM.md); ``joint`` when a file does not say.
@@ -114,6 +127,13 @@ class ModelSet:
         q = motor_angles(out[:, idx])
         out[:, idx] = q
         return out
+
+    def operating_input(self, joint: str, kind: str = "linear") -> OperatingInput | None:
+        """Return the input operating point of ``joint``'s linear model (None: u_op = 0, as Table 2)."""
+        jm = self.joints.get(joint)
+        if kind != "linear" or jm is None or jm.linear is None:
+            return None
+        return operating_input(joint, jm.linear, jm.linear_stats)
 
     def model(self, joint: str, kind: str = "linear") -> TransferFunction | SDPModel:
         """Return the ``kind`` ('linear' | 'sdp') model of ``joint``; KeyError with a clear message."""
@@ -191,9 +211,37 @@ def _linear_from(d: Any, where: str, dt: float) -> tuple[TransferFunction, dict[
             stats[k] = (
                 _num(d[k], f"{where}.{k}") if not (isinstance(d[k], float) and math.isinf(d[k])) else d[k]
             )
-    for k in ("a_se", "b_se", "y0"):
+    for k in ("a_se", "b_se", "y0", "u0"):
         if k in d and d[k] is not None:
             stats[k] = _numlist(d[k], f"{where}.{k}")
+    if "u_g" in d and d["u_g"] is not None:
+        if "u0" not in stats:
+            raise ModelFileError(f"{where}.u_g: needs u0 (the constant part of the input operating point)")
+        if not isinstance(d["u_g"], list):
+            raise ModelFileError(f"{where}.u_g: expected a list of {{fn, angle, coeff, se}}, got {d['u_g']!r}")
+        terms = []
+        for i, t in enumerate(d["u_g"]):
+            tw = f"{where}.u_g[{i}]"
+            if not isinstance(t, dict):
+                raise ModelFileError(f"{tw}: expected a mapping {{fn, angle, coeff, se}}, got {t!r}")
+            _check_keys(t, U_G_KEYS, tw)
+            for k in ("fn", "angle", "coeff"):
+                if k not in t:
+                    raise ModelFileError(f"{tw}: missing key {k!r}")
+            try:
+                terms.append(GravityTerm(str(t["fn"]), str(t["angle"]), _num(t["coeff"], f"{tw}.coeff"),
+                                         _num(t["se"], f"{tw}.se") if t.get("se") is not None else math.nan))
+            except ModelError as exc:
+                raise ModelFileError(f"{tw}: {exc}") from None
+        stats["u_g_terms"] = tuple(terms)
+    if "flags" in d and d["flags"] is not None:
+        if not isinstance(d["flags"], list) or not all(isinstance(f, str) for f in d["flags"]):
+            raise ModelFileError(f"{where}.flags: expected a list of strings, got {d['flags']!r}")
+        stats["flags"] = list(d["flags"])
+    if "checks" in d and d["checks"] is not None:
+        if not isinstance(d["checks"], dict):
+            raise ModelFileError(f"{where}.checks: expected a mapping of numbers, got {d['checks']!r}")
+        stats["checks"] = {str(k): _num(v, f"{where}.checks.{k}") for k, v in d["checks"].items()}
     if "n_samples" in d:
         stats["n_samples"] = int(d["n_samples"])
     if "method" in d:
@@ -302,6 +350,11 @@ def models_from_dict(data: Any, source: str = "<dict>") -> ModelSet:
     prov = data.get("provenance") or {}
     if not isinstance(prov, dict):
         raise ModelFileError(f"{source}: provenance: expected a mapping, got {prov!r}")
+    for name, jm in joints.items():
+        for t in jm.linear_stats.get("u_g_terms", ()):
+            if t.angle not in joints:
+                raise ModelFileError(f"{source}: joints.{name}.linear.u_g: angle {t.angle!r} is not a joint of "
+                                     f"this file (has {sorted(joints)})")
     if coords == "motor" and sorted(joints) != sorted(JOINT_NAMES):
         raise ModelFileError(
             f"{source}: coordinates: motor needs models for all of {list(JOINT_NAMES)}, got {sorted(joints)}"
@@ -345,8 +398,17 @@ def models_to_dict(ms: ModelSet) -> dict[str, Any]:
                 "a": list(jm.linear.a),
                 "b": list(jm.linear.b),
             }
-            for k in ("rt2", "yic", "aic", "a_se", "b_se", "sigma2", "n_samples", "method", "y0"):
+            for k in ("rt2", "yic", "aic", "a_se", "b_se", "sigma2", "n_samples", "method", "y0", "u0"):
                 if k in jm.linear_stats:
+                    lin[k] = jm.linear_stats[k]
+            if jm.linear_stats.get("u_g_terms"):
+                lin["u_g"] = [
+                    {"fn": t.fn, "angle": t.angle, "coeff": float(t.coeff),
+                     **({"se": float(t.se)} if math.isfinite(t.se) else {})}
+                    for t in jm.linear_stats["u_g_terms"]
+                ]
+            for k in ("flags", "checks"):
+                if jm.linear_stats.get(k):
                     lin[k] = jm.linear_stats[k]
             jd["linear"] = lin
         if jm.sdp is not None:

@@ -3,13 +3,19 @@
 Every candidate is estimated by :func:`arm_dbm_model.sriv.sriv`; the ranked table lists R_T^2,
 YIC, AIC and the parameter standard errors.
 
-The default selection rule (DESIGN.md section 5): keep the candidates whose R_T^2 lies within
-``rt2_tol`` (default 0.002) of the best R_T^2 and that are admissible (converged, finite YIC,
-no pole outside radius ``max_pole`` = 1.001), then take the most negative YIC among them. YIC alone
-rewards a poorer fit with very well-defined parameters (at 5 % noise it prefers [1 1 4] for the
-slew over the true [2 1 1]); R_T^2 alone always favours the largest model. Fit first, then
-parametric efficiency, picks the true order on Table-2 data. The ranking of the table follows
-the same rule: candidates inside the tolerance first (by YIC), then the rest by R_T^2.
+The default selection rule (section 5's R_T^2 and YIC, made relative): among the admissible
+candidates (converged, finite YIC, no pole outside radius ``max_pole`` = 1.001) keep those whose
+response-error variance sigma^2 is within a factor ``1 + kappa`` (default kappa = 0.02) of the
+smallest (sigma^2 / var(y) = 1 - R_T^2; below :data:`EXACT_FLOOR` = 1e-9 of var(y) every fit counts as
+exact, for noise-free data), then take the most negative YIC among them. YIC alone rewards a poorer fit with very
+well-defined parameters (at 5 % noise it prefers [1 1 4] for the slew over the true [2 1 1]);
+R_T^2 alone always favours the largest model. The tolerance is relative because the noise level
+sets the scale: the earlier absolute rule (R_T^2 within 0.002 of the best) admitted, at 1 % output
+noise where the true model's 1 - R_T^2 is 1e-4, models with ~20x its residual variance, and the
+search then picked wrong structures for the slew, elbow and wrist (issue 13: elbow 2/20 and 0/20
+right at 1 % / 5 % noise; with the relative rule all four Table 2 models are found, test_search.py).
+The ranking of the table follows the same rule: candidates inside the tolerance first (by YIC),
+then the rest by sigma^2.
 
 This module knows nothing of ROS.
 """
@@ -23,10 +29,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .opinput import POLE_TOL
 from .sriv import DataError, SrivResult, as_experiments, sriv, to_form
 
-#: Default R_T^2 tolerance of the selection rule.
-RT2_TOL = 0.002
+#: Default relative tolerance kappa of the selection rule (sigma^2 within (1 + kappa) of the best).
+KAPPA = 0.02
+#: Residual variances below this fraction of var(y) count as exact (noise-free data: rounding).
+EXACT_FLOOR = 1e-9
 #: Largest admissible pole magnitude (an estimated integrator lands a hair either side of 1).
 MAX_POLE = 1.001
 
@@ -37,8 +46,15 @@ class SearchResult:
 
     ranked: list[SrivResult]
     best: SrivResult
-    rt2_tol: float
+    kappa: float
     failed: list[tuple[tuple[int, int, int], str]]
+
+    def rule(self) -> str:
+        """Return the selection rule in words, with kappa (printed under the table)."""
+        return (f"rule: among admissible candidates (converged, finite YIC, real poles within {MAX_POLE:g}, complex "
+                f"ones within 1 + {POLE_TOL:g}) keep "
+                f"those with residual variance sigma^2 <= (1 + kappa) x the smallest, kappa = {self.kappa:g}; "
+                "then the most negative YIC")
 
     def table(self, top: int | None = None) -> str:
         """Human-readable ranked table."""
@@ -52,6 +68,7 @@ class SearchResult:
             lines.append(f"{i:>4}  [{n} {m} {d}]{'':<3} {r.rt2:8.4f} {r.yic:9.3f} {r.aic:9.3f}  {par}{mark}")
         for s, why in self.failed:
             lines.append(f"   -  [{s[0]} {s[1]} {s[2]}]    failed: {why}")
+        lines.append(self.rule())
         return "\n".join(lines)
 
 
@@ -65,12 +82,19 @@ def candidates(
 
 
 def _admissible(r: SrivResult, max_pole: float) -> bool:
+    """Converged, finite statistics, no real pole beyond ``max_pole`` and no growing oscillation.
+
+    Complex poles beyond 1 + :data:`arm_dbm_model.opinput.POLE_TOL` are a growing oscillation
+    (no joint has one); a real pole just above 1 is an estimated integrator.
+    """
     p = r.model.poles()
+    growing = bool(p.size) and bool(np.any((np.abs(np.imag(p)) > 1e-12) & (np.abs(p) > 1.0 + POLE_TOL)))
     return bool(
         r.converged
         and math.isfinite(r.yic)
         and math.isfinite(r.rt2)
         and (p.size == 0 or np.max(np.abs(p)) <= max_pole)
+        and not growing
     )
 
 
@@ -79,14 +103,19 @@ def structure_search(
     y: ArrayLike | Sequence[ArrayLike],
     structures: Sequence[tuple[int, int, int]] | None = None,
     sample_time: float = 0.04,
-    rt2_tol: float = RT2_TOL,
+    kappa: float = KAPPA,
     max_pole: float = MAX_POLE,
     form: str = "deviation",
+    offset: bool | None = None,
+    exo: Sequence[ArrayLike] | None = None,
 ) -> SearchResult:
     """Estimate every structure and pick one by the documented rule (module docstring).
 
-    ``form``: ``deviation`` (default: y - y0 per experiment) or ``absolute`` (see :func:`sriv.to_form`).
+    ``form``: ``deviation`` (default: y - y0 per experiment) or ``absolute`` (see :func:`sriv.to_form`);
+    ``offset``/``exo`` as in :func:`arm_dbm_model.sriv.sriv` (default: the offset in deviation form).
     """
+    if not (math.isfinite(kappa) and kappa >= 0):
+        raise ValueError(f"kappa: must be finite and >= 0, got {kappa}")
     exps = as_experiments(u, y)
     to_form(exps, form)  # validates ``form`` before the loop
     cands = list(structures) if structures is not None else candidates()
@@ -98,7 +127,8 @@ def structure_search(
     for s in cands:
         try:
             results.append(
-                sriv([e.u for e in exps], [e.y for e in exps], s, sample_time=sample_time, form=form)
+                sriv([e.u for e in exps], [e.y for e in exps], s, sample_time=sample_time, form=form,
+                     offset=offset, exo=exo)
             )
         except DataError as exc:
             first_data_error = first_data_error or exc
@@ -111,10 +141,12 @@ def structure_search(
         raise ValueError("every candidate structure failed: " + "; ".join(f"{s}: {w}" for s, w in failed))
     ok = [r for r in results if _admissible(r, max_pole)]
     pool = ok or results
-    best_rt2 = max(r.rt2 for r in pool)
-    inside = [r for r in pool if r.rt2 >= best_rt2 - rt2_tol]
+    # sigma^2 relative to var(y) (= 1 - R_T^2: the same var(y) for every candidate up to the few
+    # start samples), with a floor for noise-free data, where sigma^2 is rounding.
+    best_s2 = min(1.0 - r.rt2 for r in pool)
+    inside = [r for r in pool if 1.0 - r.rt2 <= (1.0 + kappa) * best_s2 + EXACT_FLOOR]
     inside.sort(key=lambda r: (r.yic, -r.rt2))
     rest = [r for r in results if not any(r is q for q in inside)]
     rest.sort(key=lambda r: (-_admissible(r, max_pole), -r.rt2))
     ranked = inside + rest
-    return SearchResult(ranked, inside[0], rt2_tol, failed)
+    return SearchResult(ranked, inside[0], kappa, failed)

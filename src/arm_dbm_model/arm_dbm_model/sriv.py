@@ -77,6 +77,23 @@ class SrivResult:
     history: list[FloatArray] = field(default_factory=list, repr=False)
     form: str = "deviation"
     y0: tuple[float, ...] = ()  # operating point subtracted per experiment (deg); zeros if absolute
+    #: Estimated offset c_e per experiment (``A y = B u + c_e``), empty when not estimated.
+    offset: tuple[float, ...] = ()
+    #: Coefficients and standard errors of the exogenous regressors (``exo``), empty for none.
+    exo_coef: tuple[float, ...] = ()
+    exo_se: tuple[float, ...] = ()
+
+    @property
+    def u0(self) -> tuple[float, ...]:
+        """Input operating point per experiment: ``u0_e = -c_e / B(1)`` (empty without offsets).
+
+        With the offset the model reads ``A (y - y0) = B (u - u0)`` (plus the exogenous terms):
+        u0 is the constant input that holds y at y0 (for an integrator: the input without drift).
+        """
+        b1 = self.model.b_at_one()
+        if not self.offset or b1 == 0.0:
+            return ()
+        return tuple(-c / b1 for c in self.offset)
 
     @property
     def structure(self) -> tuple[int, int, int]:
@@ -174,6 +191,44 @@ def operating_point(u: ArrayLike, y: ArrayLike) -> float:
         raise DataError("empty record: no operating point")
     first = int(np.argmax(uu != 0.0)) if uu.size else 0  # 0 also when every input is zero
     return float(yy[first] if first < yy.size else yy[0])
+
+
+def default_offset(form: str, offset: bool | None) -> bool:
+    """Whether an offset is estimated: ``offset`` if given, else yes in deviation form only."""
+    return (form == "deviation") if offset is None else bool(offset)
+
+
+def exo_matrix(
+    exps: Sequence[Experiment], offset: bool, exo: Sequence[ArrayLike] | None
+) -> FloatArray:
+    """Exogenous regressor rows over the concatenated records (rows x total samples).
+
+    First one indicator row per experiment when ``offset`` (the constant c_e of that experiment),
+    then the rows of ``exo`` (per experiment an array ``(rows, N_e)``, the same rows in every
+    experiment, sharing one coefficient each).
+    """
+    lens = [e.y.size for e in exps]
+    total = sum(lens)
+    rows: list[FloatArray] = []
+    if offset:
+        off = 0
+        for n_e in lens:
+            r = np.zeros(total)
+            r[off : off + n_e] = 1.0
+            rows.append(r)
+            off += n_e
+    if exo is not None:
+        if len(exo) != len(exps):
+            raise DataError(f"exo: need one regressor block per experiment ({len(exps)}), got {len(exo)}")
+        blocks = [np.atleast_2d(np.asarray(x, dtype=np.float64)) for x in exo]
+        nr = blocks[0].shape[0]
+        for i, (blk, n_e) in enumerate(zip(blocks, lens)):
+            if blk.shape != (nr, n_e):
+                raise DataError(f"exo: experiment {i} needs shape ({nr}, {n_e}), got {blk.shape}")
+            if not np.all(np.isfinite(blk)):
+                raise DataError(f"exo: experiment {i} has non-finite regressors")
+        rows.extend(np.concatenate([blk[r] for blk in blocks]) for r in range(nr))
+    return np.array(rows, dtype=np.float64).reshape(len(rows), total)
 
 
 def to_form(exps: Sequence[Experiment], form: str) -> tuple[list[Experiment], tuple[float, ...]]:
@@ -298,17 +353,33 @@ def _stats(
     info: FloatArray,
     ic: str = "fit",
     compiled: bool = True,
+    w: FloatArray | None = None,
 ) -> tuple[float, float, float, float, FloatArray, FloatArray, int]:
     """sigma2, R_T^2, YIC, AIC, P*, se and sample count of a model on the records.
 
     The response error is ``y - x-hat`` with x-hat the deterministic simulation of ``model``
-    (initial outputs fitted by least squares for ``ic='fit'``, from the data for ``'data'``).
+    (initial outputs fitted by least squares for ``ic='fit'``, from the data for ``'data'``)
+    plus ``w/A`` (``w`` = the exogenous terms ``sum_r c_r X_r`` over the concatenated records).
     ``compiled=False`` skips the kernel (the caller knows it cannot do this case).
     """
     s = model.start
     N = sum(e.y.size - s for e in exps)
     kernel = _kernel() if compiled else None
     status = 2
+    wv = np.zeros(0) if w is None else np.asarray(w, dtype=np.float64)
+    if wv.size:
+        from scipy.signal import lfilter
+
+        den = np.concatenate([[1.0], np.asarray(model.a)])
+        adj, off = [], 0
+        for e in exps:
+            with np.errstate(all="ignore"):
+                part = lfilter([1.0], den, wv[off : off + e.y.size])
+            adj.append(Experiment(e.u, e.y - part))
+            off += e.y.size
+        exps_sim = adj
+    else:
+        exps_sim = list(exps)
     if ic == "fit" and kernel is not None:
         lens = np.array([e.y.size for e in exps], dtype=np.int64)
         sigma2, var_y, cov, status = kernel.statistics(
@@ -320,11 +391,12 @@ def _stats(
             model.delay,
             BASIS_RANK_TOL,
             np.ascontiguousarray(info, dtype=np.float64),
+            wv,
         )
         bounded = status == 0
     if status == 2:  # no kernel, ic="data", or a dependent free-response basis (lstsq)
         res = []
-        for e in exps:
+        for e in exps_sim:
             with np.errstate(all="ignore"):
                 try:
                     xh = model.simulate_data(e.u, e.y, ic=ic)  # type: ignore[arg-type]
@@ -404,12 +476,23 @@ def sriv(
     radius: float = PREFILTER_RADIUS,
     estimate_ic: bool = True,
     form: str = "deviation",
+    offset: bool | None = None,
+    exo: Sequence[ArrayLike] | None = None,
 ) -> SrivResult:
     """SRIV estimate of ``y = B/A u_{k-d}`` from one or several experiments.
 
     ``u``/``y`` are arrays (one experiment) or equal-length lists of arrays (several).
     ``form='deviation'`` (default) fits y - y0 per experiment (:func:`to_form`); ``'absolute'``
     fits the angles as they are.
+
+    ``offset`` (default: on in deviation form, off in absolute form) estimates a constant c_e per
+    experiment, ``A (y - y0) = B u + c_e``: the operating point as a nuisance parameter of the
+    fit, for the output (y0 is one noisy sample; the offset absorbs its error) and the input
+    (an input that holds the joint, e.g. against gravity: :attr:`SrivResult.u0`).
+    ``exo``: further known regressors (per experiment an array ``(rows, N_e)``) with one
+    coefficient each, ``A y_k = B u_{k-d} + c_e + sum_r c_r X_{r,k}`` (the state-dependent input
+    offset of :mod:`arm_dbm_model.opinput`); they are prefiltered like u and are their own
+    instruments.
     Raises :class:`DataError` for unusable data and :class:`ModelError` for a bad structure.
 
     Implementation: the iterations run in compiled loops (:mod:`arm_dbm_model.sriv_kernel`,
@@ -422,30 +505,53 @@ def sriv(
     n, m, d = (int(v) for v in structure)
     _check_structure(n, m, d)
     check_data(exps, (n, m, d))
+    use_offset = default_offset(form, offset)
+    X = exo_matrix(exps, use_offset, exo)
+    ref_args = (u, y, structure, sample_time, tol, max_iter, radius, estimate_ic, form, use_offset, exo)
     kernel = _kernel()
     if kernel is None:
-        return _sriv_by_reference(u, y, structure, sample_time, tol, max_iter, radius, estimate_ic, form)
+        return _sriv_by_reference(*ref_args)
     n_ic = n if estimate_ic else 0
     n_exp = len(exps)
     lens = np.array([e.y.size for e in exps], dtype=np.int64)
     ycat = exps[0].y if n_exp == 1 else np.concatenate([e.y for e in exps])
     ucat = exps[0].u if n_exp == 1 else np.concatenate([e.u for e in exps])
     theta, info, it, converged, hist, ok, sigma2, var_y, cov, status = kernel.fit(
-        ycat, ucat, lens, n, m, d, n_ic, float(radius), float(tol), int(max_iter), BASIS_RANK_TOL
+        ycat, ucat, lens, n, m, d, n_ic, float(radius), float(tol), int(max_iter), BASIS_RANK_TOL, X
     )
     if not ok:
         # An exactly singular or non-finite system (e.g. an input that is zero where the
         # regressors need it), or n >= 3 with a root to move: the reference handles those.
-        return _sriv_by_reference(u, y, structure, sample_time, tol, max_iter, radius, estimate_ic, form)
-    model = TransferFunction(tuple(theta[:n].tolist()), tuple(theta[n:].tolist()), d, sample_time)
+        return _sriv_by_reference(*ref_args)
+    nab = n + m
+    model = TransferFunction(tuple(theta[:n].tolist()), tuple(theta[n:nab].tolist()), d, sample_time)
     N = int(lens.sum()) - n_exp * model.start
     if status == 2:  # a dependent free-response basis: numpy's lstsq path
-        sigma2, rt2, yic, aic, cov, se, N = _stats(model, exps, info, compiled=False)
+        w = theta[nab:] @ X if X.shape[0] else None
+        sigma2, rt2, yic, aic, cov, se, N = _stats(model, exps, info, compiled=False, w=w)
     else:
         sigma2, rt2, yic, aic, cov, se, N = _finish_stats(model, sigma2, var_y, cov, status == 0, N)
+    return _result(model, theta, cov, se, sigma2, rt2, yic, aic, int(it), bool(converged), N,
+                   [np.asarray(h[:nab]) for h in hist], form, y0, use_offset, n_exp)
+
+
+def _result(
+    model: TransferFunction, theta: FloatArray, cov: FloatArray, se: FloatArray, sigma2: float, rt2: float,
+    yic: float, aic: float, it: int, converged: bool, N: int, hist: list[FloatArray], form: str,
+    y0: tuple[float, ...], use_offset: bool, n_exp: int,
+) -> SrivResult:
+    """Assemble a :class:`SrivResult`, splitting ``theta`` into [a, b], offsets and exo coefficients."""
+    nab = model.n + model.m
+    extra = [float(v) for v in theta[nab:]]
+    k = n_exp if use_offset else 0
+    diag = np.diag(cov)
+    extra_se = ([float(np.sqrt(max(float(v), 0.0))) for v in diag[nab:]] if diag.size > nab
+                else [math.inf] * len(extra))
     return SrivResult(
-        model, se, cov, sigma2, rt2, yic, aic, int(it), bool(converged), N,
-        history=list(hist), form=form, y0=y0,
+        model, np.asarray(se[:nab], dtype=np.float64), np.asarray(cov[:nab, :nab], dtype=np.float64),
+        sigma2, rt2, yic, aic, it, converged, N,
+        history=hist, form=form, y0=y0, offset=tuple(extra[:k]), exo_coef=tuple(extra[k:]),
+        exo_se=tuple(extra_se[k:]),
     )
 
 

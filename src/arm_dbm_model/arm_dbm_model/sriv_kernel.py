@@ -362,19 +362,26 @@ def iterate(
     radius: float,
     tol: float,
     max_iter: int,
+    X: FloatArray,
 ) -> tuple[FloatArray, FloatArray, int, bool, FloatArray, bool]:  # pragma: no cover - compiled
     """Run the SRIV iterations on concatenated records.
 
-    ``y``/``u``: the experiments one after the other; ``lens``: their lengths. Returns the
-    estimate ``[a1..an, b1..bm]``; the information matrix ``sum phi-hat* phi-hat*^T`` of the
-    last iteration with the initial-condition terms profiled out (Schur complement; for n = 0
-    the LS information); the iteration count; whether it converged; the history of estimates
-    (rows); and ``ok``, False when a system was exactly singular or not finite (the caller then
-    uses the reference implementation, which has least-squares fallbacks).
+    ``y``/``u``: the experiments one after the other; ``lens``: their lengths. ``X`` (rows x
+    total samples, 0 rows for none): exogenous regressors with coefficients c_r in
+    ``A y_k = B u_{k-d} + sum_r c_r X_{r,k}`` (an operating-point offset per experiment, a
+    state-dependent input offset); they are prefiltered like u, are their own instruments and
+    enter the auxiliary model. Returns the estimate ``[a1..an, b1..bm, c1..]``; the information
+    matrix ``sum phi-hat* phi-hat*^T`` of the last iteration with the initial-condition terms
+    profiled out (Schur complement; for n = 0 the LS information); the iteration count; whether
+    it converged (relative change of ``[a, b]`` below ``tol``); the history of estimates (rows);
+    and ``ok``, False when a system was exactly singular or not finite (the caller then uses the
+    reference implementation, which has least-squares fallbacks).
     """
     n_exp = lens.size
     start = max(n, d + m - 1)
-    nth = n + m
+    nx = X.shape[0]
+    nab = n + m
+    nth = n + m + nx
     total = 0
     max_len = 0
     for e in range(n_exp):
@@ -395,6 +402,9 @@ def iterate(
         for j in range(m):
             for k in range(L):
                 z0[n + 1 + j, col + k] = u[off + start - d - j + k]
+        for r in range(nx):
+            for k in range(L):
+                z0[n + 1 + m + r, col + k] = X[r, off + start + k]
         col += L
         off += lens[e]
     g0 = np.empty((1 + nth, 1 + nth))
@@ -404,15 +414,15 @@ def iterate(
     if n == 0 or not ok:
         return theta, g0[1:, 1:].copy(), 0, ok, history[:1].copy(), ok
     P = nth + n_ic * n_exp
-    D = 2 * n + 1 + m + n_ic * n_exp
-    # Rows of Z: 0 y*, 1..n -y*_{k-i}, n+1..2n -x*_{k-i}, then u*_{k-d-j}, then the IC modes.
-    # phi* = rows phi, instrument phi-hat* = rows ins.
+    D = 2 * n + 1 + m + nx + n_ic * n_exp
+    # Rows of Z: 0 y*, 1..n -y*_{k-i}, n+1..2n -x*_{k-i}, then u*_{k-d-j}, then X*, then the IC
+    # modes. phi* = rows phi, instrument phi-hat* = rows ins.
     phi = np.empty(P, dtype=np.int64)
     ins = np.empty(P, dtype=np.int64)
     for i in range(n):
         phi[i] = 1 + i
         ins[i] = n + 1 + i
-    for c in range(m + n_ic * n_exp):
+    for c in range(m + nx + n_ic * n_exp):
         phi[n + c] = ins[n + c] = 2 * n + 1 + c
     Z = np.zeros((D, total))
     G = np.empty((D, D))
@@ -420,6 +430,10 @@ def iterate(
     us = np.empty(max_len)
     xs = np.empty(max_len)
     g = np.empty(max_len)
+    xf = np.empty((nx, max_len))
+    wsum = np.empty(max_len)
+    wf = np.empty(max_len)
+    unit = np.ones(1)
     lhs = np.empty((P, P))
     rhs = np.empty(P)
     converged = False
@@ -428,7 +442,7 @@ def iterate(
         den, ok = stabilise_den(theta[:n], radius)
         if not ok:
             return theta, G, it, False, history[:it].copy(), False
-        b = theta[n:].copy()
+        b = theta[n:nab].copy()
         col = 0
         off = 0
         for e in range(n_exp):
@@ -436,6 +450,18 @@ def iterate(
             L = N - start
             # x-hat* = 1/A (B/A u) = B/A (u/A): zero initial states commute.
             prefilter(den, b, d, y[off : off + N], u[off : off + N], ys[:N], us[:N], xs[:N], g[:N])
+            if nx:
+                # X* = X/A; the auxiliary model's share sum c_r X_r/A, prefiltered once more.
+                for k in range(N):
+                    wsum[k] = 0.0
+                for r in range(nx):
+                    forced(den, unit, 0, X[r, off : off + N], xf[r, :N])
+                    c_r = theta[nab + r]
+                    for k in range(N):
+                        wsum[k] += c_r * xf[r, k]
+                forced(den, unit, 0, wsum[:N], wf[:N])
+                for k in range(N):
+                    xs[k] += wf[k]
             for k in range(L):
                 Z[0, col + k] = ys[start + k]
             for i in range(1, n + 1):
@@ -445,10 +471,13 @@ def iterate(
             for j in range(m):
                 for k in range(L):
                     Z[2 * n + 1 + j, col + k] = us[start - d - j + k]
+            for r in range(nx):
+                for k in range(L):
+                    Z[2 * n + 1 + m + r, col + k] = xf[r, start + k]
             for c in range(n_ic):
                 lag = start - n + c
                 for k in range(L):
-                    Z[2 * n + 1 + m + e * n_ic + c, col + k] = g[start - lag + k]
+                    Z[2 * n + 1 + m + nx + e * n_ic + c, col + k] = g[start - lag + k]
             col += L
             off += N
         gram(Z, G)
@@ -461,7 +490,7 @@ def iterate(
             return theta, G, it, False, history[: it + 1].copy(), False
         step = 0.0
         norm = 0.0
-        for i in range(nth):
+        for i in range(nab):
             step += (sol[i] - theta[i]) ** 2
             norm += theta[i] ** 2
         theta = sol[:nth].copy()
@@ -493,11 +522,19 @@ def iterate(
 
 @_njit
 def response_error(
-    y: FloatArray, u: FloatArray, lens: IntArray, a: FloatArray, b: FloatArray, d: int, basis_tol: float
+    y: FloatArray,
+    u: FloatArray,
+    lens: IntArray,
+    a: FloatArray,
+    b: FloatArray,
+    d: int,
+    basis_tol: float,
+    wx: FloatArray,
 ) -> tuple[FloatArray, int]:  # pragma: no cover - compiled
     """Residuals ``y - x-hat`` (samples ``start..`` of every record, concatenated), x-hat simulated.
 
-    x-hat is the deterministic response of ``B/A z^-d`` to u with the n initial outputs chosen
+    x-hat is the deterministic response of ``B/A z^-d`` to u plus ``1/A`` of the exogenous
+    term ``wx`` (``sum_r c_r X_r``; empty for none) with the n initial outputs chosen
     by least squares per record (``TransferFunction.simulate_data(ic="fit")``): forced response
     from rest plus the best combination of the n free responses ``g_{k+1+j}`` (g the impulse
     response of 1/A), by Gram-Schmidt with reorthogonalisation (``tf._project``). Status: 0 ok;
@@ -517,6 +554,7 @@ def response_error(
     den[0] = 1.0
     den[1:] = a
     base = np.empty(max_len)
+    extra = np.empty(max_len)
     g = np.empty(max_len + n + 1)
     q = np.empty((n, max_len))
     if n:
@@ -530,6 +568,10 @@ def response_error(
         N = lens[e]
         L = N - start
         forced(den, b, d, u[off : off + N], base[:N])
+        if wx.size:
+            forced(den, np.ones(1), 0, wx[off : off + N], extra[:N])
+            for k in range(N):
+                base[k] += extra[k]
         t = r[col : col + L]
         for k in range(L):
             if not abs(base[start + k]) < 1e150:
@@ -563,6 +605,7 @@ def statistics(
     d: int,
     basis_tol: float,
     info: FloatArray,
+    w: FloatArray,
 ) -> tuple[float, float, FloatArray, int]:  # pragma: no cover - compiled
     """Response-error variance sigma^2, output variance and ``P* = sigma^2 info^-1``, status.
 
@@ -571,7 +614,7 @@ def statistics(
     this returns (0 ok, 1 diverged, 2 dependent basis: not computed). A singular ``info`` gives
     an all-inf P*.
     """
-    r, status = response_error(y, u, lens, a, b, d, basis_tol)
+    r, status = response_error(y, u, lens, a, b, d, basis_tol, w)
     p = info.shape[0]
     cov = np.full((p, p), np.inf)
     if status != 0:
@@ -638,6 +681,7 @@ def fit(
     tol: float,
     max_iter: int,
     basis_tol: float,
+    X: FloatArray,
 ) -> tuple[
     FloatArray, FloatArray, int, bool, FloatArray, bool, float, float, FloatArray, int
 ]:  # pragma: no cover - compiled
@@ -646,11 +690,17 @@ def fit(
     Returns ``theta, info, iterations, converged, history, ok`` (as :func:`iterate`) and
     ``sigma2, var_y, P*, status`` (as :func:`statistics`; meaningful only when ``ok``).
     """
-    theta, info, it, converged, history, ok = iterate(y, u, lens, n, m, d, n_ic, radius, tol, max_iter)
+    theta, info, it, converged, history, ok = iterate(y, u, lens, n, m, d, n_ic, radius, tol, max_iter, X)
     if not ok:
         return theta, info, it, converged, history, False, np.inf, np.nan, info, 1
+    nx = X.shape[0]
+    w = np.zeros(y.size if nx else 0)
+    for r in range(nx):
+        c_r = theta[n + m + r]
+        for k in range(y.size):
+            w[k] += c_r * X[r, k]
     sigma2, var_y, cov, status = statistics(
-        y, u, lens, theta[:n].copy(), theta[n:].copy(), d, basis_tol, info
+        y, u, lens, theta[:n].copy(), theta[n : n + m].copy(), d, basis_tol, info, w
     )
     return theta, info, it, converged, history, True, sigma2, var_y, cov, status
 
@@ -688,7 +738,8 @@ def warm_up() -> float:
     u = np.sign(rng.standard_normal(200))
     y = np.cumsum(u) * 0.01 + 0.001 * rng.standard_normal(200)
     lens = np.array([200], dtype=np.int64)
-    fit(y, u, lens, 2, 1, 1, 2, 0.999, 1e-7, 30, 1e-8)
+    fit(y, u, lens, 2, 1, 1, 2, 0.999, 1e-7, 30, 1e-8, np.zeros((0, 200)))
+    fit(y, u, lens, 2, 1, 1, 2, 0.999, 1e-7, 30, 1e-8, np.ones((1, 200)))
     all_finite(y)
     is_constant(u)
     return time.perf_counter() - t0

@@ -24,8 +24,11 @@ from .sriv import (
     _check_structure,
     _impulse,
     _regressors,
+    _result,
     as_experiments,
     check_data,
+    default_offset,
+    exo_matrix,
     stabilise,
     to_form,
 )
@@ -68,15 +71,22 @@ def simulate_fit_reference(model: TransferFunction, u: FloatArray, y: FloatArray
 
 
 def _stats_reference(
-    model: TransferFunction, exps: Sequence[Experiment], info: FloatArray
+    model: TransferFunction, exps: Sequence[Experiment], info: FloatArray, w: FloatArray | None = None
 ) -> tuple[float, float, float, float, FloatArray, FloatArray, int]:
-    """sigma2, R_T^2, YIC, AIC, P*, se and sample count of a model on the records."""
+    """sigma2, R_T^2, YIC, AIC, P*, se and sample count of a model on the records.
+
+    ``w``: the exogenous terms over the concatenated records; x-hat gets ``w/A`` added.
+    """
     res = []
     ys = []
+    den = np.concatenate([[1.0], np.asarray(model.a)])
+    off = 0
     for e in exps:
         with np.errstate(all="ignore"):
+            extra = lfilter([1.0], den, w[off : off + e.y.size]) if w is not None else 0.0
+            off += e.y.size
             try:
-                xh = simulate_fit_reference(model, e.u, e.y)
+                xh = simulate_fit_reference(model, e.u, e.y - extra) + extra
             except (np.linalg.LinAlgError, ValueError):
                 xh = np.full(e.y.size, math.inf)
         res.append((e.y - xh)[model.start :])
@@ -99,6 +109,7 @@ def _stats_reference(
     se = np.sqrt(diag)
     cov64: FloatArray = np.asarray(cov, dtype=np.float64)
     theta = model.theta
+    diag = diag[: theta.size]
     with np.errstate(divide="ignore", invalid="ignore"):
         nevn = float(np.mean(diag / theta**2))
         yic = math.log(sigma2 / var_y) + math.log(nevn) if sigma2 > 0 and nevn > 0 else -math.inf
@@ -116,18 +127,27 @@ def sriv_reference(
     radius: float = PREFILTER_RADIUS,
     estimate_ic: bool = True,
     form: str = "deviation",
+    offset: bool | None = None,
+    exo: Sequence[ArrayLike] | None = None,
 ) -> SrivResult:
     """Run the straightforward SRIV (same arguments and result as :func:`arm_dbm_model.sriv.sriv`)."""
     exps, y0 = to_form(as_experiments(u, y), form)
     n, m, d = (int(v) for v in structure)
     _check_structure(n, m, d)
     check_data(exps, (n, m, d))
+    use_offset = default_offset(form, offset)
+    X = exo_matrix(exps, use_offset, exo)
+    nx = X.shape[0]
+    starts = np.cumsum([0] + [e.y.size for e in exps])
+    Xe = [X[:, starts[i] : starts[i + 1]] for i in range(len(exps))]
     start = max(n, d + m - 1)
-    nth = n + m
+    nab = n + m
+    nth = n + m + nx
     n_ic = n if estimate_ic else 0
 
     # 1. LS-ARX start.
-    Phi0 = np.vstack([_regressors(e.y, e.u, n, m, d, start) for e in exps])
+    Phi0 = np.vstack([np.hstack([_regressors(e.y, e.u, n, m, d, start), Xe[i][:, start:].T])
+                      for i, e in enumerate(exps)])
     Y0 = np.concatenate([e.y[start:] for e in exps])
     try:
         theta = np.linalg.solve(Phi0.T @ Phi0, Phi0.T @ Y0)
@@ -146,7 +166,7 @@ def sriv_reference(
         if n == 0:
             break
         den = stabilise(theta[:n], radius)
-        num = np.concatenate([np.zeros(d), theta[n:]])
+        num = np.concatenate([np.zeros(d), theta[n:nab]])
         rows_phi, rows_ins, rows_y = [], [], []
         n_exp = len(exps)
         g = lfilter([1.0], den, _impulse(max_len + 1)) if n_ic else None
@@ -155,8 +175,14 @@ def sriv_reference(
             ys, us = lfilter([1.0], den, np.vstack([e.y, e.u]), axis=1)
             # x-hat* = 1/A (B/A u) = B/A (u/A): zero initial states commute.
             xs = lfilter(num, den, us)
+            if nx:
+                xf = lfilter([1.0], den, Xe[ei], axis=1)
+                xs = xs + lfilter([1.0], den, theta[nab:] @ xf)
             phi = _regressors(ys, us, n, m, d, start)
             ins = _regressors(xs, us, n, m, d, start)
+            if nx:
+                phi = np.hstack([phi, xf[:, start:].T])
+                ins = np.hstack([ins, xf[:, start:].T])
             if n_ic:
                 assert g is not None
                 blk = np.zeros((N - start, n_ic * n_exp))
@@ -176,7 +202,7 @@ def sriv_reference(
             sol = np.linalg.lstsq(Ins.T @ Phi, Ins.T @ Ys, rcond=None)[0]
         new = sol[:nth]
         last_ins = Ins
-        change = float(np.linalg.norm(new - theta) / max(float(np.linalg.norm(theta)), 1e-300))
+        change = float(np.linalg.norm(new[:nab] - theta[:nab]) / max(float(np.linalg.norm(theta[:nab])), 1e-300))
         theta = new
         history.append(theta.copy())
         if change < tol:
@@ -192,8 +218,8 @@ def sriv_reference(
                 info = info[:nth, :nth] - blk_b @ np.linalg.solve(info[nth:, nth:], blk_b.T)
             except np.linalg.LinAlgError:
                 info = np.linalg.pinv(np.linalg.pinv(info)[:nth, :nth])
-    model = TransferFunction.from_structure((n, m, d), theta, sample_time)
-    sigma2, rt2, yic, aic, cov, se, Nrows = _stats_reference(model, exps, info)
-    return SrivResult(
-        model, se, cov, sigma2, rt2, yic, aic, it, converged, Nrows, history=history, form=form, y0=y0
-    )
+    model = TransferFunction.from_structure((n, m, d), theta[:nab], sample_time)
+    sigma2, rt2, yic, aic, cov, se, Nrows = _stats_reference(
+        model, exps, info, theta[nab:] @ X if nx else None)
+    return _result(model, theta, cov, np.asarray(se), sigma2, rt2, yic, aic, it, converged, Nrows,
+                   [np.asarray(h[:nab]) for h in history], form, y0, use_offset, len(exps))

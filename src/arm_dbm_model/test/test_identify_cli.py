@@ -47,6 +47,7 @@ def test_csv_fixed_and_search(tmp_path: Path, capsys: pytest.CaptureFixture[str]
                 "slew",
                 "--figure",
                 str(fig),
+                "--no-offset",  # the data are about y0 = 0 with no input offset: the earlier fit
             ]
         )
         == 0

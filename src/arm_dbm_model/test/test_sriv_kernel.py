@@ -143,7 +143,7 @@ def test_response_error_equals_simulate_data(joint: str) -> None:
     lens = np.array([r[0].size for r in recs], dtype=np.int64)
     r, status = K.response_error(
         np.concatenate([r[1] for r in recs]), np.concatenate([r[0] for r in recs]), lens,
-        np.array(true.a), np.array(true.b), true.delay, BASIS_RANK_TOL,
+        np.array(true.a), np.array(true.b), true.delay, BASIS_RANK_TOL, np.zeros(0),
     )
     assert status == 0
     want = np.concatenate([(yy - true.simulate_data(uu, yy))[true.start:] for uu, yy in recs])
@@ -153,7 +153,8 @@ def test_response_error_equals_simulate_data(joint: str) -> None:
 def test_response_error_flags_a_diverging_model() -> None:
     u, y, _ = simulate(MODELS["shoulder"], seed=1)
     lens = np.array([u.size], dtype=np.int64)
-    _, status = K.response_error(y, u, lens, np.array([-1.5]), np.array([1.0]), 4, BASIS_RANK_TOL)
+    _, status = K.response_error(y, u, lens, np.array([-1.5]), np.array([1.0]), 4, BASIS_RANK_TOL,
+                                   np.zeros(0))
     assert status == 1
     unstable = TransferFunction((-1.5,), (1.0,), 4)
     res = sriv_module._stats(unstable, sriv_module.as_experiments(u, y), np.eye(2))
@@ -196,7 +197,8 @@ def test_singular_system_falls_back_to_the_reference() -> None:
     u = np.zeros(N)
     u[0] = 50.0
     y = np.cumsum(RNG.standard_normal(N)) * 0.1
-    *_, ok = K.iterate(y, u, np.array([N], dtype=np.int64), 1, 1, 4, 1, 0.999, 1e-7, 30)
+    *_, ok = K.iterate(y, u, np.array([N], dtype=np.int64), 1, 1, 4, 1, 0.999, 1e-7, 30,
+                          np.zeros((0, N)))
     assert not ok
     fast = sriv(u, y, (1, 1, 4), form="absolute")
     ref = sriv_reference(u, y, (1, 1, 4), form="absolute")
@@ -209,7 +211,7 @@ def test_dependent_free_responses_use_numpy_statistics() -> None:
     u, y, _ = simulate(MODELS["wrist"], seed=2)
     mdl = TransferFunction((0.0, 0.0), (0.5,), 1)
     _, status = K.response_error(y, u, np.array([u.size], dtype=np.int64), np.zeros(2), np.array([0.5]), 1,
-                                 BASIS_RANK_TOL)
+                                 BASIS_RANK_TOL, np.zeros(0))
     assert status == 2
     exps = sriv_module.as_experiments(u, y)
     sigma2 = sriv_module._stats(mdl, exps, np.eye(3))[0]
