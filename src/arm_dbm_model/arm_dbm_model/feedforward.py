@@ -18,6 +18,12 @@ x_k = plan_k - plan_0 from rest (x = 0, u = 0 before the move), so the start hol
 u = A(1) (plan_end - plan_0) / B(1) (0 for an integrator). The table is computed once per plan
 (:meth:`FeedforwardPlanner.set_plan`; the linear inverse is one convolution and one ``lfilter``).
 
+Input operating point (a linear model with ``u0``, and ``u_g`` when gravity-aware;
+:mod:`arm_dbm_model.opinput`): the deviation inverse w is computed as above and the operating
+input along the plan is added, ``u_k = w_k + u0 + (A(1)/B(1)) (y_start - y0) + u_g(q_k)``: the
+start hold gets the input that holds the start, the goal hold the one that holds the goal, and the
+bounded inverse's limits are ±100 minus that operating input. Without ``u0`` (Table 2) it is 0.
+
 Per joint the exact inverse is used when the model is minimum-phase and the result stays within
 +/-100; otherwise the bounded least-squares inverse (:func:`inversion.bounded_inverse`).
 
@@ -37,6 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .inversion import U_LIMIT, bounded_inverse, invert_linear, invert_sdp
 from .models_io import ModelSet, load_models
+from .opinput import OperatingInput
 from .sdp import SDPModel
 from .tf import ModelError, TransferFunction
 
@@ -58,23 +65,37 @@ SDP_BOUNDED_NFEV = 3
 
 
 def invert_joint(
-    model: TransferFunction | SDPModel, target: ArrayLike, form: str = "deviation", rest: int | None = None
+    model: TransferFunction | SDPModel,
+    target: ArrayLike,
+    form: str = "deviation",
+    rest: int | None = None,
+    offset: ArrayLike | None = None,
 ) -> tuple[FloatArray, str]:
     """Inverse of one joint's model on ``target`` (deg), at rest at target[0] before it.
 
     Returns (u, method); method names which inverse was used (exact / bounded). In deviation
-    form the bounded inverse keeps the first ``rest`` inputs at 0 (default 1: plan sample 0, the
-    start hold; the exact inverse is 0 there by itself because the target is clamped).
+    form the bounded inverse keeps the first ``rest`` deviation inputs at 0 (default 1: plan
+    sample 0, the start hold; the exact inverse is 0 there by itself because the target is
+    clamped). ``offset``: the input operating point per sample (linear models; module docstring),
+    added to the deviation inverse; the bounds of the bounded inverse are shifted by it.
     """
     tgt = np.asarray(target, dtype=np.float64)
     if rest is None:
         rest = 1 if form == "deviation" else 0
     if isinstance(model, TransferFunction):
+        off = np.zeros(tgt.size) if offset is None else np.asarray(offset, dtype=np.float64)
         if model.is_minimum_phase():
-            u = invert_linear(model, tgt, form=form)
+            u = invert_linear(model, tgt, form=form) + off
             if np.all(np.abs(u) <= U_LIMIT):
                 return u, "exact"
-        return bounded_inverse(model, tgt, form=form, rest=rest).u, "bounded"
+        if offset is None:
+            return bounded_inverse(model, tgt, form=form, rest=rest).u, "bounded"
+        lo, hi = -U_LIMIT - off, U_LIMIT - off
+        if np.any(lo >= hi) or np.any(np.abs(off) >= U_LIMIT):
+            raise ModelError(f"the input operating point reaches ±{U_LIMIT:g} along the move "
+                             f"(max |u_op| = {np.max(np.abs(off)):.1f}): nothing is left for the move")
+        w = bounded_inverse(model, tgt, form=form, rest=rest, bounds=(lo, hi)).u
+        return w + off, "bounded"
     res = invert_sdp(model, tgt, form=form)
     if not res.saturated.any() and np.all(np.isfinite(res.u)):
         return res.u, "sdp-exact"
@@ -103,6 +124,7 @@ class FeedforwardPlanner:
     plan: PlanTable | None = None
     last_index: int = -1
     _models: dict[str, TransferFunction | SDPModel] = field(default_factory=dict)
+    _ops: dict[str, OperatingInput] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         """Pick the models of the requested kind."""
@@ -115,6 +137,12 @@ class FeedforwardPlanner:
                 self._models[j] = self.models.model(j, self.kind)
             except KeyError as exc:
                 raise ModelError(str(exc.args[0])) from None
+            op = self.models.operating_input(j, self.kind) if self.models.form == "deviation" else None
+            if op is not None:
+                missing = [a for a in op.angles if a not in self.joints]
+                if missing:
+                    raise ModelError(f"joint {j!r}: u_g needs the angles of {missing}, not among {list(self.joints)}")
+                self._ops[j] = op
 
     @property
     def dt(self) -> float:
@@ -150,20 +178,33 @@ class FeedforwardPlanner:
         N = t.size
         u = np.zeros((N + TAIL, len(self.joints)))
         methods = {}
+        q_all = {j: np.concatenate([ydeg[:, c], np.full(TAIL, ydeg[-1, c])]) for c, j in enumerate(self.joints)}
         for c, j in enumerate(self.joints):
             mdl = self._models[j]
-            target = np.concatenate([ydeg[:, c], np.full(TAIL, ydeg[-1, c])])
-            target = clamp_start(target, mdl.structure[2])
-            u[:, c], methods[j] = invert_joint(mdl, target, self.models.form)
+            target = clamp_start(q_all[j], mdl.structure[2])
+            op = self._ops.get(j)
+            offset = op.along(q_all[j], q_all) if op is not None else None
+            u[:, c], methods[j] = invert_joint(mdl, target, self.models.form, offset=offset)
         self.plan = PlanTable(self.joints, t, deg, np.clip(u, -U_LIMIT, U_LIMIT), methods)
         self.last_index = -1
         return self.plan
 
     def hold_input(self, positions_deg: FloatArray) -> FloatArray:
-        """Return the constant inputs that hold the given positions (deviation form: 0, at rest)."""
+        """Return the constant inputs that hold the given positions.
+
+        Deviation form: 0 (at rest, the brake holds it), or the input operating point that holds
+        them for a model with ``u0`` (:meth:`arm_dbm_model.opinput.OperatingInput.hold`).
+        """
         out = np.zeros(len(self.joints))
         if self.models.form == "deviation":
-            return out
+            if self._ops:
+                q = self.models.to_model_coordinates(
+                    np.asarray(positions_deg, dtype=np.float64)[None, :], self.joints)[0]
+                qd = {j: float(q[c]) for c, j in enumerate(self.joints)}
+                for c, j in enumerate(self.joints):
+                    if j in self._ops:
+                        out[c] = self._ops[j].hold(qd[j], qd)
+            return np.clip(out, -U_LIMIT, U_LIMIT)
         positions_deg = self.models.to_model_coordinates(
             np.asarray(positions_deg, dtype=np.float64)[None, :], self.joints
         )[0]
@@ -261,11 +302,16 @@ def feedforward_sequence(
     s0 = int(moving[0]) - 1 if moving.size else ref.shape[0]
     u = np.zeros_like(ref)
     methods = {}
+    q_all = {j: ref[:, c] for c, j in enumerate(names)}
     for c, j in enumerate(names):
         mdl = ms.model(j, model)
         target = ref[:, c] if anticipate or not moving.size else clamp_start(ref[:, c], mdl.structure[2], s0)
+        op = ms.operating_input(j, model) if ms.form == "deviation" else None
+        if op is not None and any(a not in q_all for a in op.angles):
+            raise ModelError(f"joint {j!r}: u_g needs the angles of {list(op.angles)}, have {list(names)}")
         u[:, c], methods[j] = invert_joint(
-            mdl, target, ms.form, rest=s0 + 1 if moving.size and ms.form == "deviation" else None
+            mdl, target, ms.form, rest=s0 + 1 if moving.size and ms.form == "deviation" else None,
+            offset=op.along(ref[:, c], q_all) if op is not None else None,
         )
     return np.clip(u, -U_LIMIT, U_LIMIT), {
         "model": model,

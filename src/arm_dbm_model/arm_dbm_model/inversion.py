@@ -300,13 +300,16 @@ def bounded_inverse(
     target: ArrayLike,
     y_hist: ArrayLike | None = None,
     u_hist: ArrayLike | None = None,
-    bounds: tuple[float, float] = (-U_LIMIT, U_LIMIT),
+    bounds: tuple[float, float] | tuple[ArrayLike, ArrayLike] = (-U_LIMIT, U_LIMIT),
     smooth: float = 1e-6,
     max_nfev: int = 10,
     form: str = "deviation",
     rest: int = 0,
 ) -> InverseResult:
     """Bounded least-squares inverse over the horizon (module docstring).
+
+    ``bounds``: scalars, or (linear models only) per-sample arrays of length N, e.g. ±100 minus the
+    input operating point that is added to the result (:mod:`arm_dbm_model.opinput`).
 
     ``rest``: the first ``rest`` inputs are fixed at 0 (the arm at rest there: the feedforward's
     start hold; the exact inverse gives 0 there by itself, a least-squares fit need not).
@@ -318,7 +321,14 @@ def bounded_inverse(
     N = np.asarray(target).size
     L = max(model.start, n, m + d, 1)
     yt, yh, uh, _ = _histories(model, _extended_target(target, d), y_hist, u_hist, L, form)
-    lo, hi = bounds
+    lo_in, hi_in = bounds
+    per_sample = np.ndim(lo_in) > 0 or np.ndim(hi_in) > 0
+    if per_sample and not isinstance(model, TransferFunction):
+        raise ModelError("bounds: per-sample bounds are supported for linear models only")
+    lo_v = np.broadcast_to(np.asarray(lo_in, dtype=np.float64), (N,))
+    hi_v = np.broadcast_to(np.asarray(hi_in, dtype=np.float64), (N,))
+    lo: float = float(np.min(lo_v))
+    hi: float = float(np.max(hi_v))
     M = N + d
     # Rows: outputs 0..M-1; the input after the horizon is held at u_{N-1} (the arm is left at rest
     # with the last input, which for an integrator is ~0).
@@ -337,7 +347,10 @@ def bounded_inverse(
         G = toeplitz(h, np.zeros(M)) @ hold
         A = np.vstack([G[d:], D])
         rhs = np.concatenate([yt[d:M] - free[d:], np.zeros(D.shape[0])])
-        sol = lsq_linear(A, rhs, bounds=(lo, hi), method="bvls" if N <= 200 else "trf")
+        if per_sample and np.any(lo_v[rest:] >= hi_v[rest:]):
+            raise ModelError("bounds: lower bound not below the upper bound at some sample")
+        b_lo, b_hi = (lo_v[rest:], hi_v[rest:]) if per_sample else (lo, hi)
+        sol = lsq_linear(A, rhs, bounds=(b_lo, b_hi), method="bvls" if N <= 200 else "trf")
         u = np.concatenate([np.zeros(rest), np.asarray(sol.x, dtype=np.float64)])
         method = "bounded-ls-linear"
     else:
@@ -352,7 +365,7 @@ def bounded_inverse(
         sol = least_squares(res, x0, bounds=(lo, hi), x_scale=1.0, max_nfev=max_nfev)
         u = np.concatenate([np.zeros(rest), np.asarray(sol.x, dtype=np.float64)])
         method = "bounded-ls-sdp"
-    sat = (u <= lo + 1e-6) | (u >= hi - 1e-6)
+    sat = (u <= lo_v + 1e-6) | (u >= hi_v - 1e-6)
     return InverseResult(u, sat, method)
 
 

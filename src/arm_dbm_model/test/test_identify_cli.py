@@ -195,3 +195,58 @@ def test_min_delay_out_of_range_is_a_usage_error(tmp_path: Path, capsys: pytest.
     assert code == 2
     assert "--min-delay 5" in capsys.readouterr().err
     assert not (tmp_path / "m.yaml").exists()
+
+
+def test_cli_flags_an_unstable_model_and_a_wrong_speed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from arm_dbm_model.opinput import eq19_speed
+    from arm_dbm_model.tf import TransferFunction
+    from arm_description.params import load_arm
+
+    arm = load_arm()
+    motor = arm.motors[list(arm.joint_names).index("slew")]
+    v19 = eq19_speed(motor.gain, motor.damping, arm.supply_voltage)
+    # An integrator whose speed is 2.9x below eq. 19 (issue 13's elbow), and an unstable model.
+    slow = TransferFunction((-1.5, 0.5), (0.5 * v19 / 2.9 * 0.04,), 1)
+    unstable = TransferFunction((-1.01,), (0.01,), 1)
+    from arm_dbm_model.prbs import prbs_binary
+
+    series = {}
+    rng = np.random.default_rng(4)
+    for name, mdl in (("slew", slow), ("elbow", unstable)):
+        u = prbs_binary(400, 50.0, clock=3, seed=4)
+        series[name] = (u, mdl.simulate(u) + 0.01 * rng.standard_normal(400))
+    csv = tmp_path / "d.csv"
+    write_csv(csv, series)
+    out = tmp_path / "m.yaml"
+    assert main([str(csv), "--out", str(out), "--structure", "2", "1", "1", "--joints", "slew"]) == 0
+    flags = load_models(out).joints["slew"].linear_stats["flags"]
+    assert len(flags) == 1 and "eq. 19" in flags[0] and "-66 %" in flags[0]
+    assert "warning: slew: step-test speed" in capsys.readouterr().err
+    assert main([str(csv), "--out", str(out), "--structure", "1", "1", "1", "--joints", "elbow"]) == 0
+    ms = load_models(out)
+    assert any("unstable model: a real pole of modulus 1.01" in f for f in ms.joints["elbow"].linear_stats["flags"])
+    assert ms.joints["elbow"].linear_stats["checks"]["max_pole"] == pytest.approx(1.01, abs=1e-3)
+    out.unlink()
+    rc = main([str(csv), "--out", str(out), "--structure", "1", "1", "1", "--joints", "elbow", "--strict"])
+    assert rc == 3 and not out.exists()
+    assert "--strict: not writing" in capsys.readouterr().err
+
+
+def test_cli_gravity_and_skip(tmp_path: Path) -> None:
+    import sys as _sys
+
+    _sys.path.insert(0, str(Path(__file__).parent))
+    from test_opinput import G_COS, TRUE, record  # known truth: u_op = 2 + 12 cos q - 3 sin q
+
+    u, y = record(3)
+    csv = tmp_path / "g.csv"
+    write_csv(csv, {"elbow": (np.r_[np.zeros(30), u], np.r_[np.full(30, y[0] - 40.0), y])})  # 30 junk samples
+    out = tmp_path / "m.yaml"
+    assert main([str(csv), "--out", str(out), "--gravity", "elbow", "--skip", "30"]) == 0
+    ms = load_models(out)
+    assert ms.joints["elbow"].linear.structure == TRUE.structure  # type: ignore[union-attr]
+    op = ms.operating_input("elbow")
+    assert op is not None and {t.fn: t.coeff for t in op.terms}["cos"] == pytest.approx(G_COS, rel=0.05)
+    assert main([str(csv), "--out", str(out), "--gravity", "wrist"]) == 2
+    assert main([str(csv), "--out", str(out), "--gravity", "elbow", "--absolute"]) == 2
+    assert main([str(csv), "--out", str(out), "--kappa", "-1"]) == 2

@@ -30,6 +30,15 @@ things the paper leaves open are needed on a real arm, and are decided here:
    u_k = max(u_k, +|p_k|). The band is c_j ± ``band_deg`` intersected with the soft limits shrunk
    by ``margin_deg``.
 
+4. **The transient from the release pose is not identification data.** The arm starts at its
+   release pose, usually outside the bands (the paper's start pose has the shoulder at -5.8 deg,
+   below the shoulder's band), and the guard drives it into the band first: closed-loop, and for
+   a joint with gravity a large excursion of the holding input. :meth:`PrbsExperiment.fit_start`
+   is the first sample from which every joint has been inside its band (plus ``settle``
+   samples); ``identify`` fits from there (``dbm_identify --skip``). The gravity offset o_j stays
+   (a real arm needs it not to fall); the fit estimates the input operating point (u0 and, for the
+   joints with gravity, u_g(q): arm_dbm_model.opinput), so u is in deviation form too.
+
 The guard makes the experiment closed-loop near the band edges only; the fraction of guarded
 samples is reported per joint (``guard_fraction``). Measured on the simulated plants (2000 samples,
 3 seeds): 0-10 % on most joints, about 20 % on the table2 shoulder (Table 2's shoulder model decays
@@ -263,6 +272,19 @@ class PrbsExperiment:
         self.log.guard.append(high | low)
         self.k += 1
         return u
+
+    def fit_start(self, settle: int = 10) -> int:
+        """First sample from which every joint has entered its band, plus ``settle`` (module docstring).
+
+        0 when no sample was logged; the number of logged samples when some joint never entered.
+        """
+        if not self.log.theta:
+            return 0
+        th = np.array(self.log.theta)
+        inside = (th >= self.lo) & (th <= self.hi)
+        entered = [int(np.argmax(inside[:, j])) if inside[:, j].any() else th.shape[0]
+                   for j in range(th.shape[1])]
+        return min(max(entered) + int(settle), th.shape[0])
 
     def summary(self) -> dict[str, object]:
         """Per joint: angle range reached (deg), band, guard fraction, input range and levels used."""

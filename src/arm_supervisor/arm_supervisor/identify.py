@@ -15,6 +15,13 @@
    applied input of :data:`arm_supervisor.runio.APPLIED_U_CONVENTION`, y = measured angle in
    degrees) and runs arm_dbm_model's ``dbm_identify`` on it, writing the models file
    (``--models-out``, default ``OUT/models.yaml``) and the Fig. 7-style figure (``OUT/fig7.png``).
+   The fit starts where every joint has entered its band (``PrbsExperiment.fit_start``: the
+   transient from the release pose is left out, ``dbm_identify --skip``), estimates the input
+   operating point (u0) of every joint and, for the joints that needed a gravity-holding offset,
+   the state-dependent input offset u_g(q) (``dbm_identify --gravity``; ``--gravity-model off``
+   fits linear models with a constant u0 only). The sanity checks of ``dbm_identify`` (poles
+   outside the unit circle; step-test speed against eq. 19, > 30 % off) are printed as
+   ``identify: warning: ...``, and recorded in ``identify.json`` (``warnings``) and the report.
    ``OUT/identify.json`` records what ran (configuration, experiment summary, stamps, files).
 
 A watchdog fails the run when ``/joint_states`` stop for ``joint_state_timeout`` s or the bridge
@@ -24,7 +31,8 @@ deactivated and the recording finalised first).
 
 Arguments: ``--samples N``, ``--seed S``, ``--out DIR`` (default ``runs/identify_<UTC>``),
 ``--models-out FILE``, ``--plant physics|table2``, ``--bridge-seed S``, ``--center DEG x4``,
-``--lookahead S``, ``--margin DEG``, ``--no-record``, ``--no-fit``, ``--sdp``, ``--wait-timeout S``,
+``--lookahead S``, ``--margin DEG``, ``--gravity-offset auto|on|off``, ``--gravity-model auto|on|off``,
+``--no-record``, ``--no-fit``, ``--sdp``, ``--wait-timeout S``,
 ``--joint-state-timeout S``. ROS arguments after ``--ros-args`` are passed to rclpy.
 """
 
@@ -62,6 +70,8 @@ from . import graph
 from .experiment import ExperimentConfig, ExperimentError, PrbsExperiment, gravity_offsets
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: Joints whose gravity-holding input at the band centre exceeds this (u) get the u_g(q) model.
+GRAVITY_MIN_U = 0.5
 PLANTS = ("physics", "table2")
 BAD_BRIDGE_STATES = ("estop", "watchdog")
 
@@ -87,6 +97,7 @@ class IdentifyConfig:
     fit: bool = True
     sdp: bool = False
     coordinates: str = "motor"
+    gravity_joints: tuple[str, ...] = ()
     wait_timeout: float = 30.0
     joint_state_timeout: float = 2.0
     service_timeout: float = 5.0
@@ -111,6 +122,9 @@ def argument_parser() -> argparse.ArgumentParser:
     ap.add_argument("--gravity-offset", choices=("auto", "on", "off"), default="auto",
                     help="add the FE model's gravity-holding input at the band centre to every joint's "
                     "PRBS (auto: on, except for --plant table2, whose models have no gravity)")
+    ap.add_argument("--gravity-model", choices=("auto", "on", "off"), default="auto",
+                    help="fit the state-dependent input offset u_g(q) for the joints that get a gravity offset "
+                    "(auto: when the gravity offset is on)")
     ap.add_argument("--no-record", action="store_true", help="do not start the recorder (and do not fit)")
     ap.add_argument("--no-fit", action="store_true", help="do not run dbm_identify afterwards")
     ap.add_argument("--sdp", action="store_true", help="also fit SDP models (dbm_identify --sdp)")
@@ -143,8 +157,14 @@ def build_config(argv: Sequence[str], now: _dt.datetime | None = None) -> tuple[
         exp = replace(exp, margin_deg=float(ns.margin))
     exp.validated(arm)
     gravity = ns.gravity_offset == "on" or (ns.gravity_offset == "auto" and ns.plant != "table2")
+    gravity_joints: tuple[str, ...] = ()
     if gravity:
-        exp = exp.with_offsets([float(v) for v in gravity_offsets(exp, arm)])
+        offsets = [float(v) for v in gravity_offsets(exp, arm)]
+        exp = exp.with_offsets(offsets)
+        if ns.gravity_model != "off":
+            gravity_joints = tuple(j for j, o in zip(JOINT_NAMES, offsets) if abs(o) > GRAVITY_MIN_U)
+    elif ns.gravity_model == "on":
+        gravity_joints = tuple(j for j, o in zip(JOINT_NAMES, gravity_offsets(exp, arm)) if abs(o) > GRAVITY_MIN_U)
     for name in ("wait_timeout", "joint_state_timeout"):
         v = float(getattr(ns, name))
         if not (math.isfinite(v) and v > 0):
@@ -159,6 +179,7 @@ def build_config(argv: Sequence[str], now: _dt.datetime | None = None) -> tuple[
         record=not ns.no_record, fit=not (ns.no_fit or ns.no_record), sdp=bool(ns.sdp),
         coordinates=(("joint" if ns.plant == "table2" else "motor") if ns.coordinates == "auto"
                      else str(ns.coordinates)),
+        gravity_joints=gravity_joints,
         wait_timeout=float(ns.wait_timeout), joint_state_timeout=float(ns.joint_state_timeout),
         arm_file=str(ns.arm_file))
     return cfg, arm
@@ -470,12 +491,19 @@ class _Tee(io.TextIOBase):
 
 
 def run_fit(csv: Path, models_out: Path, figure: Path, dt: float, sdp: bool,
-            coordinates: str = "joint") -> tuple[int, str]:
+            coordinates: str = "joint", skip: int = 0, gravity: Sequence[str] = (),
+            arm_file: str = "") -> tuple[int, str]:
     """Run ``dbm_identify`` on the CSV (in-process); its exit status and what it printed."""
     argv = [str(csv), "--out", str(models_out), "--dt", repr(dt), "--figure", str(figure),
             "--coordinates", coordinates]
     if sdp:
         argv.append("--sdp")
+    if skip:
+        argv += ["--skip", str(int(skip))]
+    if gravity:
+        argv += ["--gravity", ",".join(gravity)]
+    if arm_file:
+        argv += ["--arm-file", arm_file]
     from arm_dbm_model import identify_cli
 
     tee = _Tee(sys.stdout)
@@ -487,9 +515,24 @@ def run_fit(csv: Path, models_out: Path, figure: Path, dt: float, sdp: bool,
     return int(code or 0), tee.buf.getvalue()
 
 
+def model_warnings(models_file: Path) -> list[str]:
+    """The sanity flags ``dbm_identify`` wrote into the models file (empty when it cannot be read)."""
+    from arm_dbm_model.models_io import ModelFileError, load_models
+
+    try:
+        ms = load_models(models_file)
+    except ModelFileError:
+        return []
+    return [str(f) for jm in ms.joints.values() for f in jm.linear_stats.get("flags", [])]
+
+
 def write_report(out: Path, info: dict[str, Any], fit_text: str) -> Path:
     """``OUT/report.md``: what ran, the excitation per joint, the ranked models, the figure."""
     lines = ["# Identification run (section 5): multi-level PRBS on all joints", ""]
+    warnings = info.get("warnings") or []
+    if warnings:
+        lines += ["**Sanity checks failed** (the models are written, flagged in the models file):", ""]
+        lines += [f"* warning: {w}" for w in warnings] + [""]
     exp = info.get("experiment", {})
     lines += [f"* plant: {info.get('plant')}",
               f"* samples: {info.get('samples_done')} of {exp.get('n_samples')} at "
@@ -499,6 +542,8 @@ def write_report(out: Path, info: dict[str, Any], fit_text: str) -> Path:
               f"* wall time of the experiment: {info.get('wall_time_s')} s (lockstep when simulated)",
               f"* bag: `{info.get('bag', '')}`; data: `{info.get('data_csv', '')}` (u = applied input of "
               "sample k, the effort of the next /joint_states; y = angle in degrees)",
+              f"* fit from sample {info.get('fit_start', 0)} (the transient from the release pose into the "
+              f"bands left out); gravity-aware joints (u_g(q)): {', '.join(info.get('gravity_joints', [])) or 'none'}",
               f"* models: `{info.get('models', '')}`", ""]
     lines += ["| joint | levels (u) | clock | offset (u) | band (deg) | θ range (deg) | u range | guarded |",
               "|---|---|---:|---:|---|---|---|---:|"]
@@ -638,13 +683,25 @@ def main(args: list[str] | None = None) -> None:
             say(f"identification data: {csv} ({n} samples)")
             figure = cfg.out / "fig7.png"
             cfg.models_out.parent.mkdir(parents=True, exist_ok=True)
-            rc, fit_text = run_fit(csv, cfg.models_out, figure, arm.sample_time, cfg.sdp, cfg.coordinates)
+            skip = runner.exp.fit_start()
+            if skip > n - 200:
+                raise ValueError(f"only {n - skip} samples after the joints entered their bands (from sample "
+                                 f"{skip}); more --samples needed")
+            info["fit_start"] = skip
+            info["gravity_joints"] = list(cfg.gravity_joints)
+            say(f"fitting from sample {skip} (every joint inside its band); gravity-aware joints: "
+                f"{', '.join(cfg.gravity_joints) or 'none'}")
+            rc, fit_text = run_fit(csv, cfg.models_out, figure, arm.sample_time, cfg.sdp, cfg.coordinates,
+                                   skip=skip, gravity=cfg.gravity_joints, arm_file=cfg.arm_file)
             if rc != 0:
                 print(f"error: identify: dbm_identify failed with exit status {rc}", file=sys.stderr)
                 code = EXIT_FAILED
             else:
                 info["models"] = str(cfg.models_out)
                 info["figure"] = str(figure)
+                info["warnings"] = model_warnings(cfg.models_out)
+                for w in info["warnings"]:
+                    say(f"warning: {w}")
                 say(f"models: {cfg.models_out}")
                 say(f"figure: {figure}")
                 say(f"report: {write_report(cfg.out, info, fit_text)}")

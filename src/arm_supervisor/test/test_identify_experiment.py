@@ -152,3 +152,65 @@ def test_nan_measurement_is_rejected() -> None:
     exp = PrbsExperiment(ExperimentConfig(n_samples=20), ARM)
     with pytest.raises(ExperimentError, match="finite"):
         exp.step([0.0, math.nan, 0.0, 0.0])
+
+
+def _physics_record(seed: int = 5) -> tuple[PrbsExperiment, np.ndarray, np.ndarray]:
+    """The default identification experiment on the physics plant, ROS-free: (exp, u, measured deg)."""
+    sim = PhysicsSim(ARM, START, seed=seed)
+    cfg = ExperimentConfig(n_samples=2000, seed=1)
+    cfg = cfg.with_offsets(list(gravity_offsets(cfg, ARM)))
+    exp = PrbsExperiment(cfg, ARM)
+    _drive(sim, lambda th: None if exp.done else exp.step(th))
+    return exp, np.array(exp.log.u), np.array(exp.log.theta)
+
+
+def test_fit_start_leaves_out_the_release_transient() -> None:
+    exp, _, th = _physics_record()
+    k = exp.fit_start(settle=10)
+    # The paper's start pose has the shoulder at -5.8 deg, below its band: the record starts later,
+    # and from there on the joints have all been inside their bands.
+    assert 10 < k < 300
+    entered = (th >= exp.lo) & (th <= exp.hi)
+    assert not entered[: k - 10].all(axis=1).all()
+    assert all(entered[: k - 9, j].any() for j in range(4))
+    assert not entered[: k - 11, :].any(axis=0).all()  # one joint entered only at k - 10
+    empty = PrbsExperiment(ExperimentConfig(n_samples=20), ARM)
+    assert empty.fit_start() == 0
+
+
+def test_physics_identification_gives_models_that_hold_and_do_not_saturate(tmp_path) -> None:
+    """End to end without ROS: the experiment on the physics plant, dbm_identify with the operating
+    point and u_g(q), then the DBM feedforward of the paper's move (issue 13: the elbow's DBM sat at
+    +100 for 99 % of the move)."""
+    from arm_dbm_model.feedforward import feedforward_sequence
+    from arm_dbm_model.identify_cli import main as dbm_identify
+    from arm_dbm_model.models_io import load_models
+    from arm_description.trajectory import plan_paper_move
+
+    exp, u, th = _physics_record()
+    csv = tmp_path / "d.csv"
+    header = ",".join([f"u_{j}" for j in JOINT_NAMES] + [f"y_{j}" for j in JOINT_NAMES])
+    np.savetxt(csv, np.hstack([u, th]), delimiter=",", header=header, comments="", fmt="%.9g")
+    out = tmp_path / "m.yaml"
+    rc = dbm_identify([str(csv), "--out", str(out), "--coordinates", "motor", "--skip", str(exp.fit_start()),
+                       "--gravity", "shoulder,elbow,wrist"])
+    assert rc == 0
+    ms = load_models(out)
+    for j in JOINT_NAMES:
+        stats = ms.joints[j].linear_stats
+        assert stats["rt2"] > 0.99, (j, stats["rt2"])
+        assert "u0" in stats and abs(stats["checks"]["speed_ratio"] - 1.0) < 0.3, (j, stats["checks"])
+    # The holding input the models predict at the band centre against the experiment's gravity
+    # offset there (the FE model's, which on today's nominal plant is the plant's).
+    centre = np.array(exp.center)
+    q = ms.to_model_coordinates(centre[None, :], JOINT_NAMES)[0]
+    qd = dict(zip(JOINT_NAMES, q))
+    for c, j in enumerate(JOINT_NAMES[1:], 1):
+        op = ms.operating_input(j)
+        assert op is not None and op.terms
+        assert op.hold(float(q[c]), qd) == pytest.approx(exp.offset[c], abs=3.0), j
+    plan = plan_paper_move(ARM)
+    ref = np.degrees(np.asarray(plan.q))
+    u_dbm, _ = feedforward_sequence(ref, out, ARM.sample_time, joints=JOINT_NAMES)
+    sat = np.mean(np.abs(u_dbm) >= 99.999, axis=0)
+    assert np.all(sat <= 0.05), sat
