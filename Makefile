@@ -9,13 +9,18 @@ SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.xml' -o -name '*
 ROSENV := source tools/ros_env.sh && source install/setup.bash && export PATH="$(CURDIR)/$(VENV)/bin:$$PATH"
 ARGS ?=
 
-.PHONY: run test build venv bench clean lint
+.PHONY: run test build venv bench clean lint models
 
 run: $(BUILD_STAMP)
 	@$(ROSENV) && ros2 run arm_supervisor graph $(ARGS)
 
 test: $(BUILD_STAMP)
 	@$(ROSENV) && tools/in_netns.sh tools/run_tests.sh $(ARGS)
+
+# Re-identify the DBM models on the physics plant (bags/identify_physics) and install them as the
+# graph's physics models (src/arm_supervisor/config/physics_models.yaml); docs/DBM.md.
+models: $(BUILD_STAMP)
+	@bags/make_bags.sh --identify-only
 
 bench: $(BUILD_STAMP)
 	@$(ROSENV) && tools/in_netns.sh $(PY) bench/run_all.py $(ARGS)

@@ -1,8 +1,16 @@
 #!/usr/bin/env bash
 # Regenerate the runs that ship in bags/ (from the repository root, after `make build`).
 #
-#   bags/identify_physics     identify on the physics sim (2000 samples, lockstep); its models file
-#                             is copied to src/arm_supervisor/config/physics_models.yaml
+#   bags/make_bags.sh                   everything below
+#   bags/make_bags.sh --identify-only   only the identification and the physics models file
+#                                       (= `make models`; IDENTIFY_ARGS is passed to identify,
+#                                       e.g. IDENTIFY_ARGS="--bridge-seed 3")
+#   bags/make_bags.sh --moves-only      only the two moves
+#
+#   bags/identify_physics     identify on the physics sim (2000 samples, lockstep; fit from where every
+#                             joint entered its band, input operating point u0 and the gravity term u_g(q)
+#                             for shoulder, elbow, wrist: docs/DBM.md); its models file is copied to
+#                             src/arm_supervisor/config/physics_models.yaml
 #   bags/paper_move_physics   the paper's move through the whole graph on the physics sim + report
 #   bags/paper_move_table2    the same on the table2 plant (Table 2's models as the arm) + report
 #
@@ -16,9 +24,19 @@ bin=install/arm_supervisor/lib/arm_supervisor
 
 if [ "${1:-}" != "--moves-only" ]; then
   rm -rf bags/identify_physics
-  tools/in_netns.sh "$bin/identify" --plant physics --out bags/identify_physics
+  # shellcheck disable=SC2086  # IDENTIFY_ARGS is a list of words
+  tools/in_netns.sh "$bin/identify" --plant physics --out bags/identify_physics ${IDENTIFY_ARGS:-}
   cp bags/identify_physics/models.yaml src/arm_supervisor/config/physics_models.yaml
   make build >/dev/null   # install the new physics_models.yaml where the graph looks for it
+  if grep -q "flags:" src/arm_supervisor/config/physics_models.yaml; then
+    echo "make_bags: the identified models carry sanity flags (see bags/identify_physics/report.md):" >&2
+    grep -A3 "flags:" src/arm_supervisor/config/physics_models.yaml >&2
+  fi
+fi
+if [ "${1:-}" = "--identify-only" ]; then
+  rm -rf bags/identify_physics/logs
+  du -sh bags/identify_physics
+  exit 0
 fi
 
 for plant in ${PLANTS:-physics table2}; do
