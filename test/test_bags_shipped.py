@@ -16,8 +16,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from scipy.signal import lfilter
 
 from arm_dbm_model.models_io import default_models_path, load_models
+from arm_dbm_model.opinput import gravity_regressors
 from arm_dbm_model.sriv import operating_point, sriv
 from arm_description.interfaces import JOINT_NAMES, STATUS, TOPIC_TYPES
 from arm_description.params import load_arm
@@ -153,25 +155,38 @@ def test_identification_run_reads_back_and_its_models_refit() -> None:
     assert (run_dir / "models.yaml").read_text() == shipped
     models = load_models(run_dir / "models.yaml")
     assert models.coordinates == "motor"  # identify's default for the physics plant (belt-driven joints)
-    ymod = models.to_model_coordinates(data[:, 4:], JOINT_NAMES)  # what dbm_identify fitted
+    # dbm_identify fitted from where every joint had entered its band (the release transient left out)
+    skip = int(info["fit_start"])
+    assert 0 < skip < 300
+    ymod = models.to_model_coordinates(data[skip:, 4:], JOINT_NAMES)  # what dbm_identify fitted
+    q = {name: ymod[:, j] for j, name in enumerate(JOINT_NAMES)}
+    assert info["gravity_joints"] == ["shoulder", "elbow", "wrist"]
     for j, name in enumerate(JOINT_NAMES):
         tf = models.joints[name].linear
         stats = models.joints[name].linear_stats
-        # R_T^2 of the shipped model, recomputed from the bag's data by simulation (DESIGN.md section 5).
+        assert not stats.get("flags"), stats.get("flags")  # the shipped models pass the sanity checks
+        op = models.operating_input(name)
+        assert op is not None and bool(op.terms) == (name in info["gravity_joints"])
+        # R_T^2 of the shipped model, recomputed from the bag's data by simulation (DESIGN.md section 5):
+        # A (y - y0) = B u + c + sum c_r f_r(q_{k-d}), c = -B(1) u0, c_r = -B(1) g_r (arm_dbm_model.opinput)
         start = max(tf.n, tf.delay + len(tf.b) - 1)
-        uj, yj = data[:, j], ymod[:, j]  # exactly what dbm_identify fitted
-        if models.form == "deviation":  # fitted on y - y0, y0 the angle where the joint was released
-            (y0,) = stats["y0"]
-            assert y0 == pytest.approx(operating_point(uj, yj), abs=1e-5)
-            yj = yj - y0
-        xh = tf.simulate_data(uj, yj)
-        rt2 = 1.0 - np.var(yj[start:] - xh[start:]) / np.var(yj[start:])
-        assert rt2 == pytest.approx(stats["rt2"], abs=1e-5), name
-        if stats["rt2"] >= 0.9:  # a well-identified model: an SRIV refit at its structure gives it back
-            # (to the iteration's convergence; the search may reach it from another start)
-            res = sriv(uj, yj, tf.structure, sample_time=0.04)
-            np.testing.assert_allclose(res.model.a, tf.a, rtol=1e-3, atol=1e-6)
-            np.testing.assert_allclose(res.model.b, tf.b, rtol=1e-3, atol=1e-6)
-            assert res.rt2 == pytest.approx(stats["rt2"], abs=1e-3)
+        uj, yj = data[skip:, j], ymod[:, j]  # exactly what dbm_identify fitted
+        (y0,) = stats["y0"]
+        assert models.form == "deviation" and y0 == pytest.approx(operating_point(uj, yj), abs=1e-5)
+        angles = list(op.angles)
+        exo = gravity_regressors(q, angles, tf.delay)[0] if angles else np.zeros((0, uj.size))
+        coef = [-tf.b_at_one() * t.coeff for t in op.terms]
+        w = -tf.b_at_one() * op.u0 + (np.asarray(coef) @ exo if angles else 0.0)
+        y_eff = (yj - y0) - lfilter([1.0], np.r_[1.0, tf.a], np.broadcast_to(w, uj.shape))
+        xh = tf.simulate_data(uj, y_eff)
+        rt2 = 1.0 - np.var(y_eff[start:] - xh[start:]) / np.var((yj - y0)[start:])
+        assert rt2 == pytest.approx(stats["rt2"], abs=1e-4), name
+        assert stats["rt2"] > 0.99, name
+        # a refit at its structure gives it back (to the iteration's convergence)
+        res = sriv(uj, yj, tf.structure, sample_time=0.04, exo=[exo] if angles else None)
+        np.testing.assert_allclose(res.model.a, tf.a, rtol=1e-3, atol=1e-6)
+        np.testing.assert_allclose(res.model.b, tf.b, rtol=1e-3, atol=1e-6)
+        assert res.u0[0] == pytest.approx(op.u0, abs=1e-3 * max(1.0, abs(op.u0)))
+        assert res.rt2 == pytest.approx(stats["rt2"], abs=1e-3)
     for f in ("report.md", "fig7.png"):
         assert (run_dir / f).is_file()
