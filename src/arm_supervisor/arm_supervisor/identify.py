@@ -16,7 +16,9 @@
    degrees) and runs arm_dbm_model's ``dbm_identify`` on it, writing the models file
    (``--models-out``, default ``OUT/models.yaml``) and the Fig. 7-style figure (``OUT/fig7.png``).
    The fit starts where every joint has entered its band (``PrbsExperiment.fit_start``: the
-   transient from the release pose is left out, ``dbm_identify --skip``), estimates the input
+   transient from the release pose is left out, ``dbm_identify --skip``; ``--fit-from auto``: so
+   when the gravity offset is on; on the table2 plant, whose models are deviations from the release
+   angle, from the first sample), estimates the input
    operating point (u0) of every joint and, for the joints that needed a gravity-holding offset,
    the state-dependent input offset u_g(q) (``dbm_identify --gravity``; ``--gravity-model off``
    fits linear models with a constant u0 only). The sanity checks of ``dbm_identify`` (poles
@@ -31,7 +33,7 @@ deactivated and the recording finalised first).
 
 Arguments: ``--samples N``, ``--seed S``, ``--out DIR`` (default ``runs/identify_<UTC>``),
 ``--models-out FILE``, ``--plant physics|table2``, ``--bridge-seed S``, ``--center DEG x4``,
-``--lookahead S``, ``--margin DEG``, ``--gravity-offset auto|on|off``, ``--gravity-model auto|on|off``,
+``--lookahead S``, ``--margin DEG``, ``--gravity-offset auto|on|off``, ``--gravity-model auto|on|off``, ``--fit-from auto|band|start``,
 ``--no-record``, ``--no-fit``, ``--sdp``, ``--wait-timeout S``,
 ``--joint-state-timeout S``. ROS arguments after ``--ros-args`` are passed to rclpy.
 """
@@ -98,6 +100,7 @@ class IdentifyConfig:
     sdp: bool = False
     coordinates: str = "motor"
     gravity_joints: tuple[str, ...] = ()
+    fit_from_band: bool = True
     wait_timeout: float = 30.0
     joint_state_timeout: float = 2.0
     service_timeout: float = 5.0
@@ -125,6 +128,10 @@ def argument_parser() -> argparse.ArgumentParser:
     ap.add_argument("--gravity-model", choices=("auto", "on", "off"), default="auto",
                     help="fit the state-dependent input offset u_g(q) for the joints that get a gravity offset "
                     "(auto: when the gravity offset is on)")
+    ap.add_argument("--fit-from", choices=("auto", "band", "start"), default="auto",
+                    help="fit from where every joint entered its band (band) or from the first sample (start); "
+                    "auto: band when the gravity offset is on, else start (Table 2's deviations are from the "
+                    "release angle)")
     ap.add_argument("--no-record", action="store_true", help="do not start the recorder (and do not fit)")
     ap.add_argument("--no-fit", action="store_true", help="do not run dbm_identify afterwards")
     ap.add_argument("--sdp", action="store_true", help="also fit SDP models (dbm_identify --sdp)")
@@ -158,6 +165,7 @@ def build_config(argv: Sequence[str], now: _dt.datetime | None = None) -> tuple[
     exp.validated(arm)
     gravity = ns.gravity_offset == "on" or (ns.gravity_offset == "auto" and ns.plant != "table2")
     gravity_joints: tuple[str, ...] = ()
+    fit_from_band: bool = True
     if gravity:
         offsets = [float(v) for v in gravity_offsets(exp, arm)]
         exp = exp.with_offsets(offsets)
@@ -180,6 +188,7 @@ def build_config(argv: Sequence[str], now: _dt.datetime | None = None) -> tuple[
         coordinates=(("joint" if ns.plant == "table2" else "motor") if ns.coordinates == "auto"
                      else str(ns.coordinates)),
         gravity_joints=gravity_joints,
+        fit_from_band=ns.fit_from == "band" or (ns.fit_from == "auto" and gravity),
         wait_timeout=float(ns.wait_timeout), joint_state_timeout=float(ns.joint_state_timeout),
         arm_file=str(ns.arm_file))
     return cfg, arm
@@ -683,13 +692,14 @@ def main(args: list[str] | None = None) -> None:
             say(f"identification data: {csv} ({n} samples)")
             figure = cfg.out / "fig7.png"
             cfg.models_out.parent.mkdir(parents=True, exist_ok=True)
-            skip = runner.exp.fit_start()
+            skip = runner.exp.fit_start() if cfg.fit_from_band else 0
             if skip > n - 200:
                 raise ValueError(f"only {n - skip} samples after the joints entered their bands (from sample "
                                  f"{skip}); more --samples needed")
             info["fit_start"] = skip
             info["gravity_joints"] = list(cfg.gravity_joints)
-            say(f"fitting from sample {skip} (every joint inside its band); gravity-aware joints: "
+            say(f"fitting from sample {skip}" + (" (every joint inside its band)" if skip else "")
+                + "; gravity-aware joints: "
                 f"{', '.join(cfg.gravity_joints) or 'none'}")
             rc, fit_text = run_fit(csv, cfg.models_out, figure, arm.sample_time, cfg.sdp, cfg.coordinates,
                                    skip=skip, gravity=cfg.gravity_joints, arm_file=cfg.arm_file)

@@ -15,10 +15,10 @@ from arm_supervisor.identify import build_config, model_warnings, write_report
 def test_gravity_joints_follow_the_gravity_offset(tmp_path: Path) -> None:
     cfg, _ = build_config(["--plant", "physics", "--out", str(tmp_path / "a")])
     # The slew's axis is vertical: no gravity-holding input, no u_g.
-    assert cfg.gravity_joints == ("shoulder", "elbow", "wrist")
+    assert cfg.gravity_joints == ("shoulder", "elbow", "wrist") and cfg.fit_from_band
     assert cfg.experiment.joints[2].offset == pytest.approx(12.38, abs=0.05)  # issue 13's elbow offset
     cfg, _ = build_config(["--plant", "table2", "--out", str(tmp_path / "b")])
-    assert cfg.gravity_joints == ()  # Table 2's plant has no gravity
+    assert cfg.gravity_joints == () and not cfg.fit_from_band  # Table 2: no gravity, deviations from release
     cfg, _ = build_config(["--plant", "physics", "--gravity-model", "off", "--out", str(tmp_path / "c")])
     assert cfg.gravity_joints == ()
     cfg, _ = build_config(["--plant", "table2", "--gravity-model", "on", "--out", str(tmp_path / "d")])
