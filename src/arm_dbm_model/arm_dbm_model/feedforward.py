@@ -141,7 +141,8 @@ class FeedforwardPlanner:
             if op is not None:
                 missing = [a for a in op.angles if a not in self.joints]
                 if missing:
-                    raise ModelError(f"joint {j!r}: u_g needs the angles of {missing}, not among {list(self.joints)}")
+                    raise ModelError(
+                        f"joint {j!r}: u_g needs the angles of {missing}, not among {list(self.joints)}")
                 self._ops[j] = op
 
     @property
@@ -178,7 +179,8 @@ class FeedforwardPlanner:
         N = t.size
         u = np.zeros((N + TAIL, len(self.joints)))
         methods = {}
-        q_all = {j: np.concatenate([ydeg[:, c], np.full(TAIL, ydeg[-1, c])]) for c, j in enumerate(self.joints)}
+        q_all = {j: np.concatenate([ydeg[:, c], np.full(TAIL, ydeg[-1, c])])
+                 for c, j in enumerate(self.joints)}
         for c, j in enumerate(self.joints):
             mdl = self._models[j]
             target = clamp_start(q_all[j], mdl.structure[2])

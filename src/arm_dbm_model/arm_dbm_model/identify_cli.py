@@ -255,11 +255,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-offset", action="store_true",
                     help="deviation form without the offset nuisance parameter (no input operating point u0)")
     ap.add_argument("--gravity", default="", metavar="JOINTS",
-                    help="comma-separated joints that get the state-dependent input offset u_g(q) (cos/sin of "
-                    "the joint's own and, in motor coordinates, the distal motors' angles; default none)")
+                    help="comma-separated joints that get the state-dependent input offset u_g(q) (cos/sin "
+                    "of the joint's own and, in motor coordinates, the distal motors' angles; default none)")
     ap.add_argument("--skip", type=int, default=0, metavar="N",
                     help="leave out the first N samples (the transient from the release pose)")
-    ap.add_argument("--arm-file", default="", help="arm parameters for the eq. 19 speed check (default: shipped)")
+    ap.add_argument("--arm-file", default="",
+                    help="arm parameters for the eq. 19 speed check (default: shipped)")
     ap.add_argument("--no-speed-check", action="store_true", help="skip the eq. 19 step-speed check")
     ap.add_argument("--strict", action="store_true",
                     help="refuse (exit 3, nothing written) when a model has a pole outside the unit circle")
@@ -334,7 +335,8 @@ def run(argv: Sequence[str] | None = None) -> int:
     form = "absolute" if args.absolute else "deviation"
     offset = form == "deviation" and not args.no_offset
     speeds = {} if args.no_speed_check else _eq19_speeds(args.arm_file)
-    names = [j for j in JOINT_NAMES if j in series] + [j for j in series if j not in JOINT_NAMES]  # base first
+    # base first: gravity_angles takes the joints after a joint as the distal ones
+    names = [j for j in JOINT_NAMES if j in series] + [j for j in series if j not in JOINT_NAMES]
     q_all = {j: series[j][1] for j in names}
     joint_models: dict[str, JointModels] = {}
     figs = {}
@@ -354,7 +356,7 @@ def run(argv: Sequence[str] | None = None) -> int:
         if angles:
             print(f"state-dependent input offset u_g: cos, sin of the angles of {angles}")
 
-        def exo_for(d: int) -> list[np.ndarray] | None:
+        def exo_for(d: int, angles: list[str] = angles) -> list[np.ndarray] | None:
             return [gravity_regressors(q_all, angles, d)[0]] if angles else None
 
         try:
@@ -485,7 +487,8 @@ def _eq19_speeds(arm_file: str) -> dict[str, float]:
         arm = load_arm(arm_file or None)
     except (ParameterError, OSError) as exc:
         raise UsageError(f"--arm-file: {exc}") from None
-    return {name: eq19_speed(m.gain, m.damping, arm.supply_voltage) for name, m in zip(arm.joint_names, arm.motors)}
+    return {name: eq19_speed(m.gain, m.damping, arm.supply_voltage)
+            for name, m in zip(arm.joint_names, arm.motors)}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

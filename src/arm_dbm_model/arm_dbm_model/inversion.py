@@ -354,7 +354,7 @@ def bounded_inverse(
         u = np.concatenate([np.zeros(rest), np.asarray(sol.x, dtype=np.float64)])
         method = "bounded-ls-linear"
     else:
-        start = invert_sdp(model, yt[:N], yh, uh, bounds, form="absolute").u  # yt, yh: model coordinates
+        start = invert_sdp(model, yt[:N], yh, uh, (lo, hi), form="absolute").u  # yt, yh: model coordinates
         x0 = np.clip(start[rest:], lo + 1e-9, hi - 1e-9)
 
         def res(x: FloatArray) -> FloatArray:

@@ -218,7 +218,8 @@ def _linear_from(d: Any, where: str, dt: float) -> tuple[TransferFunction, dict[
         if "u0" not in stats:
             raise ModelFileError(f"{where}.u_g: needs u0 (the constant part of the input operating point)")
         if not isinstance(d["u_g"], list):
-            raise ModelFileError(f"{where}.u_g: expected a list of {{fn, angle, coeff, se}}, got {d['u_g']!r}")
+            raise ModelFileError(
+                f"{where}.u_g: expected a list of {{fn, angle, coeff, se}}, got {d['u_g']!r}")
         terms = []
         for i, t in enumerate(d["u_g"]):
             tw = f"{where}.u_g[{i}]"
@@ -353,8 +354,8 @@ def models_from_dict(data: Any, source: str = "<dict>") -> ModelSet:
     for name, jm in joints.items():
         for t in jm.linear_stats.get("u_g_terms", ()):
             if t.angle not in joints:
-                raise ModelFileError(f"{source}: joints.{name}.linear.u_g: angle {t.angle!r} is not a joint of "
-                                     f"this file (has {sorted(joints)})")
+                raise ModelFileError(f"{source}: joints.{name}.linear.u_g: angle {t.angle!r} is not a "
+                                     f"joint of this file (has {sorted(joints)})")
     if coords == "motor" and sorted(joints) != sorted(JOINT_NAMES):
         raise ModelFileError(
             f"{source}: coordinates: motor needs models for all of {list(JOINT_NAMES)}, got {sorted(joints)}"

@@ -118,7 +118,9 @@ class OperatingInput:
         return np.asarray(base + self.u_g(q_deg, y.size), dtype=np.float64)
 
 
-def operating_input(joint: str, model: TransferFunction, stats: Mapping[str, object]) -> OperatingInput | None:
+def operating_input(
+    joint: str, model: TransferFunction, stats: Mapping[str, object]
+) -> OperatingInput | None:
     """Build the :class:`OperatingInput` of a linear model from its file keys (None without ``u0``)."""
     u0 = stats.get("u0")
     if u0 is None:
@@ -127,7 +129,7 @@ def operating_input(joint: str, model: TransferFunction, stats: Mapping[str, obj
     y0s = [float(v) for v in stats.get("y0", [0.0] * len(u0s))]  # type: ignore[attr-defined]
     b1 = model.b_at_one()
     slope = 0.0 if model.is_integrator() or b1 == 0.0 else model.a_at_one() / b1
-    terms = tuple(stats.get("u_g_terms", ()))  # type: ignore[arg-type]
+    terms: tuple[GravityTerm, ...] = tuple(stats.get("u_g_terms", ()))  # type: ignore[arg-type]
     return OperatingInput(joint, float(np.mean(u0s)), float(np.mean(y0s)) if y0s else 0.0, slope, terms)
 
 
@@ -168,7 +170,9 @@ def terms_from_fit(
     b1 = model.b_at_one()
     if b1 == 0.0:
         raise ModelError("B(1) = 0: no input offset can be derived")
-    return tuple(GravityTerm(fn, a, -float(c) / b1, abs(float(s) / b1)) for c, s, (fn, a) in zip(coef, se, labels))
+    return tuple(
+        GravityTerm(fn, a, -float(c) / b1, abs(float(s) / b1)) for c, s, (fn, a) in zip(coef, se, labels)
+    )
 
 
 def simulate_op(
@@ -239,7 +243,7 @@ def unstable_poles(model: TransferFunction, pole_tol: float = POLE_TOL) -> list[
 def step_speed(model: TransferFunction, window: tuple[float, float] = STEP_WINDOW) -> float:
     """Speed (deg/s per unit u) of the model's response to a unit step, over ``window`` after it."""
     dt = model.sample_time
-    k0, k1 = (int(round(t / dt)) for t in window)
+    k0, k1 = (round(t / dt) for t in window)
     y = model.simulate(np.ones(k1 + model.delay + 1))
     k0, k1 = k0 + model.delay, k1 + model.delay
     return float((y[k1] - y[k0]) / ((k1 - k0) * dt))

@@ -202,7 +202,8 @@ def sriv_reference(
             sol = np.linalg.lstsq(Ins.T @ Phi, Ins.T @ Ys, rcond=None)[0]
         new = sol[:nth]
         last_ins = Ins
-        change = float(np.linalg.norm(new[:nab] - theta[:nab]) / max(float(np.linalg.norm(theta[:nab])), 1e-300))
+        norm = max(float(np.linalg.norm(theta[:nab])), 1e-300)
+        change = float(np.linalg.norm(new[:nab] - theta[:nab]) / norm)
         theta = new
         history.append(theta.copy())
         if change < tol:

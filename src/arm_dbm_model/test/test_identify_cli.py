@@ -197,7 +197,9 @@ def test_min_delay_out_of_range_is_a_usage_error(tmp_path: Path, capsys: pytest.
     assert not (tmp_path / "m.yaml").exists()
 
 
-def test_cli_flags_an_unstable_model_and_a_wrong_speed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_flags_an_unstable_model_and_a_wrong_speed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     from arm_dbm_model.opinput import eq19_speed
     from arm_dbm_model.tf import TransferFunction
     from arm_description.params import load_arm
@@ -224,7 +226,8 @@ def test_cli_flags_an_unstable_model_and_a_wrong_speed(tmp_path: Path, capsys: p
     assert "warning: slew: step-test speed" in capsys.readouterr().err
     assert main([str(csv), "--out", str(out), "--structure", "1", "1", "1", "--joints", "elbow"]) == 0
     ms = load_models(out)
-    assert any("unstable model: a real pole of modulus 1.01" in f for f in ms.joints["elbow"].linear_stats["flags"])
+    flags = ms.joints["elbow"].linear_stats["flags"]
+    assert any("unstable model: a real pole of modulus 1.01" in f for f in flags)
     assert ms.joints["elbow"].linear_stats["checks"]["max_pole"] == pytest.approx(1.01, abs=1e-3)
     out.unlink()
     rc = main([str(csv), "--out", str(out), "--structure", "1", "1", "1", "--joints", "elbow", "--strict"])

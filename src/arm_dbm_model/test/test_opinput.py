@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 from arm_dbm_model.feedforward import invert_joint
-from arm_dbm_model.models_io import JointModels, ModelFileError, ModelSet, load_models, models_from_dict, save_models
+from arm_dbm_model.models_io import (
+    JointModels,
+    ModelFileError,
+    ModelSet,
+    load_models,
+    models_from_dict,
+    save_models,
+)
 from arm_dbm_model.opinput import (
     GravityTerm,
     OperatingInput,
@@ -29,6 +36,7 @@ from arm_dbm_model.tf import TransferFunction
 TRUE = TransferFunction((-1.44, 0.44), (0.02,), 1)
 U0, G_COS, G_SIN = 2.0, 12.0, -3.0
 Q0 = -20.0  # deg: the record starts at rest here
+TERMS = (GravityTerm("cos", "elbow", G_COS), GravityTerm("sin", "elbow", G_SIN))
 
 
 def u_op(q_deg: np.ndarray | float) -> np.ndarray:
@@ -63,7 +71,7 @@ def record(seed: int, noise: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_record_excites_a_wide_band_and_stays_bounded() -> None:
-    u, y = record(1)
+    _, y = record(1)
     assert 40.0 < np.ptp(y) < 200.0
 
 
@@ -98,12 +106,12 @@ def test_search_with_gravity_finds_the_structure_and_linear_alone_fits_worse() -
 
 def test_simulate_op_matches_the_independent_plant() -> None:
     u, _ = record(5, noise=0.0)
-    op = OperatingInput("elbow", U0, Q0, 0.0, (GravityTerm("cos", "elbow", G_COS), GravityTerm("sin", "elbow", G_SIN)))
+    op = OperatingInput("elbow", U0, Q0, 0.0, TERMS)
     np.testing.assert_allclose(simulate_op(TRUE, u, op), plant(u), atol=1e-9)
 
 
 def test_inverse_with_operating_input_drives_the_plant_along_the_plan() -> None:
-    op = OperatingInput("elbow", U0, Q0, 0.0, (GravityTerm("cos", "elbow", G_COS), GravityTerm("sin", "elbow", G_SIN)))
+    op = OperatingInput("elbow", U0, Q0, 0.0, TERMS)
     N = 81
     s = np.linspace(0.0, 1.0, N)
     plan = Q0 + 60.0 * (10 * s**3 - 15 * s**4 + 6 * s**5)  # quintic, rest to rest
@@ -132,8 +140,9 @@ def test_models_file_round_trip_and_refusals(tmp_path) -> None:
     op = back.operating_input("elbow")
     assert op is not None and op.u0 == 2.0 and op.terms == terms
     assert back.joints["elbow"].linear_stats["flags"] == ["elbow: test flag"]
-    base = {"joints": {"elbow": {"linear": {"structure": [2, 1, 1], "a": [-1.44, 0.44], "b": [0.02],
-                                            "u0": [1.0], "u_g": [{"fn": "tan", "angle": "elbow", "coeff": 1.0}]}}}}
+    lin = {"structure": [2, 1, 1], "a": [-1.44, 0.44], "b": [0.02], "u0": [1.0],
+           "u_g": [{"fn": "tan", "angle": "elbow", "coeff": 1.0}]}
+    base = {"joints": {"elbow": {"linear": lin}}}
     with pytest.raises(ModelFileError, match=r"u_g\[0\].*fn must be one of"):
         models_from_dict(base)
     base["joints"]["elbow"]["linear"]["u_g"] = [{"fn": "cos", "angle": "wrist", "coeff": 1.0}]

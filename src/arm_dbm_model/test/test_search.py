@@ -44,7 +44,8 @@ def test_the_rule_as_documented() -> None:
     u, y = record("elbow", 0, 0.01)
     sr = structure_search(u, y)
     assert sr.kappa == KAPPA
-    ok = [r for r in sr.ranked if r.converged and np.isfinite(r.yic) and np.max(np.abs(r.model.poles())) <= 1.001]
+    ok = [r for r in sr.ranked
+          if r.converged and np.isfinite(r.yic) and np.max(np.abs(r.model.poles())) <= 1.001]
     s2 = min(r.sigma2 for r in ok)
     want = min((r for r in ok if r.sigma2 <= (1 + KAPPA) * s2 * (1 + 1e-9)), key=lambda r: r.yic)
     assert sr.best is want and want.structure == MODELS["elbow"].structure

@@ -154,7 +154,7 @@ def test_response_error_flags_a_diverging_model() -> None:
     u, y, _ = simulate(MODELS["shoulder"], seed=1)
     lens = np.array([u.size], dtype=np.int64)
     _, status = K.response_error(y, u, lens, np.array([-1.5]), np.array([1.0]), 4, BASIS_RANK_TOL,
-                                   np.zeros(0))
+                                 np.zeros(0))
     assert status == 1
     unstable = TransferFunction((-1.5,), (1.0,), 4)
     res = sriv_module._stats(unstable, sriv_module.as_experiments(u, y), np.eye(2))

@@ -33,7 +33,8 @@ deactivated and the recording finalised first).
 
 Arguments: ``--samples N``, ``--seed S``, ``--out DIR`` (default ``runs/identify_<UTC>``),
 ``--models-out FILE``, ``--plant physics|table2``, ``--bridge-seed S``, ``--center DEG x4``,
-``--lookahead S``, ``--margin DEG``, ``--gravity-offset auto|on|off``, ``--gravity-model auto|on|off``, ``--fit-from auto|band|start``,
+``--lookahead S``, ``--margin DEG``, ``--gravity-offset auto|on|off``, ``--gravity-model auto|on|off``,
+``--fit-from auto|band|start``,
 ``--no-record``, ``--no-fit``, ``--sdp``, ``--wait-timeout S``,
 ``--joint-state-timeout S``. ROS arguments after ``--ros-args`` are passed to rclpy.
 """
@@ -126,12 +127,12 @@ def argument_parser() -> argparse.ArgumentParser:
                     help="add the FE model's gravity-holding input at the band centre to every joint's "
                     "PRBS (auto: on, except for --plant table2, whose models have no gravity)")
     ap.add_argument("--gravity-model", choices=("auto", "on", "off"), default="auto",
-                    help="fit the state-dependent input offset u_g(q) for the joints that get a gravity offset "
-                    "(auto: when the gravity offset is on)")
+                    help="fit the state-dependent input offset u_g(q) for the joints that get a gravity "
+                    "offset (auto: when the gravity offset is on)")
     ap.add_argument("--fit-from", choices=("auto", "band", "start"), default="auto",
-                    help="fit from where every joint entered its band (band) or from the first sample (start); "
-                    "auto: band when the gravity offset is on, else start (Table 2's deviations are from the "
-                    "release angle)")
+                    help="fit from where every joint entered its band (band) or from the first sample "
+                    "(start); auto: band when the gravity offset is on, else start (Table 2's deviations are "
+                    "from the release angle)")
     ap.add_argument("--no-record", action="store_true", help="do not start the recorder (and do not fit)")
     ap.add_argument("--no-fit", action="store_true", help="do not run dbm_identify afterwards")
     ap.add_argument("--sdp", action="store_true", help="also fit SDP models (dbm_identify --sdp)")
@@ -165,14 +166,14 @@ def build_config(argv: Sequence[str], now: _dt.datetime | None = None) -> tuple[
     exp.validated(arm)
     gravity = ns.gravity_offset == "on" or (ns.gravity_offset == "auto" and ns.plant != "table2")
     gravity_joints: tuple[str, ...] = ()
-    fit_from_band: bool = True
     if gravity:
         offsets = [float(v) for v in gravity_offsets(exp, arm)]
         exp = exp.with_offsets(offsets)
         if ns.gravity_model != "off":
             gravity_joints = tuple(j for j, o in zip(JOINT_NAMES, offsets) if abs(o) > GRAVITY_MIN_U)
     elif ns.gravity_model == "on":
-        gravity_joints = tuple(j for j, o in zip(JOINT_NAMES, gravity_offsets(exp, arm)) if abs(o) > GRAVITY_MIN_U)
+        gravity_joints = tuple(j for j, o in zip(JOINT_NAMES, gravity_offsets(exp, arm))
+                               if abs(o) > GRAVITY_MIN_U)
     for name in ("wait_timeout", "joint_state_timeout"):
         v = float(getattr(ns, name))
         if not (math.isfinite(v) and v > 0):
@@ -525,7 +526,7 @@ def run_fit(csv: Path, models_out: Path, figure: Path, dt: float, sdp: bool,
 
 
 def model_warnings(models_file: Path) -> list[str]:
-    """The sanity flags ``dbm_identify`` wrote into the models file (empty when it cannot be read)."""
+    """Return the sanity flags ``dbm_identify`` wrote into the models file (empty if unreadable)."""
     from arm_dbm_model.models_io import ModelFileError, load_models
 
     try:
@@ -552,7 +553,8 @@ def write_report(out: Path, info: dict[str, Any], fit_text: str) -> Path:
               f"* bag: `{info.get('bag', '')}`; data: `{info.get('data_csv', '')}` (u = applied input of "
               "sample k, the effort of the next /joint_states; y = angle in degrees)",
               f"* fit from sample {info.get('fit_start', 0)} (the transient from the release pose into the "
-              f"bands left out); gravity-aware joints (u_g(q)): {', '.join(info.get('gravity_joints', [])) or 'none'}",
+              "bands left out); gravity-aware joints (u_g(q)): "
+              f"{', '.join(info.get('gravity_joints', [])) or 'none'}",
               f"* models: `{info.get('models', '')}`", ""]
     lines += ["| joint | levels (u) | clock | offset (u) | band (deg) | θ range (deg) | u range | guarded |",
               "|---|---|---:|---:|---|---|---|---:|"]

@@ -155,7 +155,7 @@ def test_nan_measurement_is_rejected() -> None:
 
 
 def _physics_record(seed: int = 5) -> tuple[PrbsExperiment, np.ndarray, np.ndarray]:
-    """The default identification experiment on the physics plant, ROS-free: (exp, u, measured deg)."""
+    """Run the default identification experiment on the physics plant, ROS-free: (exp, u, deg)."""
     sim = PhysicsSim(ARM, START, seed=seed)
     cfg = ExperimentConfig(n_samples=2000, seed=1)
     cfg = cfg.with_offsets(list(gravity_offsets(cfg, ARM)))
@@ -179,9 +179,11 @@ def test_fit_start_leaves_out_the_release_transient() -> None:
 
 
 def test_physics_identification_gives_models_that_hold_and_do_not_saturate(tmp_path) -> None:
-    """End to end without ROS: the experiment on the physics plant, dbm_identify with the operating
-    point and u_g(q), then the DBM feedforward of the paper's move (issue 13: the elbow's DBM sat at
-    +100 for 99 % of the move)."""
+    """Identify on the physics plant end to end without ROS; the paper's move does not saturate.
+
+    The experiment, dbm_identify with the operating point and u_g(q), then the DBM feedforward of
+    the paper's move (issue 13: the elbow's DBM sat at +100 for 99 % of the move).
+    """
     from arm_dbm_model.feedforward import feedforward_sequence
     from arm_dbm_model.identify_cli import main as dbm_identify
     from arm_dbm_model.models_io import load_models
