@@ -224,3 +224,31 @@ def test_warm_up_compiles_every_kernel_sriv_uses() -> None:
     for fn in (K.fit, K.iterate, K.statistics, K.response_error, K.prefilter, K.gram, K.all_finite,
                K.is_constant):
         assert fn.signatures, fn  # compiled (or loaded from the cache) for the types sriv passes
+
+
+def test_offsets_and_exogenous_regressors_equal_the_reference(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Two experiments with their own offsets and a shared exogenous regressor (as u_g's cos q).
+    true = MODELS["wrist"]
+    u1, y1, _ = simulate(true, seed=1)
+    u2, y2, _ = simulate(true, seed=2)
+    exo = [np.cos(np.radians(y1))[None, :], np.cos(np.radians(y2))[None, :]]
+    args = ([u1, u2], [y1 + 3.0, y2 - 7.0])
+    fast = sriv(*args, true.structure, exo=exo)
+    ref = sriv_reference(*args, true.structure, exo=exo)
+    np.testing.assert_allclose(fast.model.theta, ref.model.theta, rtol=1e-6)
+    np.testing.assert_allclose(fast.offset, ref.offset, rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(fast.exo_coef, ref.exo_coef, rtol=1e-5, atol=1e-9)
+    assert fast.sigma2 == pytest.approx(ref.sigma2, rel=1e-6) and len(fast.exo_se) == 1
+    # the numpy statistics with the exogenous term equal the kernel's
+    exps, _ = sriv_module.to_form(sriv_module.as_experiments(*args), "deviation")
+    X = sriv_module.exo_matrix(exps, True, exo)
+    w = np.array(list(fast.offset) + list(fast.exo_coef)) @ X
+    s2 = sriv_module._stats(fast.model, exps, np.eye(true.n + true.m), compiled=False, w=w)[0]
+    assert s2 == pytest.approx(fast.sigma2, rel=1e-9)
+    monkeypatch.setattr(sriv_module, "_kernel_module", False)
+    plain = sriv(*args, true.structure, exo=exo)
+    np.testing.assert_array_equal(plain.model.theta, ref.model.theta)
+    with pytest.raises(sriv_module.DataError, match="exo: experiment 1 needs shape"):
+        sriv(*args, true.structure, exo=[exo[0], exo[1][:, :10]])
+    with pytest.raises(sriv_module.DataError, match="one regressor block per experiment"):
+        sriv(*args, true.structure, exo=exo[:1])
