@@ -178,3 +178,39 @@ def test_step_speed_against_eq19() -> None:
     assert not flags and info["speed_ratio"] == pytest.approx(0.8, rel=1e-3)
     flags, info = sanity_flags("elbow", TRUE, expected_speed=want * 2.9)  # issue 13's elbow: 2.9x low
     assert len(flags) == 1 and "eq. 19" in flags[0] and "-66 %" in flags[0]
+
+
+def test_planner_and_offline_sequence_add_the_operating_input(tmp_path) -> None:
+    from arm_dbm_model.feedforward import FeedforwardPlanner, feedforward_sequence
+    from arm_dbm_model.tf import ModelError
+
+    stats = {"y0": [Q0], "u0": [U0], "u_g_terms": TERMS}
+    wrist = TransferFunction((-1.5, 0.5), (0.05,), 1)
+    ms = ModelSet({"elbow": JointModels(linear=TRUE, linear_stats=stats),
+                   "wrist": JointModels(linear=wrist, linear_stats={"y0": [0.0]})}, 0.04)
+    path = tmp_path / "m.yaml"
+    save_models(ms, path)
+    ms = load_models(path)
+    planner = FeedforwardPlanner(ms, "linear", ("elbow", "wrist"))
+    start = np.array([Q0, 10.0])
+    hold = planner.hold_input(start)  # no plan: the holding inputs (Table 2-like wrist: 0)
+    assert hold[0] == pytest.approx(float(u_op(Q0))) and hold[1] == 0.0
+    N = 81
+    s = np.linspace(0.0, 1.0, N)
+    plan = np.stack([Q0 + 60.0 * (10 * s**3 - 15 * s**4 + 6 * s**5), np.full(N, 10.0)], axis=1)
+    table = planner.set_plan(("elbow", "wrist"), 0.04 * np.arange(N), np.radians(plan))
+    assert table.u[0, 0] == pytest.approx(float(u_op(Q0)))
+    assert table.u[-1, 0] == pytest.approx(float(u_op(plan[-1, 0])), abs=1e-6)
+    u_seq, _ = feedforward_sequence(plan, path, 0.04, joints=("elbow", "wrist"))
+    np.testing.assert_allclose(u_seq[:N, 0], table.u[:N, 0], atol=1e-9)
+    # u_g of a joint needs its angles among the planner's joints
+    bad = ModelSet({"elbow": JointModels(linear=TRUE, linear_stats={**stats, "u_g_terms": (
+        GravityTerm("cos", "wrist", 1.0),)}), "wrist": JointModels(linear=wrist)}, 0.04)
+    with pytest.raises(ModelError, match="u_g needs the angles of"):
+        FeedforwardPlanner(bad, "linear", ("elbow",))
+    with pytest.raises(ModelError, match="u_g needs the angles of"):
+        save_models(bad, tmp_path / "b.yaml")
+        feedforward_sequence(plan[:, :1], tmp_path / "b.yaml", 0.04, joints=("elbow",))
+    # an operating input at the limit leaves nothing for the move
+    with pytest.raises(ModelError, match="reaches ±100"):
+        invert_joint(TRUE, plan[:, 0], "deviation", offset=np.full(N, 100.0))
