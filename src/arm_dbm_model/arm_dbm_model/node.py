@@ -55,6 +55,9 @@ class DbmFeedforwardNode(Node):
         models = load_models(path)
         self.planner = FeedforwardPlanner(models, kind, position_tol_deg=tol)
         self.get_logger().info(f"models {path} ({kind}), joints {list(self.planner.joints)}")
+        for j in self.planner.joints:  # the identification's sanity flags: never used silently
+            for flag in models.joints[j].linear_stats.get("flags", []) if kind == "linear" else []:
+                self.get_logger().warning(f"model of {j!r} flagged by its identification: {flag}")
         self.pub = self.create_publisher(JointState, DBM_FEEDFORWARD, control_qos())
         self.create_subscription(JointTrajectory, PLANNED_TRAJECTORY, self.on_plan, latched_qos())
         self.create_subscription(JointTrajectory, REFERENCE, self.on_reference, control_qos())

@@ -120,3 +120,26 @@ def test_node_bad_parameters(
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 2
     assert "error: dbm_feedforward:" in out and match in out
+
+
+def test_node_warns_about_flagged_models(
+    ros2_exe: Callable[[str, str], str], ros_process: Callable[..., Any], tmp_path: Any
+) -> None:
+    import signal
+    import time
+
+    from arm_dbm_model.models_io import JointModels, ModelSet, save_models
+    from arm_dbm_model.opinput import sanity_flags
+    from arm_dbm_model.tf import TransferFunction
+
+    r = 1.00083  # issue 13's shoulder: complex poles outside the unit circle
+    shoulder = TransferFunction((-2 * r * 0.99875, r * r), (0.01, 0.01), 1)
+    flags, _ = sanity_flags("shoulder", shoulder)
+    path = tmp_path / "flagged.yaml"
+    save_models(ModelSet({"shoulder": JointModels(linear=shoulder, linear_stats={"flags": flags})}), path)
+    proc = ros_process([ros2_exe("arm_dbm_model", "dbm_feedforward"), "--ros-args",
+                        "-p", f"models_file:={path}"])
+    time.sleep(4.0)
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=30)
+    assert "model of 'shoulder' flagged by its identification" in out and "complex pole" in out
