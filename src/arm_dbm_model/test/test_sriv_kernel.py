@@ -143,7 +143,7 @@ def test_response_error_equals_simulate_data(joint: str) -> None:
     lens = np.array([r[0].size for r in recs], dtype=np.int64)
     r, status = K.response_error(
         np.concatenate([r[1] for r in recs]), np.concatenate([r[0] for r in recs]), lens,
-        np.array(true.a), np.array(true.b), true.delay, BASIS_RANK_TOL,
+        np.array(true.a), np.array(true.b), true.delay, BASIS_RANK_TOL, np.zeros(0),
     )
     assert status == 0
     want = np.concatenate([(yy - true.simulate_data(uu, yy))[true.start:] for uu, yy in recs])
@@ -153,7 +153,8 @@ def test_response_error_equals_simulate_data(joint: str) -> None:
 def test_response_error_flags_a_diverging_model() -> None:
     u, y, _ = simulate(MODELS["shoulder"], seed=1)
     lens = np.array([u.size], dtype=np.int64)
-    _, status = K.response_error(y, u, lens, np.array([-1.5]), np.array([1.0]), 4, BASIS_RANK_TOL)
+    _, status = K.response_error(y, u, lens, np.array([-1.5]), np.array([1.0]), 4, BASIS_RANK_TOL,
+                                 np.zeros(0))
     assert status == 1
     unstable = TransferFunction((-1.5,), (1.0,), 4)
     res = sriv_module._stats(unstable, sriv_module.as_experiments(u, y), np.eye(2))
@@ -196,7 +197,8 @@ def test_singular_system_falls_back_to_the_reference() -> None:
     u = np.zeros(N)
     u[0] = 50.0
     y = np.cumsum(RNG.standard_normal(N)) * 0.1
-    *_, ok = K.iterate(y, u, np.array([N], dtype=np.int64), 1, 1, 4, 1, 0.999, 1e-7, 30)
+    *_, ok = K.iterate(y, u, np.array([N], dtype=np.int64), 1, 1, 4, 1, 0.999, 1e-7, 30,
+                          np.zeros((0, N)))
     assert not ok
     fast = sriv(u, y, (1, 1, 4), form="absolute")
     ref = sriv_reference(u, y, (1, 1, 4), form="absolute")
@@ -209,7 +211,7 @@ def test_dependent_free_responses_use_numpy_statistics() -> None:
     u, y, _ = simulate(MODELS["wrist"], seed=2)
     mdl = TransferFunction((0.0, 0.0), (0.5,), 1)
     _, status = K.response_error(y, u, np.array([u.size], dtype=np.int64), np.zeros(2), np.array([0.5]), 1,
-                                 BASIS_RANK_TOL)
+                                 BASIS_RANK_TOL, np.zeros(0))
     assert status == 2
     exps = sriv_module.as_experiments(u, y)
     sigma2 = sriv_module._stats(mdl, exps, np.eye(3))[0]
@@ -222,3 +224,31 @@ def test_warm_up_compiles_every_kernel_sriv_uses() -> None:
     for fn in (K.fit, K.iterate, K.statistics, K.response_error, K.prefilter, K.gram, K.all_finite,
                K.is_constant):
         assert fn.signatures, fn  # compiled (or loaded from the cache) for the types sriv passes
+
+
+def test_offsets_and_exogenous_regressors_equal_the_reference(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Two experiments with their own offsets and a shared exogenous regressor (as u_g's cos q).
+    true = MODELS["wrist"]
+    u1, y1, _ = simulate(true, seed=1)
+    u2, y2, _ = simulate(true, seed=2)
+    exo = [np.cos(np.radians(y1))[None, :], np.cos(np.radians(y2))[None, :]]
+    args = ([u1, u2], [y1 + 3.0, y2 - 7.0])
+    fast = sriv(*args, true.structure, exo=exo)
+    ref = sriv_reference(*args, true.structure, exo=exo)
+    np.testing.assert_allclose(fast.model.theta, ref.model.theta, rtol=1e-6)
+    np.testing.assert_allclose(fast.offset, ref.offset, rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(fast.exo_coef, ref.exo_coef, rtol=1e-5, atol=1e-9)
+    assert fast.sigma2 == pytest.approx(ref.sigma2, rel=1e-6) and len(fast.exo_se) == 1
+    # the numpy statistics with the exogenous term equal the kernel's
+    exps, _ = sriv_module.to_form(sriv_module.as_experiments(*args), "deviation")
+    X = sriv_module.exo_matrix(exps, True, exo)
+    w = np.array(list(fast.offset) + list(fast.exo_coef)) @ X
+    s2 = sriv_module._stats(fast.model, exps, np.eye(true.n + true.m), compiled=False, w=w)[0]
+    assert s2 == pytest.approx(fast.sigma2, rel=1e-9)
+    monkeypatch.setattr(sriv_module, "_kernel_module", False)
+    plain = sriv(*args, true.structure, exo=exo)
+    np.testing.assert_array_equal(plain.model.theta, ref.model.theta)
+    with pytest.raises(sriv_module.DataError, match="exo: experiment 1 needs shape"):
+        sriv(*args, true.structure, exo=[exo[0], exo[1][:, :10]])
+    with pytest.raises(sriv_module.DataError, match="one regressor block per experiment"):
+        sriv(*args, true.structure, exo=exo[:1])
