@@ -162,7 +162,12 @@ def test_node_warns_about_flagged_models(
     shoulder = TransferFunction((-2 * r * 0.99875, r * r), (0.01, 0.01), 1)
     flags, _ = sanity_flags("shoulder", shoulder)
     path = tmp_path / "flagged.yaml"
-    save_models(ModelSet({"shoulder": JointModels(linear=shoulder, linear_stats={"flags": flags})}), path)
+    from arm_dbm_model.models_io import load_models
+
+    table2 = load_models()  # the node needs all four joints: Table 2's, with a flagged shoulder
+    joints = {j: JointModels(linear=m.linear) for j, m in table2.joints.items()}
+    joints["shoulder"] = JointModels(linear=shoulder, linear_stats={"flags": flags})
+    save_models(ModelSet(joints), path)
     proc = ros_process([ros2_exe("arm_dbm_model", "dbm_feedforward"), "--ros-args",
                         "-p", f"models_file:={path}"])
     time.sleep(4.0)
