@@ -10,7 +10,8 @@
 #   bags/identify_physics     identify on the physics sim (2000 samples, lockstep; fit from where every
 #                             joint entered its band, input operating point u0 and the gravity term u_g(q)
 #                             for shoulder, elbow, wrist: docs/DBM.md); its models file is copied to
-#                             src/arm_supervisor/config/physics_models.yaml
+#                             src/arm_supervisor/config/physics_models.yaml; the same on the nominal
+#                             rig gives src/arm_supervisor/config/physics_models_nominal.yaml
 #   bags/paper_move_physics   the paper's move through the whole graph on the physics sim + report
 #   bags/paper_move_table2    the same on the table2 plant (Table 2's models as the arm) + report
 #
@@ -27,11 +28,20 @@ if [ "${1:-}" != "--moves-only" ]; then
   # shellcheck disable=SC2086  # IDENTIFY_ARGS is a list of words
   tools/in_netns.sh "$bin/identify" --plant physics --out bags/identify_physics ${IDENTIFY_ARGS:-}
   cp bags/identify_physics/models.yaml src/arm_supervisor/config/physics_models.yaml
+  # The nominal rig's models (graph --rig nominal uses them): the same experiment on the arm as drawn;
+  # only its models file is kept.
+  nominal=$(mktemp -d)
+  # shellcheck disable=SC2086  # IDENTIFY_ARGS is a list of words
+  tools/in_netns.sh "$bin/identify" --plant physics --rig nominal --out "$nominal/identify" ${IDENTIFY_ARGS:-}
+  cp "$nominal/identify/models.yaml" src/arm_supervisor/config/physics_models_nominal.yaml
+  rm -rf "$nominal"
   make build >/dev/null   # install the new physics_models.yaml where the graph looks for it
-  if grep -q "flags:" src/arm_supervisor/config/physics_models.yaml; then
-    echo "make_bags: the identified models carry sanity flags (see bags/identify_physics/report.md):" >&2
-    grep -A3 "flags:" src/arm_supervisor/config/physics_models.yaml >&2
-  fi
+  for f in src/arm_supervisor/config/physics_models.yaml src/arm_supervisor/config/physics_models_nominal.yaml; do
+    if grep -q "flags:" "$f"; then
+      echo "make_bags: the identified models in $f carry sanity flags (see its identification report):" >&2
+      grep -A3 "flags:" "$f" >&2
+    fi
+  done
 fi
 if [ "${1:-}" = "--identify-only" ]; then
   rm -rf bags/identify_physics/logs
