@@ -295,7 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="deviation form without the offset nuisance parameter (no input operating point u0)")
     ap.add_argument("--gravity", default="", metavar="JOINTS",
                     help="comma-separated joints that get the state-dependent input offset u_g(q) (cos/sin "
-                    "of the joint's own and, in motor coordinates, the distal motors' angles; default none)")
+                    "of the joint's own angle; default none)")
     ap.add_argument("--skip", type=int, default=0, metavar="N",
                     help="leave out the first N samples (the transient from the release pose)")
     ap.add_argument("--arm-file", default="",

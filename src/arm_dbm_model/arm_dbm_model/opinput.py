@@ -10,8 +10,8 @@ that holds the joint at y0 against a constant load; for an integrator, the input
 and u_g a state-dependent input offset, the gravity-holding input as a function of the motors'
 absolute angles (the SDP family of eq. 16-17 with a state-dependent input term: physically
 u_g(q) = tau_g(q) / gain with tau_g the gravity torque on the motor and gain = (K_m/R) r of
-eq. 19, which for a serial arm in motor coordinates is a sum of cos/sin of the joint's own and the
-distal motor angles). The identification estimates ``c = -B(1) u0`` as an offset nuisance
+eq. 19, which for a serial arm in motor coordinates is cos/sin of the joint's own absolute angle
+alone: see :func:`gravity_angles`). The identification estimates ``c = -B(1) u0`` as an offset nuisance
 parameter of SRIV and ``c_r = -B(1) g_r`` with the regressors ``f_r(q_{k-d})`` (the exogenous
 regressors of :func:`arm_dbm_model.sriv.sriv`; B(1) times the value at the lag d, which for the
 slowly changing gravity term is the sum over the m lags of B to within its change over m
@@ -134,16 +134,19 @@ def operating_input(
 
 
 def gravity_angles(joint: str, joints: Sequence[str], coordinates: str) -> list[str]:
-    """Angles u_g of ``joint`` depends on: its own and, in motor coordinates, the distal motors'.
+    """Angles u_g of ``joint`` depends on: the joint's own angle.
 
-    In motor coordinates q_j is the absolute angle of link j, and the gravity torque on motor j of
-    a serial arm is a sum of cos/sin of q_j and of every q_i further out (the links it carries);
-    in joint (DH) coordinates only the joint's own angle is used.
+    In motor coordinates q_j is the absolute angle of link j, and the gravity torque conjugate to
+    q_j is g cos(q_j) times the first moment about joint j of everything it carries (link j's mass
+    at its COM plus every distal mass at the link's length: the potential of a serial arm in
+    absolute angles is a sum of terms each in one q_i), so cos and sin of q_j alone carry it (the
+    sin term takes a COM off the link's line). The distal angles do not enter; fitting them anyway
+    makes the regressors nearly collinear over an experiment's narrow bands. In joint (DH)
+    coordinates the exact term would need the absolute angles of the distal links; the joint's own
+    angle is used as an approximation (motor coordinates are the default for the physics plant).
     """
-    if coordinates != "motor":
-        return [joint]
-    i = list(joints).index(joint)
-    return list(joints[i:])
+    del joints, coordinates  # the same rule in both coordinates (see above)
+    return [joint]
 
 
 def gravity_regressors(
