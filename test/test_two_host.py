@@ -21,7 +21,6 @@ Root only (network namespaces); skipped unless ``ARMLAB_IN_NETNS=1`` and uid 0.
 
 from __future__ import annotations
 
-import argparse
 import io
 import json
 import os
@@ -124,16 +123,9 @@ def test_bridge_on_host_b_rest_of_graph_on_host_a_makes_the_move(host_b: int, tm
     prof_a, prof_b = host_profiles(tmp_path)
     env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(prof_a)
     out = tmp_path / "run"
-    ns = argparse.Namespace(
-        plant="physics",
-        feedforward="none",
-        timing="lockstep",
-        models=None,
-        seed=None,
-        no_compare=True,
-        wait_timeout=60.0,
-        out=str(out),
-    )
+    # the graph's own parser, so every option the graph has gets its default
+    ns = graph.argument_parser().parse_args(["--plant", "physics", "--timing", "lockstep", "--no-compare",
+                                             "--out", str(out)])
     specs, _info = graph.build_specs(ns, [], out, env)
     placed = []
     for spec in specs:

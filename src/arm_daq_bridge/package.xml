@@ -22,6 +22,8 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>pinocchio</test_depend>
+  <test_depend>arm_fem_model</test_depend>
+  <test_depend>trajectory_msgs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
