@@ -19,9 +19,18 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from .interfaces import TOPIC_TYPES, ns_to_stamp, stamp_to_ns
 
 
+#: History depth of the control topics, in samples. A reliable keep-last writer keeps this many
+#: samples for a reader that has not acknowledged them (a stalled recorder, a model node that fell
+#: behind); older ones are gone. 100 samples are 4 s at the paper's 25 Hz and still 1 s at 100 Hz in
+#: real time; the lockstep sim runs faster than real time (about 150 samples per wall second here),
+#: so there it covers about 0.7 s of wall time. A stall longer than that loses samples, and the
+#: graph's bag check (arm_supervisor.bagcheck) says so. (It was 10: 0.4 s at 25 Hz.)
+CONTROL_DEPTH = 100
+
+
 def control_qos() -> QoSProfile:
-    """Control topics: reliable, keep_last 10, volatile (DESIGN.md section 2)."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+    """Control topics: reliable, keep_last :data:`CONTROL_DEPTH`, volatile (DESIGN.md section 2)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=CONTROL_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 

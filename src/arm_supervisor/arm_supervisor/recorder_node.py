@@ -20,9 +20,17 @@ Parameters (``--ros-args -p name:=value``):
 * ``queue_depth`` (int, default 1000): subscription history depth, so bursts are not dropped.
 
 The bag is finalised (summary, footer, metadata.yaml) on SIGINT and SIGTERM, after taking what
-the middleware still queued for the recorder (:func:`drain`, at most 3 s). The node prints
-``recording to DIR`` when it starts and ``bag written: DIR`` with the counts when it ends.
-Exit status: 0 after a clean finalisation, 2 for bad parameters (e.g. an existing output).
+the middleware still queued for the recorder (:func:`drain`, at most 3 s). The signal handler only
+sets a flag (:class:`StopFlag`); the executor stops between two callbacks, never inside the writer.
+After closing, the bag is read back: the messages stored in the MCAP file and the counts of
+metadata.yaml must equal what was written, per topic. The recorder's timers (discovery, periodic
+flush) run on the steady clock, so a wall-clock step does not stall them.
+
+The node prints ``recording to DIR`` when it starts and ``bag written: DIR`` with the counts when it
+ends. Exit status: 0 after a clean finalisation with every written message stored; 1 when
+recording or finalising failed (e.g. a full disk) or the bag does not hold every message written
+(``error: finalising the bag: DIR: the bag holds N messages but M were written ...``); 2 for bad
+parameters (e.g. an existing output).
 """
 
 from __future__ import annotations
@@ -36,13 +44,21 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from arm_description.interfaces import TOPIC_TYPES
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
 
+from arm_description.interfaces import TOPIC_TYPES
+from arm_description.ros_common import qos_for
+
+from .bagcheck import stored_problem
 from .bagio import BagError, BagWriter, QosProfile, message_definition
 
 IGNORED_BY_ALL = ("/rosout", "/parameter_events")
 BATCH_TAKE = 100  # messages taken from one subscription per callback when it has a backlog
 DRAIN_LIMIT = 3.0  # s spent at most taking queued messages after SIGINT/SIGTERM
+SPIN_SLICE = 0.1  # s the executor waits at most before the stop flag is looked at again
 
 _HISTORY = {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"}
 _RELIABILITY = {0: "system_default", 1: "reliable", 2: "best_effort", 3: "unknown", 4: "best_available"}
@@ -118,142 +134,150 @@ def default_output(root: str | Path = "runs") -> Path:
     return Path(root) / time.strftime("%Y%m%dT%H%M%SZ", time.gmtime()) / "bag"
 
 
-def _make_node_class() -> type:
-    from rclpy.exceptions import ParameterUninitializedException
-    from rclpy.node import Node
-    from rclpy.parameter import Parameter
+class Recorder(Node):  # type: ignore[misc]
+    """Raw subscriptions -> BagWriter."""
 
-    from arm_description.ros_common import qos_for
+    def __init__(self, output: str | None = None, topics: Sequence[str] | None = None,
+                 record_all: bool | None = None, **kw: Any) -> None:
+        kw.setdefault("start_parameter_services", False)  # fewer entities per executor wait
+        super().__init__("recorder", **kw)
+        self.declare_parameter("output", "")
+        self.declare_parameter("topics", Parameter.Type.STRING_ARRAY)
+        self.declare_parameter("all", False)
+        self.declare_parameter("flush_interval", 0.5)
+        self.declare_parameter("queue_depth", 1000)
+        out = output or str(self.get_parameter("output").value or "") or str(default_output())
+        try:
+            wanted = topics if topics is not None else self.get_parameter("topics").value
+        except ParameterUninitializedException:
+            wanted = None
+        self.record_all = bool(self.get_parameter("all").value if record_all is None else record_all)
+        flush = float(self.get_parameter("flush_interval").value)
+        self.depth = int(self.get_parameter("queue_depth").value)
+        if self.depth < 1:
+            raise BagError(f"parameter queue_depth={self.depth}: must be >= 1")
+        self.wanted: list[str] = list(wanted) if wanted else list(TOPIC_TYPES)
+        for t in self.wanted:
+            if not t.startswith("/"):
+                raise BagError(f"parameter topics: {t!r} is not an absolute topic name")
+        self.writer = BagWriter(out, flush_interval=flush)
+        self.output = self.writer.path
+        self._qos_for = qos_for
+        self.subscribed: dict[str, str] = {}
+        self.last_receive_ns = 0
+        self.batch_take = True
+        self.dropped_types: set[str] = set()
+        for topic in self.wanted:
+            if topic in TOPIC_TYPES:
+                self._subscribe(topic, TOPIC_TYPES[topic][0])
+        self._discover()
+        # The recorder's own timers run on the steady clock: a wall-clock step (or a simulated
+        # /clock) must not stall discovery or the periodic flush.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.5, self._discover, clock=steady)
+        self.create_timer(max(0.05, flush / 2.0), self.writer.maybe_flush, clock=steady)
+        print(f"recording to {self.output}", flush=True)
+        self.get_logger().info(f"recording {len(self.wanted)} topics"
+                               f"{' (and all others)' if self.record_all else ''} to {self.output}")
 
-    class Recorder(Node):  # type: ignore[misc]
-        """Raw subscriptions -> BagWriter."""
+    def _subscribe(self, topic: str, msgtype: str, qos: Any = None) -> None:
+        try:
+            cls = message_class(msgtype)
+        except BagError as exc:
+            if topic not in self.dropped_types:
+                self.get_logger().warning(f"not recording {topic}: {exc}")
+                self.dropped_types.add(topic)
+            return
+        if qos is None:
+            qos = self._qos_for(topic)
+            qos.depth = max(qos.depth, self.depth)
+        holder: list[Any] = []
+        callback: Any = self._callback(topic, msgtype, holder)  # (bytes, MessageInfo) callback
+        holder.append(self.create_subscription(cls, topic, callback, qos, raw=True))
+        self.subscribed[topic] = msgtype
 
-        def __init__(self, output: str | None = None, topics: Sequence[str] | None = None,
-                     record_all: bool | None = None, **kw: Any) -> None:
-            kw.setdefault("start_parameter_services", False)  # fewer entities per executor wait
-            super().__init__("recorder", **kw)
-            self.declare_parameter("output", "")
-            self.declare_parameter("topics", Parameter.Type.STRING_ARRAY)
-            self.declare_parameter("all", False)
-            self.declare_parameter("flush_interval", 0.5)
-            self.declare_parameter("queue_depth", 1000)
-            out = output or str(self.get_parameter("output").value or "") or str(default_output())
-            try:
-                wanted = topics if topics is not None else self.get_parameter("topics").value
-            except ParameterUninitializedException:
-                wanted = None
-            self.record_all = bool(self.get_parameter("all").value if record_all is None else record_all)
-            flush = float(self.get_parameter("flush_interval").value)
-            self.depth = int(self.get_parameter("queue_depth").value)
-            if self.depth < 1:
-                raise BagError(f"parameter queue_depth={self.depth}: must be >= 1")
-            self.wanted: list[str] = list(wanted) if wanted else list(TOPIC_TYPES)
-            for t in self.wanted:
-                if not t.startswith("/"):
-                    raise BagError(f"parameter topics: {t!r} is not an absolute topic name")
-            self.writer = BagWriter(out, flush_interval=flush)
-            self.output = self.writer.path
-            self._qos_for = qos_for
-            self.subscribed: dict[str, str] = {}
-            self.last_receive_ns = 0
-            self.batch_take = True
-            self.dropped_types: set[str] = set()
-            for topic in self.wanted:
-                if topic in TOPIC_TYPES:
-                    self._subscribe(topic, TOPIC_TYPES[topic][0])
-            self._discover()
-            self.create_timer(0.5, self._discover)
-            self.create_timer(max(0.05, flush / 2.0), self.writer.maybe_flush)
-            print(f"recording to {self.output}", flush=True)
-            self.get_logger().info(f"recording {len(self.wanted)} topics"
-                                   f"{' (and all others)' if self.record_all else ''} to {self.output}")
+    def _discover(self) -> None:
+        """Subscribe to wanted (or, with all:=true, any) topics that have appeared."""
+        for name, types in self.get_topic_names_and_types():
+            if name in self.subscribed or name in self.dropped_types:
+                continue
+            if not (name in self.wanted or (self.record_all and name not in IGNORED_BY_ALL)):
+                continue
+            if len(types) != 1:
+                self.get_logger().warning(f"not recording {name}: several types {types}")
+                self.dropped_types.add(name)
+                continue
+            infos = self.get_publishers_info_by_topic(name)
+            if not infos:
+                continue
+            self._subscribe(name, types[0], qos_for_offers(infos, self.depth))
 
-        def _subscribe(self, topic: str, msgtype: str, qos: Any = None) -> None:
-            try:
-                cls = message_class(msgtype)
-            except BagError as exc:
-                if topic not in self.dropped_types:
-                    self.get_logger().warning(f"not recording {topic}: {exc}")
-                    self.dropped_types.add(topic)
+    def _callback(self, topic: str, msgtype: str, holder: list[Any]) -> Callable[[bytes, Any], None]:
+        def record(data: bytes, info: Any) -> None:
+            log = int(info.get("received_timestamp") or 0) or time.time_ns()
+            pub = int(info.get("source_timestamp") or 0) or log
+            self.last_receive_ns = log
+            if not self.writer.has_topic(topic):
+                self._add_topic(topic, msgtype)
+            self.writer.write(topic, log, data, pub)
+
+        def cb(data: bytes, info: Any) -> None:
+            record(data, info)
+            # Take what else is queued on this subscription now: one executor wait per batch
+            # instead of per message, so a recorder that fell behind catches up.
+            if not (holder and self.batch_take):
                 return
-            if qos is None:
-                qos = self._qos_for(topic)
-                qos.depth = max(qos.depth, self.depth)
-            holder: list[Any] = []
-            callback: Any = self._callback(topic, msgtype, holder)  # (bytes, MessageInfo) callback
-            holder.append(self.create_subscription(cls, topic, callback, qos, raw=True))
-            self.subscribed[topic] = msgtype
-
-        def _discover(self) -> None:
-            """Subscribe to wanted (or, with all:=true, any) topics that have appeared."""
-            for name, types in self.get_topic_names_and_types():
-                if name in self.subscribed or name in self.dropped_types:
-                    continue
-                if not (name in self.wanted or (self.record_all and name not in IGNORED_BY_ALL)):
-                    continue
-                if len(types) != 1:
-                    self.get_logger().warning(f"not recording {name}: several types {types}")
-                    self.dropped_types.add(name)
-                    continue
-                infos = self.get_publishers_info_by_topic(name)
-                if not infos:
-                    continue
-                self._subscribe(name, types[0], qos_for_offers(infos, self.depth))
-
-        def _callback(self, topic: str, msgtype: str, holder: list[Any]) -> Callable[[bytes, Any], None]:
-            def record(data: bytes, info: Any) -> None:
-                log = int(info.get("received_timestamp") or 0) or time.time_ns()
-                pub = int(info.get("source_timestamp") or 0) or log
-                self.last_receive_ns = log
-                if not self.writer.has_topic(topic):
-                    self._add_topic(topic, msgtype)
-                self.writer.write(topic, log, data, pub)
-
-            def cb(data: bytes, info: Any) -> None:
-                record(data, info)
-                # Take what else is queued on this subscription now: one executor wait per batch
-                # instead of per message, so a recorder that fell behind catches up.
-                if not (holder and self.batch_take):
-                    return
-                sub = holder[0]
-                for _ in range(BATCH_TAKE):
-                    try:
-                        with sub.handle:
-                            taken = sub.handle.take_message(sub.msg_type, True)
-                    except Exception:  # an rclpy without this API: one message per wait
-                        self.batch_take = False
-                        break
-                    if taken is None:
-                        break
-                    record(taken[0], taken[1])
-
-            return cb
-
-        def _add_topic(self, topic: str, msgtype: str) -> None:
-            infos = [i for i in self.get_publishers_info_by_topic(topic) if i.topic_type == msgtype]
-            profiles = [profile_from_qos(i.qos_profile) for i in infos]
-            thash = ""
-            for i in infos:
-                h = str(i.topic_type_hash)
-                if h.startswith("RIHS01_"):
-                    thash = h
+            sub = holder[0]
+            for _ in range(BATCH_TAKE):
+                try:
+                    with sub.handle:
+                        taken = sub.handle.take_message(sub.msg_type, True)
+                except Exception:  # an rclpy without this API: one message per wait
+                    self.batch_take = False
                     break
-            try:
-                msgdef = message_definition(msgtype)
-            except BagError as exc:  # like rosbag2: record anyway, with an empty definition
-                self.get_logger().error(f"{topic}: {exc}; its schema is left empty")
-                msgdef = ("", "")
-            self.writer.add_topic(topic, msgtype, offered_qos_profiles=profiles,
-                                  type_description_hash=thash or None, msgdef=msgdef)
+                if taken is None:
+                    break
+                record(taken[0], taken[1])
 
-        def finish(self) -> Path:
-            """Close the bag and report it."""
-            path = self.writer.close()
-            counts = ", ".join(f"{t.name} {t.message_count}" for t in self.writer.topics())
-            print(f"bag written: {path} ({self.writer.message_count} messages: {counts or 'none'})",
-                  flush=True)
-            return path
+        return cb
 
+    def _add_topic(self, topic: str, msgtype: str) -> None:
+        infos = [i for i in self.get_publishers_info_by_topic(topic) if i.topic_type == msgtype]
+        profiles = [profile_from_qos(i.qos_profile) for i in infos]
+        thash = ""
+        for i in infos:
+            h = str(i.topic_type_hash)
+            if h.startswith("RIHS01_"):
+                thash = h
+                break
+        try:
+            msgdef = message_definition(msgtype)
+        except BagError as exc:  # like rosbag2: record anyway, with an empty definition
+            self.get_logger().error(f"{topic}: {exc}; its schema is left empty")
+            msgdef = ("", "")
+        self.writer.add_topic(topic, msgtype, offered_qos_profiles=profiles,
+                              type_description_hash=thash or None, msgdef=msgdef)
+
+    def finish(self) -> Path:
+        """Close the bag, check that it stores every message written, and report it.
+
+        Raises ``BagError`` when the file does not hold what was written (a lost chunk): the
+        messages found in the file and in metadata.yaml are compared with the writer's per-topic
+        counts (:func:`arm_supervisor.bagcheck.stored_problem`).
+        """
+        path = self.writer.close()
+        written = {t.name: t.message_count for t in self.writer.topics()}
+        problem = stored_problem(path, path / self.writer.file_name, written)
+        if problem:
+            raise BagError(f"{path}: {problem}")
+        counts = ", ".join(f"{t.name} {t.message_count}" for t in self.writer.topics())
+        print(f"bag written: {path} ({self.writer.message_count} messages: {counts or 'none'})",
+              flush=True)
+        return path
+
+
+def _make_node_class() -> type:
+    """Return :class:`Recorder` (kept for callers of the former factory)."""
     return Recorder
 
 
@@ -278,36 +302,79 @@ def drain(executor: Any, node: Any, limit: float = DRAIN_LIMIT) -> tuple[int, fl
             empty += 1 if time.monotonic() - t_spin >= 0.008 else 0
             continue
         empty = 0
-        if time.time_ns() - node.last_receive_ns < 20_000_000:
+        if 0 <= time.time_ns() - node.last_receive_ns < 20_000_000:
             break
     return node.writer.message_count - n0, time.monotonic() - t0
 
 
+class StopFlag:
+    """Set by the SIGINT/SIGTERM handler; the spin loop looks at it between callbacks.
+
+    The handler only records the signal: an exception raised from a signal handler lands wherever
+    the main thread happens to be, e.g. inside the MCAP writer while it finishes a chunk, and that
+    chunk would be lost.
+    """
+
+    def __init__(self) -> None:
+        """No signal yet."""
+        self.signum: int | None = None
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        """Record ``signum`` (the signal handler)."""
+        if self.signum is None:
+            self.signum = signum
+
+    def __bool__(self) -> bool:
+        """Tell whether a stop was requested."""
+        return self.signum is not None
+
+
+def spin_until(executor: Any, stop: StopFlag, slice_s: float = SPIN_SLICE) -> None:
+    """Run callbacks until ``stop`` is set; it is looked at between callbacks, at least every ``slice_s``."""
+    from rclpy.executors import ExternalShutdownException
+
+    with contextlib.suppress(ExternalShutdownException):
+        while not stop:
+            executor.spin_once(timeout_sec=slice_s)
+
+
+def finalise(node: Recorder, executor: Any | None) -> int:
+    """Drain, close and verify the bag; 0, or 1 when finalising failed or the bag lost messages."""
+    if executor is not None:
+        n, dt = drain(executor, node)
+        node.get_logger().info(f"stop requested: took {n} queued messages in {dt:.2f} s")
+    try:
+        node.finish()
+    except (BagError, OSError) as exc:
+        print(f"error: finalising the bag: {exc}", file=sys.stderr, flush=True)
+        return 1
+    return 0
+
+
 def main(args: list[str] | None = None) -> int:
-    """Run the recorder until SIGINT/SIGTERM, then finalise the bag."""
+    """Run the recorder until SIGINT/SIGTERM, then finalise and verify the bag."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     from arm_description.ros_common import ParameterFailure, init_ros, parameter_errors
 
+    stop = StopFlag()
+    old_int = signal.signal(signal.SIGINT, stop)
+    old_term = signal.signal(signal.SIGTERM, stop)
     try:
         init_ros(args, "recorder", signal_handler_options=SignalHandlerOptions.NO)
     except ParameterFailure as exc:
+        signal.signal(signal.SIGINT, old_int)
+        signal.signal(signal.SIGTERM, old_term)
         return exc.report()
-
-    def on_term(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
-
-    old_int = signal.signal(signal.SIGINT, on_term)
-    old_term = signal.signal(signal.SIGTERM, on_term)
     node = None
     executor = None
     code = 0
     try:
         try:
             with parameter_errors("recorder"):
-                node = _make_node_class()()
+                node = Recorder()
         except BagError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
@@ -315,25 +382,13 @@ def main(args: list[str] | None = None) -> int:
             return exc.report()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        with contextlib.suppress(ExternalShutdownException):
-            executor.spin()
-    except KeyboardInterrupt:
-        pass
+        spin_until(executor, stop)
     except Exception as exc:  # e.g. the disk is full: say so, still try to close the bag
         print(f"error: recording failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         code = 1
     finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if node is not None:
-            if executor is not None:
-                n, dt = drain(executor, node)
-                node.get_logger().info(f"stop requested: took {n} queued messages in {dt:.2f} s")
-            try:
-                node.finish()
-            except (BagError, OSError) as exc:
-                print(f"error: finalising the bag: {exc}", file=sys.stderr)
-                code = 1
+            code = max(code, finalise(node, executor))
             node.destroy_node()
         rclpy.try_shutdown()
         signal.signal(signal.SIGINT, old_int)

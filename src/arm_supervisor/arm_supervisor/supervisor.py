@@ -255,6 +255,13 @@ class Summary:
     goal_position: tuple[float, float, float]
     completed: bool
     failure: str = ""
+    #: What the bag of the run must hold (:func:`arm_supervisor.bagcheck.check_stamps`): the stamp of
+    #: run sample 0, the sample time T, the run indices k (stamp t_0 + k T) the supervisor answered as
+    #: inclusive ranges, and the indices of the planned move.
+    origin_stamp_ns: int | None = None
+    sample_time: float = math.nan
+    sample_ranges: tuple[tuple[int, int], ...] = ()
+    move_range: tuple[int, int] | None = None
 
     def within(self, position_mm: float, pitch_deg: float) -> bool:
         """Tell whether the run completed and ended within the given goal tolerances."""
@@ -274,6 +281,9 @@ class Summary:
             "goal_pitch_error_deg": self.goal_pitch_error_deg,
             "final_position_m": list(self.final_position), "goal_position_m": list(self.goal_position),
             "completed": self.completed, "failure": self.failure,
+            "origin_stamp_ns": self.origin_stamp_ns, "sample_time_s": self.sample_time,
+            "sample_ranges": [list(r) for r in self.sample_ranges],
+            "move_range": list(self.move_range) if self.move_range is not None else None,
         }
 
     def text(self) -> str:
@@ -301,10 +311,11 @@ def summarise(seq: MoveSequencer, arm: ArmParams, completed: bool, failure: str 
     """Tracking RMS/max per joint over the move's samples and the goal error from FK (eq. 1)."""
     goal_xyz, goal_pitch = kin.fk(seq.trajectory.q[-1], arm)
     names = tuple(arm.joint_names)
+    bag = _bag_keys(seq)
     if not seq.measured:
         return Summary(names, 0, seq.total, seq.skipped, 0, _nan4(), _nan4(), _nan4(), math.nan, math.nan,
                        (math.nan, math.nan, math.nan),
-                       (float(goal_xyz[0]), float(goal_xyz[1]), float(goal_xyz[2])), completed, failure)
+                       (float(goal_xyz[0]), float(goal_xyz[1]), float(goal_xyz[2])), completed, failure, **bag)
     idx = np.array(seq.indices)
     meas = np.array(seq.measured)
     ref = np.array([seq.point(int(i)).positions for i in idx])
@@ -320,16 +331,48 @@ def summarise(seq: MoveSequencer, arm: ArmParams, completed: bool, failure: str 
     final_err = tuple(float(v) for v in np.degrees(seq.trajectory.q[-1] - final))
     return Summary(names, len(seq.indices), seq.total, seq.skipped, int(np.sum(in_move)), rms, mx, final_err,
                    pos_err, pitch_err, (float(xyz[0]), float(xyz[1]), float(xyz[2])),
-                   (float(goal_xyz[0]), float(goal_xyz[1]), float(goal_xyz[2])), completed, failure)
+                   (float(goal_xyz[0]), float(goal_xyz[1]), float(goal_xyz[2])), completed, failure, **bag)
+
+
+def _bag_keys(seq: MoveSequencer) -> dict[str, Any]:
+    """The Summary fields that say which samples the run's bag must hold (stamp -> index as on_sample)."""
+    ranges: list[tuple[int, int]] = []
+    origin = seq.origin_ns
+    if origin is not None:
+        for s in sorted({round((st - origin) / (seq.dt * 1e9)) for st in seq.stamps}):
+            if ranges and s == ranges[-1][1] + 1:
+                ranges[-1] = (ranges[-1][0], s)
+            else:
+                ranges.append((s, s))
+    return {"origin_stamp_ns": origin, "sample_time": float(seq.dt), "sample_ranges": tuple(ranges),
+            "move_range": (seq.hold_start, seq.hold_start + seq.n_move - 1)}
+
+
+def strict_json(obj: Any) -> Any:
+    """``obj`` with every NaN/inf float replaced by None, so that it is strict JSON (RFC 8259)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict_json(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return strict_json(obj.item())
+    return obj
 
 
 def write_summary(summary: Summary, path: str | Path, extra: dict[str, Any] | None = None) -> Path:
-    """Write the summary as JSON (plus ``extra`` keys); return the path."""
+    """Write the summary as strict JSON (plus ``extra`` keys); return the path.
+
+    A value that is not a finite number (e.g. the tracking error of a run that saw no sample) is
+    written as ``null``: the file parses with any JSON reader. Raises ``OSError`` when the file
+    cannot be written (the caller says so and fails).
+    """
     import json
 
     p = Path(path)
     data = summary.as_dict()
     data.update(extra or {})
     p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(json.dumps(data, indent=2, allow_nan=True) + "\n", encoding="utf-8")
+    p.write_text(json.dumps(strict_json(data), indent=2, allow_nan=False) + "\n", encoding="utf-8")
     return p

@@ -1,0 +1,235 @@
+"""Check a finished bag, without ROS: did it store what was written, and does it hold the whole run?
+
+Two checks, one for each side of a recording:
+
+* :func:`stored_problem` (the recorder, after closing its bag): the messages actually stored in the
+  MCAP file (counted record by record from its chunks, CRCs checked) and the counts of
+  ``metadata.yaml`` must equal what the recorder handed to the writer, per topic. A chunk lost
+  inside the writer (e.g. an exception while it was being flushed) leaves the writer's own
+  counters, and so the summary statistics it writes, unchanged: only reading the records back
+  shows it.
+* :func:`check_run` (the graph, after the run): the move's ``summary.json`` says which samples the
+  supervisor answered (``origin_stamp_ns``, ``sample_time_s``, ``sample_ranges``: the run indices
+  k, stamp t_k = origin + k T); the bag must hold an ``/arm/reference`` and a ``/joint_states``
+  message with the stamp of each of them (the protocol of DESIGN.md section 2: the supervisor
+  answers ``/joint_states`` t_k with ``/arm/reference`` t_k). A recorder that stalled longer than
+  the publishers' history (``control_qos`` depth) loses samples; this says how many and where:
+  ``bag incomplete: N of M samples (...)``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from arm_description.interfaces import JOINT_STATES, REFERENCE, stamp_to_ns
+
+
+class BagCheckError(ValueError):
+    """The summary cannot be used for the check (the message says which key is wrong)."""
+
+
+# ----------------------------------------------------------------------------- recorder side
+
+
+def stored_counts(mcap_file: str | Path) -> dict[str, int]:
+    """Messages per topic stored in one MCAP file, counted from its records (chunk CRCs checked).
+
+    Raises ``ValueError`` (or ``OSError``) when the file cannot be read to its end.
+    """
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+
+    topics: dict[int, str] = {}
+    counts: dict[int, int] = {}
+    try:
+        with Path(mcap_file).open("rb") as fh:
+            for rec in StreamReader(fh, validate_crcs=True).records:
+                if isinstance(rec, Message):
+                    counts[rec.channel_id] = counts.get(rec.channel_id, 0) + 1
+                elif isinstance(rec, Channel):
+                    topics[rec.id] = rec.topic
+    except McapError as exc:
+        raise ValueError(f"{mcap_file}: {type(exc).__name__}: {exc}") from None
+    except Exception as exc:  # zstd and struct raise their own types on damaged data
+        if isinstance(exc, OSError):
+            raise
+        raise ValueError(f"{mcap_file}: {type(exc).__name__}: {exc}") from None
+    return {topics.get(cid, f"<channel {cid}>"): n for cid, n in counts.items()}
+
+
+def metadata_counts(bag: str | Path) -> dict[str, int]:
+    """Per-topic ``message_count`` of the bag's ``metadata.yaml`` (``ValueError`` if unreadable)."""
+    import yaml
+
+    path = Path(bag) / "metadata.yaml"
+    try:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+        info = doc["rosbag2_bagfile_information"]
+        return {str(t["topic_metadata"]["name"]): int(t["message_count"])
+                for t in info.get("topics_with_message_count") or []}
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise ValueError(f"{path}: cannot read the message counts ({type(exc).__name__}: {exc})") from None
+
+
+def _diff(what: str, got: Mapping[str, int], want: Mapping[str, int]) -> str:
+    bad = [f"{t} {got.get(t, 0)} of {n}" for t, n in sorted(want.items()) if got.get(t, 0) != n]
+    bad += [f"{t} {n} not written" for t, n in sorted(got.items()) if t not in want and n]
+    return f"{what}: {', '.join(bad)}" if bad else ""
+
+
+def stored_problem(bag: str | Path, mcap_file: str | Path, written: Mapping[str, int]) -> str:
+    """Compare what a closed bag stores with ``written`` (topic -> messages written); '' if equal.
+
+    Otherwise one line: how many messages the file holds against how many were written, and which
+    topics differ, in the file and in ``metadata.yaml``.
+    """
+    total = sum(written.values())
+    try:
+        stored = stored_counts(mcap_file)
+    except (ValueError, OSError) as exc:
+        return f"the bag cannot be read back ({exc}); {total} messages were written"
+    problems = [_diff("stored", stored, written)]
+    try:
+        problems.append(_diff("metadata.yaml", metadata_counts(bag), written))
+    except ValueError as exc:
+        problems.append(str(exc))
+    problems = [p for p in problems if p]
+    if not problems:
+        return ""
+    n = sum(stored.values())
+    return (f"the bag holds {n} messages but {total} were written ({total - n} lost): "
+            + "; ".join(problems))
+
+
+# ----------------------------------------------------------------------------- graph side
+
+
+def index_ranges(indices: Iterable[int]) -> list[tuple[int, int]]:
+    """Sorted distinct integers as inclusive runs: [0, 1, 2, 5, 6] -> [(0, 2), (5, 6)]."""
+    out: list[tuple[int, int]] = []
+    for i in sorted(set(int(v) for v in indices)):
+        if out and i == out[-1][1] + 1:
+            out[-1] = (out[-1][0], i)
+        else:
+            out.append((i, i))
+    return out
+
+
+def _expand(ranges: Iterable[Sequence[int]]) -> set[int]:
+    out: set[int] = set()
+    for r in ranges:
+        out.update(range(int(r[0]), int(r[1]) + 1))
+    return out
+
+
+@dataclass(frozen=True)
+class RunCheck:
+    """What a run's bag holds of the samples the supervisor answered (see :func:`check_run`)."""
+
+    expected: int  # samples the supervisor answered (M)
+    present: int  # of them, with both /arm/reference and /joint_states in the bag (N)
+    reference: int  # of them, with an /arm/reference in the bag
+    joint_states: int  # of them, with a /joint_states in the bag
+    move_expected: int  # answered samples inside the planned move's window
+    move_present: int
+    missing: tuple[tuple[int, int], ...] = ()  # run indices (inclusive ranges) missing from the bag
+    sample_time: float = math.nan
+
+    @property
+    def complete(self) -> bool:
+        """Tell whether every answered sample is in the bag."""
+        return self.present == self.expected
+
+    def problem(self) -> str:
+        """``bag incomplete: N of M samples (...)``, or '' when complete."""
+        if self.complete:
+            return ""
+        t = self.sample_time
+
+        def span(a: int, b: int) -> str:
+            idx = f"{a}" if a == b else f"{a}-{b}"
+            if not math.isfinite(t):
+                return idx
+            return f"{idx} (t = {a * t:.2f} s)" if a == b else f"{idx} (t = {a * t:.2f}-{b * t:.2f} s)"
+
+        shown = ", ".join(span(a, b) for a, b in self.missing[:5])
+        more = f" and {len(self.missing) - 5} more gaps" if len(self.missing) > 5 else ""
+        where = f"; missing run samples {shown}{more}" if self.missing else ""
+        return (f"bag incomplete: {self.present} of {self.expected} samples "
+                f"({REFERENCE} {self.reference}, {JOINT_STATES} {self.joint_states} of {self.expected}"
+                f"{where}; the planned move's window holds {self.move_present} of its "
+                f"{self.move_expected}): the recorder lost data (stalled or starved?)")
+
+
+def _int(summary: Mapping[str, Any], key: str) -> int:
+    v = summary.get(key)
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise BagCheckError(f"summary key {key!r}: expected an integer, got {v!r}")
+    return v
+
+
+def _ranges(summary: Mapping[str, Any], key: str) -> list[tuple[int, int]]:
+    v = summary.get(key)
+    if not isinstance(v, list):
+        raise BagCheckError(f"summary key {key!r}: expected a list of [first, last] pairs, got {v!r}")
+    out = []
+    for r in v:
+        if not (isinstance(r, list) and len(r) == 2 and all(isinstance(x, int) and not isinstance(x, bool)
+                                                            for x in r) and r[0] <= r[1]):
+            raise BagCheckError(f"summary key {key!r}: {r!r} is not a [first, last] pair of integers")
+        out.append((r[0], r[1]))
+    return out
+
+
+def check_stamps(reference_ns: Iterable[int], joint_states_ns: Iterable[int],
+                 summary: Mapping[str, Any]) -> RunCheck:
+    """Check the header stamps of a bag's ``/arm/reference`` and ``/joint_states`` against a summary.
+
+    ``summary`` is the move's summary (``summary.json``): ``origin_stamp_ns`` (t_0),
+    ``sample_time_s`` (T), ``sample_ranges`` (inclusive ranges of the run indices k the supervisor
+    answered; t_k = t_0 + k T, mapped back as round((t - t_0) / T) like the supervisor's sequencer)
+    and ``move_range`` (the indices of the planned move). Raises :class:`BagCheckError` when a key is
+    missing or malformed.
+    """
+    expected = _expand(_ranges(summary, "sample_ranges"))
+    move = summary.get("move_range")
+    move_range = _ranges({"move_range": [move]}, "move_range") if move is not None else []
+    in_move = _expand(move_range) & expected
+    if not expected:
+        return RunCheck(0, 0, 0, 0, 0, 0)
+    origin = _int(summary, "origin_stamp_ns")
+    dt = summary.get("sample_time_s")
+    if not isinstance(dt, (int, float)) or isinstance(dt, bool) or not math.isfinite(dt) or dt <= 0:
+        raise BagCheckError(f"summary key 'sample_time_s': expected a number > 0, got {dt!r}")
+    dt_ns = float(dt) * 1e9
+
+    def indices(stamps: Iterable[int]) -> set[int]:
+        return {round((int(s) - origin) / dt_ns) for s in stamps} & expected
+
+    ref = indices(reference_ns)
+    js = indices(joint_states_ns)
+    both = ref & js
+    return RunCheck(expected=len(expected), present=len(both), reference=len(ref), joint_states=len(js),
+                    move_expected=len(in_move), move_present=len(both & in_move),
+                    missing=tuple(index_ranges(expected - both)), sample_time=float(dt))
+
+
+def check_run(bag: str | Path, summary: Mapping[str, Any]) -> RunCheck:
+    """Read the bag's ``/arm/reference`` and ``/joint_states`` stamps and :func:`check_stamps` them.
+
+    Raises :class:`arm_supervisor.runio.RunError` for a bag that cannot be read and
+    :class:`BagCheckError` for an unusable summary.
+    """
+    from .runio import read_topics
+
+    msgs, _ = read_topics(bag, [REFERENCE, JOINT_STATES])
+
+    def stamps(topic: str) -> list[int]:
+        return [stamp_to_ns(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in msgs.get(topic, [])]
+
+    return check_stamps(stamps(REFERENCE), stamps(JOINT_STATES), summary)
