@@ -6,7 +6,8 @@ manager, which then stops the children in order). The manager
 * refuses to start anything unless the environment meets the network rule
   (:func:`arm_description.rosenv.require_network_env`);
 * prefixes every line a child prints with ``[name]`` and forwards it (and keeps a log file per
-  child when ``log_dir`` is given);
+  child when ``log_dir`` is given; a log file that cannot be written, e.g. on a full disk, is
+  said once and skipped, and forwarding goes on);
 * watches the children: a *daemon* (bridge, model nodes, servo, recorder) must keep running until
   the *tasks* (the supervisor) are done; a task must exit 0. When a daemon dies or a task fails, the
   remaining tasks get ``task_grace`` seconds to notice on their own (the supervisor's watchdog),
@@ -22,6 +23,7 @@ This module knows nothing of ROS.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -143,19 +145,37 @@ class ProcessManager:
                 pass
 
     def _forward(self, child: _Child) -> None:
+        """Forward one child's output line by line, and append it to its log file.
+
+        A log file that cannot be written (a full disk) is said once and then skipped; the output
+        is still forwarded and the pipe keeps draining, so the child never blocks on it.
+        """
         assert child.proc is not None and child.proc.stdout is not None
         log: IO[bytes] | None = None
+        name = child.spec.name
         if self.log_dir is not None:
-            log = open(self.log_dir / f"{child.spec.name}.log", "ab")  # noqa: SIM115
+            path = self.log_dir / f"{name}.log"
+            try:
+                log = open(path, "ab")  # noqa: SIM115
+            except OSError as exc:
+                self._emit("graph", f"cannot open {path} ({exc}); {name}'s output goes to the console only")
         try:
             for raw in iter(child.proc.stdout.readline, b""):
                 if log is not None:
-                    log.write(raw)
-                    log.flush()
-                self._emit(child.spec.name, raw.decode("utf-8", "replace").rstrip("\n"))
+                    try:
+                        log.write(raw)
+                        log.flush()
+                    except OSError as exc:
+                        self._emit("graph", f"cannot write {self.log_dir / f'{name}.log'} ({exc}); the log "
+                                   f"file is incomplete from here, {name}'s output goes to the console only")
+                        with contextlib.suppress(OSError):
+                            log.close()
+                        log = None
+                self._emit(name, raw.decode("utf-8", "replace").rstrip("\n"))
         finally:
             if log is not None:
-                log.close()
+                with contextlib.suppress(OSError):
+                    log.close()
 
     # ------------------------------------------------------------------ control
     def request_stop(self, signum: int = signal.SIGINT) -> None:
@@ -235,7 +255,11 @@ class ProcessManager:
         if self.check_network:
             require_network_env(self.env)  # raises NetworkPolicyError before anything starts
         if self.log_dir is not None:
-            self.log_dir.mkdir(parents=True, exist_ok=True)
+            try:
+                self.log_dir.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                self.say(f"cannot create {self.log_dir} ({exc}); no log files, output to the console only")
+                self.log_dir = None
         previous: dict[int, Any] = {}
         if install_signal_handlers and threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):

@@ -214,3 +214,41 @@ def test_ctrl_c_tears_everything_down_cleanly(tmp_path: Path) -> None:
     assert proc.returncode == EXIT_INTERRUPTED, text
     assert all(m.read_text() == "SIGINT" for m in marks), text
     assert "SIGINT received" in text
+
+
+def test_a_full_disk_under_the_logs_does_not_stop_the_forwarding(tmp_path: Path) -> None:
+    """Log files on a full device (/dev/full: every write fails with ENOSPC): said once, output still
+    forwarded, the pipes keep draining (a child printing far more than a pipe holds still finishes)."""
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for name in ("talker", "daemon"):
+        (logs / f"{name}.log").symlink_to("/dev/full")
+    lines = 5000  # ~400 kB: a child blocks on a full pipe (64 kB) once nobody reads it
+    talker = f"import sys\nfor i in range({lines}):\n    print(f'line {{i}} ' + 'x' * 64)\n"
+    pm, out = manager([ProcessSpec("daemon", py(DAEMON, str(tmp_path / "d"))),
+                       ProcessSpec("talker", py(talker), kind="task")], log_dir=logs)
+    import threading
+
+    results = []
+    runner = threading.Thread(target=lambda: results.append(pm.run(install_signal_handlers=False)))
+    runner.start()
+    runner.join(60)
+    if runner.is_alive():  # the former forwarder died on the first write: the talker blocks for ever
+        pm.request_stop()
+        runner.join(30)
+        pytest.fail("the run did not finish in 60 s: the log forwarder stopped draining the pipe")
+    text = out.getvalue()
+    assert results[0].returncode == 0, text[-2000:]
+    got = [ln for ln in text.splitlines() if ln.startswith("[talker] line ")]
+    assert len(got) == lines and got[-1].startswith(f"[talker] line {lines - 1} ")
+    warnings = [ln for ln in text.splitlines() if "cannot write" in ln]
+    assert len(warnings) == 2, warnings  # once per log file, not once per line
+    assert all("No space left on device" in w and "console only" in w for w in warnings)
+    assert "[daemon] clean stop" in text
+
+
+def test_a_log_folder_that_cannot_be_made_is_said_and_skipped(tmp_path: Path) -> None:
+    (tmp_path / "file").write_text("")
+    pm, out = manager([ProcessSpec("task", py("print('hello')"), kind="task")], log_dir=tmp_path / "file" / "logs")
+    assert pm.run(install_signal_handlers=False).returncode == 0
+    assert "cannot create" in out.getvalue() and "[task] hello" in out.getvalue()

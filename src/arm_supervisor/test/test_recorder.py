@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import array
+import math
 import os
 import signal
 import subprocess
@@ -144,6 +146,7 @@ def test_sigkill_then_reindex_loses_at_most_the_last_second(tmp_path: Path, ros_
 
 
 _STORE = get_typestore(Stores.ROS2_JAZZY)
+BALLAST = 4000  # doubles of velocity per message in the SIGINT trials
 
 
 def reader_msg_pos(data: bytes) -> float:
@@ -193,3 +196,128 @@ def test_drain_takes_the_backlog_before_closing(tmp_path: Path, rclpy_context: A
     with Reader(path) as reader:
         got = [round(reader_msg_pos(d)) for _c, _t, d in reader.messages()]
     assert got == list(range(300))
+
+
+def _sigint_trials(tmp_path: Path, ros_process: Any, ros2_exe: Any, ctx: Any, trials: int,
+                   seed: int) -> list[str]:
+    """SIGINT a recorder ``trials`` times at a random moment of a 500 Hz stream; the failures found.
+
+    flush_interval 0.02 s and 32 kB messages: the writer finishes a chunk of ~300 kB about every 10
+    messages and spends a good part of its time compressing them, so a signal often arrives while a
+    chunk is being written (where the former handler's KeyboardInterrupt lost it).
+    Each trial must exit 0, print the count it stored, and store a gap-free run of the stream.
+    """
+    import random
+
+    rng = random.Random(seed)
+    ballast = array.array("d", (math.sin(i) for i in range(BALLAST)))  # 32 kB per message
+    node, pubs, _wire = _publisher_node(ctx)
+    spin = Spinner(node, ctx)
+    failures: list[str] = []
+    k = 0
+    try:
+        for trial in range(trials):
+            out = tmp_path / f"trial{trial}"
+            proc, lines = _start_recorder(ros_process, ros2_exe, out, "-p", "flush_interval:=0.02",
+                                          "-p", "topics:=['/joint_states']")
+            assert wait_until(lambda: pubs["/joint_states"].get_subscription_count() >= 2, 15)
+            time.sleep(0.3)
+            t0 = time.monotonic()
+            stop_at = t0 + rng.uniform(0.3, 0.8)
+            sent_sigint = False
+            while proc.poll() is None and time.monotonic() < t0 + 20:
+                msg = _joint_state(k)
+                msg.velocity = ballast
+                pubs["/joint_states"].publish(msg)
+                k += 1
+                if not sent_sigint and time.monotonic() >= stop_at:
+                    os.killpg(proc.pid, signal.SIGINT)
+                    sent_sigint = True
+                time.sleep(0.002)
+            code = proc.wait(timeout=10)
+            text = lines.text()
+            with Reader(out) as reader:
+                got = [round(reader_msg_pos(d)) for c, _t, d in reader.messages() if c.topic == "/joint_states"]
+            printed = f"({len(got)} messages: /joint_states {len(got)})"
+            gaps = [(a, b) for a, b in zip(got, got[1:]) if b != a + 1]
+            if code != 0 or printed not in text or gaps or not got:
+                failures.append(f"trial {trial}: exit {code}, stored {len(got)}, gaps {gaps[:3]}; "
+                                f"{text[-400:]}")
+    finally:
+        spin.stop()
+    return failures
+
+
+def test_sigint_during_a_stream_never_loses_a_chunk(tmp_path: Path, ros_process: Any, ros2_exe: Any,
+                                                    rclpy_context: Any) -> None:
+    """3 SIGINT trials (the slow variant runs 20): exit 0, every stored message counted, no gap."""
+    failures = _sigint_trials(tmp_path, ros_process, ros2_exe, rclpy_context, trials=3, seed=12)
+    assert not failures, "\n".join(failures)
+
+
+@pytest.mark.slow
+def test_sigint_during_a_stream_never_loses_a_chunk_20_trials(tmp_path: Path, ros_process: Any, ros2_exe: Any,
+                                                              rclpy_context: Any) -> None:
+    """Issue 12's experiment: 20 Ctrl-C trials under a stream, 0 messages lost and exit 0 in each."""
+    failures = _sigint_trials(tmp_path, ros_process, ros2_exe, rclpy_context, trials=20, seed=20)
+    assert not failures, f"{len(failures)} of 20 trials failed:\n" + "\n".join(failures)
+
+
+def test_recorder_hears_sigint_while_its_ros_clock_stands_still(tmp_path: Path, ros_process: Any,
+                                                                ros2_exe: Any) -> None:
+    """A ROS clock that does not advance (sim time, no /clock) must not make the recorder deaf.
+
+    Stand-in for a backward wall-clock step (which cannot be made here without changing the
+    machine's clock): the former recorder's timers ran on ROS time and its executor waited for
+    them without a timeout, so with nothing to receive it never got back to Python to see SIGINT.
+    """
+    out = tmp_path / "bag"
+    proc, lines = _start_recorder(ros_process, ros2_exe, out, "-p", "use_sim_time:=true",
+                                  "-p", "topics:=['/nothing_here']")
+    time.sleep(1.5)
+    os.killpg(proc.pid, signal.SIGINT)
+    try:
+        code = proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=5)
+        pytest.fail("the recorder ignored SIGINT for 10 s (deaf while its ROS clock stood still)")
+    assert code == 0, lines.text()
+    assert lines.wait_for("bag written:", 2) and (out / "metadata.yaml").is_file()
+
+
+def test_a_bag_that_lost_a_chunk_fails_the_recorder(tmp_path: Path, rclpy_context: Any,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """The count check after close: a chunk lost inside the writer -> error naming the loss, exit 1."""
+    import sys
+
+    from test_bagcheck import interrupt_inside_chunk_flush
+
+    from arm_supervisor.recorder_node import Recorder, finalise
+
+    rec = Recorder(output=str(tmp_path / "bag"), topics=["/joint_states"], context=rclpy_context)
+    try:
+        rec.writer.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        from rclpy.serialization import serialize_message
+
+        for k in range(80):
+            rec.writer.write("/joint_states", 10**18 + k * 40_000_000, serialize_message(_joint_state(k)))
+        tracer, state = interrupt_inside_chunk_flush(1)
+        sys.settrace(tracer)
+        try:
+            with pytest.raises(KeyboardInterrupt):
+                rec.writer.flush()
+        finally:
+            sys.settrace(None)
+        assert state["fired"]
+        for k in range(80, 100):
+            rec.writer.write("/joint_states", 10**18 + k * 40_000_000, serialize_message(_joint_state(k)))
+        capsys.readouterr()
+        assert finalise(rec, None) == 1
+    finally:
+        rec.destroy_node()
+    err = capsys.readouterr().err
+    assert "error: finalising the bag:" in err
+    assert "the bag holds 20 messages but 100 were written (80 lost)" in err
+    with Reader(tmp_path / "bag") as reader:  # independent reader: only the last 20 are there
+        assert sum(1 for _ in reader.messages()) == 20
