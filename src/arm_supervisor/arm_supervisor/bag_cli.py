@@ -103,22 +103,53 @@ def cmd_reindex(args: argparse.Namespace) -> int:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    """``bag record``: run the recorder node in this process."""
-    from . import recorder_node
+    """``bag record``: run the recorder node in this process.
 
-    ros_args = ["--ros-args"]
+    The options reach the node through a parameter file (:func:`arm_supervisor.paramfile.params_yaml`, in a private
+    directory made with ``mkdtemp`` and removed afterwards), not as ``-p key:=value``, which rcl
+    would re-read as YAML (``-o 20261216`` an integer, ``-o 'a #b'`` cut at the comment).
+    """
+    import shutil
+    import tempfile
+
+    from . import recorder_node
+    from .paramfile import params_yaml
+
+    params: dict[str, Any] = {"flush_interval": float(args.flush_interval)}
     if args.output:
-        ros_args += ["-p", f"output:={args.output}"]
+        params["output"] = str(args.output)
     if args.topics:
         for t in args.topics:
-            if not t.startswith("/") or "," in t or "]" in t:
-                print(f"error: topic {t!r} must be an absolute name", file=sys.stderr)
+            problem = _topic_name_problem(t)
+            if problem:
+                print(f"error: topic {t!r}: {problem}", file=sys.stderr)
                 return EXIT_USAGE
-        ros_args += ["-p", f"topics:=[{','.join(repr(t) for t in args.topics)}]"]
+        params["topics"] = [str(t) for t in args.topics]
     if args.all:
-        ros_args += ["-p", "all:=true"]
-    ros_args += ["-p", f"flush_interval:={args.flush_interval}"]
-    return recorder_node.main(["bag-record", *ros_args])
+        params["all"] = True
+    tmp = tempfile.mkdtemp(prefix="armlab-bag-record-")
+    try:
+        path = f"{tmp}/recorder.yaml"
+        with open(path, "x", encoding="utf-8") as fh:
+            fh.write(params_yaml("recorder", params))
+        return recorder_node.main(["bag-record", "--ros-args", "--params-file", path])
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _topic_name_problem(name: str) -> str:
+    """Why ``name`` is not an absolute ROS topic name ('' if it is)."""
+    if not name.startswith("/"):
+        return "must be an absolute name (starting with /)"
+    try:
+        from rclpy.validate_full_topic_name import validate_full_topic_name
+
+        validate_full_topic_name(name)
+    except ImportError:
+        return ""
+    except Exception as exc:  # rclpy's InvalidTopicNameException explains where
+        return " ".join(str(exc).split())
+    return ""
 
 
 def _bag_time_msg(ns: int) -> Any:

@@ -21,19 +21,31 @@ Fast DDS discovery timing: unless ``FASTRTPS_DEFAULT_PROFILES_FILE`` is set, the
 ``config/fastdds_discovery.xml`` (announcements every 0.5 s instead of 3 s; the discovery range stays
 LOCALHOST), so that every node matches every other before the move starts.
 
-Output folder (default ``runs/<UTC timestamp>/``): ``bag/`` (the rosbag2 recording),
-``summary.json`` (the move's summary), ``logs/<node>.log``, ``graph.json`` (what ran), and
-``report/`` (the comparison report).
+Parameters reach the nodes through generated parameter files (``params/<node>.yaml`` of the output
+folder, :func:`arm_supervisor.paramfile.params_yaml`), never as ``-p key:=value``: rcl would re-read a value such as
+``runs/a #b`` or ``20261216`` as YAML (a comment, an integer).
 
-Exit status: 0 when the move succeeded and no node failed; 1 when a node failed or the move did
-not succeed; 2 for usage errors, including an environment that breaks the network rule
-(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of its own are required);
-130 on Ctrl-C.
+Output folder (default ``runs/<UTC timestamp>/``): ``bag/`` (the rosbag2 recording),
+``summary.json`` (the move's summary), ``logs/<node>.log``, ``params/<node>.yaml``, ``graph.json``
+(what ran), and ``report/`` (the comparison report).
+
+Before anything starts, the graph looks for another ``daq_bridge`` (or ``/joint_states`` publisher)
+on its ROS domain for 1.5 s and refuses to start if there is one (``--domain-check-only`` does only
+that). After the run, the bag is checked against the move's summary
+(:func:`arm_supervisor.bagcheck.check_run`): every sample the supervisor answered must have its
+``/arm/reference`` and ``/joint_states`` in the bag, else ``bag incomplete: N of M samples (...)``.
+
+Exit status: 0 when the move succeeded, no node failed and the bag holds the whole run; 1 when a
+node failed, the move did not succeed or the bag is incomplete; 2 for usage errors (an ``--out``
+that cannot be created, another bridge on the domain), including an environment that breaks the
+network rule (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of its own are
+required); 130 on Ctrl-C.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as _dt
 import importlib
 import importlib.util
@@ -46,12 +58,14 @@ from typing import Any
 
 from arm_description.rosenv import network_env_problem
 
+from .paramfile import params_yaml
 from .procman import ProcessManager, ProcessSpec
 
 PACKAGE = "arm_supervisor"
 PLANTS = ("physics", "table2")
 TIMINGS = ("lockstep", "realtime")
 FEEDFORWARDS = ("none", "fem", "dbm")
+DOMAIN_CHECK_WAIT = 1.5  # s the graph looks for another bridge on its domain before starting
 
 #: node name -> (package, executable); the order is the start order.
 NODES: dict[str, tuple[str, str]] = {
@@ -144,27 +158,17 @@ def argument_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-compare", action="store_true", help="do not write the comparison report")
     ap.add_argument("--wait-timeout", type=float, default=60.0, metavar="S",
                     help="how long move waits for the graph (s, default 60)")
+    ap.add_argument("--domain-check-only", action="store_true",
+                    help="only check that no daq_bridge runs on this ROS domain yet (exit 0 if none, 2 if one does)")
     return ap
 
 
-def _ros_args(node: str, env: dict[str, str], params: dict[str, Any]) -> list[str]:
+def _ros_args(node: str, env: dict[str, str], params_file: Path) -> list[str]:
     args = ["--ros-args", "-r", f"__node:={node}"]
     cfg = config_file(node, env)
     if cfg is not None:
         args += ["--params-file", str(cfg)]
-    for key, value in params.items():
-        args += ["-p", f"{key}:={_param_text(value)}"]
-    return args
-
-
-def _param_text(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (list, tuple)):
-        return "[" + ",".join(_param_text(v) for v in value) + "]"
-    if isinstance(value, str):
-        return value if value else "''"
-    return repr(value)
+    return args + ["--params-file", str(params_file)]
 
 
 def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env: dict[str, str]
@@ -193,16 +197,97 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
     if ns.seed is not None:
         params["daq_bridge"]["seed"] = int(ns.seed)
     specs = []
+    params_dir = out.resolve() / "params"
     for node, (pkg, exe) in NODES.items():
         argv = [find_executable(pkg, exe, env)]
         if node == "move":
             argv += list(move_args)
-        argv += _ros_args(node, env, params[node])
+        argv += _ros_args(node, env, params_dir / f"{node}.yaml")
         specs.append(ProcessSpec(node, tuple(argv), kind="task" if node == "move" else "daemon"))
+    try:
+        params_dir.mkdir(parents=True, exist_ok=True)
+        for node in NODES:
+            (params_dir / f"{node}.yaml").write_text(params_yaml(node, params[node]), encoding="utf-8")
+    except OSError as exc:
+        raise GraphError(f"--out {out}: cannot write the parameter files: {exc}") from None
     info = {"plant": ns.plant, "feedforward": ns.feedforward, "timing": ns.timing,
             "dbm_models": str(models), "dbm_models_note": models_note, "move_args": list(move_args),
             "processes": {s.name: list(s.argv) for s in specs}}
     return specs, info
+
+
+def other_bridges(env: dict[str, str], wait: float = DOMAIN_CHECK_WAIT) -> str:
+    """Describe what already drives an arm on this ROS domain ('' if nothing does).
+
+    A ``daq_bridge`` node or a ``/joint_states`` publisher seen within ``wait`` seconds (a short-lived
+    rclpy node, same discovery profile as the children). Two bridges on one domain would both apply
+    the servo's commands; the graph starts its own. '' also when the check itself cannot run (it
+    then says why on stderr): the bridge refuses a second bridge on its own as well.
+    """
+    import time
+
+    try:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.signals import SignalHandlerOptions
+    except ImportError as exc:
+        print(f"graph: cannot check the domain for another bridge ({exc})", file=sys.stderr)
+        return ""
+    from arm_description.interfaces import JOINT_STATES
+
+    saved = {k: os.environ.get(k) for k in ("FASTRTPS_DEFAULT_PROFILES_FILE",)}
+    os.environ.update({k: env[k] for k in saved if k in env})
+    ctx = Context()
+    try:
+        rclpy.init(args=["--ros-args"], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node("graph_domain_check", context=ctx, start_parameter_services=False,
+                                 enable_rosout=False)
+        try:
+            deadline = time.monotonic() + wait
+            while True:
+                bridges = sorted(f"{ns.rstrip('/')}/{n}" for n, ns in node.get_node_names_and_namespaces()
+                                 if n == "daq_bridge")
+                pubs = node.count_publishers(JOINT_STATES)
+                if bridges or pubs or time.monotonic() >= deadline:
+                    break
+                time.sleep(0.05)
+        finally:
+            node.destroy_node()
+    except Exception as exc:  # an rmw that cannot start here: the nodes will say more
+        print(f"graph: cannot check the domain for another bridge ({type(exc).__name__}: {exc})",
+              file=sys.stderr)
+        return ""
+    finally:
+        with contextlib.suppress(Exception):
+            rclpy.shutdown(context=ctx)
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    if not bridges and not pubs:
+        return ""
+    what = ", ".join([f"node {b}" for b in bridges] + ([f"{pubs} publisher(s) of {JOINT_STATES}"] if pubs else []))
+    return (f"another arm is already running on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '?')} ({what}); "
+            "stop it first or use another ROS_DOMAIN_ID")
+
+
+def check_bag(bag: Path, summary_file: Path) -> tuple[str, str]:
+    """Check the run's bag against the move's summary: (what it holds, problem or '')."""
+    from .bagcheck import BagCheckError, check_run
+    from .runio import RunError
+
+    try:
+        summary = json.loads(summary_file.read_text(encoding="utf-8"))
+        if not isinstance(summary, dict):
+            raise BagCheckError("not a JSON object")
+        res = check_run(bag, summary)
+    except (OSError, ValueError, RunError) as exc:  # BagCheckError and JSON errors are ValueErrors
+        return "", f"cannot check the bag against {summary_file}: {exc}"
+    if not res.complete:
+        return "", res.problem()
+    return (f"bag complete: all {res.expected} samples of the run ({res.move_expected} of the planned "
+            "move) have their /arm/reference and /joint_states"), ""
 
 
 def run_compare(bag: Path, report: Path) -> tuple[Path | None, str]:
@@ -238,27 +323,49 @@ def main(args: Sequence[str] | None = None) -> int:
     if problem is not None:
         print(f"error: graph: refusing to start ROS processes: {problem}", file=sys.stderr)
         return _exit(2, args)
-    out = Path(ns.out) if ns.out else default_out_dir()
-    if (out / "bag").exists():
-        print(f"error: graph: {out / 'bag'} already exists; choose another --out", file=sys.stderr)
-        return _exit(2, args)
-    try:
-        specs, info = build_specs(ns, move_args, out, env)
-    except GraphError as exc:
-        print(f"error: graph: {exc}", file=sys.stderr)
-        return _exit(2, args)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "graph.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
     child_env = dict(env)
     profile = share_file(PACKAGE, "config/fastdds_discovery.xml", env)
     if profile is not None and "FASTRTPS_DEFAULT_PROFILES_FILE" not in env \
             and env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp":
         child_env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+    if ns.domain_check_only:
+        busy = other_bridges(child_env)
+        print(f"error: graph: {busy}" if busy else
+              f"graph: no daq_bridge on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID')}",
+              file=sys.stderr if busy else sys.stdout)
+        return _exit(2 if busy else 0, args)
+    out = Path(ns.out) if ns.out else default_out_dir()
+    if (out / "bag").exists():
+        print(f"error: graph: {out / 'bag'} already exists; choose another --out", file=sys.stderr)
+        return _exit(2, args)
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"error: graph: --out {out}: cannot create the output folder: {exc}", file=sys.stderr)
+        return _exit(2, args)
+    busy = other_bridges(child_env)
+    if busy:
+        print(f"error: graph: {busy}", file=sys.stderr)
+        if created:
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        return _exit(2, args)
+    try:
+        specs, info = build_specs(ns, move_args, out, env)
+        (out / "graph.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
+    except GraphError as exc:
+        print(f"error: graph: {exc}", file=sys.stderr)
+        return _exit(2, args)
+    except OSError as exc:
+        print(f"error: graph: --out {out}: cannot write {out / 'graph.json'}: {exc}", file=sys.stderr)
+        return _exit(2, args)
     pm = ProcessManager(specs, env=child_env, log_dir=out / "logs", drain_time=1.0,
                         task_grace=5.0)
     pm.say(f"plant {ns.plant}, timing {ns.timing}, feedforward {ns.feedforward}; output {out}")
     pm.say(f"DBM models: {info['dbm_models_note']}")
     result = pm.run()
+    code, reason = result.returncode, result.reason
     bag = out / "bag"
     if (bag / "metadata.yaml").is_file():
         pm.say(f"bag: {bag}")
@@ -268,6 +375,11 @@ def main(args: Sequence[str] | None = None) -> int:
         pm.say("no bag was written")
     if (out / "summary.json").is_file():
         pm.say(f"summary: {out / 'summary.json'}")
+        if (bag / "metadata.yaml").is_file():
+            held, problem = check_bag(bag, out / "summary.json")
+            pm.say(problem or held)
+            if problem and code == 0:
+                code, reason = 1, problem.split(" (")[0]
     if result.returncode == 0 and not ns.no_compare and (bag / "metadata.yaml").is_file():
         md, note = run_compare(bag, out / "report")
         if md is not None:
@@ -276,9 +388,8 @@ def main(args: Sequence[str] | None = None) -> int:
             pm.say(f"report: {md}")
         else:
             pm.say(note)
-    pm.say("done" if result.returncode == 0 else f"FAILED ({result.reason or 'see above'}), exit "
-           f"{result.returncode}")
-    return _exit(result.returncode, args)
+    pm.say("done" if code == 0 else f"FAILED ({reason or 'see above'}), exit {code}")
+    return _exit(code, args)
 
 
 def _exit(code: int, args: Sequence[str] | None) -> int:

@@ -619,12 +619,17 @@ class MoveRun:
         print("move: summary\n" + summary.text(), flush=True)
         within = summary.within(cfg.goal_tolerance_mm, cfg.goal_tolerance_deg)
         if cfg.summary_file:
-            path = write_summary(summary, cfg.summary_file, {
-                "request": cfg.request.describe(), "goal_tolerance_mm": cfg.goal_tolerance_mm,
-                "goal_tolerance_deg": cfg.goal_tolerance_deg, "within_tolerance": within,
-                "malformed_joint_states": self.bad_js, "paced_waits": self.paced_waits,
-                "pace_timeouts": self.pace_timeouts,
-            })
+            try:
+                path = write_summary(summary, cfg.summary_file, {
+                    "request": cfg.request.describe(), "goal_tolerance_mm": cfg.goal_tolerance_mm,
+                    "goal_tolerance_deg": cfg.goal_tolerance_deg, "within_tolerance": within,
+                    "malformed_joint_states": self.bad_js, "paced_waits": self.paced_waits,
+                    "pace_timeouts": self.pace_timeouts,
+                })
+            except OSError as exc:
+                print(f"error: move: cannot write the summary to {cfg.summary_file}: {exc}", file=sys.stderr,
+                      flush=True)
+                return EXIT_FAILED
             self.say(f"summary written to {path}")
         if not summary.completed:
             print(f"error: move failed: {summary.failure}", file=sys.stderr, flush=True)

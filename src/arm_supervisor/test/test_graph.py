@@ -14,6 +14,7 @@ import pytest
 import yaml
 
 from arm_supervisor import graph
+from arm_supervisor.paramfile import params_yaml
 from arm_supervisor.move import PARAMETERS as MOVE_PARAMETERS
 from arm_supervisor.procman import ProcessSpec
 from arm_supervisor.servo import DEFAULT_KI, DEFAULT_KP
@@ -123,32 +124,90 @@ def specs_for(tmp_path: Path, argv: list[str], physics_models: bool = False
     return graph.build_specs(ns, unknown, tmp_path / "out", env)
 
 
+def node_params(spec: ProcessSpec) -> dict[str, Any]:
+    """The parameters the graph generated for one node (its last --params-file)."""
+    argv = list(spec.argv)
+    files = [argv[i + 1] for i, a in enumerate(argv) if a == "--params-file"]
+    data = yaml.safe_load(Path(files[-1]).read_text(encoding="utf-8"))
+    assert list(data) == [spec.name]
+    return dict(data[spec.name]["ros__parameters"])
+
+
 def test_specs_start_every_node_with_its_parameters(tmp_path: Path) -> None:
     specs, info = specs_for(tmp_path, ["--duration", "4"])
     assert [s.name for s in specs] == list(graph.NODES)
     assert [s.kind for s in specs] == ["daemon"] * 5 + ["task"]
     by = {s.name: list(s.argv) for s in specs}
+    params = {s.name: node_params(s) for s in specs}
     for name, argv in by.items():
         assert argv[0].endswith(f"/lib/{graph.NODES[name][0]}/{graph.NODES[name][1]}")
         i = argv.index("--ros-args")
         assert argv[i + 1: i + 3] == ["-r", f"__node:={name}"]
         assert argv[argv.index("--params-file") + 1].endswith(f"config/{name}.yaml")
-    assert "timing:=lockstep" in by["daq_bridge"] and "plant:=physics" in by["daq_bridge"]
-    assert "feedforward:=none" in by["servo"]
+        assert "-p" not in argv  # no value goes through rcl's YAML re-parsing of -p key:=value
+        assert argv[-1] == str((tmp_path / "out" / "params" / f"{name}.yaml").resolve())
+    assert params["daq_bridge"]["timing"] == "lockstep" and params["daq_bridge"]["plant"] == "physics"
+    assert params["servo"]["feedforward"] == "none"
     assert by["move"][1:3] == ["--duration", "4"]  # move's own arguments come before --ros-args
-    assert "pace_models:=true" in by["move"] and "wait_for_recorder:=true" in by["move"]
-    assert f"output:={(tmp_path / 'out' / 'bag').resolve()}" in by["recorder"]
+    assert params["move"]["pace_models"] is True and params["move"]["wait_for_recorder"] is True
+    assert params["move"]["models"] == ["fem", "dbm"] and params["move"]["wait_timeout"] == 60.0
+    assert params["recorder"]["output"] == str((tmp_path / "out" / "bag").resolve())
     assert "using Table 2" in info["dbm_models_note"]  # no identified physics models in this prefix
 
 
 def test_options_reach_the_nodes(tmp_path: Path) -> None:
     specs, info = specs_for(tmp_path, ["--plant", "table2", "--timing", "realtime", "--feedforward", "dbm",
                                        "--seed", "7"])
-    by = {s.name: list(s.argv) for s in specs}
-    assert "plant:=table2" in by["daq_bridge"] and "timing:=realtime" in by["daq_bridge"]
-    assert "seed:=7" in by["daq_bridge"] and "feedforward:=dbm" in by["servo"]
-    assert "pace_models:=false" in by["move"]
+    params = {s.name: node_params(s) for s in specs}
+    assert params["daq_bridge"]["plant"] == "table2" and params["daq_bridge"]["timing"] == "realtime"
+    assert params["daq_bridge"]["seed"] == 7 and params["servo"]["feedforward"] == "dbm"
+    assert params["move"]["pace_models"] is False
     assert info["dbm_models"].endswith("arm_dbm_model/config/table2.yaml")
+
+
+#: Strings that rcl would re-read as something else when passed as ``-p key:=value``.
+TRICKY = ["runs/hash #x", "a: b", "20261216", "true", "[a, b]", "{x: 1}", " lead and trail ", "null", "~",
+          "1e3", "0x10", ".nan", "'quoted'", '"dq"', "- item", "&anchor", "*alias", "!tag", "%", "@at", "`bq`",
+          "a,b", "yes", "no", "", "ünï ☃", "tab\there", "x" * 300 + " y"]
+
+
+def test_out_with_yaml_syntax_reaches_the_nodes_unchanged(tmp_path: Path) -> None:
+    env = fake_prefix(tmp_path)
+    out = tmp_path / "20261216" / "run #x: [a] true"
+    models = tmp_path / "models #1: [x].yaml"
+    models.write_text("joints: {}\n")
+    ns, unknown = graph.argument_parser().parse_known_args(["--models", str(models)])
+    specs, _ = graph.build_specs(ns, unknown, out, env)
+    params = {s.name: node_params(s) for s in specs}
+    assert params["recorder"]["output"] == str((out / "bag").resolve())
+    assert params["move"]["summary_file"] == str((out / "summary.json").resolve())
+    assert params["dbm_feedforward"]["models_file"] == str(models)
+
+
+def test_rcl_reads_the_generated_parameter_files_as_the_strings_given(tmp_path: Path, ros_env: dict[str, str]
+                                                                      ) -> None:
+    """The real parser (rcl's, through rclpy.init) gives each string back exactly, typed string."""
+    import rclpy
+    from rclpy.context import Context
+
+    params: dict[str, Any] = {f"s{i}": text for i, text in enumerate(TRICKY)}
+    params.update({"flag": True, "rate": 25.0, "count": 7, "names": ["fem", "dbm #2", "20261216"]})
+    f = tmp_path / "p.yaml"
+    f.write_text(params_yaml("recorder", params), encoding="utf-8")
+    ctx = Context()
+    rclpy.init(args=["--ros-args", "--params-file", str(f)], context=ctx)
+    try:
+        node = rclpy.create_node("recorder", context=ctx, start_parameter_services=False)
+        got = {}
+        for key, value in params.items():
+            default: Any = value if not isinstance(value, str) else "unset"
+            if isinstance(value, list):
+                default = ["unset"]
+            got[key] = node.declare_parameter(key, default).value
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+    assert got == params
 
 
 def test_physics_plant_uses_the_identified_models_when_shipped(tmp_path: Path) -> None:
@@ -191,11 +250,16 @@ def test_existing_bag_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     assert "already exists" in err.getvalue()
 
 
-def test_param_text() -> None:
-    assert graph._param_text(True) == "true"
-    assert graph._param_text(["fem", "dbm"]) == "[fem,dbm]"
-    assert graph._param_text("") == "''"
-    assert graph._param_text(60.0) == "60.0"
+def test_out_that_cannot_be_created_is_a_usage_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", "42")
+    (tmp_path / "file").write_text("")
+    for out in ("/proc/x", str(tmp_path / "file" / "run")):
+        assert graph.main(["--out", out]) == 2
+        err = capsys.readouterr().err
+        assert f"error: graph: --out {out}: cannot create the output folder: [Errno" in err
+        assert "Traceback" not in err
 
 
 def test_default_out_dir_is_a_utc_timestamp() -> None:
