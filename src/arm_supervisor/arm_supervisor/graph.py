@@ -30,7 +30,7 @@ Output folder (default ``runs/<UTC timestamp>/``): ``bag/`` (the rosbag2 recordi
 (what ran), and ``report/`` (the comparison report).
 
 Before anything starts, the graph looks for another ``daq_bridge`` (or ``/joint_states`` publisher)
-on its ROS domain for 1.5 s and refuses to start if there is one (``--domain-check-only`` does only
+on its ROS domain for 3.5 s and refuses to start if there is one (``--domain-check-only`` does only
 that). After the run, the bag is checked against the move's summary
 (:func:`arm_supervisor.bagcheck.check_run`): every sample the supervisor answered must have its
 ``/arm/reference`` and ``/joint_states`` in the bag, else ``bag incomplete: N of M samples (...)``.
@@ -65,7 +65,11 @@ PACKAGE = "arm_supervisor"
 PLANTS = ("physics", "table2")
 TIMINGS = ("lockstep", "realtime")
 FEEDFORWARDS = ("none", "fem", "dbm")
-DOMAIN_CHECK_WAIT = 1.5  # s the graph looks for another bridge on its domain before starting
+#: s the graph looks for another bridge on its domain before starting. A participant with Fast DDS's
+#: default profile announces itself every 3 s and does not answer a newcomer at once: a bridge
+#: started by hand was seen after 0.16-2.97 s (12 tries; 0.21-2.78 s with the graph's profile on
+#: the checking side), so less than 3 s can miss it.
+DOMAIN_CHECK_WAIT = 3.5
 
 #: node name -> (package, executable); the order is the start order.
 NODES: dict[str, tuple[str, str]] = {
@@ -248,8 +252,10 @@ def other_bridges(env: dict[str, str], wait: float = DOMAIN_CHECK_WAIT) -> str:
                 bridges = sorted(f"{ns.rstrip('/')}/{n}" for n, ns in node.get_node_names_and_namespaces()
                                  if n == "daq_bridge")
                 pubs = node.count_publishers(JOINT_STATES)
-                if bridges or pubs or time.monotonic() >= deadline:
+                if bridges or time.monotonic() >= deadline:
                     break
+                if pubs:  # node names arrive a little after the endpoints: give them a moment
+                    deadline = min(deadline, time.monotonic() + 0.5)
                 time.sleep(0.05)
         finally:
             node.destroy_node()
