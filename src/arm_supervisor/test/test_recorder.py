@@ -321,3 +321,25 @@ def test_a_bag_that_lost_a_chunk_fails_the_recorder(tmp_path: Path, rclpy_contex
     assert "the bag holds 20 messages but 100 were written (80 lost)" in err
     with Reader(tmp_path / "bag") as reader:  # independent reader: only the last 20 are there
         assert sum(1 for _ in reader.messages()) == 20
+
+
+@pytest.mark.parametrize("name", ["20261216", "run #x: [a] true", "1e3"])
+def test_bag_record_output_names_that_look_like_yaml(tmp_path: Path, ros_process: Any, ros2_exe: Any,
+                                                     name: str) -> None:
+    """`bag record -o NAME` (relative, as typed): the bag is created at exactly NAME, however it reads as YAML."""
+    out = tmp_path / name
+    proc = ros_process([ros2_exe("arm_supervisor", "bag"), "record", "-o", name, "/joint_states",
+                        "/arm/status"], cwd=str(tmp_path))
+    lines = Lines(proc)
+    assert lines.wait_for("recording 2 topics", 20), lines.text()
+    assert f"recording to {name}\n" in lines.text() + "\n"
+    os.killpg(proc.pid, signal.SIGINT)
+    assert proc.wait(timeout=15) == 0, lines.text()
+    assert (out / "metadata.yaml").is_file() and [p.name for p in tmp_path.iterdir()] == [name]
+
+
+def test_bag_record_refuses_a_bad_topic_name(tmp_path: Path, ros2_exe: Any) -> None:
+    res = subprocess.run([ros2_exe("arm_supervisor", "bag"), "record", "-o", str(tmp_path / "b"), "/a #b"],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and res.stderr.startswith("error: topic '/a #b': ")
+    assert "Traceback" not in res.stderr and not (tmp_path / "b").exists()
