@@ -94,8 +94,8 @@ def test_yaml_syntax_in_out_reaches_every_node_and_the_bag_is_whole(
     assert sorted(p.name for p in out.iterdir()) == ["bag", "graph.json", "logs", "params", "summary.json"]
     summary = strict_json(out / "summary.json")
     assert summary["completed"] and summary["samples_seen"] == 141
-    assert f"[graph] bag complete: all {summary['samples_seen']} samples of the run (81 of the planned move)" \
-        in text
+    seen = summary["samples_seen"]
+    assert f"[graph] bag complete: all {seen} samples of the run (81 of the planned move)" in text
     assert len(read_bag(out / "bag")["/arm/reference"]) >= 141
     assert "Traceback" not in text
 
@@ -112,7 +112,8 @@ def test_a_summary_that_cannot_be_written_fails_the_move_cleanly(
     assert (out / "bag" / "metadata.yaml").is_file()
 
 
-def test_graph_refuses_to_start_beside_another_bridge(tmp_path: Path, ros_process: Any, ros2_exe: Any) -> None:
+def test_graph_refuses_to_start_beside_another_bridge(tmp_path: Path, ros_process: Any,
+                                                      ros2_exe: Any) -> None:
     graph = ros2_exe("arm_supervisor", "graph")
     bridge = ros_process([ros2_exe("arm_daq_bridge", "daq_bridge"), "--ros-args", "-p", "backend:=sim"])
 

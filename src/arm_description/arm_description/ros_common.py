@@ -18,13 +18,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from .interfaces import TOPIC_TYPES, ns_to_stamp, stamp_to_ns
 
-
 #: History depth of the control topics, in samples. A reliable keep-last writer keeps this many
 #: samples for a reader that has not acknowledged them (a stalled recorder, a model node that fell
 #: behind); older ones are gone. 100 samples are 4 s at the paper's 25 Hz and still 1 s at 100 Hz in
-#: real time; the lockstep sim runs faster than real time (about 150 samples per wall second here),
-#: so there it covers about 0.7 s of wall time. A stall longer than that loses samples, and the
-#: graph's bag check (arm_supervisor.bagcheck) says so. (It was 10: 0.4 s at 25 Hz.)
+#: real time; the lockstep sim runs faster than real time (about 140 samples per wall second here:
+#: bags/paper_move_physics has 141 in 1.02 s), so there it covers about 0.7 s of wall time. A stall
+#: longer than that loses samples, and the graph's bag check (arm_supervisor.bagcheck) says so.
+#: (It was 10: 0.4 s at 25 Hz.)
 CONTROL_DEPTH = 100
 
 

@@ -105,9 +105,10 @@ def cmd_reindex(args: argparse.Namespace) -> int:
 def cmd_record(args: argparse.Namespace) -> int:
     """``bag record``: run the recorder node in this process.
 
-    The options reach the node through a parameter file (:func:`arm_supervisor.paramfile.params_yaml`, in a private
-    directory made with ``mkdtemp`` and removed afterwards), not as ``-p key:=value``, which rcl
-    would re-read as YAML (``-o 20261216`` an integer, ``-o 'a #b'`` cut at the comment).
+    The options reach the node through a parameter file
+    (:func:`arm_supervisor.paramfile.params_yaml`, in a private directory made with ``mkdtemp`` and
+    removed afterwards), not as ``-p key:=value``, which rcl would re-read as YAML (``-o 20261216``
+    an integer, ``-o 'a #b'`` cut at the comment).
     """
     import shutil
     import tempfile

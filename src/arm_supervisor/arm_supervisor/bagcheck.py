@@ -1,4 +1,4 @@
-"""Check a finished bag, without ROS: did it store what was written, and does it hold the whole run?
+"""Check a finished bag, without ROS: that it stores what was written, and holds the whole run.
 
 Two checks, one for each side of a recording:
 

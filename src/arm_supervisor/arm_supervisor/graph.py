@@ -22,8 +22,8 @@ Fast DDS discovery timing: unless ``FASTRTPS_DEFAULT_PROFILES_FILE`` is set, the
 LOCALHOST), so that every node matches every other before the move starts.
 
 Parameters reach the nodes through generated parameter files (``params/<node>.yaml`` of the output
-folder, :func:`arm_supervisor.paramfile.params_yaml`), never as ``-p key:=value``: rcl would re-read a value such as
-``runs/a #b`` or ``20261216`` as YAML (a comment, an integer).
+folder, :func:`arm_supervisor.paramfile.params_yaml`), never as ``-p key:=value``: rcl would re-read
+a value such as ``runs/a #b`` or ``20261216`` as YAML (a comment, an integer).
 
 Output folder (default ``runs/<UTC timestamp>/``): ``bag/`` (the rosbag2 recording),
 ``summary.json`` (the move's summary), ``logs/<node>.log``, ``params/<node>.yaml``, ``graph.json``
@@ -163,7 +163,7 @@ def argument_parser() -> argparse.ArgumentParser:
     ap.add_argument("--wait-timeout", type=float, default=60.0, metavar="S",
                     help="how long move waits for the graph (s, default 60)")
     ap.add_argument("--domain-check-only", action="store_true",
-                    help="only check that no daq_bridge runs on this ROS domain yet (exit 0 if none, 2 if one does)")
+                    help="only check for a daq_bridge on this ROS domain (exit 0 if none, 2 if one runs)")
     return ap
 
 
@@ -172,7 +172,7 @@ def _ros_args(node: str, env: dict[str, str], params_file: Path) -> list[str]:
     cfg = config_file(node, env)
     if cfg is not None:
         args += ["--params-file", str(cfg)]
-    return args + ["--params-file", str(params_file)]
+    return [*args, "--params-file", str(params_file)]
 
 
 def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env: dict[str, str]
@@ -273,7 +273,8 @@ def other_bridges(env: dict[str, str], wait: float = DOMAIN_CHECK_WAIT) -> str:
                 os.environ[k] = v
     if not bridges and not pubs:
         return ""
-    what = ", ".join([f"node {b}" for b in bridges] + ([f"{pubs} publisher(s) of {JOINT_STATES}"] if pubs else []))
+    what = ", ".join([f"node {b}" for b in bridges]
+                     + ([f"{pubs} publisher(s) of {JOINT_STATES}"] if pubs else []))
     return (f"another arm is already running on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '?')} ({what}); "
             "stop it first or use another ROS_DOMAIN_ID")
 

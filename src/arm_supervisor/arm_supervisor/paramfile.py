@@ -27,6 +27,6 @@ _QuotedDumper.add_representer(str, _quoted_str)
 
 
 def params_yaml(node: str, params: Mapping[str, Any]) -> str:
-    """The ``--params-file`` text that gives ``node`` the values ``params``, each with its own type."""
+    """Return the ``--params-file`` text that gives ``node`` the values ``params``, each with its own type."""
     return str(yaml.dump({node: {"ros__parameters": dict(params)}}, Dumper=_QuotedDumper,
                          default_flow_style=False, sort_keys=False, allow_unicode=True, width=2**31 - 1))

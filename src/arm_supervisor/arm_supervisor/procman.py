@@ -153,8 +153,8 @@ class ProcessManager:
         assert child.proc is not None and child.proc.stdout is not None
         log: IO[bytes] | None = None
         name = child.spec.name
-        if self.log_dir is not None:
-            path = self.log_dir / f"{name}.log"
+        path = self.log_dir / f"{name}.log" if self.log_dir is not None else None
+        if path is not None:
             try:
                 log = open(path, "ab")  # noqa: SIM115
             except OSError as exc:
@@ -166,7 +166,7 @@ class ProcessManager:
                         log.write(raw)
                         log.flush()
                     except OSError as exc:
-                        self._emit("graph", f"cannot write {self.log_dir / f'{name}.log'} ({exc}); the log "
+                        self._emit("graph", f"cannot write {path} ({exc}); the log "
                                    f"file is incomplete from here, {name}'s output goes to the console only")
                         with contextlib.suppress(OSError):
                             log.close()

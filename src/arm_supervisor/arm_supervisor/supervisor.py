@@ -315,7 +315,8 @@ def summarise(seq: MoveSequencer, arm: ArmParams, completed: bool, failure: str 
     if not seq.measured:
         return Summary(names, 0, seq.total, seq.skipped, 0, _nan4(), _nan4(), _nan4(), math.nan, math.nan,
                        (math.nan, math.nan, math.nan),
-                       (float(goal_xyz[0]), float(goal_xyz[1]), float(goal_xyz[2])), completed, failure, **bag)
+                       (float(goal_xyz[0]), float(goal_xyz[1]), float(goal_xyz[2])), completed, failure,
+                       **bag)
     idx = np.array(seq.indices)
     meas = np.array(seq.measured)
     ref = np.array([seq.point(int(i)).positions for i in idx])
@@ -335,7 +336,7 @@ def summarise(seq: MoveSequencer, arm: ArmParams, completed: bool, failure: str 
 
 
 def _bag_keys(seq: MoveSequencer) -> dict[str, Any]:
-    """The Summary fields that say which samples the run's bag must hold (stamp -> index as on_sample)."""
+    """Return the Summary fields that say which samples the run's bag must hold (as on_sample maps)."""
     ranges: list[tuple[int, int]] = []
     origin = seq.origin_ns
     if origin is not None:

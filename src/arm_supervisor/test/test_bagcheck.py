@@ -1,5 +1,7 @@
-"""bagcheck on real MCAP bags: stored vs written counts (a chunk really lost inside the writer), and a
-run's bag against the summary the supervisor's own sequencer produces."""
+"""bagcheck on real MCAP bags: stored vs written counts, and a run's bag against the move's summary.
+
+A chunk is really lost inside the writer; summaries come from the supervisor's own sequencer.
+"""
 
 from __future__ import annotations
 
@@ -31,7 +33,7 @@ ARM = load_arm()
 
 
 def interrupt_inside_chunk_flush(which: int) -> Any:
-    """A trace function that raises KeyboardInterrupt inside the mcap writer's ``which``-th chunk finalisation.
+    """Return a tracer that raises KeyboardInterrupt inside the mcap writer's ``which``-th chunk flush.
 
     It fires on the first line executed after the chunk builder has been emptied into ``chunk_data``
     (before the chunk reaches the file): what an asynchronous KeyboardInterrupt from a signal handler
@@ -120,7 +122,7 @@ HOLD_START, HOLD_GOAL = 10, 50  # the graph's 0.4 s and 2 s at 40 ms
 
 
 def paper_summary(seen: Iterable[int] | None = None) -> dict[str, Any]:
-    """The summary of the paper's move as the supervisor writes it, having answered samples ``seen``."""
+    """Return the summary of the paper's move as the supervisor writes it, having answered ``seen``."""
     seq = MoveSequencer(plan_move(MoveRequest(), ARM), ARM.sample_time, HOLD_START, HOLD_GOAL)
     for k in (range(seq.total) if seen is None else seen):
         seq.on_sample(T0 + k * DT, seq.point(k).positions)
@@ -128,7 +130,7 @@ def paper_summary(seen: Iterable[int] | None = None) -> dict[str, Any]:
 
 
 def run_bag(path: Path, reference: Iterable[int], joint_states: Iterable[int]) -> Path:
-    """A run bag written by the recorder's writer: the given samples of each topic, stamps T0 + k DT."""
+    """Write a run bag with the recorder's writer: the given samples of each topic, stamps T0 + k DT."""
     with BagWriter(path) as w:
         w.add_topic("/joint_states", SAMPLES["/joint_states"][0])
         w.add_topic("/arm/reference", SAMPLES["/arm/reference"][0])

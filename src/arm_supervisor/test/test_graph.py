@@ -14,8 +14,8 @@ import pytest
 import yaml
 
 from arm_supervisor import graph
-from arm_supervisor.paramfile import params_yaml
 from arm_supervisor.move import PARAMETERS as MOVE_PARAMETERS
+from arm_supervisor.paramfile import params_yaml
 from arm_supervisor.procman import ProcessSpec
 from arm_supervisor.servo import DEFAULT_KI, DEFAULT_KP
 
@@ -125,7 +125,7 @@ def specs_for(tmp_path: Path, argv: list[str], physics_models: bool = False
 
 
 def node_params(spec: ProcessSpec) -> dict[str, Any]:
-    """The parameters the graph generated for one node (its last --params-file)."""
+    """Return the parameters the graph generated for one node (its last --params-file)."""
     argv = list(spec.argv)
     files = [argv[i + 1] for i, a in enumerate(argv) if a == "--params-file"]
     data = yaml.safe_load(Path(files[-1]).read_text(encoding="utf-8"))
@@ -167,8 +167,8 @@ def test_options_reach_the_nodes(tmp_path: Path) -> None:
 
 #: Strings that rcl would re-read as something else when passed as ``-p key:=value``.
 TRICKY = ["runs/hash #x", "a: b", "20261216", "true", "[a, b]", "{x: 1}", " lead and trail ", "null", "~",
-          "1e3", "0x10", ".nan", "'quoted'", '"dq"', "- item", "&anchor", "*alias", "!tag", "%", "@at", "`bq`",
-          "a,b", "yes", "no", "", "ünï ☃", "tab\there", "x" * 300 + " y"]
+          "1e3", "0x10", ".nan", "'quoted'", '"dq"', "- item", "&anchor", "*alias", "!tag", "%", "@at",
+          "`bq`", "a,b", "yes", "no", "", "ünï ☃", "tab\there", "x" * 300 + " y"]
 
 
 def test_out_with_yaml_syntax_reaches_the_nodes_unchanged(tmp_path: Path) -> None:

@@ -217,8 +217,10 @@ def test_ctrl_c_tears_everything_down_cleanly(tmp_path: Path) -> None:
 
 
 def test_a_full_disk_under_the_logs_does_not_stop_the_forwarding(tmp_path: Path) -> None:
-    """Log files on a full device (/dev/full: every write fails with ENOSPC): said once, output still
-    forwarded, the pipes keep draining (a child printing far more than a pipe holds still finishes)."""
+    """Log files on a full device (/dev/full, every write ENOSPC): said once, output still forwarded.
+
+    The pipes keep draining: a child printing far more than a pipe holds still finishes.
+    """
     logs = tmp_path / "logs"
     logs.mkdir()
     for name in ("talker", "daemon"):
@@ -249,6 +251,7 @@ def test_a_full_disk_under_the_logs_does_not_stop_the_forwarding(tmp_path: Path)
 
 def test_a_log_folder_that_cannot_be_made_is_said_and_skipped(tmp_path: Path) -> None:
     (tmp_path / "file").write_text("")
-    pm, out = manager([ProcessSpec("task", py("print('hello')"), kind="task")], log_dir=tmp_path / "file" / "logs")
+    pm, out = manager([ProcessSpec("task", py("print('hello')"), kind="task")],
+                      log_dir=tmp_path / "file" / "logs")
     assert pm.run(install_signal_handlers=False).returncode == 0
     assert "cannot create" in out.getvalue() and "[task] hello" in out.getvalue()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import array
+import itertools
 import math
 import os
 import signal
@@ -237,9 +238,10 @@ def _sigint_trials(tmp_path: Path, ros_process: Any, ros2_exe: Any, ctx: Any, tr
             code = proc.wait(timeout=10)
             text = lines.text()
             with Reader(out) as reader:
-                got = [round(reader_msg_pos(d)) for c, _t, d in reader.messages() if c.topic == "/joint_states"]
+                got = [round(reader_msg_pos(d)) for c, _t, d in reader.messages()
+                       if c.topic == "/joint_states"]
             printed = f"({len(got)} messages: /joint_states {len(got)})"
-            gaps = [(a, b) for a, b in zip(got, got[1:]) if b != a + 1]
+            gaps = [(a, b) for a, b in itertools.pairwise(got) if b != a + 1]
             if code != 0 or printed not in text or gaps or not got:
                 failures.append(f"trial {trial}: exit {code}, stored {len(got)}, gaps {gaps[:3]}; "
                                 f"{text[-400:]}")
@@ -326,7 +328,7 @@ def test_a_bag_that_lost_a_chunk_fails_the_recorder(tmp_path: Path, rclpy_contex
 @pytest.mark.parametrize("name", ["20261216", "run #x: [a] true", "1e3"])
 def test_bag_record_output_names_that_look_like_yaml(tmp_path: Path, ros_process: Any, ros2_exe: Any,
                                                      name: str) -> None:
-    """`bag record -o NAME` (relative, as typed): the bag is created at exactly NAME, however it reads as YAML."""
+    """`bag record -o NAME` (relative, as typed): the bag is at exactly NAME, however it reads as YAML."""
     out = tmp_path / name
     proc = ros_process([ros2_exe("arm_supervisor", "bag"), "record", "-o", name, "/joint_states",
                         "/arm/status"], cwd=str(tmp_path))
