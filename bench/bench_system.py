@@ -181,7 +181,7 @@ def run_graph(out: Path, timing: str, move_args: list[str], rate: float = 25.0) 
     profile = graph.share_file("arm_supervisor", "config/fastdds_discovery.xml", env)
     if profile is not None and "FASTRTPS_DEFAULT_PROFILES_FILE" not in env:
         env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
-    out.mkdir(parents=True)
+    out.mkdir(parents=True, exist_ok=True)  # build_specs wrote out/params already
     log = io.StringIO()
     pm = ProcessManager(specs, env=env, out=log, log_dir=out / "logs", drain_time=1.0, task_grace=5.0)
     pids: dict[str, int] = {}

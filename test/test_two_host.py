@@ -144,7 +144,7 @@ def test_bridge_on_host_b_rest_of_graph_on_host_a_makes_the_move(host_b: int, tm
         "servo",
         "move",
     }
-    out.mkdir(parents=True)
+    out.mkdir(parents=True, exist_ok=True)  # build_specs wrote out/params already
     text = io.StringIO()
     pm = ProcessManager(placed, env=env, out=text, log_dir=out / "logs", drain_time=1.0, task_grace=5.0)
     result = pm.run(install_signal_handlers=False)
