@@ -34,14 +34,10 @@ def strict_json(path: Path) -> Any:
     return json.loads(path.read_text(encoding="utf-8"), parse_constant=refuse)
 
 
-def test_a_recorder_stalled_mid_move_fails_the_graph_with_what_was_lost(
-        tmp_path: Path, ros_process: Any, ros2_exe: Any) -> None:
-    """SIGSTOP the recorder for 2 s mid-move: graph exit 1, 'bag incomplete: N of M samples'.
-
-    N and M are checked against the bag (read with rosbags) and summary.json.
-    """
-    out = tmp_path / "run"
-    proc = run_graph(ros_process, ros2_exe, out, "--no-compare", "--", "--duration", "16")
+def stall_recorder_mid_move(ros_process: Any, ros2_exe: Any, out: Path, seconds: float, *args: str
+                            ) -> tuple[subprocess.Popen[str], str]:
+    """Run the graph and SIGSTOP its recorder for ``seconds`` once the move has started."""
+    proc = run_graph(ros_process, ros2_exe, out, "--no-compare", *args)
     assert proc.stdout is not None
     lines: list[str] = []
     recorder_pid = None
@@ -59,13 +55,24 @@ def test_a_recorder_stalled_mid_move_fails_the_graph_with_what_was_lost(
             assert recorder_pid is not None
             os.kill(recorder_pid, signal.SIGSTOP)
             try:
-                time.sleep(2.0)
+                time.sleep(seconds)
             finally:
                 os.kill(recorder_pid, signal.SIGCONT)
             stalled = True
     rest, _ = proc.communicate(timeout=60)
     text = "".join(lines) + rest
     assert stalled, "the move never got going:\n" + text[-4000:]
+    return proc, text
+
+
+def test_a_recorder_stalled_mid_move_fails_the_graph_with_what_was_lost(
+        tmp_path: Path, ros_process: Any, ros2_exe: Any) -> None:
+    """SIGSTOP the recorder for 2 s mid-move (lockstep): graph exit 1, 'bag incomplete: N of M samples'.
+
+    N and M are checked against the bag (read with rosbags) and summary.json.
+    """
+    out = tmp_path / "run"
+    proc, text = stall_recorder_mid_move(ros_process, ros2_exe, out, 2.0, "--", "--duration", "16")
     assert proc.returncode == 1, text[-4000:]
     m = re.search(r"\[graph\] bag incomplete: (\d+) of (\d+) samples", text)
     assert m is not None, text[-4000:]
@@ -81,6 +88,17 @@ def test_a_recorder_stalled_mid_move_fails_the_graph_with_what_was_lost(
     whole = set(range(summary["samples_total"]))
     assert len(refs & js & whole) == n < total
     print(f"stall of 2 s: the bag holds {n} of {total} samples")
+
+
+@pytest.mark.slow
+def test_a_2s_stall_in_real_time_loses_nothing(tmp_path: Path, ros_process: Any, ros2_exe: Any) -> None:
+    """At 25 Hz the publishers keep 100 samples (4 s) for the stalled recorder: the bag is whole."""
+    out = tmp_path / "run"
+    proc, text = stall_recorder_mid_move(ros_process, ros2_exe, out, 2.0, "--timing", "realtime", "--",
+                                         "--duration", "8")
+    assert proc.returncode == 0, text[-4000:]
+    summary = strict_json(out / "summary.json")
+    assert f"[graph] bag complete: all {summary['samples_seen']} samples of the run" in text
 
 
 def test_yaml_syntax_in_out_reaches_every_node_and_the_bag_is_whole(
