@@ -38,16 +38,28 @@ a move (the bag is finalised and the move wrote its summary), also when the move
 (``config/dbm_feedforward.yaml`` ``model:``, ``linear``). A models file without that kind for every
 joint is refused before anything starts (exit 2).
 
-Exit status: 0 when the move succeeded and no node failed; 3 when the move completed outside its
-goal tolerance (the move's own status) and no node failed; 1 when a node failed or the move did
-not succeed otherwise; 2 for usage errors, including an environment that breaks the network rule
-(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of its own are required);
-130 on Ctrl-C.
+Parameters reach the nodes through generated parameter files (``params/<node>.yaml`` of the output
+folder, :func:`arm_supervisor.paramfile.params_yaml`), never as ``-p key:=value``: rcl would re-read
+a value such as ``runs/a #b`` or ``20261216`` as YAML (a comment, an integer).
+
+Before anything starts, the graph looks for another ``daq_bridge`` (or ``/joint_states`` publisher)
+on its ROS domain for 3.5 s and refuses to start if there is one (``--domain-check-only`` does only
+that). After the run, the bag is checked against the move's summary
+(:func:`arm_supervisor.bagcheck.check_run`): every sample the supervisor answered must have its
+``/arm/reference`` and ``/joint_states`` in the bag, else ``bag incomplete: N of M samples (...)``.
+
+Exit status: 0 when the move succeeded, no node failed and the bag holds the whole run; 3 when the
+move completed outside its goal tolerance (the move's own status) and no node failed; 1 when a
+node failed, the move did not succeed otherwise or the bag is incomplete; 2 for usage errors (an
+``--out`` that cannot be created, another bridge on the domain), including an environment that
+breaks the network rule (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of its
+own are required); 130 on Ctrl-C.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as _dt
 import importlib
 import importlib.util
@@ -60,6 +72,7 @@ from typing import Any
 
 from arm_description.rosenv import network_env_problem
 
+from .paramfile import params_yaml
 from .procman import ProcessManager, ProcessSpec
 
 PACKAGE = "arm_supervisor"
@@ -69,6 +82,13 @@ FEEDFORWARDS = ("none", "fem", "dbm")
 DBM_MODELS = ("linear", "sdp")
 #: The move's exit status when it completed outside the goal tolerance (arm_supervisor.move).
 EXIT_GOAL = 3
+#: s the graph looks for another bridge on its domain before starting. A participant with Fast DDS's
+#: default profile announces itself every 3 s and does not answer a newcomer at once: a bridge
+#: started by hand was seen after 0.16-2.97 s (12 tries; 0.21-2.78 s with the graph's profile on
+#: the checking side), so less than 3 s can miss it.
+DOMAIN_CHECK_WAIT = 3.5
+#: s the graph's own bridge looks for another one (the graph's check just covered DOMAIN_CHECK_WAIT)
+BRIDGE_DISCOVERY_WAIT = 0.5
 
 #: node name -> (package, executable); the order is the start order.
 NODES: dict[str, tuple[str, str]] = {
@@ -179,27 +199,17 @@ def argument_parser() -> argparse.ArgumentParser:
                     help="serve the live view (Foxglove WebSocket, 127.0.0.1) while the graph runs")
     ap.add_argument("--foxglove-port", type=int, default=8765, metavar="PORT",
                     help="port of the live view (default 8765)")
+    ap.add_argument("--domain-check-only", action="store_true",
+                    help="only check for a daq_bridge on this ROS domain (exit 0 if none, 2 if one runs)")
     return ap
 
 
-def _ros_args(node: str, env: dict[str, str], params: dict[str, Any]) -> list[str]:
+def _ros_args(node: str, env: dict[str, str], params_file: Path) -> list[str]:
     args = ["--ros-args", "-r", f"__node:={node}"]
     cfg = config_file(node, env)
     if cfg is not None:
         args += ["--params-file", str(cfg)]
-    for key, value in params.items():
-        args += ["-p", f"{key}:={_param_text(value)}"]
-    return args
-
-
-def _param_text(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (list, tuple)):
-        return "[" + ",".join(_param_text(v) for v in value) + "]"
-    if isinstance(value, str):
-        return value if value else "''"
-    return repr(value)
+    return [*args, "--params-file", str(params_file)]
 
 
 def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env: dict[str, str]
@@ -219,7 +229,11 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
     check_dbm_models(models, dbm_kind)
     params: dict[str, dict[str, Any]] = {
         "recorder": {"output": str((out / "bag").resolve())},
-        "daq_bridge": {"backend": "sim", "plant": ns.plant, "timing": ns.timing},
+        # The graph has just looked for another bridge on the domain for DOMAIN_CHECK_WAIT s (main),
+        # so its own bridge repeats that check only briefly; it still refuses activation while
+        # another bridge publishes its topics.
+        "daq_bridge": {"backend": "sim", "plant": ns.plant, "timing": ns.timing,
+                       "discovery_wait": BRIDGE_DISCOVERY_WAIT},
         "description_publisher": {},
         "fem_feedforward": {},
         "dbm_feedforward": {"models_file": str(models), "model": dbm_kind},
@@ -242,16 +256,29 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
         raise GraphError(
             f"--rig/--rig-seed: the rig is simulated by --plant physics only, got --plant {ns.plant}")
     specs = []
+    params_dir = out.resolve() / "params"
     for node, (pkg, exe) in NODES.items():
         argv = [find_executable(pkg, exe, env)]
         if node == "move":
             argv += list(move_args)
-        argv += _ros_args(node, env, params[node])
+        argv += _ros_args(node, env, params_dir / f"{node}.yaml")
         specs.append(ProcessSpec(node, tuple(argv), kind="task" if node == "move" else "daemon"))
+    try:
+        params_dir.mkdir(parents=True, exist_ok=True)
+        for node in params:
+            (params_dir / f"{node}.yaml").write_text(params_yaml(node, params[node]), encoding="utf-8")
+    except OSError as exc:
+        raise GraphError(f"--out {out}: cannot write the parameter files: {exc}") from None
     if getattr(ns, "foxglove", False):  # the live view, started before move
+        params["foxglove_bridge"] = {"port": int(ns.foxglove_port)}
+        try:
+            (params_dir / "foxglove_bridge.yaml").write_text(
+                params_yaml("foxglove_bridge", params["foxglove_bridge"]), encoding="utf-8")
+        except OSError as exc:
+            raise GraphError(f"--out {out}: cannot write the parameter files: {exc}") from None
         specs.insert(len(specs) - 1, ProcessSpec("foxglove_bridge", (
             find_executable(PACKAGE, "foxglove_bridge", env),
-            *_ros_args("foxglove_bridge", env, {"port": int(ns.foxglove_port)})), kind="daemon"))
+            *_ros_args("foxglove_bridge", env, params_dir / "foxglove_bridge.yaml")), kind="daemon"))
     info = {"plant": ns.plant, "feedforward": ns.feedforward, "timing": ns.timing,
             "dbm_models": str(models), "dbm_models_note": models_note, "dbm_model": dbm_kind,
             "move_args": list(move_args),
@@ -293,6 +320,81 @@ def check_dbm_models(models: Path, kind: str) -> None:
     if missing:
         raise GraphError(f"--dbm-model {kind}: {models} has no {kind} model for joint(s) {missing}; "
                          f"choose --dbm-model {'linear' if kind == 'sdp' else 'sdp'} or another --models")
+def other_bridges(env: dict[str, str], wait: float = DOMAIN_CHECK_WAIT) -> str:
+    """Describe what already drives an arm on this ROS domain ('' if nothing does).
+
+    A ``daq_bridge`` node or a ``/joint_states`` publisher seen within ``wait`` seconds (a short-lived
+    rclpy node, same discovery profile as the children). Two bridges on one domain would both apply
+    the servo's commands; the graph starts its own. '' also when the check itself cannot run (it
+    then says why on stderr): the bridge refuses a second bridge on its own as well.
+    """
+    import time
+
+    try:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.signals import SignalHandlerOptions
+    except ImportError as exc:
+        print(f"graph: cannot check the domain for another bridge ({exc})", file=sys.stderr)
+        return ""
+    from arm_description.interfaces import JOINT_STATES
+
+    saved = {k: os.environ.get(k) for k in ("FASTRTPS_DEFAULT_PROFILES_FILE",)}
+    os.environ.update({k: env[k] for k in saved if k in env})
+    ctx = Context()
+    try:
+        rclpy.init(args=["--ros-args"], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node("graph_domain_check", context=ctx, start_parameter_services=False,
+                                 enable_rosout=False)
+        try:
+            deadline = time.monotonic() + wait
+            while True:
+                bridges = sorted(f"{ns.rstrip('/')}/{n}" for n, ns in node.get_node_names_and_namespaces()
+                                 if n == "daq_bridge")
+                pubs = node.count_publishers(JOINT_STATES)
+                if bridges or time.monotonic() >= deadline:
+                    break
+                if pubs:  # node names arrive a little after the endpoints: give them a moment
+                    deadline = min(deadline, time.monotonic() + 0.5)
+                time.sleep(0.05)
+        finally:
+            node.destroy_node()
+    except Exception as exc:  # an rmw that cannot start here: the nodes will say more
+        print(f"graph: cannot check the domain for another bridge ({type(exc).__name__}: {exc})",
+              file=sys.stderr)
+        return ""
+    finally:
+        with contextlib.suppress(Exception):
+            rclpy.shutdown(context=ctx)
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    if not bridges and not pubs:
+        return ""
+    what = ", ".join([f"node {b}" for b in bridges]
+                     + ([f"{pubs} publisher(s) of {JOINT_STATES}"] if pubs else []))
+    return (f"another arm is already running on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '?')} ({what}); "
+            "stop it first or use another ROS_DOMAIN_ID")
+
+
+def check_bag(bag: Path, summary_file: Path) -> tuple[str, str]:
+    """Check the run's bag against the move's summary: (what it holds, problem or '')."""
+    from .bagcheck import BagCheckError, check_run
+    from .runio import RunError
+
+    try:
+        summary = json.loads(summary_file.read_text(encoding="utf-8"))
+        if not isinstance(summary, dict):
+            raise BagCheckError("not a JSON object")
+        res = check_run(bag, summary)
+    except (OSError, ValueError, RunError) as exc:  # BagCheckError and JSON errors are ValueErrors
+        return "", f"cannot check the bag against {summary_file}: {exc}"
+    if not res.complete:
+        return "", res.problem()
+    return (f"bag complete: all {res.expected} samples of the run ({res.move_expected} of the planned "
+            "move) have their /arm/reference and /joint_states"), ""
 
 
 def run_compare(bag: Path, report: Path) -> tuple[Path | None, str]:
@@ -328,24 +430,45 @@ def main(args: Sequence[str] | None = None) -> int:
     if problem is not None:
         print(f"error: graph: refusing to start ROS processes: {problem}", file=sys.stderr)
         return _exit(2, args)
-    out = Path(ns.out) if ns.out else default_out_dir()
-    if (out / "bag").exists():
-        print(f"error: graph: {out / 'bag'} already exists; choose another --out", file=sys.stderr)
-        return _exit(2, args)
-    try:
-        specs, info = build_specs(ns, move_args, out, env)
-    except GraphError as exc:
-        print(f"error: graph: {exc}", file=sys.stderr)
-        return _exit(2, args)
-    out.mkdir(parents=True, exist_ok=True)
-    if info["rig"] is not None:  # the concrete rig (arm_daq_bridge.rig.load_run_rig reads it back)
-        (out / "rig.yaml").write_text(info["rig"].pop("yaml"), encoding="utf-8")
-    (out / "graph.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
     child_env = dict(env)
     profile = share_file(PACKAGE, "config/fastdds_discovery.xml", env)
     if profile is not None and "FASTRTPS_DEFAULT_PROFILES_FILE" not in env \
             and env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp":
         child_env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+    if ns.domain_check_only:
+        busy = other_bridges(child_env)
+        print(f"error: graph: {busy}" if busy else
+              f"graph: no daq_bridge on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID')}",
+              file=sys.stderr if busy else sys.stdout)
+        return _exit(2 if busy else 0, args)
+    out = Path(ns.out) if ns.out else default_out_dir()
+    if (out / "bag").exists():
+        print(f"error: graph: {out / 'bag'} already exists; choose another --out", file=sys.stderr)
+        return _exit(2, args)
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"error: graph: --out {out}: cannot create the output folder: {exc}", file=sys.stderr)
+        return _exit(2, args)
+    busy = other_bridges(child_env)
+    if busy:
+        print(f"error: graph: {busy}", file=sys.stderr)
+        if created:
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        return _exit(2, args)
+    try:
+        specs, info = build_specs(ns, move_args, out, env)
+        if info["rig"] is not None:  # the concrete rig (arm_daq_bridge.rig.load_run_rig reads it back)
+            (out / "rig.yaml").write_text(info["rig"].pop("yaml"), encoding="utf-8")
+        (out / "graph.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
+    except GraphError as exc:
+        print(f"error: graph: {exc}", file=sys.stderr)
+        return _exit(2, args)
+    except OSError as exc:
+        print(f"error: graph: --out {out}: cannot write {out / 'graph.json'}: {exc}", file=sys.stderr)
+        return _exit(2, args)
     pm = ProcessManager(specs, env=child_env, log_dir=out / "logs", drain_time=1.0,
                         task_grace=5.0)
     pm.say(f"plant {ns.plant}, timing {ns.timing}, feedforward {ns.feedforward}; output {out}")
@@ -353,6 +476,8 @@ def main(args: Sequence[str] | None = None) -> int:
     if info["rig"] is not None:
         pm.say(f"rig: {info['rig']['name']}, seed {info['rig']['seed']} ({out / 'rig.yaml'})")
     result = pm.run()
+    code, reason = result.returncode, result.reason
+    bag_problem = ""
     bag = out / "bag"
     if (bag / "metadata.yaml").is_file():
         pm.say(f"bag: {bag}")
@@ -362,12 +487,16 @@ def main(args: Sequence[str] | None = None) -> int:
         pm.say("no bag was written")
     if (out / "summary.json").is_file():
         pm.say(f"summary: {out / 'summary.json'}")
-    code = result.returncode
+        if (bag / "metadata.yaml").is_file():
+            held, bag_problem = check_bag(bag, out / "summary.json")
+            pm.say(bag_problem or held)
+            if bag_problem and code == 0:
+                code, reason = 1, bag_problem.split(" (")[0]
     others_ok = all(not c.failed for c in result.children if c.name != "move")
     move_goal = any(c.name == "move" and c.returncode == EXIT_GOAL for c in result.children)
-    if code == 1 and others_ok and move_goal:
+    if code == 1 and result.returncode == 1 and others_ok and move_goal and not bag_problem:
         code = EXIT_GOAL  # the move completed, outside its goal tolerance: its own status
-    recorded_move = code == 0 or (out / "summary.json").is_file()
+    recorded_move = result.returncode == 0 or (out / "summary.json").is_file()
     if recorded_move and not ns.no_compare and (bag / "metadata.yaml").is_file():
         md, note = run_compare(bag, out / "report")
         if md is not None:
@@ -376,7 +505,7 @@ def main(args: Sequence[str] | None = None) -> int:
             pm.say(f"report: {md}")
         else:
             pm.say(note)
-    pm.say("done" if code == 0 else f"FAILED ({result.reason or 'see above'}), exit {code}")
+    pm.say("done" if code == 0 else f"FAILED ({reason or 'see above'}), exit {code}")
     return _exit(code, args)
 
 
