@@ -169,7 +169,7 @@ def test_foxglove_option_adds_the_live_view_before_move(tmp_path: Path) -> None:
     names = [s.name for s in specs]
     assert names == [*list(graph.NODES)[:-1], "foxglove_bridge", "move"]
     fox = next(s for s in specs if s.name == "foxglove_bridge")
-    assert fox.kind == "daemon" and fox.argv[0] == str(exe) and "port:=9001" in fox.argv
+    assert fox.kind == "daemon" and fox.argv[0] == str(exe) and node_params(fox)["port"] == 9001
     assert fox.argv[fox.argv.index("--params-file") + 1].endswith("config/foxglove_bridge.yaml")
     ns, unknown = graph.argument_parser().parse_known_args([])
     assert ns.foxglove is False and ns.foxglove_port == 8765

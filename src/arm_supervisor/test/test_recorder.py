@@ -223,7 +223,7 @@ def _sigint_trials(tmp_path: Path, ros_process: Any, ros2_exe: Any, ctx: Any, tr
         for trial in range(trials):
             out = tmp_path / f"trial{trial}"
             proc, lines = _start_recorder(ros_process, ros2_exe, out, "-p", "flush_interval:=0.02",
-                                          "-p", "topics:=['/joint_states']")
+                                          "-p", "topics:=['/joint_states']", "-p", "tf:=false")
             assert wait_until(lambda: pubs["/joint_states"].get_subscription_count() >= 2, 15)
             time.sleep(0.3)
             t0 = time.monotonic()
