@@ -143,6 +143,7 @@ def test_bridge_on_host_b_rest_of_graph_on_host_a_makes_the_move(host_b: int, tm
     assert {s.name for s in placed} == {
         "recorder",
         "daq_bridge",
+        "description_publisher",
         "fem_feedforward",
         "dbm_feedforward",
         "servo",

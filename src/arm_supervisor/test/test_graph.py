@@ -195,7 +195,9 @@ def test_out_with_yaml_syntax_reaches_the_nodes_unchanged(tmp_path: Path) -> Non
     env = fake_prefix(tmp_path)
     out = tmp_path / "20261216" / "run #x: [a] true"
     models = tmp_path / "models #1: [x].yaml"
-    models.write_text("joints: {}\n")
+    from arm_dbm_model.models_io import default_models_path
+
+    models.write_text(default_models_path().read_text())  # a real models file (the graph loads it)
     ns, unknown = graph.argument_parser().parse_known_args(["--models", str(models)])
     specs, _ = graph.build_specs(ns, unknown, out, env)
     params = {s.name: node_params(s) for s in specs}
@@ -233,23 +235,23 @@ def test_rcl_reads_the_generated_parameter_files_as_the_strings_given(tmp_path: 
 def test_physics_plant_uses_the_identified_models_when_shipped(tmp_path: Path) -> None:
     _, info = specs_for(tmp_path, [], physics_models=True)
     assert info["dbm_models"].endswith("arm_supervisor/config/physics_models.yaml")
-    assert "identified from the physics sim" in info["dbm_models_note"]
+    assert "identified on the simulated default rig" in info["dbm_models_note"]
 
 
-def _dbm_argv(specs: list[ProcessSpec]) -> list[str]:
-    return list(next(s for s in specs if s.name == "dbm_feedforward").argv)
+def _dbm_model(specs: list[ProcessSpec]) -> str:
+    return str(node_params(next(s for s in specs if s.name == "dbm_feedforward"))["model"])
 
 
 def test_dbm_model_is_sdp_on_the_table2_plant_and_the_configs_otherwise(tmp_path: Path) -> None:
     assert load("dbm_feedforward")["model"] == "linear"  # the node's configured default
     specs, info = specs_for(tmp_path / "a", ["--plant", "table2"])
-    assert "model:=sdp" in _dbm_argv(specs) and info["dbm_model"] == "sdp"
+    assert _dbm_model(specs) == "sdp" and info["dbm_model"] == "sdp"
     specs, info = specs_for(tmp_path / "b", [], physics_models=True)
-    assert "model:=linear" in _dbm_argv(specs) and info["dbm_model"] == "linear"
+    assert _dbm_model(specs) == "linear" and info["dbm_model"] == "linear"
     specs, info = specs_for(tmp_path / "c", ["--plant", "table2", "--dbm-model", "linear"])
-    assert "model:=linear" in _dbm_argv(specs) and info["dbm_model"] == "linear"
+    assert _dbm_model(specs) == "linear" and info["dbm_model"] == "linear"
     specs, info = specs_for(tmp_path / "d", ["--dbm-model", "sdp"])  # physics plant, Table 2 fallback
-    assert "model:=sdp" in _dbm_argv(specs)
+    assert _dbm_model(specs) == "sdp"
 
 
 def test_dbm_model_the_models_file_lacks_is_refused(tmp_path: Path) -> None:
