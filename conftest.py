@@ -1,6 +1,6 @@
 """Test harness shared by every package's tests.
 
-The network rule (DESIGN.md section 3) is enforced here: no test may start a ROS process or an
+The network rule (docs/DESIGN.md section 3) is enforced here: no test may start a ROS process or an
 rclpy context unless ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of its
 own are set. Tests that need ROS use the fixtures below, which refuse otherwise:
 

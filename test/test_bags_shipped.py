@@ -167,7 +167,7 @@ def test_identification_run_reads_back_and_its_models_refit() -> None:
         assert not stats.get("flags"), stats.get("flags")  # the shipped models pass the sanity checks
         op = models.operating_input(name)
         assert op is not None and bool(op.terms) == (name in info["gravity_joints"])
-        # R_T^2 of the shipped model, recomputed from the bag's data by simulation (DESIGN.md section 5):
+        # R_T^2 of the shipped model, recomputed from the bag's data by simulation (docs/DESIGN.md section 5):
         # A (y - y0) = B u + c + sum c_r f_r(q_{k-d}), c = -B(1) u0, c_r = -B(1) g_r (arm_dbm_model.opinput)
         start = max(tf.n, tf.delay + len(tf.b) - 1)
         uj, yj = data[skip:, j], ymod[:, j]  # exactly what dbm_identify fitted

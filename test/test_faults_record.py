@@ -109,7 +109,8 @@ def test_yaml_syntax_in_out_reaches_every_node_and_the_bag_is_whole(
     text, _ = proc.communicate(timeout=180)
     assert proc.returncode == 0, text[-4000:]
     assert (out / "bag" / "metadata.yaml").is_file() and (out / "summary.json").is_file()
-    assert sorted(p.name for p in out.iterdir()) == ["bag", "graph.json", "logs", "params", "rig.yaml", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["bag", "graph.json", "logs", "params", "rig.yaml",
+                                                     "summary.json"]
     summary = strict_json(out / "summary.json")
     assert summary["completed"] and summary["samples_seen"] == 141
     seen = summary["samples_seen"]

@@ -1,4 +1,4 @@
-# Source this file: the network rule for every ROS process armlab starts (DESIGN.md section 3).
+# Source this file: the network rule for every ROS process armlab starts (docs/DESIGN.md section 3).
 # DDS discovery stays on this machine, on a domain of its own.
 export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
 if [ -z "${ROS_DOMAIN_ID:-}" ]; then

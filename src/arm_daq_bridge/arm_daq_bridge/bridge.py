@@ -1,6 +1,6 @@
 """The ROS-free per-sample cycle of the DAQ bridge.
 
-Each sample k (stamp t_k), in this order (DESIGN.md section 2 / ros2_control read-update-write):
+Each sample k (stamp t_k), in this order (docs/DESIGN.md section 2 / ros2_control read-update-write):
 
 1. :meth:`Bridge.sense`: read the backend -> validate (rails, finiteness) and calibrate ->
    the state to publish (theta, velocity estimate, effort = u applied during [t_{k-1}, t_k)).

@@ -1,7 +1,7 @@
 """Hardware backend routing each joint to a board by a per-joint channel map (YAML).
 
 The UE9 has two DACs and the USB-6212 two AO channels, so four motors need both boards
-(DESIGN.md section 6). Channel map file (``armlab-channels/1``)::
+(docs/DESIGN.md section 6). Channel map file (``armlab-channels/1``)::
 
     format: armlab-channels/1
     labjack_ip: 192.168.1.209        # Ethernet UE9 (empty: USB via the Exodriver)

@@ -23,7 +23,7 @@ from .simcommon import PotModel
 BACKENDS = ("sim", "labjack_ue9", "nidaqmx", "composite")
 PLANTS = ("physics", "table2")
 TIMINGS = ("realtime", "lockstep")
-#: the paper move's start pose theta (deg), DESIGN.md section 4
+#: the paper move's start pose theta (deg), docs/DESIGN.md section 4
 PAPER_START_DEG = (0.0, -5.79, -62.46, -19.25)
 #: the longest the bridge may go on without a valid command, or overrunning, before it reacts (s)
 MAX_REACTION_S = 0.5

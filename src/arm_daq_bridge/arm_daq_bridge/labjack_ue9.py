@@ -1,7 +1,7 @@
 """LabJack UE9 board through LabJackPython's ``ue9`` module (optional extra ``LabJackPython``).
 
 One ``UE9.feedback()`` round trip per sample reads AIN0-3 (the pots) plus the pot-supply
-channel and sets both DACs (DESIGN.md section 6: ~2-4 ms). The DAC values sent in that round
+channel and sets both DACs (docs/DESIGN.md section 6: ~2-4 ms). The DAC values sent in that round
 trip are the ones given to :meth:`UE9Board.set_ao` in the previous cycle, so a written output
 reaches the motors at the next sample's round trip (one sample of transport delay, the price of
 one round trip per sample); ``immediate_writes`` trades a second round trip per sample for no

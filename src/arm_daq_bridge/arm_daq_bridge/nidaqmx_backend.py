@@ -1,6 +1,6 @@
 """NI USB-6212 board through ``nidaqmx`` (optional extra): on-demand AI read and AO write.
 
-Hardware-timed single point is not available on USB devices (DESIGN.md section 6), so each
+Hardware-timed single point is not available on USB devices (docs/DESIGN.md section 6), so each
 sample does one software-timed read of the pot channels and one write of the two AO channels
 (+-10 V). Without the NI-DAQmx runtime ``nidaqmx`` imports but ``nidaqmx.Task()`` raises
 ``DaqNotFoundError``; a missing device raises ``DaqError`` at channel creation.

@@ -16,7 +16,7 @@ the FE model (MuJoCo's inverse dynamics equal the FEM's input u, tested), the se
 Where each deviation enters (the plant, :mod:`arm_daq_bridge.sim_physics`): the rig's arm replaces
 ``arm.yaml`` in the MJCF (masses, COMs, inertias, payload mass and offset, the motor constants in
 eq. (18)-(19): armature J_m r², damping (B_m + K_b K_m / R) r², gain (K_m / R) r); the transmission
-between each motor and its absolute link angle q (DESIGN.md section 2) becomes a spring-damper with
+between each motor and its absolute link angle q (docs/DESIGN.md section 2) becomes a spring-damper with
 a dead band (backlash) when ``stiffness`` is finite; viscous and Coulomb friction act on the motor
 side; the driver and brake lags, the dead zone and the pots are as in :mod:`arm_daq_bridge.simcommon`.
 

@@ -1,6 +1,6 @@
 """Safety of the bridge (no ROS): states, command validation, watchdog, e-stop latch, soft limits.
 
-States follow ros2_control's lifecycle idea (DESIGN.md section 6):
+States follow ros2_control's lifecycle idea (docs/DESIGN.md section 6):
 
 * ``inactive``: reads and publishes, never moves (outputs neutral). Initial state.
 * ``active``: applies valid commands.

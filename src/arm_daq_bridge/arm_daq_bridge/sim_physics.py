@@ -4,7 +4,7 @@ Rigid bodies from :mod:`arm_description` (section 6 of the paper: masses, COMs, 
 payload point mass at the end effector), Y up, gravity (0, -g, 0). The hinge joints are the DH
 angles theta of eq. (1). The motors drive the *absolute* link angles
 
-    q = T theta = [th1, th2, th2+th3, th2+th3+th4]     (DESIGN.md section 2: belts from the base)
+    q = T theta = [th1, th2, th2+th3, th2+th3+th4]     (docs/DESIGN.md section 2: belts from the base)
 
 so every motor-side term is put on q, through four MuJoCo fixed tendons ``q_i = sum_j T_ij th_j``:
 

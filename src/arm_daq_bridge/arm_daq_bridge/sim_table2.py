@@ -13,7 +13,7 @@ Linear TF models (Table 2, "Linear"):
 
 Nonlinear SDP models (Table 2, "Nonlinear"), coded literally in :func:`sdp_step`.
 
-If the DBM engineer's ``arm_dbm_model/config/table2.yaml`` (DESIGN.md section 2 format) is
+If the DBM engineer's ``arm_dbm_model/config/table2.yaml`` (docs/DESIGN.md section 2 format) is
 installed, the linear parts are read from it and checked against the coefficients above.
 The plant clamps y at the mechanical end stops (the soft limits of arm.yaml plus 8 deg).
 
@@ -46,14 +46,14 @@ from .simcommon import N_JOINTS, PotModel, SimBackend, initial_pose
 
 @dataclass(frozen=True)
 class LinearTF:
-    """y_k = -a1 y_{k-1} - ... - an y_{k-n} + b1 u_{k-d} + ... + bm u_{k-d-m+1} (DESIGN.md section 2)."""
+    """y_k = -a1 y_{k-1} - ... - an y_{k-n} + b1 u_{k-d} + ... + bm u_{k-d-m+1} (docs/DESIGN.md section 2)."""
 
     a: tuple[float, ...]
     b: tuple[float, ...]
     delay: int
 
 
-#: Table 2, linear models, in the DESIGN.md sign convention (a as in A(z) = 1 + a1 z^-1 + ...).
+#: Table 2, linear models, in the docs/DESIGN.md sign convention (a as in A(z) = 1 + a1 z^-1 + ...).
 TABLE2_LINEAR: dict[str, LinearTF] = {
     "slew": LinearTF(a=(-1.808, 0.808), b=(0.0107,), delay=1),
     "shoulder": LinearTF(a=(-0.995,), b=(0.0335,), delay=4),
@@ -100,7 +100,7 @@ def sdp_step(joint: str, y: Sequence[float], u: Sequence[float]) -> float:
 
 
 def load_linear_file(path: str) -> dict[str, LinearTF]:
-    """Read the linear parts of a DBM model file (DESIGN.md section 2 format)."""
+    """Read the linear parts of a DBM model file (docs/DESIGN.md section 2 format)."""
     import yaml
 
     try:

@@ -11,7 +11,7 @@ x = 0, u = 0 (at rest, no holding input needed), given histories are angles and 
 y_op too. ``form='absolute'``: the model acts on the angles; the default histories are the
 output held at ``target[0]`` with the steady input that holds it.
 
-* :func:`invert_linear`: the exact inverse of DESIGN.md section 5,
+* :func:`invert_linear`: the exact inverse of docs/DESIGN.md section 5,
   ``u_k = [y_{k+d} + sum_i a_i y_{k+d-i} - sum_{j>=2} b_j u_{k-j+1}] / b1`` on the planned
   trajectory. A non-minimum-phase B (a zero outside the unit circle) makes this recursion
   diverge, so it is refused (:class:`NonMinimumPhaseError`) unless ``check=False``.

@@ -1,6 +1,6 @@
-"""Read and write DBM model files (DESIGN.md section 2; keys documented in docs/DBM.md).
+"""Read and write DBM model files (docs/DESIGN.md section 2; keys documented in docs/DBM.md).
 
-The linear part is fixed by DESIGN.md::
+The linear part is fixed by docs/DESIGN.md::
 
     joints:
       <joint>:
@@ -16,7 +16,7 @@ with ``y_k = -a1 y_{k-1} - ... + b1 u_{k-d} + ... + bm u_{k-d-m+1}``. The keys t
   the default when absent, or ``motor``): ``joint`` models the DH angle theta of each joint
   (eq. 1, what the potentiometers read); ``motor`` models the absolute link angle each motor
   drives, q = [th1, th2, th2+th3, th2+th3+th4] (the elbow and wrist are belt-driven from the base,
-  DESIGN.md section 2), which removes the coupling of the other joints from the elbow's and
+  docs/DESIGN.md section 2), which removes the coupling of the other joints from the elbow's and
   wrist's outputs; a ``motor`` file needs all four joints. ``format``
   (``armlab-dbm-models/1``), ``sample_time`` (s, default 0.04),
   ``units`` (``{y: deg, u: normalized}``), ``provenance`` (free mapping: source, tool,
@@ -453,7 +453,7 @@ def models_to_dict(ms: ModelSet) -> dict[str, Any]:
 
 
 class _Dumper(yaml.SafeDumper):
-    """Flow style for lists of scalars (one model per line, as in DESIGN.md)."""
+    """Flow style for lists of scalars (one model per line, as in docs/DESIGN.md)."""
 
 
 def _repr_list(dumper: yaml.SafeDumper, data: list[Any]) -> yaml.Node:

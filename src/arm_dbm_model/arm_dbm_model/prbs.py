@@ -6,7 +6,7 @@
 * :func:`prbs_multilevel`: each clock period takes one of the given ``levels`` at random
   (numpy Generator with ``seed``), never repeating the previous level when ``change=True``. A
   multi-level input is what SDP identification needs: with a binary PRBS u^2 is constant and an
-  SDP in u^2 cannot be told apart from a constant parameter (DESIGN.md section 5).
+  SDP in u^2 cannot be told apart from a constant parameter (docs/DESIGN.md section 5).
 
 Inputs are clipped to the normalized range [-100, 100]; levels outside it are refused.
 

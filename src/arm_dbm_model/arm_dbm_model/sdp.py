@@ -6,7 +6,7 @@ Each parameter is a polynomial in one chosen state, ``p(chi) = sum_r c_r chi^r``
 of powers r, with the state a lagged input or output: ``u[k-1]``, ``y[k-1]`` ... (the paper's
 Table 2 uses u_{k-1}, u_{k-2} and y_{k-1}). A parameter without a state is a constant.
 
-Estimation (:func:`sdp_fit`), the robust alternative of DESIGN.md section 5 to CAPTAIN's
+Estimation (:func:`sdp_fit`), the robust alternative of docs/DESIGN.md section 5 to CAPTAIN's
 smoothing-based SDP estimation:
 
 1. identifiability check on the LS regressor matrix: the condition number of the

@@ -1,6 +1,6 @@
 """Simplified refined instrumental variable (SRIV) estimation of discrete TF models (section 5).
 
-Young's SRIV for ``y_k = B/A u_{k-d} + e_k`` (DESIGN.md section 5), written from the algorithm
+Young's SRIV for ``y_k = B/A u_{k-d} + e_k`` (docs/DESIGN.md section 5), written from the algorithm
 (there is no Python package for it; CAPTAIN's ``rivid``/``riv`` and hydromad's
 ``armax.sriv.fit`` are the references):
 

@@ -1,6 +1,6 @@
 """Discrete-time transfer-function models of the paper's section 5 (linear part of eq. 16-17).
 
-The model, in the paper's notation (DESIGN.md section 2)::
+The model, in the paper's notation (docs/DESIGN.md section 2)::
 
     y_k = -a1 y_{k-1} - ... - an y_{k-n} + b1 u_{k-d} + ... + bm u_{k-d-m+1}
 

@@ -1,6 +1,6 @@
 """Known truth for motor coordinates: belt-driven joints modelled on the angles their motors drive.
 
-The elbow and wrist motors drive absolute link angles q3 = th2+th3, q4 = th2+th3+th4 (DESIGN.md
+The elbow and wrist motors drive absolute link angles q3 = th2+th3, q4 = th2+th3+th4 (docs/DESIGN.md
 section 2); the potentiometers read the DH angles th. Data are simulated with Table 2's linear
 models acting on q (each motor moves its own absolute angle), then read back as th.
 """

@@ -39,7 +39,7 @@ def test_round_trip(tmp_path: Path) -> None:
     assert back == ms
     raw = yaml.safe_load(p.read_text())
     assert raw["joints"]["slew"]["linear"]["structure"] == [2, 1, 1]
-    assert "structure: [2, 1, 1]" in p.read_text()  # one flow list per line, like DESIGN.md
+    assert "structure: [2, 1, 1]" in p.read_text()  # one flow list per line, like docs/DESIGN.md
 
 
 @pytest.mark.parametrize(

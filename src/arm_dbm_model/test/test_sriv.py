@@ -29,7 +29,7 @@ def test_sriv_recovers_table2_at_fixed_structure(joint: str) -> None:
     # The standard errors are honest: the error is within a few of them.
     assert np.all(np.abs(res.model.theta - true.theta) < 5 * res.se)
     assert res.rt2 > 0.99
-    # LS-ARX is biased by the output noise on the slew (DESIGN.md section 5).
+    # LS-ARX is biased by the output noise on the slew (docs/DESIGN.md section 5).
     if joint == "slew":
         assert rel_err(arx(u, y, true.structure).model, true) > 0.2
 

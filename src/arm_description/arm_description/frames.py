@@ -1,6 +1,6 @@
 """The arm's frame tree in ROS conventions (REP 103) and the transforms of every link.
 
-The paper's world frame (eq. (1), DESIGN.md section 4) has Y up. REP 103 wants ``base_link``
+The paper's world frame (eq. (1), docs/DESIGN.md section 4) has Y up. REP 103 wants ``base_link``
 with Z up, X forward. The installed URDF (:func:`arm_description.urdf.generate_urdf` with
 ``rep103=True``) therefore has the root ``base_link`` (Z up) and, through the fixed joint
 ``paper_world_mount``, the paper's frame as the named frame ``paper_world`` (Y up), rotated

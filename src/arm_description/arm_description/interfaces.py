@@ -1,4 +1,4 @@
-"""Names of armlab's ROS interfaces (DESIGN.md section 2), without importing ROS.
+"""Names of armlab's ROS interfaces (docs/DESIGN.md section 2), without importing ROS.
 
 One place for topic and service names, the joint order and the stamp arithmetic; the QoS
 profiles themselves are built by :mod:`arm_description.ros_common`, which does import rclpy.

@@ -1,6 +1,6 @@
 """Kinematics of the four-joint arm: eq. (1) of Sayed et al. (2018), its Jacobian and inverse.
 
-Conventions (DESIGN.md section 4):
+Conventions (docs/DESIGN.md section 4):
 
 * ``theta`` = (θ1, θ2, θ3, θ4) are the DH joint angles of eq. (1) in rad, joint order
   slew, shoulder, elbow, wrist. World frame: Y up, table at Y = 0; the slew turns about +Y;
@@ -9,7 +9,7 @@ Conventions (DESIGN.md section 4):
 * With r = a2 C2 + a3 C23 + a4 C234, eq. (1) gives the end effector at
   x = r C1, y = d + a2 S2 + a3 S23 + a4 S234, z = -r S1.
 * The motors drive the absolute link angles q = [θ1, θ2, θ2+θ3, θ2+θ3+θ4] (belt drives), so the
-  motor-side torques are T_q = [τ1, τ2-τ3, τ3-τ4, τ4] with τ conjugate to θ (DESIGN.md section 2).
+  motor-side torques are T_q = [τ1, τ2-τ3, τ3-τ4, τ4] with τ conjugate to θ (docs/DESIGN.md section 2).
 
 Inverse kinematics (:func:`ik`) solves position + pitch in closed form: slew θ1 = atan2(-z, x),
 then the planar 3R problem for the wrist point. ``elbow='up'`` is the branch θ3 <= 0: the elbow
@@ -446,7 +446,7 @@ def elbow_of(theta: ArrayLike) -> str:
 
 
 def motor_angles(theta: ArrayLike) -> FloatArray:
-    """Absolute link angles q = [θ1, θ2, θ2+θ3, θ2+θ3+θ4] driven by the motors (DESIGN.md §2).
+    """Absolute link angles q = [θ1, θ2, θ2+θ3, θ2+θ3+θ4] driven by the motors (docs/DESIGN.md §2).
 
     Linear, so it maps rates and accelerations too; vectorised over [..., 4].
     """
@@ -472,7 +472,7 @@ def theta_from_motor_angles(q: ArrayLike) -> FloatArray:
 
 
 def motor_torques(tau: ArrayLike) -> FloatArray:
-    """Motor-side torques T_q = [τ1, τ2-τ3, τ3-τ4, τ4] from τ conjugate to θ (DESIGN.md §2).
+    """Motor-side torques T_q = [τ1, τ2-τ3, τ3-τ4, τ4] from τ conjugate to θ (docs/DESIGN.md §2).
 
     By virtual work, τ = Gᵀ T_q with G = ∂q/∂θ, hence T_q = G⁻ᵀ τ. Vectorised over [..., 4].
     """

@@ -1,7 +1,7 @@
 """Typed, validated parameters of the arm (one YAML file, ``config/arm.yaml``).
 
 Every number of the paper lives in that file: the link data of section 6, Table 1 as printed
-plus the corrected torque constants (K_m = K_b, DESIGN.md section 4), the supply voltage V_s,
+plus the corrected torque constants (K_m = K_b, docs/DESIGN.md section 4), the supply voltage V_s,
 the sample time, joint names, limits and the DH table of section 3 / eq. (1).
 
 :func:`load_arm` reads the file into frozen dataclasses. A missing, mistyped, non-finite or

@@ -30,7 +30,7 @@ CONTROL_DEPTH = 100
 
 
 def control_qos() -> QoSProfile:
-    """Control topics: reliable, keep_last :data:`CONTROL_DEPTH`, volatile (DESIGN.md section 2)."""
+    """Control topics: reliable, keep_last :data:`CONTROL_DEPTH`, volatile (docs/DESIGN.md section 2)."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=CONTROL_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 

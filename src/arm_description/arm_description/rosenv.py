@@ -1,4 +1,4 @@
-"""The network rule for ROS processes (DESIGN.md section 3), as code.
+"""The network rule for ROS processes (docs/DESIGN.md section 3), as code.
 
 DDS discovery multicasts out of the machine by default. Every ROS process armlab starts must
 run with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (or an explicit unicast setup with

@@ -1,6 +1,6 @@
 """Trajectory planning for the arm and the planned-trajectory file.
 
-The paper's move (section 6, DESIGN.md section 4): the end effector goes from (0.3, 0.02, 0) m
+The paper's move (section 6, docs/DESIGN.md section 4): the end effector goes from (0.3, 0.02, 0) m
 with pitch Θ = -87.5° to (0, 0.73, 0.35) m with Θ = -4° in 3.2 s, sampled at 25 Hz
 (t = 0, 0.04, ..., 3.2: 81 samples). :func:`plan_paper_move` plans it as a joint-space quintic
 between the elbow-up inverse-kinematics solutions of both poses.
@@ -226,7 +226,7 @@ class Trajectory:
         return float(np.median(np.diff(self.t))) if self.t.size > 1 else 0.0
 
     def motor(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Motor (absolute link) angles, rates and accelerations q, q̇, q̈ [N, 4] (DESIGN.md §2)."""
+        """Motor (absolute link) angles, rates and accelerations q, q̇, q̈ [N, 4] (docs/DESIGN.md §2)."""
         return kin.motor_angles(self.q), kin.motor_angles(self.qd), kin.motor_angles(self.qdd)
 
     def tool_path(self, arm: ArmParams) -> tuple[FloatArray, FloatArray]:
@@ -527,7 +527,7 @@ def plan_paper_move(arm: ArmParams | None = None, space: str = "joint", law: str
     """Plan the paper's move (section 6): PAPER_START -> PAPER_GOAL in 3.2 s at ``arm.sample_time``.
 
     With the defaults (joint-space quintic, elbow up) this is the 81-sample reference of
-    DESIGN.md section 4: θ1 0 -> -90°, θ2 -5.79 -> 76.69°, θ3 -62.46 -> -32.94°,
+    docs/DESIGN.md section 4: θ1 0 -> -90°, θ2 -5.79 -> 76.69°, θ3 -62.46 -> -32.94°,
     θ4 -19.25 -> -47.74°.
     """
     arm = load_arm() if arm is None else arm

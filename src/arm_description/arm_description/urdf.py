@@ -1,6 +1,6 @@
 """URDF of the arm, generated from :class:`~arm_description.params.ArmParams`.
 
-Frames follow DESIGN.md section 4 and eq. (1): the world (``base_link``) has Y up; the slew
+Frames follow docs/DESIGN.md section 4 and eq. (1): the world (``base_link``) has Y up; the slew
 joint turns about +Y; the shoulder sits at (0, d, 0); the shoulder, elbow and wrist axes are the
 link frames' z axes, which are [sin th1, 0, cos th1] in the world. Each link frame has x along
 the link, so link i's COM is at (a_ci, 0, 0) and its inertia is diag(I_x, I_y, I_z) about the

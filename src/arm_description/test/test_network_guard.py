@@ -1,4 +1,4 @@
-"""The network rule (DESIGN.md section 3): refusals by rosenv and by the ``ros_process`` fixture."""
+"""The network rule (docs/DESIGN.md section 3): refusals by rosenv and by the ``ros_process`` fixture."""
 
 from __future__ import annotations
 

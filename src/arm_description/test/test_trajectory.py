@@ -215,7 +215,7 @@ def test_task_space_line_of_the_paper_poses(arm: ArmParams) -> None:
     )
     assert np.linalg.norm(xyz[0] - p0) < 1e-9 and np.linalg.norm(xyz[-1] - p1) < 1e-9
     assert np.all(traj.q[:, 2] < 0)  # the elbow-up branch throughout
-    # DESIGN.md section 4: the straight line folds the elbow to about -140 deg.
+    # docs/DESIGN.md section 4: the straight line folds the elbow to about -140 deg.
     assert math.degrees(traj.q[:, 2].min()) == pytest.approx(-140.0, abs=0.5)
     # The joint rates map to the task-space rates of the line: J θ' = x'.
     tau = traj.t / 8.0

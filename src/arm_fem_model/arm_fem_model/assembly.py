@@ -1,6 +1,6 @@
 """The literal 39-DOF assembly of section 4 (eq. 13-14) with the element of :mod:`.element`.
 
-Global DOFs (DESIGN.md §4 item 6; 1-based in the paper, 0-based here)::
+Global DOFs (docs/DESIGN.md §4 item 6; 1-based in the paper, 0-based here)::
 
     node0 trans 1-3 | link1 rotA 4-6 | node1 trans 7-9 | link1 rotB 10-12 |
     link2 rotA 13-15 | node2 trans 16-18 | link2 rotB 19-21 | link3 rotA 22-24 |

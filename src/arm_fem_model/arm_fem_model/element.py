@@ -1,4 +1,4 @@
-"""The link element of section 4 and Appendices (a)-(d), corrected by the errata of DESIGN.md §4.
+"""The link element of section 4 and Appendices (a)-(d), corrected by the errata of docs/DESIGN.md §4.
 
 One link is a 2-node spatial element with 12 DOFs (eq. 5)::
 

@@ -4,7 +4,7 @@
 (:mod:`.motor`) of one configuration (arm file, payload, K_m choice, V_s). ``sample`` computes one
 reference sample on plain floats (the node calls it for every /arm/reference message);
 ``batch`` computes a whole trajectory vectorised (fem_offline). Both return the same numbers
-(tested). The chain is eq. (13)-(14) for τ, T_q = [τ1, τ2-τ3, τ3-τ4, τ4] (DESIGN.md §2),
+(tested). The chain is eq. (13)-(14) for τ, T_q = [τ1, τ2-τ3, τ3-τ4, τ4] (docs/DESIGN.md §2),
 q̇ = [θ̇1, θ̇2, θ̇2+θ̇3, θ̇2+θ̇3+θ̇4] (and q̈ alike), eq. (19) for V and u = clip(100 V/V_s, ±100).
 
 No ROS here.

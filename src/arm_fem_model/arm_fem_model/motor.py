@@ -6,7 +6,7 @@ Eq. (19), per joint, with q the absolute (motor-driven) link angle and T_q the m
       = (armature q̈ + damping q̇ + T_q) / gain,      u = clip(100 V / V_s, -100, 100)
 
 J_m of Table 1 is in g cm² (1e-7 kg m², converted in arm_description.params). Table 1 is
-inconsistent (DESIGN.md §4): in SI units K_m must equal K_b, the printed K_m is 17.7x (shoulder,
+inconsistent (docs/DESIGN.md §4): in SI units K_m must equal K_b, the printed K_m is 17.7x (shoulder,
 elbow) and 2.24x (slew, wrist) smaller. Both are available (:class:`MotorConstants` records which
 one is used, and V_s); saturation of u is reported per joint, never hidden.
 

@@ -1,7 +1,7 @@
 """ROS 2 node ``fem_feedforward``: /arm/reference -> /arm/fem/joint_torque + /arm/fem/feedforward.
 
 For every reference sample (a trajectory_msgs/JointTrajectory with exactly one point) it publishes,
-stamped with the reference's ``header.stamp`` (DESIGN.md §2):
+stamped with the reference's ``header.stamp`` (docs/DESIGN.md §2):
 
 * ``/arm/fem/joint_torque`` (sensor_msgs/JointState): ``effort`` = motor-side torques T_q (N m),
   ``position``/``velocity`` = the reference;

@@ -1,6 +1,6 @@
 """Validation of one /arm/reference sample (shared by the node and fem_offline; no ROS import).
 
-A reference is a trajectory_msgs/JointTrajectory with exactly one point (DESIGN.md §2). It is
+A reference is a trajectory_msgs/JointTrajectory with exactly one point (docs/DESIGN.md §2). It is
 accepted when its joint names are the four joints (any order; values are reordered to
 slew, shoulder, elbow, wrist), the point has 4 finite positions, velocities and accelerations.
 Anything else raises :class:`~arm_fem_model.feedforward.ReferenceError` naming the problem.

@@ -85,7 +85,7 @@ def test_rotary_gyro_is_time_derivative(rng: np.random.Generator) -> None:
 
 
 def test_dynamic_equivalence_solves_a1_to_a6(arm) -> None:  # type: ignore[no-untyped-def]
-    """Appendix (d): residuals vanish; link 4's m_p1 is slightly negative (DESIGN.md §4)."""
+    """Appendix (d): residuals vanish; link 4's m_p1 is slightly negative (docs/DESIGN.md §4)."""
     eqs = asm.equivalent_links(arm)
     for eq in eqs:
         assert np.abs(eq.residuals()).max() < 1e-15

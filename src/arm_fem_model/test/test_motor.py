@@ -57,7 +57,7 @@ def test_u_is_clipped_and_saturation_reported(arm) -> None:  # type: ignore[no-u
 
 
 def test_printed_vs_corrected_on_the_paper_move(arm, paper_move) -> None:  # type: ignore[no-untyped-def]
-    """DESIGN.md §4: printed K_m needs ~60 V at the shoulder; with K_m = K_b all stay near 10 V."""
+    """docs/DESIGN.md §4: printed K_m needs ~60 V at the shoulder; with K_m = K_b all stay near 10 V."""
     q, qd, qdd = paper_move.q, paper_move.qd, paper_move.qdd
     printed = FemFeedforward(arm, torque_constant="printed").batch(q, qd, qdd)
     corrected = FemFeedforward(arm, torque_constant="corrected").batch(q, qd, qdd)

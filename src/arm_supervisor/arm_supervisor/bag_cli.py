@@ -123,7 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("record", help="record topics (runs the recorder node)")
     r.add_argument("-o", "--output", default=None, help="bag directory to create (default runs/<time>/bag)")
     r.add_argument("-a", "--all", action="store_true", help="record every topic in the graph")
-    r.add_argument("topics", nargs="*", help="topics (default: armlab's topics of DESIGN.md section 2)")
+    r.add_argument("topics", nargs="*", help="topics (default: armlab's topics of docs/DESIGN.md section 2)")
     r.add_argument("--flush-interval", type=_positive, default=0.5, help="seconds between chunk flushes")
     x = sub.add_parser("reindex", help="repair a bag whose recorder died (rewrites MCAP and metadata.yaml)")
     x.add_argument("bag")

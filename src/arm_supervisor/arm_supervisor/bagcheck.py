@@ -11,7 +11,7 @@ Two checks, one for each side of a recording:
 * :func:`check_run` (the graph, after the run): the move's ``summary.json`` says which samples the
   supervisor answered (``origin_stamp_ns``, ``sample_time_s``, ``sample_ranges``: the run indices
   k, stamp t_k = origin + k T); the bag must hold an ``/arm/reference`` and a ``/joint_states``
-  message with the stamp of each of them (the protocol of DESIGN.md section 2: the supervisor
+  message with the stamp of each of them (the protocol of docs/DESIGN.md section 2: the supervisor
   answers ``/joint_states`` t_k with ``/arm/reference`` t_k). A recorder that stalled longer than
   the publishers' history (``control_qos`` depth) loses samples; this says how many and where:
   ``bag incomplete: N of M samples (...)``.

@@ -1,4 +1,4 @@
-"""Recorded runs as rosbag2 directories (DESIGN.md section 2), without ROS.
+"""Recorded runs as rosbag2 directories (docs/DESIGN.md section 2), without ROS.
 
 A bag is a directory holding ``metadata.yaml`` (rosbag2 version 9, storage ``mcap``) and one
 ``<name>_0.mcap`` file: zstd-compressed chunks, one ``ros2msg`` schema per message type (the

@@ -5,7 +5,7 @@ transfer functions of Table 2 (and their SDP versions, eq. 16-17) from the recor
 things the paper leaves open are needed on a real arm, and are decided here:
 
 1. **Multi-level.** A binary PRBS makes u^2 constant, so an SDP in u (Table 2's slew, elbow and
-   wrist models) cannot be identified (DESIGN.md section 5). Each joint gets its own
+   wrist models) cannot be identified (docs/DESIGN.md section 5). Each joint gets its own
    :func:`arm_dbm_model.prbs.prbs_multilevel` sequence (own seed, so the joints' inputs are
    uncorrelated), levels of both signs and several magnitudes, held for ``clock`` samples.
 

@@ -320,6 +320,8 @@ def check_dbm_models(models: Path, kind: str) -> None:
     if missing:
         raise GraphError(f"--dbm-model {kind}: {models} has no {kind} model for joint(s) {missing}; "
                          f"choose --dbm-model {'linear' if kind == 'sdp' else 'sdp'} or another --models")
+
+
 def other_bridges(env: dict[str, str], wait: float = DOMAIN_CHECK_WAIT) -> str:
     """Describe what already drives an arm on this ROS domain ('' if nothing does).
 

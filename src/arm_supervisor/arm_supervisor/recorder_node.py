@@ -1,7 +1,7 @@
 """The ``recorder`` node: record armlab's topics raw into a rosbag2 directory.
 
-Subscribes with ``raw=True`` (the CDR bytes as they came off the wire; DESIGN.md section 3) to
-every topic of DESIGN.md section 2, or to the topics given, and writes them with
+Subscribes with ``raw=True`` (the CDR bytes as they came off the wire; docs/DESIGN.md section 3) to
+every topic of docs/DESIGN.md section 2, or to the topics given, and writes them with
 :class:`arm_supervisor.bagio.BagWriter`. The receive time reported by the middleware is the
 message's log time (what ``ros2 bag record`` stores), the source time its publish time. Each
 topic's channel carries the QoS profiles its publishers offered (from the ROS graph) and the
@@ -11,7 +11,7 @@ Parameters (``--ros-args -p name:=value``):
 
 * ``output`` (string): the bag directory to create; default ``runs/<UTC timestamp>/bag``. It
   must not exist.
-* ``topics`` (string array): topics to record; default: all of DESIGN.md section 2. Topics not
+* ``topics`` (string array): topics to record; default: all of docs/DESIGN.md section 2. Topics not
   in that table are subscribed once a publisher appears (type and QoS from the graph).
 * ``all`` (bool, default false): also record every other topic that appears in the graph
   (except ``/rosout`` and ``/parameter_events``).

@@ -1,6 +1,6 @@
 """Load a recorded run (a rosbag2 directory) into aligned numpy arrays, without ROS.
 
-A run is joined sample by sample on ``header.stamp`` (DESIGN.md section 2): every message computed
+A run is joined sample by sample on ``header.stamp`` (docs/DESIGN.md section 2): every message computed
 for reference sample k (FEM torque and feedforward, DBM feedforward, the servo's command) carries the
 stamp t_k of the ``/joint_states`` message that triggered it. :func:`load_run` returns a :class:`Run`
 whose arrays all have one row per ``/arm/reference`` sample, in stamp order, columns in joint order

@@ -8,7 +8,7 @@ For every sample k the servo computes, per joint (motor) j,
 
 where r and theta are the reference and measured DH angles of eq. (1) and T maps them onto the
 absolute link angles q = T theta = [th1, th2, th2+th3, th2+th3+th4] that the motors really drive
-(belt drives from the base, DESIGN.md section 2), so motor j's loop sees exactly the error of the
+(belt drives from the base, docs/DESIGN.md section 2), so motor j's loop sees exactly the error of the
 angle it moves and the loops do not fight each other (``coordinates="dh"`` uses r - theta instead).
 ``ff_k`` is the chosen model's feedforward input (``none`` -> 0, or the FEM input of eq. (19),
 or the inverted DBM), all in the paper's normalised input units (u in [-100, 100]). Kp is in
@@ -21,7 +21,7 @@ Anti-windup (both rules apply):
   further into saturation, the integral is not advanced in that sample.
 
 :class:`StampJoiner` pairs the reference, the measured joint state and the feedforward of the
-same sample by their header stamp (DESIGN.md section 2: every message computed for a sample
+same sample by their header stamp (docs/DESIGN.md section 2: every message computed for a sample
 carries exactly that sample's stamp). It never produces a pair from different samples, drops
 samples older than the newest complete one, and rejects malformed or non-finite data with a
 reason, so the node never commands on stale, mismatched or NaN data.
@@ -53,7 +53,8 @@ BOUNDS: dict[str, Bound] = {
 FEEDFORWARD_CHOICES = ("none", "fem", "dbm")
 COORDINATE_CHOICES = ("motor", "dh")
 
-#: q = T theta: the absolute link angles the motors drive (belt drives from the base, DESIGN.md section 2).
+#: q = T theta: the absolute link angles the motors drive (belt drives from the base,
+#: docs/DESIGN.md section 2).
 MOTOR_TRANSMISSION = np.array(
     [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 1.0, 1.0, 0.0], [0.0, 1.0, 1.0, 1.0]]
 )

@@ -1,6 +1,6 @@
 """The joint servo node (``ros2 run arm_supervisor servo``): reference + measured angles -> /arm/command.
 
-Per sample (DESIGN.md section 2, the runtime protocol) it joins ``/arm/reference``,
+Per sample (docs/DESIGN.md section 2, the runtime protocol) it joins ``/arm/reference``,
 ``/joint_states`` and, with ``feedforward:=fem|dbm``, ``/arm/fem/feedforward`` or
 ``/arm/dbm/feedforward`` by ``header.stamp`` and publishes ``/arm/command`` stamped with that same
 sample's stamp (``effort`` = u in [-100, 100]). The maths is :mod:`arm_supervisor.servo`.

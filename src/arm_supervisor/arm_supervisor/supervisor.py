@@ -91,7 +91,7 @@ def no_load_speeds(arm: ArmParams) -> FloatArray:
     """Steady motor-side speed at full input per joint (rad/s): V_s (K_m/R) r / ((B_m + K_b K_m/R) r^2).
 
     From eq. (19) with T_q = 0 and q'' = 0; the speeds are of the absolute link angles q that the
-    motors drive (DESIGN.md section 2).
+    motors drive (docs/DESIGN.md section 2).
     """
     return np.array([arm.supply_voltage * m.gain / m.damping for m in arm.motors], dtype=np.float64)
 

@@ -1,4 +1,4 @@
-# Recorder (arm_supervisor recorder): every topic of DESIGN.md section 2 into a rosbag2 (MCAP) directory.
+# Recorder (arm_supervisor recorder): every topic of docs/DESIGN.md section 2 into a rosbag2 (MCAP) directory.
 # output '' = runs/<UTC timestamp>/bag; the graph passes <out>/bag.
 recorder:
   ros__parameters:

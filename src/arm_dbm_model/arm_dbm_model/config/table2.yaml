@@ -1,6 +1,6 @@
 # Table 2 of Sayed et al. (2018): linear TF and nonlinear SDP-TF models of the four joints.
 # y_k: joint angle in degrees, u_k: normalized input in [-100, 100], sample time 0.04 s.
-# Linear: y_k = -a1 y_{k-1} - ... - an y_{k-n} + b1 u_{k-d} + ... (DESIGN.md section 2).
+# Linear: y_k = -a1 y_{k-1} - ... - an y_{k-n} + b1 u_{k-d} + ... (docs/DESIGN.md section 2).
 # SDP (eq. 16): each parameter is c0 + sum_r c_r chi^r in the named state (docs/DBM.md).
 # Transcription notes: the paper prints y_k = -(p) y_{k-1}, so a1 = p; the wrist's second term is
 # printed "+(1.717e-6 u^2 - 0.7776) y_{k-2}", so a2 = 0.7776 - 1.717e-6 u^2. The nonlinear

@@ -1,6 +1,6 @@
 # armlab: every number of the arm, from Sayed, Abdelhamid & Shaban (Life Sci J 2018) unless marked.
 # Units are SI unless a key says otherwise (J_m_gcm2 is in g*cm^2 exactly as Table 1 prints it).
-# World frame: Y up, gravity -Y, table at Y = 0 (DESIGN.md section 4).
+# World frame: Y up, gravity -Y, table at Y = 0 (docs/DESIGN.md section 4).
 format: armlab-arm/1
 joint_names: [slew, shoulder, elbow, wrist]
 sample_time: 0.04          # s, section 2 (25 samples/s)
@@ -38,7 +38,7 @@ limits:
   elbow:    {lower_deg: -150.0, upper_deg: 150.0, velocity_deg_s: 60.0}
   wrist:    {lower_deg: -120.0, upper_deg: 120.0, velocity_deg_s: 120.0}
 # Motors, Table 1 exactly as printed. K_m_printed is the printed torque constant; in SI units
-# K_m must equal K_b (DESIGN.md section 4), so `corrected` uses K_m = K_b.
+# K_m must equal K_b (docs/DESIGN.md section 4), so `corrected` uses K_m = K_b.
 motors:
   torque_constant: corrected   # printed | corrected
   supply_voltage: 12.0         # V_s in V; not stated in the paper (12 V fits Table 2's steady speeds)
