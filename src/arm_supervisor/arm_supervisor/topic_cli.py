@@ -1,137 +1,85 @@
-"""``topic``: list and echo topics like ``ros2 topic list/echo`` (``ros2 topic ...`` via tools/ros2).
+"""``topic``: ``ros2 topic list|echo|hz|info|type|pub`` like ros2cli (``ros2 topic ...`` via tools/ros2).
 
-Subcommands::
+Subcommands and options are ros2cli's (jazzy)::
 
-    topic list [-t] [--spin-time S]
-    topic echo TOPIC [TYPE] [--once] [--count N] [--field a.b] [--timeout S]
-               [--qos-reliability reliable|best_effort] [--qos-durability volatile|transient_local]
-               [--qos-depth N] [--full-length] [--no-arr] [--no-str]
+    topic list [-t] [-c] [--include-hidden-topics] [--spin-time S]
+    topic echo TOPIC [TYPE] [--once] [--count N] [--field a.b] [--timeout S] [--csv] [--raw]
+               [--filter EXPR] [--flow-style] [--full-length] [-l N] [--no-arr] [--no-str]
+               [-i/--include-message-info] [--no-lost-messages]
+               [--qos-profile P] [--qos-depth N] [--qos-history H] [--qos-reliability R]
+               [--qos-durability D]
+    topic hz TOPIC [-w WINDOW] [--filter EXPR] [--wall-time]
+    topic info TOPIC [-v]
+    topic type TOPIC
+    topic pub TOPIC TYPE [VALUES] [--stdin] [-r HZ] [-p N] [-1/--once | -t TIMES] [-w N]
+              [--max-wait-time-secs S] [--keep-alive S] [-n NAME] [--qos-* ...]
 
-``echo`` prints each message as YAML followed by a ``---`` line, the layout of
-``ros2 topic echo``; arrays and strings longer than 128 items/characters are cut with ``...``
-unless ``--full-length``. Without TYPE the type comes from the graph (the command waits for a
-publisher; ``--timeout`` gives up). QoS: depth 10, reliability and durability adapted to the
-publishers' offers (as ros2cli does) unless given. No rosidl_runtime_py needed: messages are
-converted with their classes' ``get_fields_and_field_types()``.
+``echo`` prints each message as YAML followed by ``---`` (rosidl_runtime_py's layout, here from
+arm_supervisor.msgtext): arrays and strings beyond 128 items/characters are cut with ``...``
+unless ``--full-length``; ``--no-arr`` prints ``<array type: double[9]>`` /
+``<sequence type: double, length: 4>``. Without TYPE the type comes from the graph (the command
+waits for a publisher; ``--timeout`` gives up). QoS as ros2cli: the ``sensor_data`` profile with
+reliability and durability adapted to the publishers' offers, unless a ``--qos-*`` option is
+given. ``--filter`` is a Python expression of ``m`` checked against a whitelist
+(``msgtext.compile_filter``), never a plain ``eval``. ``pub`` parses VALUES with
+``yaml.safe_load`` and refuses unknown fields, wrong types and NaN/infinity, naming the field.
 
-Exit status: 0 success (also Ctrl-C); 2 usage errors (bad field, unknown type, timeout).
+``list`` waits until the graph has not changed for 0.5 s and another node is seen (at most
+``--spin-time``, default 5 s): the whole running graph, not what one second of discovery caught.
+
+Exit status: 0 success (also Ctrl-C); 2 usage errors (bad field, unknown type or topic, timeout).
 """
 
 from __future__ import annotations
 
 import argparse
-import array
-import math
-import signal
 import sys
 import time
 from typing import Any
 
-EXIT_OK, EXIT_USAGE = 0, 2
-TRUNCATE = 128
+from . import msgtext
+from .rosgraph_cli import (EXIT_OK, EXIT_USAGE, CliError, Parser, absolute, init_node, int_in, interface_class,
+                           is_hidden, positive, seconds, settled, shutdown, wait_for)
 
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.print_usage(sys.stderr)
-        print(f"error: {message}", file=sys.stderr)
-        raise SystemExit(EXIT_USAGE)
-
-
-class TopicError(Exception):
-    """A usage or data problem the tool reports as ``error: ...``."""
-
-
-MAX_SECONDS = 86400.0  # --timeout / --spin-time: a day; NaN, inf and negatives are refused
+TRUNCATE = msgtext.DEFAULT_TRUNCATE
 MAX_DEPTH = 10000  # --qos-depth (the middleware may reserve memory for every slot)
+MAX_RATE = 10000.0  # Hz, pub -r
+QOS_PROFILES = ("unknown", "default", "system_default", "sensor_data", "services_default", "parameters",
+                "parameter_events", "action_status_default", "best_available")
+QOS_HISTORY = ("system_default", "keep_last", "keep_all", "unknown")
+QOS_RELIABILITY = ("system_default", "reliable", "best_effort", "unknown", "best_available")
+QOS_DURABILITY = ("system_default", "transient_local", "volatile", "unknown", "best_available")
 
 
-def _seconds(text: str) -> float:
-    """Parse a finite number of seconds in [0, MAX_SECONDS] (argparse type)."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
-    if not (math.isfinite(v) and 0 <= v <= MAX_SECONDS):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number of seconds in "
-                                         f"[0, {MAX_SECONDS:g}]")
-    return v
-
-
-def _int_in(lo: int, hi: int | None) -> Any:
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-        if v < lo or (hi is not None and v > hi):
-            raise argparse.ArgumentTypeError(f"{text!r}: must be an integer >= {lo}"
-                                             + (f" and <= {hi}" if hi is not None else ""))
-        return v
-    return parse
-
-
-def _convert(value: Any, truncate: int | None, no_arr: bool, no_str: bool) -> Any:
-    """Convert a message field value to plain Python (dict/list/str/number), like rosidl_runtime_py."""
-    if hasattr(value, "get_fields_and_field_types"):
-        return message_to_dict(value, truncate, no_arr, no_str)
-    if isinstance(value, (bytes, bytearray)):
-        text = "".join(chr(c) for c in value)
-        if truncate is not None and len(text) > truncate:
-            return text[:truncate] + "..."
-        return text
-    if isinstance(value, str):
-        if no_str:
-            return "<string length: <" + str(len(value)) + ">>"
-        if truncate is not None and len(value) > truncate:
-            return value[:truncate] + "..."
-        return value
-    if isinstance(value, (list, tuple, array.array)) or type(value).__name__ == "ndarray":
-        seq = value.tolist() if hasattr(value, "tolist") else list(value)
-        if no_arr:
-            return f"<sequence type: {_elem_type(seq)}, length: {len(seq)}>"
-        if truncate is not None and len(seq) > truncate:
-            return [_convert(v, truncate, no_arr, no_str) for v in seq[:truncate]] + ["..."]
-        return [_convert(v, truncate, no_arr, no_str) for v in seq]
-    if hasattr(value, "item") and callable(value.item):  # numpy scalar
-        return value.item()
-    return value
-
-
-def _elem_type(seq: list[Any]) -> str:
-    return type(seq[0]).__name__ if seq else "unknown"
+class TopicError(CliError):
+    """A usage or data problem the tool reports as ``error: ...``."""
 
 
 def message_to_dict(msg: Any, truncate: int | None = TRUNCATE, no_arr: bool = False,
                     no_str: bool = False) -> dict[str, Any]:
     """Convert a ROS message to an ordered dict of its fields (nested messages -> dicts)."""
-    return {name: _convert(getattr(msg, name), truncate, no_arr, no_str)
-            for name in msg.get_fields_and_field_types()}
+    return dict(msgtext.message_to_ordereddict(msg, truncate, no_arr, no_str))
 
 
 def message_to_yaml(msg: Any, truncate: int | None = TRUNCATE, no_arr: bool = False,
-                    no_str: bool = False) -> str:
+                    no_str: bool = False, flow_style: bool = False) -> str:
     """YAML of a message in ``ros2 topic echo``'s layout."""
-    import yaml
-
-    is_msg = hasattr(msg, "get_fields_and_field_types")
-    data = message_to_dict(msg, truncate, no_arr, no_str) if is_msg else msg
-    text = yaml.dump(data, allow_unicode=True, width=sys.maxsize, default_flow_style=False, sort_keys=False)
-    if text.endswith("\n...\n"):  # a bare scalar: drop the document end marker
-        text = text[:-4]
-    return text
+    return msgtext.message_to_yaml(msg, truncate, no_arr, no_str, flow_style)
 
 
 def select_field(msg: Any, path: str) -> Any:
     """``msg.a.b`` for ``path`` 'a.b' (list items by index: 'position.0'); TopicError if absent."""
     value = msg
-    for part in [p for p in path.split(".") if p]:
+    parts = [p for p in path.split(".") if p]
+    if not parts:
+        raise TopicError(f"Invalid field value '{path}'")
+    for part in parts:
         if hasattr(value, "get_fields_and_field_types"):
             if part not in value.get_fields_and_field_types():
                 raise TopicError(f"--field {path}: {type(value).__name__} has no field {part!r} (fields: "
                                  f"{', '.join(value.get_fields_and_field_types())})")
             value = getattr(value, part)
-        elif isinstance(value, (list, tuple, array.array)) or hasattr(value, "tolist"):
+        elif msgtext._is_seq(value):
             try:
                 value = value[int(part)]
             except (ValueError, IndexError):
@@ -142,179 +90,451 @@ def select_field(msg: Any, path: str) -> Any:
     return value
 
 
+def _add_qos(p: argparse.ArgumentParser, what: str, default: str) -> None:
+    p.add_argument("--qos-profile", choices=QOS_PROFILES, default=default,
+                   help=f"Quality of service preset profile to {what} with (default: {default})")
+    p.add_argument("--qos-depth", metavar="N", type=int_in(1, MAX_DEPTH), default=None,
+                   help=f"Queue size setting to {what} with (overrides depth value of --qos-profile option)")
+    p.add_argument("--qos-history", choices=QOS_HISTORY, default=None,
+                   help="History of samples setting (overrides history value of --qos-profile option)")
+    p.add_argument("--qos-reliability", choices=QOS_RELIABILITY, default=None,
+                   help="reliability (overrides --qos-profile; default: compatible with running endpoints)")
+    p.add_argument("--qos-durability", choices=QOS_DURABILITY, default=None,
+                   help="durability (overrides --qos-profile; default: compatible with running endpoints)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser of ``topic``."""
-    p = _Parser(prog="ros2 topic", description="List and echo ROS topics.")
-    sub = p.add_subparsers(dest="verb", required=True, parser_class=_Parser)
-    ls = sub.add_parser("list", help="topics in the graph")
-    ls.add_argument("-t", "--show-types", action="store_true", help="also print each topic's type")
-    ls.add_argument("--spin-time", type=_seconds, default=1.0,
-                    help="seconds to wait for discovery (default 1)")
-    ls.add_argument("--include-hidden-topics", action="store_true")
-    e = sub.add_parser("echo", help="print messages of a topic as YAML")
+    p = Parser(prog="ros2 topic", description="Various topic related sub-commands (armlab's front-end).")
+    sub = p.add_subparsers(dest="verb", required=True, parser_class=Parser)
+    ls = sub.add_parser("list", help="Output a list of available topics")
+    ls.add_argument("-t", "--show-types", action="store_true", help="Additionally show the topic type")
+    ls.add_argument("-c", "--count-topics", action="store_true", help="Only display the number of topics discovered")
+    ls.add_argument("--spin-time", type=seconds, default=5.0,
+                    help="at most S seconds to wait for a settled graph (default 5)")
+    ls.add_argument("--include-hidden-topics", action="store_true", help="Consider hidden topics as well")
+
+    e = sub.add_parser("echo", help="Output messages from a topic")
     e.add_argument("topic")
     e.add_argument("type", nargs="?", default=None, help="pkg/msg/Name (default: from the graph)")
-    e.add_argument("--once", action="store_true", help="print one message and exit")
-    e.add_argument("--count", type=_int_in(1, None), default=None, metavar="N",
-                   help="print N messages and exit")
-    e.add_argument("--field", default=None, help="print only this field (a.b.c)")
-    e.add_argument("--timeout", type=_seconds, default=None, metavar="S",
-                   help="give up when nothing arrived (or the type is unknown) after S seconds")
-    e.add_argument("--qos-reliability", choices=("reliable", "best_effort", "system_default"))
-    e.add_argument("--qos-durability", choices=("volatile", "transient_local", "system_default"))
-    e.add_argument("--qos-depth", type=_int_in(1, MAX_DEPTH), default=10)
+    _add_qos(e, "subscribe", "sensor_data")
+    e.add_argument("--csv", action="store_true", help="Output all recursive fields separated by commas")
+    e.add_argument("--field", default=None, help="Echo a selected field of a message (a.b.c)")
     e.add_argument("--full-length", "-f", action="store_true", help="do not truncate long arrays/strings")
-    e.add_argument("--truncate-length", "-l", type=_int_in(0, None), default=TRUNCATE)
-    e.add_argument("--no-arr", action="store_true", help="print sequence sizes instead of contents")
-    e.add_argument("--no-str", action="store_true", help="print string lengths instead of contents")
+    e.add_argument("--truncate-length", "-l", type=int_in(0, None), default=TRUNCATE,
+                   help=f"The length to truncate arrays, bytes, and string to (default: {TRUNCATE})")
+    e.add_argument("--no-arr", action="store_true", help="Don't print array fields of messages")
+    e.add_argument("--no-str", action="store_true", help="Don't print string fields of messages")
+    e.add_argument("--flow-style", action="store_true", help="Print collections in the flow style")
+    e.add_argument("--no-lost-messages", action="store_true", help="Don't report when a message is lost")
+    e.add_argument("--raw", action="store_true", help="Echo the raw binary representation")
+    e.add_argument("--filter", dest="filter_expr", default=None, metavar="EXPR",
+                   help="Python expression of m (the message) selecting the messages printed "
+                        "(attribute access, indexing, comparisons, arithmetic, len/abs/min/max ...)")
+    e.add_argument("--once", action="store_true", help="Print the first message received and then exit")
+    e.add_argument("--count", type=int_in(1, None), default=None, metavar="N", help="print N messages and exit")
+    e.add_argument("--timeout", type=seconds, default=None, metavar="S",
+                   help="give up when nothing arrived (or the type is unknown) after S seconds")
+    e.add_argument("--include-message-info", "-i", action="store_true", help="Shows the associated message info")
+
+    hz = sub.add_parser("hz", help="Print the average publishing rate to screen")
+    hz.add_argument("topic")
+    hz.add_argument("--window", "-w", dest="window_size", type=int_in(1, 10**7), default=10000, metavar="WINDOW",
+                    help="window size, in # of messages, for calculating rate (default: 10000)")
+    hz.add_argument("--filter", dest="filter_expr", default=None, metavar="EXPR",
+                    help="only measure messages matching the expression of m")
+    hz.add_argument("--wall-time", dest="use_wtime", action="store_true", help="use wall time")
+
+    info = sub.add_parser("info", help="Print information about a topic")
+    info.add_argument("topic")
+    info.add_argument("--verbose", "-v", action="store_true",
+                      help="node name, namespace, type, type hash, GID and QoS of every endpoint")
+    info.add_argument("--spin-time", type=seconds, default=5.0, help="at most S seconds to wait for the topic")
+
+    ty = sub.add_parser("type", help="Print a topic's type")
+    ty.add_argument("topic")
+    ty.add_argument("--spin-time", type=seconds, default=5.0, help="at most S seconds to wait for the topic")
+
+    pub = sub.add_parser("pub", help="Publish a message to a topic")
+    pub.add_argument("topic")
+    pub.add_argument("type", help="Type of the ROS message (e.g. 'std_msgs/msg/String')")
+    g = pub.add_mutually_exclusive_group()
+    g.add_argument("values", nargs="?", default="{}", help="Values to fill the message with in YAML format")
+    g.add_argument("--stdin", action="store_true", help="Read values from standard input")
+    pub.add_argument("-r", "--rate", metavar="N", type=lambda t: positive(t, MAX_RATE), default=1.0,
+                     help="Publishing rate in Hz (default: 1)")
+    pub.add_argument("-p", "--print", metavar="N", type=int_in(0, None), default=1,
+                     help="Only print every N-th published message (default: 1)")
+    g2 = pub.add_mutually_exclusive_group()
+    g2.add_argument("-1", "--once", action="store_true", help="Publish one message and exit")
+    g2.add_argument("-t", "--times", type=int_in(0, None), default=0,
+                    help="Publish this number of times and then exit")
+    pub.add_argument("-w", "--wait-matching-subscriptions", type=int_in(0, 1000), default=None,
+                     help="Wait for N matching subscriptions (default 1 with --once/--times, else 0)")
+    pub.add_argument("--max-wait-time-secs", type=lambda t: positive(t, 86400), default=None,
+                     help="Give up waiting for subscriptions after S seconds")
+    pub.add_argument("--keep-alive", metavar="N", type=seconds, default=0.1,
+                     help="Keep publishing node alive for N seconds after the last msg (default: 0.1)")
+    pub.add_argument("-n", "--node-name", default=None, help="Name of the created publishing node")
+    _add_qos(pub, "publish", "default")
     return p
 
 
-def _init() -> tuple[Any, Any]:
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    rclpy.init(args=["--ros-args"], signal_handler_options=SignalHandlerOptions.NO)
-
-    def on_term(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, on_term)
-    signal.signal(signal.SIGINT, on_term)
-    node = rclpy.create_node(f"armlab_topic_{int(time.time() * 1000) % 100000}")
-    return rclpy, node
-
-
 def cmd_list(args: argparse.Namespace) -> int:
-    """``topic list``."""
-    rclpy, node = _init()
+    """``topic list``: the settled graph's topics."""
+    rclpy, node = init_node("topic")
     try:
-        end = time.monotonic() + max(0.0, args.spin_time)
-        names: dict[str, list[str]] = {}
-        while True:
-            names = {n: t for n, t in node.get_topic_names_and_types()}
-            if time.monotonic() >= end:
-                break
-            time.sleep(0.1)
-        for name in sorted(names):
-            if not args.include_hidden_topics and any(p.startswith("_") for p in name.split("/")):
-                continue
-            if args.show_types:
-                print(f"{name} [{', '.join(names[name])}]")
-            else:
-                print(name)
+        names = settled(node, lambda: tuple(sorted((n, tuple(t)) for n, t in node.get_topic_names_and_types())),
+                        args.spin_time)
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        shutdown(rclpy, node)
+    shown = [(n, t) for n, t in names if args.include_hidden_topics or not is_hidden(n)]
+    if args.count_topics:
+        print(len(shown))
+        return EXIT_OK
+    for name, types in shown:
+        print(f"{name} [{', '.join(types)}]" if args.show_types else name)
     return EXIT_OK
+
+
+def qos_from_args(args: argparse.Namespace) -> Any:
+    """ros2cli's ``qos_profile_from_short_keys``: the preset with the given overrides."""
+    from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSPresetProfiles, QoSReliabilityPolicy
+
+    prof = QoSPresetProfiles.get_from_short_key(args.qos_profile)
+    if args.qos_history:
+        prof.history = QoSHistoryPolicy.get_from_short_key(args.qos_history)
+    if args.qos_durability:
+        prof.durability = QoSDurabilityPolicy.get_from_short_key(args.qos_durability)
+    if args.qos_reliability:
+        prof.reliability = QoSReliabilityPolicy.get_from_short_key(args.qos_reliability)
+    if args.qos_depth:
+        prof.depth = args.qos_depth
+    elif prof.durability == QoSDurabilityPolicy.TRANSIENT_LOCAL and prof.depth == 0:
+        prof.depth = 1
+    return prof
+
+
+def choose_qos(node: Any, topic: str, args: argparse.Namespace) -> Any:
+    """ros2cli echo's choice: overrides if any ``--qos-*`` is given, else adapt to the publishers."""
+    from rclpy.qos import QoSDurabilityPolicy, QoSPresetProfiles, QoSReliabilityPolicy
+
+    if any(getattr(args, k) is not None for k in ("qos_reliability", "qos_durability", "qos_depth",
+                                                   "qos_history")):
+        return qos_from_args(args)
+    prof = QoSPresetProfiles.get_from_short_key(args.qos_profile)
+    infos = node.get_publishers_info_by_topic(topic)
+    if not infos:
+        return prof
+    rel = sum(1 for i in infos if i.qos_profile.reliability == QoSReliabilityPolicy.RELIABLE)
+    dur = sum(1 for i in infos if i.qos_profile.durability == QoSDurabilityPolicy.TRANSIENT_LOCAL)
+    if rel == len(infos):
+        prof.reliability = QoSReliabilityPolicy.RELIABLE
+    else:
+        if rel:
+            print("Some, but not all, publishers are offering QoSReliabilityPolicy.RELIABLE. Falling back to "
+                  "QoSReliabilityPolicy.BEST_EFFORT as it will connect to all publishers")
+        prof.reliability = QoSReliabilityPolicy.BEST_EFFORT
+    if dur == len(infos):
+        prof.durability = QoSDurabilityPolicy.TRANSIENT_LOCAL
+    else:
+        if dur:
+            print("Some, but not all, publishers are offering QoSDurabilityPolicy.TRANSIENT_LOCAL. Falling "
+                  "back to QoSDurabilityPolicy.VOLATILE as it will connect to all publishers")
+        prof.durability = QoSDurabilityPolicy.VOLATILE
+    return prof
+
+
+def _resolve_type(node: Any, topic: str, timeout: float | None) -> str:
+    """The single type of ``topic`` from the graph, waiting for a publisher (TopicError on timeout)."""
+    started = time.monotonic()
+    warned = False
+    while True:
+        types = dict(node.get_topic_names_and_types()).get(topic)
+        if types:
+            if len(types) > 1:
+                raise TopicError(f"Cannot echo topic '{topic}', as it contains more than one type: "
+                                 f"[{', '.join(types)}]")
+            return str(types[0])
+        if timeout is not None and time.monotonic() - started > timeout:
+            raise TopicError(f"topic {topic} did not appear within {timeout} s; give its type to wait for it")
+        if not warned and time.monotonic() - started > 1.0:  # discovery of a running graph takes a moment
+            print(f"WARNING: topic [{topic}] does not appear to be published yet", file=sys.stderr)
+            warned = True
+        time.sleep(0.1)
 
 
 def cmd_echo(args: argparse.Namespace) -> int:
     """``topic echo``."""
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    from .bagio import BagError
-    from .recorder_node import message_class
 
     if args.once:
         args.count = 1
-    if args.count is not None and args.count < 1:
-        raise TopicError(f"--count {args.count}: must be >= 1")
-    if args.qos_depth < 1:
-        raise TopicError(f"--qos-depth {args.qos_depth}: must be >= 1")
-    topic = args.topic if args.topic.startswith("/") else "/" + args.topic
-    rclpy, node = _init()
-    try:
-        started = time.monotonic()
-        msgtype = args.type
-        warned = False
-        while msgtype is None:
-            types = dict(node.get_topic_names_and_types()).get(topic)
-            if types:
-                if len(types) > 1:
-                    raise TopicError(f"topic {topic} has several types ({', '.join(types)}); give one")
-                msgtype = types[0]
-                break
-            if args.timeout is not None and time.monotonic() - started > args.timeout:
-                raise TopicError(f"topic {topic} did not appear within {args.timeout} s; "
-                                 "give its type to wait for it")
-            if not warned:
-                print(f"WARNING: topic [{topic}] does not appear to be published yet; waiting",
-                      file=sys.stderr)
-                warned = True
-            time.sleep(0.1)
+    if args.raw and (args.field or args.filter_expr or args.csv):
+        raise TopicError("--raw prints the serialized bytes: it cannot be combined with --field, --filter "
+                         "or --csv")
+    if args.csv and args.flow_style:
+        raise TopicError("--flow-style is not available with --csv")
+    filter_fn = None
+    if args.filter_expr:
         try:
-            cls = message_class(msgtype)
-        except BagError as exc:
+            filter_fn = msgtext.compile_filter(args.filter_expr)
+        except msgtext.FilterError as exc:
             raise TopicError(str(exc)) from None
-        infos = node.get_publishers_info_by_topic(topic)
-        offered = [i.qos_profile for i in infos]
-        rel = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT,
-               "system_default": ReliabilityPolicy.SYSTEM_DEFAULT}
-        dur = {"volatile": DurabilityPolicy.VOLATILE, "transient_local": DurabilityPolicy.TRANSIENT_LOCAL,
-               "system_default": DurabilityPolicy.SYSTEM_DEFAULT}
-        if args.qos_reliability:
-            reliability = rel[args.qos_reliability]
-        elif offered and all(p.reliability == ReliabilityPolicy.RELIABLE for p in offered):
-            reliability = ReliabilityPolicy.RELIABLE
-        elif offered:
-            reliability = ReliabilityPolicy.BEST_EFFORT
-        else:
-            reliability = ReliabilityPolicy.RELIABLE
-        if args.qos_durability:
-            durability = dur[args.qos_durability]
-        elif offered and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered):
-            durability = DurabilityPolicy.TRANSIENT_LOCAL
-        else:
-            durability = DurabilityPolicy.VOLATILE
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=args.qos_depth, reliability=reliability,
-                         durability=durability)
+    cls = interface_class(args.type) if args.type else None
+    topic = absolute(args.topic)
+    rclpy, node = init_node("topic")
+    try:
+        if cls is None:
+            cls = interface_class(_resolve_type(node, topic, args.timeout))
+        qos = choose_qos(node, topic, args)
         truncate = None if args.full_length else args.truncate_length
         if args.field:
             select_field(cls(), args.field)  # fail early on a bad field name
         printed = [0]
+        failure: list[str] = []
 
-        def on_msg(msg: Any) -> None:
-            if args.count is not None and printed[0] >= args.count:
+        def on_msg(msg: Any, info: Any = None) -> None:
+            if (args.count is not None and printed[0] >= args.count) or failure:
                 return
-            value = select_field(msg, args.field) if args.field else msg
-            if hasattr(value, "get_fields_and_field_types"):
-                text = message_to_yaml(value, truncate, args.no_arr, args.no_str)
+            if args.raw:
+                sys.stdout.write(f"{msg!r}\n---\n")
             else:
-                text = message_to_yaml(_convert(value, truncate, args.no_arr, args.no_str), truncate)
-            sys.stdout.write(text + "---\n")
+                value = select_field(msg, args.field) if args.field else msg
+                try:
+                    if filter_fn is not None and not filter_fn(value):
+                        return
+                except msgtext.FilterError as exc:
+                    failure.append(str(exc))
+                    return
+                if args.include_message_info and info is not None:
+                    sys.stdout.write(msgtext.to_yaml(dict(info)) + "---\n")
+                if args.csv:
+                    text = msgtext.message_to_csv(value, truncate, args.no_arr, args.no_str) \
+                        if msgtext.is_message(value) else str(msgtext.convert_value(value, None, truncate))
+                    sys.stdout.write(text + "\n")
+                else:
+                    sys.stdout.write(message_to_yaml(value, truncate, args.no_arr, args.no_str,
+                                                     args.flow_style) + "---\n")
             sys.stdout.flush()
             printed[0] += 1
 
-        node.create_subscription(cls, topic, on_msg, qos)
+        callbacks = None
+        if not args.no_lost_messages:
+            from rclpy.event_handler import SubscriptionEventCallbacks
+
+            def lost(status: Any) -> None:
+                print(f"A message was lost!!!\n\ttotal count change:{status.total_count_change}"
+                      f"\n\ttotal count: {status.total_count}", end="---\n")
+
+            callbacks = SubscriptionEventCallbacks(message_lost=lost)
+        try:
+            node.create_subscription(cls, topic, on_msg, qos, event_callbacks=callbacks, raw=args.raw)
+        except Exception as exc:  # UnsupportedEventTypeError on middlewares without the event
+            if callbacks is None or type(exc).__name__ != "UnsupportedEventTypeError":
+                raise
+            node.create_subscription(cls, topic, on_msg, qos, raw=args.raw)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         last = time.monotonic()
         while args.count is None or printed[0] < args.count:
             before = printed[0]
             executor.spin_once(timeout_sec=0.1)
+            if failure:
+                raise TopicError(failure[0])
             if printed[0] != before:
                 last = time.monotonic()
             elif args.timeout is not None and time.monotonic() - last > args.timeout:
-                raise TopicError(f"no message on {topic} for {args.timeout} s "
-                                 f"({printed[0]} printed)")
+                raise TopicError(f"no message on {topic} for {args.timeout} s ({printed[0]} printed)")
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        shutdown(rclpy, node)
     return EXIT_OK
+
+
+def cmd_hz(args: argparse.Namespace) -> int:
+    """``topic hz``: ros2cli's statistics, printed once per second of message arrivals."""
+    from rclpy.clock import Clock, ClockType
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import qos_profile_sensor_data
+
+    filter_fn = None
+    if args.filter_expr:
+        try:
+            filter_fn = msgtext.compile_filter(args.filter_expr)
+        except msgtext.FilterError as exc:
+            raise TopicError(str(exc)) from None
+    topic = absolute(args.topic)
+    rclpy, node = init_node("topic")
+    try:
+        cls = interface_class(_resolve_type(node, topic, None))
+        clock = Clock(clock_type=ClockType.SYSTEM_TIME) if args.use_wtime else node.get_clock()
+        stats = msgtext.HzStats(args.window_size)
+        failure: list[str] = []
+
+        def on_msg(msg: Any) -> None:
+            try:
+                if filter_fn is not None and not filter_fn(msg):
+                    return
+            except msgtext.FilterError as exc:
+                failure.append(str(exc))
+                return
+            now = clock.now().nanoseconds
+            if now == 0:
+                if stats.times:
+                    print("time has reset, resetting counters")
+                stats.times = []
+                return
+            stats.add(now)
+
+        node.create_subscription(cls, topic, on_msg, qos_profile_sensor_data)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        last_printed = 0
+        while True:
+            executor.spin_once(timeout_sec=0.1)
+            if failure:
+                raise TopicError(failure[0])
+            if not stats.times or stats.last is None:
+                continue
+            if last_printed == 0:
+                last_printed = stats.last
+                continue
+            if stats.last < last_printed + 1_000_000_000:
+                continue
+            text = stats.text()
+            last_printed = stats.last
+            if text:
+                print(text, flush=True)
+    finally:
+        shutdown(rclpy, node)
+
+
+def _wait_topic(node: Any, topic: str, spin_time: float) -> list[str] | None:
+    found: dict[str, list[str]] = {}
+
+    def present() -> bool:
+        found.update({n: t for n, t in node.get_topic_names_and_types() if n == topic})
+        return topic in found
+
+    wait_for(present, spin_time)
+    return found.get(topic)
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    """``topic info [-v]``: ros2cli's layout (rclpy's TopicEndpointInfo text with ``-v``)."""
+    topic = absolute(args.topic)
+    rclpy, node = init_node("topic")
+    try:
+        types = _wait_topic(node, topic, args.spin_time)
+        if not types:
+            raise TopicError(f"Unknown topic '{args.topic}'")
+        settled(node, lambda: (tuple(sorted(str(i.endpoint_gid) for i in node.get_publishers_info_by_topic(topic))),
+                               tuple(sorted(str(i.endpoint_gid) for i in
+                                            node.get_subscriptions_info_by_topic(topic)))),
+                min(args.spin_time, 2.0), need_others=False)
+        end = "\n\n" if args.verbose else "\n"
+        type_str = types[0] if len(types) == 1 else types
+        print(f"Type: {type_str}", end=end)
+        pubs = node.get_publishers_info_by_topic(topic)
+        print(f"Publisher count: {len(pubs)}", end=end)
+        if args.verbose:
+            for i in pubs:
+                print(i, end=end)
+        subs = node.get_subscriptions_info_by_topic(topic)
+        print(f"Subscription count: {len(subs)}", end=end)
+        if args.verbose:
+            for i in subs:
+                print(i, end=end)
+    finally:
+        shutdown(rclpy, node)
+    return EXIT_OK
+
+
+def cmd_type(args: argparse.Namespace) -> int:
+    """``topic type``: each type of the topic on a line."""
+    topic = absolute(args.topic)
+    rclpy, node = init_node("topic")
+    try:
+        types = _wait_topic(node, topic, args.spin_time)
+    finally:
+        shutdown(rclpy, node)
+    if not types:
+        raise TopicError(f"Unknown topic '{args.topic}'")
+    for t in types:
+        print(t)
+    return EXIT_OK
+
+
+def cmd_pub(args: argparse.Namespace) -> int:
+    """``topic pub``: ros2cli's loop and output (``publisher: beginning loop``, ``publishing #N: ...``)."""
+    cls = interface_class(args.type)
+    text = sys.stdin.read() if args.stdin else args.values
+    try:
+        values = msgtext.parse_yaml_values(text)
+        if not isinstance(values, dict):
+            raise TopicError("The passed value needs to be a dictionary in YAML format")
+        msg = cls()
+        stamps = msgtext.set_message_fields(msg, values)
+    except msgtext.MessageValueError as exc:
+        raise TopicError(f"Failed to populate field: {exc}") from None
+    times = 1 if args.once else args.times
+    wait_n = args.wait_matching_subscriptions if args.wait_matching_subscriptions is not None else int(times != 0)
+    if wait_n == 0 and args.max_wait_time_secs is not None:
+        raise TopicError("--max-wait-time-secs option is only effective with --wait-matching-subscriptions, "
+                         "--once or --times")
+    qos = qos_from_args(args)
+    if args.node_name:
+        from rclpy.validate_node_name import validate_node_name
+
+        try:
+            validate_node_name(args.node_name)
+        except Exception as exc:
+            raise TopicError(f"--node-name {args.node_name!r}: {exc}") from None
+    rclpy, node = init_node("topic_pub", args.node_name)
+    try:
+        pub = node.create_publisher(cls, absolute(args.topic), qos)
+        waited = 0.0
+        k = 0
+        while pub.get_subscription_count() < wait_n:
+            if k % 10 == 0:
+                print(f"Waiting for at least {wait_n} matching subscription(s)...", flush=True)
+            if args.max_wait_time_secs is not None and waited >= args.max_wait_time_secs:
+                raise TopicError(f"Timed out waiting for subscribers: Expected {wait_n} subcribers but only "
+                                 f"got {pub.get_subscription_count()} subscribers")
+            k += 1
+            time.sleep(0.1)
+            waited += 0.1
+        print("publisher: beginning loop", flush=True)
+        count = 0
+        period = 1.0 / args.rate
+        next_t = time.monotonic()
+        while True:
+            now_msg = node.get_clock().now().to_msg()
+            for setter in stamps:
+                setter(now_msg)
+            count += 1
+            if args.print and count % args.print == 0:
+                print(f"publishing #{count}: {msg!r}\n", flush=True)
+            pub.publish(msg)
+            if times and count >= times:
+                break
+            next_t += period
+            time.sleep(max(0.0, next_t - time.monotonic()))
+        time.sleep(args.keep_alive)
+    finally:
+        shutdown(rclpy, node)
+    return EXIT_OK
+
+
+HANDLERS = {"list": cmd_list, "echo": cmd_echo, "hz": cmd_hz, "info": cmd_info, "type": cmd_type, "pub": cmd_pub}
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``topic`` executable."""
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
-    try:
-        return cmd_list(args) if args.verb == "list" else cmd_echo(args)
-    except TopicError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except (KeyboardInterrupt, BrokenPipeError):
-        return EXIT_OK
+    from .rosgraph_cli import run
+
+    return run(HANDLERS[args.verb], args)
 
 
 if __name__ == "__main__":

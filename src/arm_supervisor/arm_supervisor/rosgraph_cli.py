@@ -1,0 +1,194 @@
+"""Shared plumbing of the front-end's verbs: a CLI node, a settled graph view, usage errors.
+
+``ros2 topic list`` and friends in ros2cli ask a daemon that has been watching the graph; a fresh
+process sees participants arrive over the first few hundred milliseconds instead. So the listing
+verbs here spin until the graph they print has not changed for ``SETTLE`` seconds (and until at
+least one other node is seen, when ``need_others``), bounded by ``--spin-time``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+SETTLE = 0.5  # s the graph must stay unchanged before a listing is printed
+MAX_SECONDS = 86400.0
+
+
+class CliError(Exception):
+    """A usage or data problem reported as ``error: ...`` with exit status 2."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with exit status 2 and a one-line ``error:`` on bad usage."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        """Print the usage and ``error: message``; exit 2."""
+        self.print_usage(sys.stderr)
+        print(f"error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
+def seconds(text: str) -> float:
+    """A finite number of seconds in [0, MAX_SECONDS] (argparse type)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (math.isfinite(v) and 0 <= v <= MAX_SECONDS):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number of seconds in [0, {MAX_SECONDS:g}]")
+    return v
+
+
+def positive(text: str, hi: float = 1e6) -> float:
+    """A finite number > 0 and <= hi (argparse type)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and 0 < v <= hi):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number > 0 and <= {hi:g}")
+    return v
+
+
+def int_in(lo: int, hi: int | None) -> Callable[[str], int]:
+    """argparse type: an integer in [lo, hi]."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if v < lo or (hi is not None and v > hi):
+            raise argparse.ArgumentTypeError(f"{text!r}: must be an integer >= {lo}"
+                                             + (f" and <= {hi}" if hi is not None else ""))
+        return v
+    return parse
+
+
+def init_node(prefix: str, name: str | None = None) -> tuple[Any, Any]:
+    """rclpy initialised without its signal handlers (SIGINT/SIGTERM -> KeyboardInterrupt); a node."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=["--ros-args"], signal_handler_options=SignalHandlerOptions.NO)
+
+    def on_term(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_term)
+    signal.signal(signal.SIGINT, on_term)
+    # ros2cli's nodes are named _ros2cli_*; a leading underscore hides this one from node lists.
+    node = rclpy.create_node(name or f"_armlab_{prefix}_{os.getpid()}")
+    return rclpy, node
+
+
+def shutdown(rclpy: Any, node: Any) -> None:
+    """Destroy the node and shut rclpy down (ignoring a second Ctrl-C meanwhile)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+def other_nodes(node: Any) -> set[str]:
+    """Full names of the nodes in the graph, this one excluded."""
+    me = node.get_fully_qualified_name()
+    return {full_name(n, ns) for n, ns in node.get_node_names_and_namespaces()} - {me}
+
+
+def full_name(name: str, ns: str) -> str:
+    """``/ns/name`` from a name and its namespace."""
+    return ns + ("" if ns.endswith("/") else "/") + name
+
+
+def settled(node: Any, snapshot: Callable[[], Any], timeout: float, need_others: bool = True,
+            settle: float = SETTLE) -> Any:
+    """Poll ``snapshot()`` until it is unchanged for ``settle`` s (and another node is seen).
+
+    Gives up after ``timeout`` s and returns the last snapshot either way.
+    """
+    start = time.monotonic()
+    last = snapshot()
+    since = start
+    while True:
+        time.sleep(0.05)
+        now = time.monotonic()
+        cur = snapshot()
+        if cur != last:
+            last, since = cur, now
+        others = not need_others or bool(other_nodes(node))
+        if (others and now - since >= settle) or now - start >= timeout:
+            return last
+
+
+def wait_for(cond: Callable[[], bool], timeout: float) -> bool:
+    """Poll ``cond`` every 50 ms until it holds or ``timeout`` s passed."""
+    end = time.monotonic() + timeout
+    while True:
+        if cond():
+            return True
+        if time.monotonic() >= end:
+            return False
+        time.sleep(0.05)
+
+
+def absolute(name: str) -> str:
+    """A node/topic/service name made absolute (``foo`` -> ``/foo``)."""
+    return name if name.startswith("/") else "/" + name
+
+
+def is_hidden(name: str) -> bool:
+    """ROS's hidden-name rule: a part starting with ``_``."""
+    return any(p.startswith("_") for p in name.split("/"))
+
+
+def run(handler: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
+    """Run a verb: CliError -> ``error:`` and 2; Ctrl-C and a closed pipe -> 0."""
+    try:
+        return handler(args)
+    except CliError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except (KeyboardInterrupt, BrokenPipeError):
+        return EXIT_OK
+
+
+_TYPE_RE = r"[A-Za-z][A-Za-z0-9_]*/(?:{ns}/)?[A-Za-z][A-Za-z0-9_]*"
+
+
+def interface_class(name: str, ns: str = "msg") -> Any:
+    """The class of ``pkg/msg/Name`` (or ``pkg/srv/Name`` for ``ns='srv'``; ``pkg/Name`` too).
+
+    Only packages of the ament index's ``rosidl_interfaces`` are imported (a type name from the
+    graph or the command line never picks an arbitrary module). CliError names what is wrong.
+    """
+    import importlib
+    import re
+
+    from .bagio import _share_dirs
+
+    kind = {"msg": "message", "srv": "service"}[ns]
+    if not re.fullmatch(_TYPE_RE.format(ns=ns), name or ""):
+        raise CliError(f"The passed {kind} type is invalid: {name!r} is not of the form pkg/{ns}/Name")
+    parts = name.split("/")
+    pkg, base = parts[0], parts[-1]
+    if not any((s / "ament_index" / "resource_index" / "rosidl_interfaces" / pkg).is_file()
+               for s in _share_dirs()):
+        raise CliError(f"The passed {kind} type is invalid: {name!r} is not installed (no ROS interface "
+                       f"package {pkg!r} in the ament index)")
+    try:
+        cls = getattr(importlib.import_module(f"{pkg}.{ns}"), base)
+    except (ImportError, AttributeError):
+        raise CliError(f"The passed {kind} type is invalid: {name!r} is not installed") from None
+    ok = hasattr(cls, "Request") and hasattr(cls, "Response") if ns == "srv" else hasattr(cls, "SLOT_TYPES")
+    if not ok:
+        raise CliError(f"The passed {kind} type is invalid: {name!r} is not a {kind}")
+    return cls
