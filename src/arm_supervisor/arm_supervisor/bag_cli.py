@@ -2,8 +2,9 @@
 
 Subcommands::
 
-    bag info BAG
-    bag play BAG [--rate F] [--clock [HZ]] [--topics T ...] [-l/--loop] [--delay S]
+    bag info BAG [-t/--topic-name] [-v/--verbose]
+    bag play BAG [--rate F] [--clock [HZ]] [--topics T ...] [--exclude-topics T ...] [-l/--loop]
+                 [--delay S] [--start-offset S] [--playback-duration S] [-m/--remap OLD:=NEW ...]
                  [--wait-for-subscribers N] [--wait-timeout S]
     bag record [-o DIR] [--all] [TOPIC ...]
     bag reindex BAG [--no-backup]
@@ -11,7 +12,12 @@ Subcommands::
 ``play`` publishes every recorded payload as raw bytes (byte-identical to what was recorded) at
 the recorded receive timing divided by ``--rate``, with QoS adapted from the recorded offers;
 ``--clock`` also publishes ``/clock`` (the bag time) at HZ (default 40, as rosbag2) and then
-skips a recorded ``/clock``. ``--wait-for-subscribers N`` (an armlab extension) holds playback
+skips a recorded ``/clock``. As rosbag2 (jazzy): ``--start-offset S`` starts S seconds after the
+bag's start, ``--playback-duration S`` stops after S seconds of bag time from there (negative:
+no limit, 0: nothing), ``--exclude-topics`` drops topics, ``--remap old:=new`` renames topics
+(ROS remapping rules given to the player node). ``info -t`` prints only the topic names,
+``info -v`` adds rosbag2's service section (request/response counts of recorded
+``*/_service_event`` topics). ``--wait-for-subscribers N`` (an armlab extension) holds playback
 until every played topic has N matched subscriptions (at most ``--wait-timeout`` s).
 At the end ``play`` waits until reliable subscribers acknowledged everything (≤ 2 s).
 
@@ -92,6 +98,33 @@ def _nonneg(text: str) -> float:
     return _number(text, 0.0, MAX_WAIT)
 
 
+def _duration(text: str) -> float:
+    """--playback-duration: finite, negative means no limit (rosbag2's convention)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(v) or v > MAX_WAIT * 365:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number of seconds (negative: no limit)")
+    return v
+
+
+_NAME = r"~?/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*"
+
+
+def _remap_rules(rules: Sequence[str]) -> list[tuple[str, str]]:
+    """Parse ``old:=new`` topic remapping rules (BagError naming a malformed one)."""
+    import re
+
+    out = []
+    for r in rules:
+        old, sep, new = r.partition(":=")
+        if not sep or not re.fullmatch(_NAME, old) or not re.fullmatch(_NAME, new):
+            raise bagio.BagError(f"--remap {r!r}: expected old_topic:=new_topic with valid topic names")
+        out.append((old, new))
+    return out
+
+
 def _count(text: str) -> int:
     try:
         v = int(text)
@@ -108,12 +141,23 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="verb", required=True, parser_class=_Parser)
     i = sub.add_parser("info", help="print a summary of a bag")
     i.add_argument("bag")
+    i.add_argument("-t", "--topic-name", action="store_true", help="Only display topic names.")
+    i.add_argument("-v", "--verbose", action="store_true",
+                   help="Display request/response information for services")
     pl = sub.add_parser("play", help="replay a bag at its recorded timing")
     pl.add_argument("bag")
     pl.add_argument("-r", "--rate", type=_rate, default=1.0, help="playback rate factor (default 1)")
     pl.add_argument("--clock", nargs="?", type=_clock_hz, const=40.0, default=None, metavar="HZ",
                     help="publish /clock from the bag time at HZ (default 40)")
     pl.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="play only these topics")
+    pl.add_argument("--exclude-topics", nargs="+", default=[], metavar="TOPIC",
+                    help="Space-delimited list of topics not to play")
+    pl.add_argument("-m", "--remap", nargs="+", default=[], metavar="OLD:=NEW",
+                    help="topics to be remapped: old_topic1:=new_topic1 old_topic2:=new_topic2 ...")
+    pl.add_argument("--start-offset", type=_nonneg, default=0.0, metavar="S",
+                    help="Start the playback this many seconds into the bag")
+    pl.add_argument("--playback-duration", type=_duration, default=-1.0, metavar="S",
+                    help="Playback duration in seconds of bag time (negative: infinite, the default)")
     pl.add_argument("-l", "--loop", action="store_true", help="replay until interrupted")
     pl.add_argument("-d", "--delay", type=_nonneg, default=0.0, help="wait S seconds before playing")
     pl.add_argument("--wait-for-subscribers", type=_count, default=0, metavar="N",
@@ -131,9 +175,54 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def is_service_event_topic(name: str, msgtype: str) -> bool:
+    """rosbag2's test: ``*/_service_event`` of a ``pkg/srv/Name_Event`` type."""
+    return "/srv/" in msgtype and msgtype.endswith("_Event") and name.endswith("/_service_event")
+
+
+def service_counts(bag: str, topics: Sequence[str]) -> dict[str, tuple[int, int]]:
+    """Requests and responses per service event topic, counted as rosbag2 does.
+
+    Each event's ServiceEventInfo (event_type, stamp, client_gid, sequence_number) is read from
+    its CDR: requests (REQUEST_SENT/RECEIVED) and responses (RESPONSE_SENT/RECEIVED) are counted
+    once per (client_gid, sequence_number), whichever side recorded them.
+    """
+    import struct
+
+    req: dict[str, set[tuple[bytes, int]]] = {t: set() for t in topics}
+    resp: dict[str, set[tuple[bytes, int]]] = {t: set() for t in topics}
+    for m in bagio.read_messages(bag, list(topics)):
+        d = m.data
+        if len(d) < 4 + 40:
+            continue
+        little = d[1] == 1
+        event_type = d[4]
+        gid = bytes(d[4 + 12:4 + 28])
+        seq = struct.unpack("<q" if little else ">q", d[4 + 32:4 + 40])[0]
+        (req if event_type in (0, 1) else resp if event_type in (2, 3) else {}).get(m.topic, set()).add((gid, seq))
+    return {t: (len(req[t]), len(resp[t])) for t in topics}
+
+
 def cmd_info(args: argparse.Namespace) -> int:
-    """``bag info``."""
-    print(bagio.format_info(bagio.bag_info(args.bag)))
+    """``bag info [-t] [-v]``."""
+    if args.topic_name and args.verbose:
+        print("Warning! You have set both the '-t' and '-v' parameters. The '-t' parameter will be ignored.")
+    info = bagio.bag_info(args.bag)
+    if args.topic_name and not args.verbose:
+        for t in info.topics:
+            if not is_service_event_topic(t.name, t.msgtype):
+                print(t.name)
+        return EXIT_OK
+    print(bagio.format_info(info))
+    if args.verbose:
+        events = [t for t in info.topics if is_service_event_topic(t.name, t.msgtype)]
+        counts = service_counts(args.bag, [t.name for t in events])
+        head = "Service information: "
+        print(f"Service:           {len(events)}")
+        lines = [f"Service: {t.name[:-len('/_service_event')]} | Type: {t.msgtype[:-len('_Event')]} | "
+                 f"Request Count: {counts[t.name][0]} | Response Count: {counts[t.name][1]} | "
+                 f"Serialization Format: {t.serialization_format}" for t in events]
+        print(head + ("\n" + " " * len(head)).join(lines))
     return EXIT_OK
 
 
@@ -176,6 +265,7 @@ def cmd_play(args: argparse.Namespace) -> int:
     from .recorder_node import message_class, qos_from_profiles
 
     topics = {t.name: t for t in bagio.bag_topics(args.bag)}
+    remaps = _remap_rules(args.remap)
     if args.topics:
         missing = [t for t in args.topics if t not in topics]
         if missing:
@@ -185,6 +275,7 @@ def cmd_play(args: argparse.Namespace) -> int:
         chosen = list(args.topics)
     else:
         chosen = list(topics)
+    chosen = [t for t in chosen if t not in set(args.exclude_topics)]
     if args.clock is not None and "/clock" in chosen:
         print("bag play: --clock publishes /clock; the recorded /clock is not replayed", file=sys.stderr)
         chosen.remove("/clock")
@@ -196,6 +287,15 @@ def cmd_play(args: argparse.Namespace) -> int:
         except bagio.BagError as exc:
             print(f"bag play: skipping {t}: {exc}", file=sys.stderr)
     msgs = [m for m in bagio.read_messages(args.bag, list(classes))]
+    meta_start = bagio.load_metadata(args.bag).get("starting_time", {})
+    start = meta_start.get("nanoseconds_since_epoch") if isinstance(meta_start, dict) else None
+    first = msgs[0].log_time if msgs else 0
+    # The bag's start (rosbag2 times playback from it); one that contradicts the data is not trusted.
+    if not isinstance(start, int) or (msgs and not first - 86400 * 10**9 <= start <= first):
+        start = first
+    start += int(round(args.start_offset * 1e9))  # rosbag2: starting_time += start_offset
+    until = None if args.playback_duration < 0 else start + int(round(args.playback_duration * 1e9))
+    msgs = [m for m in msgs if m.log_time >= start and (until is None or m.log_time <= until)]
     if not msgs and not classes:
         print(f"error: nothing to play in {args.bag}", file=sys.stderr)
         return EXIT_USAGE
@@ -205,7 +305,10 @@ def cmd_play(args: argparse.Namespace) -> int:
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=["--ros-args"], signal_handler_options=SignalHandlerOptions.NO)
+    ros_args = ["--ros-args"]
+    for old, new in remaps:
+        ros_args += ["--remap", f"{old}:={new}"]
+    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
 
     def on_term(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt
@@ -238,7 +341,7 @@ def cmd_play(args: argparse.Namespace) -> int:
             time.sleep(args.delay)
         sent = 0
         while True:
-            sent += _play_once(msgs, pubs, clock_pub, args.rate, args.clock)
+            sent += _play_once(msgs, pubs, clock_pub, args.rate, args.clock, start)
             if not args.loop or not msgs:
                 break
         for p in pubs.values():
@@ -255,10 +358,10 @@ def cmd_play(args: argparse.Namespace) -> int:
 
 
 def _play_once(msgs: Sequence[bagio.RawMessage], pubs: dict[str, Any], clock_pub: Any, rate: float,
-               clock_hz: float | None) -> int:
+               clock_hz: float | None, start: int | None = None) -> int:
     if not msgs:
         return 0
-    start = msgs[0].log_time
+    start = msgs[0].log_time if start is None else min(start, msgs[0].log_time)
     t0 = time.monotonic()
     clock_period = 1.0 / clock_hz if clock_hz else None
     next_clock = t0

@@ -41,7 +41,7 @@ def test_nested_sequences_bytes_and_truncation() -> None:
     assert len(doc["points"][0]["positions"]) == 200
     assert doc["points"][0]["time_from_start"] == {"sec": 0, "nanosec": 0}
     doc = yaml.safe_load(message_to_yaml(t.points[0], no_arr=True))
-    assert doc["positions"] == "<sequence type: float, length: 200>"
+    assert doc["positions"] == "<sequence type: double, length: 200>"  # ros2cli: the IDL type name
 
 
 def test_select_field() -> None:
