@@ -264,8 +264,8 @@ def cmd_play(args: argparse.Namespace) -> int:
     """``bag play``."""
     from .recorder_node import message_class, qos_from_profiles
 
-    topics = {t.name: t for t in bagio.bag_topics(args.bag)}
     remaps = _remap_rules(args.remap)
+    topics = {t.name: t for t in bagio.bag_topics(args.bag)}
     if args.topics:
         missing = [t for t in args.topics if t not in topics]
         if missing:
