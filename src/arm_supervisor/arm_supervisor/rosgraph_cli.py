@@ -5,7 +5,7 @@ process sees participants arrive over the first few hundred milliseconds instead
 verbs here spin until the graph they print has not changed for ``SETTLE`` seconds and every node
 seen has its endpoints discovered (``complete``, when ``need_others``), bounded by ``--spin-time``.
 Measured: with a 0.5 s settle and no endpoint check, 20 rounds of ``topic list`` + ``node list``
-(four at a time, test_ros2_verbs.py::test_list_sees_the_whole_running_graph_20_of_20) missed a
+(four at a time, test_ros2_verbs.py::test_topic_and_node_list_20_of_20_each) missed a
 node or topic in 4 of 20 rounds; participants of a loaded 2-core machine arrive up to ~0.5 s apart.
 """
 

@@ -317,8 +317,7 @@ def test_interface_show_prints_the_installed_definitions() -> None:
     assert piped.stdout == ros2("interface", "show", "std_srvs/srv/Trigger").stdout
 
 
-def test_list_sees_the_whole_running_graph_20_of_20(probe: Any) -> None:
-    """Each ``ros2 topic list`` and ``ros2 node list`` sees every node and topic of the graph."""
+def _graph_tries(probe: Any, topic_tries: int, node_tries: int) -> list[str]:
     from std_msgs.msg import String
 
     probe.create_publisher(String, "/armlab_graph_probe", 10)
@@ -327,14 +326,27 @@ def test_list_sees_the_whole_running_graph_20_of_20(probe: Any) -> None:
     want_nodes = {"/daq_bridge", "/verb_probe"}
     misses: list[str] = []
 
-    def one(k: int) -> None:
-        t = ros2("topic", "list")
-        n = ros2("node", "list")
-        lost_t = want_topics - set(t.stdout.split())
-        lost_n = want_nodes - set(n.stdout.split())
-        if t.returncode or n.returncode or lost_t or lost_n:
-            misses.append(f"try {k}: topics missing {sorted(lost_t)}, nodes missing {sorted(lost_n)}")
+    def one(job: tuple[str, int]) -> None:
+        verb, k = job
+        out = ros2(verb, "list")
+        lost = (want_topics if verb == "topic" else want_nodes) - set(out.stdout.split())
+        if out.returncode or lost:
+            misses.append(f"{verb} list try {k}: missing {sorted(lost)} (exit {out.returncode})")
 
+    jobs = [("topic", k) for k in range(topic_tries)] + [("node", k) for k in range(node_tries)]
     with ThreadPoolExecutor(max_workers=4) as pool:  # four tools at once on two cores: a loaded machine
-        list(pool.map(one, range(20)))
+        list(pool.map(one, jobs))
+    return misses
+
+
+def test_topic_list_sees_the_whole_running_graph_20_of_20(probe: Any) -> None:
+    """Each of 20 ``ros2 topic list`` (and 5 ``ros2 node list``) sees every topic and node."""
+    misses = _graph_tries(probe, 20, 5)
+    assert not misses, misses
+
+
+@pytest.mark.slow
+def test_topic_and_node_list_20_of_20_each(probe: Any) -> None:
+    """20 ``ros2 topic list`` and 20 ``ros2 node list``, four at a time (~40 s)."""
+    misses = _graph_tries(probe, 20, 20)
     assert not misses, misses
