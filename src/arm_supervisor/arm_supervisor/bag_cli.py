@@ -181,7 +181,7 @@ def is_service_event_topic(name: str, msgtype: str) -> bool:
 
 
 def service_counts(bag: str, topics: Sequence[str]) -> dict[str, tuple[int, int]]:
-    """Requests and responses per service event topic, counted as rosbag2 does.
+    """Count requests and responses per service event topic as rosbag2 does.
 
     Each event's ServiceEventInfo (event_type, stamp, client_gid, sequence_number) is read from
     its CDR: requests (REQUEST_SENT/RECEIVED) and responses (RESPONSE_SENT/RECEIVED) are counted
@@ -199,7 +199,10 @@ def service_counts(bag: str, topics: Sequence[str]) -> dict[str, tuple[int, int]
         event_type = d[4]
         gid = bytes(d[4 + 12:4 + 28])
         seq = struct.unpack("<q" if little else ">q", d[4 + 32:4 + 40])[0]
-        (req if event_type in (0, 1) else resp if event_type in (2, 3) else {}).get(m.topic, set()).add((gid, seq))
+        if event_type in (0, 1):  # REQUEST_SENT, REQUEST_RECEIVED
+            req[m.topic].add((gid, seq))
+        elif event_type in (2, 3):  # RESPONSE_SENT, RESPONSE_RECEIVED
+            resp[m.topic].add((gid, seq))
     return {t: (len(req[t]), len(resp[t])) for t in topics}
 
 
@@ -293,8 +296,8 @@ def cmd_play(args: argparse.Namespace) -> int:
     # The bag's start (rosbag2 times playback from it); one that contradicts the data is not trusted.
     if not isinstance(start, int) or (msgs and not first - 86400 * 10**9 <= start <= first):
         start = first
-    start += int(round(args.start_offset * 1e9))  # rosbag2: starting_time += start_offset
-    until = None if args.playback_duration < 0 else start + int(round(args.playback_duration * 1e9))
+    start += round(args.start_offset * 1e9)  # rosbag2: starting_time += start_offset
+    until = None if args.playback_duration < 0 else start + round(args.playback_duration * 1e9)
     msgs = [m for m in msgs if m.log_time >= start and (until is None or m.log_time <= until)]
     if not msgs and not classes:
         print(f"error: nothing to play in {args.bag}", file=sys.stderr)

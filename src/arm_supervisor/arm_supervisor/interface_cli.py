@@ -27,19 +27,24 @@ MAX_DEPTH = 32  # nesting guard (interfaces cannot recurse, but a broken install
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser of ``interface``."""
-    p = Parser(prog="ros2 interface", description="Show information about ROS interfaces (armlab's front-end).")
+    p = Parser(
+        prog="ros2 interface", description="Show information about ROS interfaces (armlab's front-end)."
+    )
     sub = p.add_subparsers(dest="verb", required=True, parser_class=Parser)
     s = sub.add_parser("show", help="Output the interface definition")
     g = s.add_mutually_exclusive_group()
-    g.add_argument("--all-comments", action="store_true",
-                   help="Show all comments, including for nested interface definitions")
+    g.add_argument(
+        "--all-comments",
+        action="store_true",
+        help="Show all comments, including for nested interface definitions",
+    )
     g.add_argument("--no-comments", action="store_true", help="Show no comments or whitespace")
     s.add_argument("type", help="an interface (e.g. 'std_srvs/srv/Trigger'); '-' reads it from stdin")
     return p
 
 
 def package_prefix(pkg: str) -> str | None:
-    """The install prefix holding ``pkg``'s ament marker: AMENT_PREFIX_PATH, then this interpreter's."""
+    """Return the prefix holding ``pkg``'s ament marker: AMENT_PREFIX_PATH, then this interpreter's."""
     prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p] + [sys.prefix]
     for pre in prefixes:
         if os.path.isfile(os.path.join(pre, "share", "ament_index", "resource_index", "packages", pkg)):
@@ -78,11 +83,14 @@ class Line:
         from rosidl_adapter.parser import parse_message_string
 
         self.text = text
-        self.spec: Any = None if text in SEPARATORS else parse_message_string(
-            pkg_name=pkg, msg_name=msg, message_string=text)
+        self.spec: Any = (
+            None
+            if text in SEPARATORS
+            else parse_message_string(pkg_name=pkg, msg_name=msg, message_string=text)
+        )
 
     def is_comment(self) -> bool:
-        """A whole-line comment."""
+        """Tell whether the line is a whole-line comment."""
         return bool(self.spec and self.spec.annotations.get("comment"))
 
     def _field(self) -> Any:
@@ -92,7 +100,7 @@ class Line:
         return self.spec.constants[0] if self.spec and self.spec.constants else None
 
     def trailing_comment(self) -> str | None:
-        """The comment after a field or constant, if any."""
+        """Return the comment after a field or constant, if any."""
         for item in (self._field(), self._constant()):
             if item is not None and item.annotations.get("comment"):
                 return str(item.annotations["comment"][0])
@@ -105,7 +113,7 @@ class Line:
             return None
         t = str(f.type)
         if f.type.is_array:
-            t = t[:t.find("[")]
+            t = t[: t.find("[")]
         return t.replace("/", "/msg/")
 
 
@@ -133,7 +141,7 @@ def show(name: str, comments: bool, nested_comments: bool, indent: int = 0, out:
             else:
                 tc = line.trailing_comment()
                 if tc is not None:
-                    text = text[:text.find(tc) - 1].strip()
+                    text = text[: text.find(tc) - 1].strip()
         if not skip:
             out.write(("\t" * indent + text if text else "") + "\n")
         nested = line.nested_type()

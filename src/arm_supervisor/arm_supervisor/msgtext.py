@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import array
 import ast
+import functools
 import importlib
 import math
 import sys
@@ -74,7 +75,7 @@ def _abbreviate(value: Any, field_type: Any) -> str:
 
 
 def is_message(value: Any) -> bool:
-    """True for an instance (or class) of a generated ROS message."""
+    """Tell whether ``value`` is an instance (or class) of a generated ROS message."""
     return hasattr(value, "get_fields_and_field_types") and hasattr(value, "SLOT_TYPES")
 
 
@@ -82,8 +83,13 @@ def _is_seq(value: Any) -> bool:
     return isinstance(value, (list, tuple, array.array)) or type(value).__name__ == "ndarray"
 
 
-def convert_value(value: Any, field_type: Any = None, truncate: int | None = None,
-                  no_arr: bool = False, no_str: bool = False) -> Any:
+def convert_value(
+    value: Any,
+    field_type: Any = None,
+    truncate: int | None = None,
+    no_arr: bool = False,
+    no_str: bool = False,
+) -> Any:
     """One field value as plain Python (rosidl_runtime_py's ``_convert_value``)."""
     if isinstance(value, bytes):
         if truncate is not None and len(value) > truncate:
@@ -112,9 +118,10 @@ def convert_value(value: Any, field_type: Any = None, truncate: int | None = Non
     return value
 
 
-def message_to_ordereddict(msg: Any, truncate: int | None = DEFAULT_TRUNCATE, no_arr: bool = False,
-                           no_str: bool = False) -> OrderedDict[str, Any]:
-    """A message's fields in order, nested messages as dicts (rosidl_runtime_py's layout)."""
+def message_to_ordereddict(
+    msg: Any, truncate: int | None = DEFAULT_TRUNCATE, no_arr: bool = False, no_str: bool = False
+) -> OrderedDict[str, Any]:
+    """Return a message's fields in order, nested messages as dicts (rosidl_runtime_py's layout)."""
     out: OrderedDict[str, Any] = OrderedDict()
     for name, ftype in zip(msg.get_fields_and_field_types(), msg.SLOT_TYPES):
         out[name] = convert_value(getattr(msg, name), ftype, truncate, no_arr, no_str)
@@ -138,24 +145,40 @@ def to_yaml(data: Any, flow_style: bool = False) -> str:
     """YAML text of converted data in ros2cli's style (no line wrapping, unicode kept)."""
     import yaml
 
-    text = yaml.dump(data, Dumper=_yaml_dumper(), allow_unicode=True, width=sys.maxsize,
-                     default_flow_style=flow_style, sort_keys=False)
+    text = yaml.dump(
+        data,
+        Dumper=_yaml_dumper(),
+        allow_unicode=True,
+        width=sys.maxsize,
+        default_flow_style=flow_style,
+        sort_keys=False,
+    )
     if text.endswith("\n...\n"):  # a bare scalar: drop the document end marker
         text = text[:-4]
     return str(text)
 
 
-def message_to_yaml(msg: Any, truncate: int | None = DEFAULT_TRUNCATE, no_arr: bool = False,
-                    no_str: bool = False, flow_style: bool = False) -> str:
+def message_to_yaml(
+    msg: Any,
+    truncate: int | None = DEFAULT_TRUNCATE,
+    no_arr: bool = False,
+    no_str: bool = False,
+    flow_style: bool = False,
+) -> str:
     """YAML of a message (or of a plain value) in ``ros2 topic echo``'s layout."""
-    data = message_to_ordereddict(msg, truncate, no_arr, no_str) if is_message(msg) else \
-        convert_value(msg, None, truncate, no_arr, no_str)
+    data = (
+        message_to_ordereddict(msg, truncate, no_arr, no_str)
+        if is_message(msg)
+        else convert_value(msg, None, truncate, no_arr, no_str)
+    )
     return to_yaml(data, flow_style)
 
 
-def message_to_csv(msg: Any, truncate: int | None = DEFAULT_TRUNCATE, no_arr: bool = False,
-                   no_str: bool = False) -> str:
+def message_to_csv(
+    msg: Any, truncate: int | None = DEFAULT_TRUNCATE, no_arr: bool = False, no_str: bool = False
+) -> str:
     """Comma-separated values of every (recursive) field, rosidl_runtime_py's ``message_to_csv``."""
+
     def one(val: Any, ftype: Any = None) -> str:
         if _is_seq(val):
             if no_arr and ftype is not None:
@@ -173,8 +196,10 @@ def message_to_csv(msg: Any, truncate: int | None = DEFAULT_TRUNCATE, no_arr: bo
             val = val.item()
         if no_str and isinstance(val, str):
             return f"<string length: <{len(val)}>>"
-        if isinstance(val, (str, bytes)) and truncate is not None and len(val) > truncate:
-            val = val[:truncate] + (b"..." if isinstance(val, bytes) else "...")
+        if isinstance(val, bytes) and truncate is not None and len(val) > truncate:
+            val = val[:truncate] + b"..."
+        elif isinstance(val, str) and truncate is not None and len(val) > truncate:
+            val = val[:truncate] + "..."
         return str(val)
 
     return ",".join(one(getattr(msg, n), t) for n, t in zip(msg.get_fields_and_field_types(), msg.SLOT_TYPES))
@@ -184,15 +209,22 @@ def message_to_csv(msg: Any, truncate: int | None = DEFAULT_TRUNCATE, no_arr: bo
 # text -> message
 
 _INT_RANGES = {
-    "int8": (-2**7, 2**7 - 1), "uint8": (0, 2**8 - 1), "int16": (-2**15, 2**15 - 1),
-    "uint16": (0, 2**16 - 1), "int32": (-2**31, 2**31 - 1), "uint32": (0, 2**32 - 1),
-    "int64": (-2**63, 2**63 - 1), "uint64": (0, 2**64 - 1), "octet": (0, 255), "char": (0, 255),
+    "int8": (-(2**7), 2**7 - 1),
+    "uint8": (0, 2**8 - 1),
+    "int16": (-(2**15), 2**15 - 1),
+    "uint16": (0, 2**16 - 1),
+    "int32": (-(2**31), 2**31 - 1),
+    "uint32": (0, 2**32 - 1),
+    "int64": (-(2**63), 2**63 - 1),
+    "uint64": (0, 2**64 - 1),
+    "octet": (0, 255),
+    "char": (0, 255),
 }
 _FLOATS = ("float", "double", "long double")
 
 
 def message_class(value_type: Any) -> Any:
-    """The Python class of a rosidl_parser ``NamespacedType`` (``pkg.msg.Name``)."""
+    """Return the Python class of a rosidl_parser ``NamespacedType`` (``pkg.msg.Name``)."""
     mod = importlib.import_module(".".join(value_type.namespaces))
     return getattr(mod, value_type.name)
 
@@ -227,8 +259,9 @@ def _check_basic(path: str, typename: str, v: Any) -> Any:
     raise MessageValueError(f"{path}: fields of type {typename} cannot be set from text")
 
 
-def _check_value(path: str, ftype: Any, v: Any, stamps: list[Callable[[Any], None]],
-                 owner: Any, name: str) -> Any:
+def _check_value(
+    path: str, ftype: Any, v: Any, stamps: list[Callable[[Any], None]], owner: Any, name: str
+) -> Any:
     cls = type(ftype).__name__
     if cls in ("Array", "BoundedSequence", "UnboundedSequence"):
         if not isinstance(v, list):
@@ -252,12 +285,12 @@ def _check_value(path: str, ftype: Any, v: Any, stamps: list[Callable[[Any], Non
         full = "/".join(ftype.namespaced_name())
         if full == "std_msgs/msg/Header" and v == "auto":
             sub = sub_cls()
-            stamps.append(lambda now, s=sub: setattr(s, "stamp", now))
+            stamps.append(functools.partial(setattr, sub, "stamp"))
             return sub
         if full == "builtin_interfaces/msg/Time" and v == "now":
             sub = sub_cls()
             if owner is not None:
-                stamps.append(lambda now, o=owner, n=name: setattr(o, n, now))
+                stamps.append(functools.partial(setattr, owner, name))
             return sub
         sub = sub_cls()
         _fill(sub, v, path, stamps)
@@ -271,19 +304,23 @@ def _fill(msg: Any, values: Any, path: str, stamps: list[Callable[[Any], None]])
     if values is None:
         return
     if not isinstance(values, dict):
-        raise MessageValueError(f"{path or 'the message'}: expected a mapping of field names "
-                                f"(e.g. '{{data: 1}}'), got {values!r}")
+        raise MessageValueError(
+            f"{path or 'the message'}: expected a mapping of field names (e.g. '{{data: 1}}'), got {values!r}"
+        )
     fields = dict(zip(msg.get_fields_and_field_types(), msg.SLOT_TYPES))
     for key, v in values.items():
         where = f"{path}.{key}" if path else str(key)
         if key not in fields:
-            raise MessageValueError(f"{where}: {type(msg).__name__} has no field {key!r} (fields: "
-                                    f"{', '.join(fields) or 'none'})")
+            raise MessageValueError(
+                f"{where}: {type(msg).__name__} has no field {key!r} (fields: {', '.join(fields) or 'none'})"
+            )
         value = _check_value(where, fields[key], v, stamps, msg, key)
         try:
             setattr(msg, key, value)
         except (AssertionError, TypeError, ValueError) as exc:
-            raise MessageValueError(f"{where}: {v!r} does not fit the field ({exc or 'type check'})") from None
+            raise MessageValueError(
+                f"{where}: {v!r} does not fit the field ({exc or 'type check'})"
+            ) from None
 
 
 def set_message_fields(msg: Any, values: Any) -> list[Callable[[Any], None]]:
@@ -311,15 +348,56 @@ def parse_yaml_values(text: str) -> Any:
 # --filter
 
 _SAFE_CALLS: dict[str, Callable[..., Any]] = {
-    "len": len, "abs": abs, "min": min, "max": max, "round": round, "int": int, "float": float,
-    "str": str, "bool": bool, "sum": sum, "any": any, "all": all,
+    "len": len,
+    "abs": abs,
+    "min": min,
+    "max": max,
+    "round": round,
+    "int": int,
+    "float": float,
+    "str": str,
+    "bool": bool,
+    "sum": sum,
+    "any": any,
+    "all": all,
 }
 _ALLOWED_NODES = (
-    ast.Expression, ast.BoolOp, ast.And, ast.Or, ast.UnaryOp, ast.Not, ast.USub, ast.UAdd,
-    ast.BinOp, ast.Add, ast.Sub, ast.Mult, ast.Div, ast.FloorDiv, ast.Mod,
-    ast.Compare, ast.Eq, ast.NotEq, ast.Lt, ast.LtE, ast.Gt, ast.GtE, ast.In, ast.NotIn, ast.Is, ast.IsNot,
-    ast.Attribute, ast.Subscript, ast.Slice, ast.Name, ast.Load, ast.Constant, ast.Tuple, ast.List,
-    ast.IfExp, ast.Call,
+    ast.Expression,
+    ast.BoolOp,
+    ast.And,
+    ast.Or,
+    ast.UnaryOp,
+    ast.Not,
+    ast.USub,
+    ast.UAdd,
+    ast.BinOp,
+    ast.Add,
+    ast.Sub,
+    ast.Mult,
+    ast.Div,
+    ast.FloorDiv,
+    ast.Mod,
+    ast.Compare,
+    ast.Eq,
+    ast.NotEq,
+    ast.Lt,
+    ast.LtE,
+    ast.Gt,
+    ast.GtE,
+    ast.In,
+    ast.NotIn,
+    ast.Is,
+    ast.IsNot,
+    ast.Attribute,
+    ast.Subscript,
+    ast.Slice,
+    ast.Name,
+    ast.Load,
+    ast.Constant,
+    ast.Tuple,
+    ast.List,
+    ast.IfExp,
+    ast.Call,
 )
 MAX_FILTER_LEN = 1000
 
@@ -334,34 +412,44 @@ def compile_filter(expr: str) -> Callable[[Any], bool]:
         raise FilterError(f"--filter {expr!r}: not a Python expression ({exc.msg})") from None
     for node in ast.walk(tree):
         if not isinstance(node, _ALLOWED_NODES):
-            raise FilterError(f"--filter {expr!r}: {type(node).__name__} is not allowed (only attribute "
-                              "access, indexing, comparisons, and/or/not, + - * / // % and "
-                              f"{', '.join(sorted(_SAFE_CALLS))})")
+            raise FilterError(
+                f"--filter {expr!r}: {type(node).__name__} is not allowed (only attribute "
+                "access, indexing, comparisons, and/or/not, + - * / // % and "
+                f"{', '.join(sorted(_SAFE_CALLS))})"
+            )
         if isinstance(node, ast.Attribute) and node.attr.startswith("_"):
-            raise FilterError(f"--filter {expr!r}: attribute {node.attr!r} is not allowed "
-                              "(no names starting with '_')")
+            raise FilterError(
+                f"--filter {expr!r}: attribute {node.attr!r} is not allowed (no names starting with '_')"
+            )
         if isinstance(node, ast.Name) and node.id != "m" and node.id not in _SAFE_CALLS:
             raise FilterError(f"--filter {expr!r}: unknown name {node.id!r} (the message is 'm')")
-        if isinstance(node, ast.Call):
-            if not isinstance(node.func, ast.Name) or node.func.id not in _SAFE_CALLS or node.keywords:
-                raise FilterError(f"--filter {expr!r}: only calls of {', '.join(sorted(_SAFE_CALLS))} "
-                                  "with positional arguments are allowed")
+        if isinstance(node, ast.Call) and (
+            not isinstance(node.func, ast.Name) or node.func.id not in _SAFE_CALLS or node.keywords
+        ):
+            raise FilterError(
+                f"--filter {expr!r}: only calls of {', '.join(sorted(_SAFE_CALLS))} "
+                "with positional arguments are allowed"
+            )
         if isinstance(node, ast.Constant) and isinstance(node.value, (str, bytes)) and len(node.value) > 256:
             raise FilterError(f"--filter {expr!r}: string constants are limited to 256 characters")
         if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Mult):
             for side in (node.left, node.right):
-                big_int = isinstance(side, ast.Constant) and isinstance(side.value, int) and abs(side.value) > 10**6
+                big_int = (
+                    isinstance(side, ast.Constant) and isinstance(side.value, int) and abs(side.value) > 10**6
+                )
                 seq = isinstance(side, (ast.List, ast.Tuple)) or (
-                    isinstance(side, ast.Constant) and isinstance(side.value, (str, bytes)))
+                    isinstance(side, ast.Constant) and isinstance(side.value, (str, bytes))
+                )
                 if big_int or seq:
-                    raise FilterError(f"--filter {expr!r}: repetition of sequences and factors above "
-                                      "1e6 are not allowed")
+                    raise FilterError(
+                        f"--filter {expr!r}: repetition of sequences and factors above 1e6 are not allowed"
+                    )
     code = compile(tree, "<filter>", "eval")
     env = {"__builtins__": {}, **_SAFE_CALLS}
 
     def fn(m: Any) -> bool:
         try:
-            return bool(eval(code, dict(env), {"m": m}))  # noqa: S307 - whitelisted AST, no builtins
+            return bool(eval(code, dict(env), {"m": m}))
         except Exception as exc:  # a field the message lacks, a type error ...
             raise FilterError(f"--filter {expr!r} failed on a message: {type(exc).__name__}: {exc}") from None
 
@@ -402,7 +490,7 @@ class HzStats:
         return rate, min(self.times) * 1e-9, max(self.times) * 1e-9, std * 1e-9, n
 
     def text(self) -> str | None:
-        """The two lines ros2cli prints (``average rate: ...`` and the tab-indented details)."""
+        """Return the two lines ros2cli prints (``average rate: ...`` and the tab-indented details)."""
         s = self.stats()
         if s is None:
             return None

@@ -17,11 +17,24 @@ import argparse
 import sys
 from typing import Any
 
-from .rosgraph_cli import (EXIT_OK, CliError, Parser, full_name, init_node, is_hidden, run, seconds, settled,
-                           shutdown, wait_for)
+from .rosgraph_cli import (
+    EXIT_OK,
+    CliError,
+    Parser,
+    full_name,
+    init_node,
+    is_hidden,
+    run,
+    seconds,
+    settled,
+    shutdown,
+    wait_for,
+)
 
-INFO_NONUNIQUE_WARNING = ('There are {n} nodes in the graph with the exact name "{name}". '
-                          'You are seeing information about only one of them.')
+INFO_NONUNIQUE_WARNING = (
+    'There are {n} nodes in the graph with the exact name "{name}". '
+    "You are seeing information about only one of them."
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -30,20 +43,31 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="verb", required=True, parser_class=Parser)
     ls = sub.add_parser("list", help="Output a list of available nodes")
     ls.add_argument("-a", "--all", action="store_true", help="Display all nodes even hidden ones")
-    ls.add_argument("-c", "--count-nodes", action="store_true", help="Only display the number of nodes discovered")
-    ls.add_argument("--spin-time", type=seconds, default=5.0,
-                    help="at most S seconds to wait for a settled graph (default 5)")
+    ls.add_argument(
+        "-c", "--count-nodes", action="store_true", help="Only display the number of nodes discovered"
+    )
+    ls.add_argument(
+        "--spin-time",
+        type=seconds,
+        default=5.0,
+        help="at most S seconds to wait for a settled graph (default 5)",
+    )
     i = sub.add_parser("info", help="Output information about a node")
     i.add_argument("node_name", help="Node name to request information")
-    i.add_argument("--include-hidden", action="store_true", help="Display hidden topics, services, and actions")
+    i.add_argument(
+        "--include-hidden", action="store_true", help="Display hidden topics, services, and actions"
+    )
     i.add_argument("--spin-time", type=seconds, default=5.0, help="at most S seconds to wait for the node")
     return p
 
 
 def _names(node: Any, hidden: bool) -> list[str]:
     me = node.get_fully_qualified_name()
-    return sorted(full_name(n, ns) for n, ns in node.get_node_names_and_namespaces()
-                  if full_name(n, ns) != me and n and (hidden or not n.startswith("_")))
+    return sorted(
+        full_name(n, ns)
+        for n, ns in node.get_node_names_and_namespaces()
+        if full_name(n, ns) != me and n and (hidden or not n.startswith("_"))
+    )
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -58,8 +82,11 @@ def cmd_list(args: argparse.Namespace) -> int:
         print(len(shown))
         return EXIT_OK
     if len(set(shown)) < len(shown):
-        print("WARNING: Be aware that there are nodes in the graph that share an exact name, which can have "
-              "unintended side effects.", file=sys.stderr)
+        print(
+            "WARNING: Be aware that there are nodes in the graph that share an exact name, which can have "
+            "unintended side effects.",
+            file=sys.stderr,
+        )
     for n in shown:
         print(n)
     return EXIT_OK
@@ -73,8 +100,10 @@ def _section(title: str, items: list[tuple[str, list[str]]], hidden: bool) -> No
 
 def cmd_info(args: argparse.Namespace) -> int:
     """``node info``."""
-    from rclpy.action.graph import (get_action_client_names_and_types_by_node,
-                                    get_action_server_names_and_types_by_node)
+    from rclpy.action.graph import (
+        get_action_client_names_and_types_by_node,
+        get_action_server_names_and_types_by_node,
+    )
 
     name = args.node_name
     if not name.startswith("/"):
@@ -85,10 +114,16 @@ def cmd_info(args: argparse.Namespace) -> int:
     try:
         if not wait_for(lambda: name in _names(node, True), args.spin_time):
             raise CliError(f"Unable to find node '{args.node_name}'")
-        settled(node, lambda: (tuple(sorted(map(str, node.get_publisher_names_and_types_by_node(base, ns)))),
-                               tuple(sorted(map(str, node.get_subscriber_names_and_types_by_node(base, ns)))),
-                               tuple(sorted(map(str, node.get_service_names_and_types_by_node(base, ns))))),
-                min(args.spin_time, 2.0), need_others=False)
+        settled(
+            node,
+            lambda: (
+                tuple(sorted(map(str, node.get_publisher_names_and_types_by_node(base, ns)))),
+                tuple(sorted(map(str, node.get_subscriber_names_and_types_by_node(base, ns)))),
+                tuple(sorted(map(str, node.get_service_names_and_types_by_node(base, ns)))),
+            ),
+            min(args.spin_time, 2.0),
+            need_others=False,
+        )
         count = _names(node, True).count(name)
         if count > 1:
             print(INFO_NONUNIQUE_WARNING.format(n=count, name=name), file=sys.stderr)

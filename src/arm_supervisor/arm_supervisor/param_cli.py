@@ -21,8 +21,20 @@ import re
 import sys
 from typing import Any
 
-from .rosgraph_cli import (EXIT_FAIL, EXIT_OK, CliError, Parser, absolute, full_name, init_node, run, seconds,
-                           settled, shutdown, wait_for)
+from .rosgraph_cli import (
+    EXIT_FAIL,
+    EXIT_OK,
+    CliError,
+    Parser,
+    absolute,
+    full_name,
+    init_node,
+    run,
+    seconds,
+    settled,
+    shutdown,
+    wait_for,
+)
 
 SERVICE_TIMEOUT = 5.0  # s, as ros2param's wait_for_services
 
@@ -35,7 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
     ls.add_argument("node_name", nargs="?", help="Name of the ROS node")
     ls.add_argument("--filter", default=None, help="Only parameters matching the regex are shown")
     ls.add_argument("--include-hidden-nodes", action="store_true", help="Consider hidden nodes as well")
-    ls.add_argument("--param-prefixes", nargs="+", default=[], help="Only list parameters with these prefixes")
+    ls.add_argument(
+        "--param-prefixes", nargs="+", default=[], help="Only list parameters with these prefixes"
+    )
     ls.add_argument("--param-type", action="store_true", help="Print parameter types with parameter names")
     ls.add_argument("--spin-time", type=seconds, default=5.0, help="at most S seconds to wait for the graph")
     g = sub.add_parser("get", help="Get parameter")
@@ -43,18 +57,32 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("parameter_name", help="Name of the parameter")
     g.add_argument("--hide-type", action="store_true", help="Hide the type information")
     g.add_argument("--include-hidden-nodes", action="store_true")
-    g.add_argument("--timeout", type=seconds, default=5.0, help="Wait for S seconds until the node is available")
+    g.add_argument(
+        "--timeout", type=seconds, default=5.0, help="Wait for S seconds until the node is available"
+    )
     s = sub.add_parser("set", help="Set parameter")
     s.add_argument("node_name", help="Name of the ROS node")
     s.add_argument("parameter_name", help="Name of the parameter")
     s.add_argument("value", help="Value of the parameter (YAML: 25, 0.5, true, '[1, 2]', text)")
     s.add_argument("--include-hidden-nodes", action="store_true")
-    s.add_argument("--timeout", type=seconds, default=5.0, help="Wait for S seconds until the node is available")
+    s.add_argument(
+        "--timeout", type=seconds, default=5.0, help="Wait for S seconds until the node is available"
+    )
     return p
 
 
-TYPE_NAMES = {1: "boolean", 2: "integer", 3: "double", 4: "string", 5: "byte array", 6: "boolean array",
-              7: "integer array", 8: "double array", 9: "string array", 0: "not set"}
+TYPE_NAMES = {
+    1: "boolean",
+    2: "integer",
+    3: "double",
+    4: "string",
+    5: "byte array",
+    6: "boolean array",
+    7: "integer array",
+    8: "double array",
+    9: "string array",
+    0: "not set",
+}
 
 
 def value_text(pvalue: Any) -> tuple[str, Any]:
@@ -79,8 +107,11 @@ def value_text(pvalue: Any) -> tuple[str, Any]:
 
 
 def _nodes(node: Any, hidden: bool) -> list[str]:
-    return sorted(full_name(n, ns) for n, ns in node.get_node_names_and_namespaces()
-                  if n and (hidden or not n.startswith("_")))
+    return sorted(
+        full_name(n, ns)
+        for n, ns in node.get_node_names_and_namespaces()
+        if n and (hidden or not n.startswith("_"))
+    )
 
 
 def _client(node: Any, target: str) -> Any:
@@ -95,8 +126,10 @@ def _client(node: Any, target: str) -> Any:
 def _call(rclpy: Any, node: Any, future: Any, target: str) -> Any:
     rclpy.spin_until_future_complete(node, future, timeout_sec=SERVICE_TIMEOUT)
     if not future.done() or future.result() is None:
-        raise CliError(f"Exception while calling service of node {target}: "
-                       f"{future.exception() if future.done() else 'no answer in 5 s'}")
+        raise CliError(
+            f"Exception while calling service of node {target}: "
+            f"{future.exception() if future.done() else 'no answer in 5 s'}"
+        )
     return future.result()
 
 
@@ -120,7 +153,9 @@ def cmd_list(args: argparse.Namespace) -> int:
             _require_node(node, target, args.include_hidden_nodes, args.spin_time)
             names = [target]
         else:
-            names = list(settled(node, lambda: tuple(_nodes(node, args.include_hidden_nodes)), args.spin_time))
+            names = list(
+                settled(node, lambda: tuple(_nodes(node, args.include_hidden_nodes)), args.spin_time)
+            )
         for name in names:
             try:
                 client = _client(node, name)

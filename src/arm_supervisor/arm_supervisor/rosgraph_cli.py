@@ -40,18 +40,20 @@ class Parser(argparse.ArgumentParser):
 
 
 def seconds(text: str) -> float:
-    """A finite number of seconds in [0, MAX_SECONDS] (argparse type)."""
+    """Parse a finite number of seconds in [0, MAX_SECONDS] (argparse type)."""
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
     if not (math.isfinite(v) and 0 <= v <= MAX_SECONDS):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number of seconds in [0, {MAX_SECONDS:g}]")
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: must be a finite number of seconds in [0, {MAX_SECONDS:g}]"
+        )
     return v
 
 
 def positive(text: str, hi: float = 1e6) -> float:
-    """A finite number > 0 and <= hi (argparse type)."""
+    """Parse a finite number > 0 and <= hi (argparse type)."""
     try:
         v = float(text)
     except ValueError:
@@ -62,21 +64,24 @@ def positive(text: str, hi: float = 1e6) -> float:
 
 
 def int_in(lo: int, hi: int | None) -> Callable[[str], int]:
-    """argparse type: an integer in [lo, hi]."""
+    """Make an argparse type: an integer in [lo, hi]."""
+
     def parse(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
         if v < lo or (hi is not None and v > hi):
-            raise argparse.ArgumentTypeError(f"{text!r}: must be an integer >= {lo}"
-                                             + (f" and <= {hi}" if hi is not None else ""))
+            raise argparse.ArgumentTypeError(
+                f"{text!r}: must be an integer >= {lo}" + (f" and <= {hi}" if hi is not None else "")
+            )
         return v
+
     return parse
 
 
 def init_node(prefix: str, name: str | None = None) -> tuple[Any, Any]:
-    """rclpy initialised without its signal handlers (SIGINT/SIGTERM -> KeyboardInterrupt); a node."""
+    """Initialise rclpy without its signal handlers (SIGINT/SIGTERM -> KeyboardInterrupt); a node."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
@@ -112,8 +117,9 @@ def full_name(name: str, ns: str) -> str:
     return ns + ("" if ns.endswith("/") else "/") + name
 
 
-def settled(node: Any, snapshot: Callable[[], Any], timeout: float, need_others: bool = True,
-            settle: float = SETTLE) -> Any:
+def settled(
+    node: Any, snapshot: Callable[[], Any], timeout: float, need_others: bool = True, settle: float = SETTLE
+) -> Any:
     """Poll ``snapshot()`` until it is unchanged for ``settle`` s (and another node is seen).
 
     Gives up after ``timeout`` s and returns the last snapshot either way.
@@ -139,8 +145,11 @@ def complete(node: Any) -> bool:
     discovery); every rcl node publishes at least ``/rosout`` or ``/parameter_events``, so a node
     without any discovered publisher is still being discovered.
     """
-    names = [(n, ns) for n, ns in node.get_node_names_and_namespaces()
-             if full_name(n, ns) != node.get_fully_qualified_name()]
+    names = [
+        (n, ns)
+        for n, ns in node.get_node_names_and_namespaces()
+        if full_name(n, ns) != node.get_fully_qualified_name()
+    ]
     if not names:
         return False
     for n, ns in names:
@@ -164,12 +173,12 @@ def wait_for(cond: Callable[[], bool], timeout: float) -> bool:
 
 
 def absolute(name: str) -> str:
-    """A node/topic/service name made absolute (``foo`` -> ``/foo``)."""
+    """Make a node, topic or service name absolute: ``foo`` becomes ``/foo``."""
     return name if name.startswith("/") else "/" + name
 
 
 def is_hidden(name: str) -> bool:
-    """ROS's hidden-name rule: a part starting with ``_``."""
+    """Tell whether a name is hidden (ROS's rule: a part starts with ``_``)."""
     return any(p.startswith("_") for p in name.split("/"))
 
 
@@ -188,7 +197,7 @@ _TYPE_RE = r"[A-Za-z][A-Za-z0-9_]*/(?:{ns}/)?[A-Za-z][A-Za-z0-9_]*"
 
 
 def interface_class(name: str, ns: str = "msg") -> Any:
-    """The class of ``pkg/msg/Name`` (or ``pkg/srv/Name`` for ``ns='srv'``; ``pkg/Name`` too).
+    """Return the class of ``pkg/msg/Name`` (or ``pkg/srv/Name`` for ``ns='srv'``; ``pkg/Name`` too).
 
     Only packages of the ament index's ``rosidl_interfaces`` are imported (a type name from the
     graph or the command line never picks an arbitrary module). CliError names what is wrong.
@@ -203,10 +212,13 @@ def interface_class(name: str, ns: str = "msg") -> Any:
         raise CliError(f"The passed {kind} type is invalid: {name!r} is not of the form pkg/{ns}/Name")
     parts = name.split("/")
     pkg, base = parts[0], parts[-1]
-    if not any((s / "ament_index" / "resource_index" / "rosidl_interfaces" / pkg).is_file()
-               for s in _share_dirs()):
-        raise CliError(f"The passed {kind} type is invalid: {name!r} is not installed (no ROS interface "
-                       f"package {pkg!r} in the ament index)")
+    if not any(
+        (s / "ament_index" / "resource_index" / "rosidl_interfaces" / pkg).is_file() for s in _share_dirs()
+    ):
+        raise CliError(
+            f"The passed {kind} type is invalid: {name!r} is not installed (no ROS interface "
+            f"package {pkg!r} in the ament index)"
+        )
     try:
         cls = getattr(importlib.import_module(f"{pkg}.{ns}"), base)
     except (ImportError, AttributeError):

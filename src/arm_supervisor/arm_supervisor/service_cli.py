@@ -27,8 +27,21 @@ import time
 from typing import Any
 
 from . import msgtext
-from .rosgraph_cli import (EXIT_OK, CliError, Parser, absolute, init_node, interface_class, is_hidden, positive,
-                           run, seconds, settled, shutdown, wait_for)
+from .rosgraph_cli import (
+    EXIT_OK,
+    CliError,
+    Parser,
+    absolute,
+    init_node,
+    interface_class,
+    is_hidden,
+    positive,
+    run,
+    seconds,
+    settled,
+    shutdown,
+    wait_for,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -37,24 +50,44 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="verb", required=True, parser_class=Parser)
     ls = sub.add_parser("list", help="Output a list of available services")
     ls.add_argument("-t", "--show-types", action="store_true", help="Additionally show the service type")
-    ls.add_argument("-c", "--count-services", action="store_true",
-                    help="Only display the number of services discovered")
+    ls.add_argument(
+        "-c", "--count-services", action="store_true", help="Only display the number of services discovered"
+    )
     ls.add_argument("--include-hidden-services", action="store_true", help="Consider hidden services as well")
-    ls.add_argument("--spin-time", type=seconds, default=5.0,
-                    help="at most S seconds to wait for a settled graph (default 5)")
+    ls.add_argument(
+        "--spin-time",
+        type=seconds,
+        default=5.0,
+        help="at most S seconds to wait for a settled graph (default 5)",
+    )
     ty = sub.add_parser("type", help="Output a service's type")
     ty.add_argument("service")
-    ty.add_argument("--spin-time", type=seconds, default=5.0, help="at most S seconds to wait for the service")
+    ty.add_argument(
+        "--spin-time", type=seconds, default=5.0, help="at most S seconds to wait for the service"
+    )
     c = sub.add_parser("call", help="Call a service")
     c.add_argument("service", help="Name of the ROS service to call to (e.g. '/arm/estop')")
     c.add_argument("type", help="Type of the ROS service (e.g. 'std_srvs/srv/Trigger')")
     g = c.add_mutually_exclusive_group()
-    g.add_argument("values", nargs="?", default="{}", help="Values to fill the service request with in YAML format")
+    g.add_argument(
+        "values", nargs="?", default="{}", help="Values to fill the service request with in YAML format"
+    )
     g.add_argument("--stdin", action="store_true", help="Read values from standard input")
-    c.add_argument("-r", "--rate", metavar="N", type=lambda t: positive(t, 1000.0), default=None,
-                   help="Repeat the call at a specific rate in Hz")
-    c.add_argument("--timeout", type=seconds, default=None, metavar="S",
-                   help="give up after S seconds without the service or its response (default: wait)")
+    c.add_argument(
+        "-r",
+        "--rate",
+        metavar="N",
+        type=lambda t: positive(t, 1000.0),
+        default=None,
+        help="Repeat the call at a specific rate in Hz",
+    )
+    c.add_argument(
+        "--timeout",
+        type=seconds,
+        default=None,
+        metavar="S",
+        help="give up after S seconds without the service or its response (default: wait)",
+    )
     return p
 
 
@@ -84,8 +117,10 @@ def cmd_type(args: argparse.Namespace) -> int:
     rclpy, node = init_node("service")
     try:
         found: dict[str, list[str]] = {}
-        wait_for(lambda: bool(found.update({n: t for n, t in _services(node, True) if n == name}) or found),
-                 args.spin_time)
+        wait_for(
+            lambda: bool(found.update({n: t for n, t in _services(node, True) if n == name}) or found),
+            args.spin_time,
+        )
     finally:
         shutdown(rclpy, node)
     if name not in found:
@@ -112,7 +147,9 @@ def cmd_call(args: argparse.Namespace) -> int:
         if not cli.service_is_ready():
             print("waiting for service to become available...", flush=True)
             if not cli.wait_for_service(timeout_sec=args.timeout):
-                raise CliError(f"service {name} ({args.type}) did not become available within {args.timeout} s")
+                raise CliError(
+                    f"service {name} ({args.type}) did not become available within {args.timeout} s"
+                )
         period = 1.0 / args.rate if args.rate else None
         while True:
             print(f"requester: making request: {request!r}\n", flush=True)

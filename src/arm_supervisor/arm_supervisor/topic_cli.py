@@ -38,14 +38,36 @@ import time
 from typing import Any
 
 from . import msgtext
-from .rosgraph_cli import (EXIT_OK, EXIT_USAGE, CliError, Parser, absolute, init_node, int_in, interface_class,
-                           is_hidden, positive, seconds, settled, shutdown, wait_for)
+from .rosgraph_cli import (
+    EXIT_OK,
+    CliError,
+    Parser,
+    absolute,
+    init_node,
+    int_in,
+    interface_class,
+    is_hidden,
+    positive,
+    seconds,
+    settled,
+    shutdown,
+    wait_for,
+)
 
 TRUNCATE = msgtext.DEFAULT_TRUNCATE
 MAX_DEPTH = 10000  # --qos-depth (the middleware may reserve memory for every slot)
 MAX_RATE = 10000.0  # Hz, pub -r
-QOS_PROFILES = ("unknown", "default", "system_default", "sensor_data", "services_default", "parameters",
-                "parameter_events", "action_status_default", "best_available")
+QOS_PROFILES = (
+    "unknown",
+    "default",
+    "system_default",
+    "sensor_data",
+    "services_default",
+    "parameters",
+    "parameter_events",
+    "action_status_default",
+    "best_available",
+)
 QOS_HISTORY = ("system_default", "keep_last", "keep_all", "unknown")
 QOS_RELIABILITY = ("system_default", "reliable", "best_effort", "unknown", "best_available")
 QOS_DURABILITY = ("system_default", "transient_local", "volatile", "unknown", "best_available")
@@ -55,14 +77,20 @@ class TopicError(CliError):
     """A usage or data problem the tool reports as ``error: ...``."""
 
 
-def message_to_dict(msg: Any, truncate: int | None = TRUNCATE, no_arr: bool = False,
-                    no_str: bool = False) -> dict[str, Any]:
+def message_to_dict(
+    msg: Any, truncate: int | None = TRUNCATE, no_arr: bool = False, no_str: bool = False
+) -> dict[str, Any]:
     """Convert a ROS message to an ordered dict of its fields (nested messages -> dicts)."""
     return dict(msgtext.message_to_ordereddict(msg, truncate, no_arr, no_str))
 
 
-def message_to_yaml(msg: Any, truncate: int | None = TRUNCATE, no_arr: bool = False,
-                    no_str: bool = False, flow_style: bool = False) -> str:
+def message_to_yaml(
+    msg: Any,
+    truncate: int | None = TRUNCATE,
+    no_arr: bool = False,
+    no_str: bool = False,
+    flow_style: bool = False,
+) -> str:
     """YAML of a message in ``ros2 topic echo``'s layout."""
     return msgtext.message_to_yaml(msg, truncate, no_arr, no_str, flow_style)
 
@@ -76,31 +104,55 @@ def select_field(msg: Any, path: str) -> Any:
     for part in parts:
         if hasattr(value, "get_fields_and_field_types"):
             if part not in value.get_fields_and_field_types():
-                raise TopicError(f"--field {path}: {type(value).__name__} has no field {part!r} (fields: "
-                                 f"{', '.join(value.get_fields_and_field_types())})")
+                raise TopicError(
+                    f"--field {path}: {type(value).__name__} has no field {part!r} (fields: "
+                    f"{', '.join(value.get_fields_and_field_types())})"
+                )
             value = getattr(value, part)
         elif msgtext._is_seq(value):
             try:
                 value = value[int(part)]
             except (ValueError, IndexError):
-                raise TopicError(f"--field {path}: {part!r} is not an index of a sequence of "
-                                 f"length {len(value)}") from None
+                raise TopicError(
+                    f"--field {path}: {part!r} is not an index of a sequence of length {len(value)}"
+                ) from None
         else:
             raise TopicError(f"--field {path}: {part!r}: value {value!r} has no fields")
     return value
 
 
 def _add_qos(p: argparse.ArgumentParser, what: str, default: str) -> None:
-    p.add_argument("--qos-profile", choices=QOS_PROFILES, default=default,
-                   help=f"Quality of service preset profile to {what} with (default: {default})")
-    p.add_argument("--qos-depth", metavar="N", type=int_in(1, MAX_DEPTH), default=None,
-                   help=f"Queue size setting to {what} with (overrides depth value of --qos-profile option)")
-    p.add_argument("--qos-history", choices=QOS_HISTORY, default=None,
-                   help="History of samples setting (overrides history value of --qos-profile option)")
-    p.add_argument("--qos-reliability", choices=QOS_RELIABILITY, default=None,
-                   help="reliability (overrides --qos-profile; default: compatible with running endpoints)")
-    p.add_argument("--qos-durability", choices=QOS_DURABILITY, default=None,
-                   help="durability (overrides --qos-profile; default: compatible with running endpoints)")
+    p.add_argument(
+        "--qos-profile",
+        choices=QOS_PROFILES,
+        default=default,
+        help=f"Quality of service preset profile to {what} with (default: {default})",
+    )
+    p.add_argument(
+        "--qos-depth",
+        metavar="N",
+        type=int_in(1, MAX_DEPTH),
+        default=None,
+        help=f"Queue size setting to {what} with (overrides depth value of --qos-profile option)",
+    )
+    p.add_argument(
+        "--qos-history",
+        choices=QOS_HISTORY,
+        default=None,
+        help="History of samples setting (overrides history value of --qos-profile option)",
+    )
+    p.add_argument(
+        "--qos-reliability",
+        choices=QOS_RELIABILITY,
+        default=None,
+        help="reliability (overrides --qos-profile; default: compatible with running endpoints)",
+    )
+    p.add_argument(
+        "--qos-durability",
+        choices=QOS_DURABILITY,
+        default=None,
+        help="durability (overrides --qos-profile; default: compatible with running endpoints)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -109,9 +161,15 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="verb", required=True, parser_class=Parser)
     ls = sub.add_parser("list", help="Output a list of available topics")
     ls.add_argument("-t", "--show-types", action="store_true", help="Additionally show the topic type")
-    ls.add_argument("-c", "--count-topics", action="store_true", help="Only display the number of topics discovered")
-    ls.add_argument("--spin-time", type=seconds, default=5.0,
-                    help="at most S seconds to wait for a settled graph (default 5)")
+    ls.add_argument(
+        "-c", "--count-topics", action="store_true", help="Only display the number of topics discovered"
+    )
+    ls.add_argument(
+        "--spin-time",
+        type=seconds,
+        default=5.0,
+        help="at most S seconds to wait for a settled graph (default 5)",
+    )
     ls.add_argument("--include-hidden-topics", action="store_true", help="Consider hidden topics as well")
 
     e = sub.add_parser("echo", help="Output messages from a topic")
@@ -121,35 +179,72 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--csv", action="store_true", help="Output all recursive fields separated by commas")
     e.add_argument("--field", default=None, help="Echo a selected field of a message (a.b.c)")
     e.add_argument("--full-length", "-f", action="store_true", help="do not truncate long arrays/strings")
-    e.add_argument("--truncate-length", "-l", type=int_in(0, None), default=TRUNCATE,
-                   help=f"The length to truncate arrays, bytes, and string to (default: {TRUNCATE})")
+    e.add_argument(
+        "--truncate-length",
+        "-l",
+        type=int_in(0, None),
+        default=TRUNCATE,
+        help=f"The length to truncate arrays, bytes, and string to (default: {TRUNCATE})",
+    )
     e.add_argument("--no-arr", action="store_true", help="Don't print array fields of messages")
     e.add_argument("--no-str", action="store_true", help="Don't print string fields of messages")
     e.add_argument("--flow-style", action="store_true", help="Print collections in the flow style")
     e.add_argument("--no-lost-messages", action="store_true", help="Don't report when a message is lost")
     e.add_argument("--raw", action="store_true", help="Echo the raw binary representation")
-    e.add_argument("--filter", dest="filter_expr", default=None, metavar="EXPR",
-                   help="Python expression of m (the message) selecting the messages printed "
-                        "(attribute access, indexing, comparisons, arithmetic, len/abs/min/max ...)")
+    e.add_argument(
+        "--filter",
+        dest="filter_expr",
+        default=None,
+        metavar="EXPR",
+        help="Python expression of m (the message) selecting the messages printed "
+        "(attribute access, indexing, comparisons, arithmetic, len/abs/min/max ...)",
+    )
     e.add_argument("--once", action="store_true", help="Print the first message received and then exit")
-    e.add_argument("--count", type=int_in(1, None), default=None, metavar="N", help="print N messages and exit")
-    e.add_argument("--timeout", type=seconds, default=None, metavar="S",
-                   help="give up when nothing arrived (or the type is unknown) after S seconds")
-    e.add_argument("--include-message-info", "-i", action="store_true", help="Shows the associated message info")
+    e.add_argument(
+        "--count", type=int_in(1, None), default=None, metavar="N", help="print N messages and exit"
+    )
+    e.add_argument(
+        "--timeout",
+        type=seconds,
+        default=None,
+        metavar="S",
+        help="give up when nothing arrived (or the type is unknown) after S seconds",
+    )
+    e.add_argument(
+        "--include-message-info", "-i", action="store_true", help="Shows the associated message info"
+    )
 
     hz = sub.add_parser("hz", help="Print the average publishing rate to screen")
     hz.add_argument("topic")
-    hz.add_argument("--window", "-w", dest="window_size", type=int_in(1, 10**7), default=10000, metavar="WINDOW",
-                    help="window size, in # of messages, for calculating rate (default: 10000)")
-    hz.add_argument("--filter", dest="filter_expr", default=None, metavar="EXPR",
-                    help="only measure messages matching the expression of m")
+    hz.add_argument(
+        "--window",
+        "-w",
+        dest="window_size",
+        type=int_in(1, 10**7),
+        default=10000,
+        metavar="WINDOW",
+        help="window size, in # of messages, for calculating rate (default: 10000)",
+    )
+    hz.add_argument(
+        "--filter",
+        dest="filter_expr",
+        default=None,
+        metavar="EXPR",
+        help="only measure messages matching the expression of m",
+    )
     hz.add_argument("--wall-time", dest="use_wtime", action="store_true", help="use wall time")
 
     info = sub.add_parser("info", help="Print information about a topic")
     info.add_argument("topic")
-    info.add_argument("--verbose", "-v", action="store_true",
-                      help="node name, namespace, type, type hash, GID and QoS of every endpoint")
-    info.add_argument("--spin-time", type=seconds, default=5.0, help="at most S seconds to wait for the topic")
+    info.add_argument(
+        "--verbose",
+        "-v",
+        action="store_true",
+        help="node name, namespace, type, type hash, GID and QoS of every endpoint",
+    )
+    info.add_argument(
+        "--spin-time", type=seconds, default=5.0, help="at most S seconds to wait for the topic"
+    )
 
     ty = sub.add_parser("type", help="Print a topic's type")
     ty.add_argument("topic")
@@ -161,20 +256,47 @@ def build_parser() -> argparse.ArgumentParser:
     g = pub.add_mutually_exclusive_group()
     g.add_argument("values", nargs="?", default="{}", help="Values to fill the message with in YAML format")
     g.add_argument("--stdin", action="store_true", help="Read values from standard input")
-    pub.add_argument("-r", "--rate", metavar="N", type=lambda t: positive(t, MAX_RATE), default=1.0,
-                     help="Publishing rate in Hz (default: 1)")
-    pub.add_argument("-p", "--print", metavar="N", type=int_in(0, None), default=1,
-                     help="Only print every N-th published message (default: 1)")
+    pub.add_argument(
+        "-r",
+        "--rate",
+        metavar="N",
+        type=lambda t: positive(t, MAX_RATE),
+        default=1.0,
+        help="Publishing rate in Hz (default: 1)",
+    )
+    pub.add_argument(
+        "-p",
+        "--print",
+        metavar="N",
+        type=int_in(0, None),
+        default=1,
+        help="Only print every N-th published message (default: 1)",
+    )
     g2 = pub.add_mutually_exclusive_group()
     g2.add_argument("-1", "--once", action="store_true", help="Publish one message and exit")
-    g2.add_argument("-t", "--times", type=int_in(0, None), default=0,
-                    help="Publish this number of times and then exit")
-    pub.add_argument("-w", "--wait-matching-subscriptions", type=int_in(0, 1000), default=None,
-                     help="Wait for N matching subscriptions (default 1 with --once/--times, else 0)")
-    pub.add_argument("--max-wait-time-secs", type=lambda t: positive(t, 86400), default=None,
-                     help="Give up waiting for subscriptions after S seconds")
-    pub.add_argument("--keep-alive", metavar="N", type=seconds, default=0.1,
-                     help="Keep publishing node alive for N seconds after the last msg (default: 0.1)")
+    g2.add_argument(
+        "-t", "--times", type=int_in(0, None), default=0, help="Publish this number of times and then exit"
+    )
+    pub.add_argument(
+        "-w",
+        "--wait-matching-subscriptions",
+        type=int_in(0, 1000),
+        default=None,
+        help="Wait for N matching subscriptions (default 1 with --once/--times, else 0)",
+    )
+    pub.add_argument(
+        "--max-wait-time-secs",
+        type=lambda t: positive(t, 86400),
+        default=None,
+        help="Give up waiting for subscriptions after S seconds",
+    )
+    pub.add_argument(
+        "--keep-alive",
+        metavar="N",
+        type=seconds,
+        default=0.1,
+        help="Keep publishing node alive for N seconds after the last msg (default: 0.1)",
+    )
     pub.add_argument("-n", "--node-name", default=None, help="Name of the created publishing node")
     _add_qos(pub, "publish", "default")
     return p
@@ -184,8 +306,11 @@ def cmd_list(args: argparse.Namespace) -> int:
     """``topic list``: the settled graph's topics."""
     rclpy, node = init_node("topic")
     try:
-        names = settled(node, lambda: tuple(sorted((n, tuple(t)) for n, t in node.get_topic_names_and_types())),
-                        args.spin_time)
+        names = settled(
+            node,
+            lambda: tuple(sorted((n, tuple(t)) for n, t in node.get_topic_names_and_types())),
+            args.spin_time,
+        )
     finally:
         shutdown(rclpy, node)
     shown = [(n, t) for n, t in names if args.include_hidden_topics or not is_hidden(n)]
@@ -219,8 +344,10 @@ def choose_qos(node: Any, topic: str, args: argparse.Namespace) -> Any:
     """ros2cli echo's choice: overrides if any ``--qos-*`` is given, else adapt to the publishers."""
     from rclpy.qos import QoSDurabilityPolicy, QoSPresetProfiles, QoSReliabilityPolicy
 
-    if any(getattr(args, k) is not None for k in ("qos_reliability", "qos_durability", "qos_depth",
-                                                   "qos_history")):
+    if any(
+        getattr(args, k) is not None
+        for k in ("qos_reliability", "qos_durability", "qos_depth", "qos_history")
+    ):
         return qos_from_args(args)
     prof = QoSPresetProfiles.get_from_short_key(args.qos_profile)
     infos = node.get_publishers_info_by_topic(topic)
@@ -232,29 +359,34 @@ def choose_qos(node: Any, topic: str, args: argparse.Namespace) -> Any:
         prof.reliability = QoSReliabilityPolicy.RELIABLE
     else:
         if rel:
-            print("Some, but not all, publishers are offering QoSReliabilityPolicy.RELIABLE. Falling back to "
-                  "QoSReliabilityPolicy.BEST_EFFORT as it will connect to all publishers")
+            print(
+                "Some, but not all, publishers are offering QoSReliabilityPolicy.RELIABLE. Falling back to "
+                "QoSReliabilityPolicy.BEST_EFFORT as it will connect to all publishers"
+            )
         prof.reliability = QoSReliabilityPolicy.BEST_EFFORT
     if dur == len(infos):
         prof.durability = QoSDurabilityPolicy.TRANSIENT_LOCAL
     else:
         if dur:
-            print("Some, but not all, publishers are offering QoSDurabilityPolicy.TRANSIENT_LOCAL. Falling "
-                  "back to QoSDurabilityPolicy.VOLATILE as it will connect to all publishers")
+            print(
+                "Some, but not all, publishers are offering QoSDurabilityPolicy.TRANSIENT_LOCAL. Falling "
+                "back to QoSDurabilityPolicy.VOLATILE as it will connect to all publishers"
+            )
         prof.durability = QoSDurabilityPolicy.VOLATILE
     return prof
 
 
 def _resolve_type(node: Any, topic: str, timeout: float | None) -> str:
-    """The single type of ``topic`` from the graph, waiting for a publisher (TopicError on timeout)."""
+    """Return the single type of ``topic`` from the graph, waiting for a publisher (TopicError on timeout)."""
     started = time.monotonic()
     warned = False
     while True:
         types = dict(node.get_topic_names_and_types()).get(topic)
         if types:
             if len(types) > 1:
-                raise TopicError(f"Cannot echo topic '{topic}', as it contains more than one type: "
-                                 f"[{', '.join(types)}]")
+                raise TopicError(
+                    f"Cannot echo topic '{topic}', as it contains more than one type: [{', '.join(types)}]"
+                )
             return str(types[0])
         if timeout is not None and time.monotonic() - started > timeout:
             raise TopicError(f"topic {topic} did not appear within {timeout} s; give its type to wait for it")
@@ -271,8 +403,9 @@ def cmd_echo(args: argparse.Namespace) -> int:
     if args.once:
         args.count = 1
     if args.raw and (args.field or args.filter_expr or args.csv):
-        raise TopicError("--raw prints the serialized bytes: it cannot be combined with --field, --filter "
-                         "or --csv")
+        raise TopicError(
+            "--raw prints the serialized bytes: it cannot be combined with --field, --filter or --csv"
+        )
     if args.csv and args.flow_style:
         raise TopicError("--flow-style is not available with --csv")
     filter_fn = None
@@ -310,12 +443,16 @@ def cmd_echo(args: argparse.Namespace) -> int:
                 if args.include_message_info and info is not None:
                     sys.stdout.write(msgtext.to_yaml(dict(info)) + "---\n")
                 if args.csv:
-                    text = msgtext.message_to_csv(value, truncate, args.no_arr, args.no_str) \
-                        if msgtext.is_message(value) else str(msgtext.convert_value(value, None, truncate))
+                    text = (
+                        msgtext.message_to_csv(value, truncate, args.no_arr, args.no_str)
+                        if msgtext.is_message(value)
+                        else str(msgtext.convert_value(value, None, truncate))
+                    )
                     sys.stdout.write(text + "\n")
                 else:
-                    sys.stdout.write(message_to_yaml(value, truncate, args.no_arr, args.no_str,
-                                                     args.flow_style) + "---\n")
+                    sys.stdout.write(
+                        message_to_yaml(value, truncate, args.no_arr, args.no_str, args.flow_style) + "---\n"
+                    )
             sys.stdout.flush()
             printed[0] += 1
 
@@ -324,8 +461,11 @@ def cmd_echo(args: argparse.Namespace) -> int:
             from rclpy.event_handler import SubscriptionEventCallbacks
 
             def lost(status: Any) -> None:
-                print(f"A message was lost!!!\n\ttotal count change:{status.total_count_change}"
-                      f"\n\ttotal count: {status.total_count}", end="---\n")
+                print(
+                    f"A message was lost!!!\n\ttotal count change:{status.total_count_change}"
+                    f"\n\ttotal count: {status.total_count}",
+                    end="---\n",
+                )
 
             callbacks = SubscriptionEventCallbacks(message_lost=lost)
         try:
@@ -428,10 +568,15 @@ def cmd_info(args: argparse.Namespace) -> int:
         types = _wait_topic(node, topic, args.spin_time)
         if not types:
             raise TopicError(f"Unknown topic '{args.topic}'")
-        settled(node, lambda: (tuple(sorted(str(i.endpoint_gid) for i in node.get_publishers_info_by_topic(topic))),
-                               tuple(sorted(str(i.endpoint_gid) for i in
-                                            node.get_subscriptions_info_by_topic(topic)))),
-                min(args.spin_time, 2.0), need_others=False)
+        settled(
+            node,
+            lambda: (
+                tuple(sorted(str(i.endpoint_gid) for i in node.get_publishers_info_by_topic(topic))),
+                tuple(sorted(str(i.endpoint_gid) for i in node.get_subscriptions_info_by_topic(topic))),
+            ),
+            min(args.spin_time, 2.0),
+            need_others=False,
+        )
         end = "\n\n" if args.verbose else "\n"
         type_str = types[0] if len(types) == 1 else types
         print(f"Type: {type_str}", end=end)
@@ -478,10 +623,14 @@ def cmd_pub(args: argparse.Namespace) -> int:
     except msgtext.MessageValueError as exc:
         raise TopicError(f"Failed to populate field: {exc}") from None
     times = 1 if args.once else args.times
-    wait_n = args.wait_matching_subscriptions if args.wait_matching_subscriptions is not None else int(times != 0)
+    wait_n = (
+        args.wait_matching_subscriptions if args.wait_matching_subscriptions is not None else int(times != 0)
+    )
     if wait_n == 0 and args.max_wait_time_secs is not None:
-        raise TopicError("--max-wait-time-secs option is only effective with --wait-matching-subscriptions, "
-                         "--once or --times")
+        raise TopicError(
+            "--max-wait-time-secs option is only effective with --wait-matching-subscriptions, "
+            "--once or --times"
+        )
     qos = qos_from_args(args)
     if args.node_name:
         from rclpy.validate_node_name import validate_node_name
@@ -499,8 +648,10 @@ def cmd_pub(args: argparse.Namespace) -> int:
             if k % 10 == 0:
                 print(f"Waiting for at least {wait_n} matching subscription(s)...", flush=True)
             if args.max_wait_time_secs is not None and waited >= args.max_wait_time_secs:
-                raise TopicError(f"Timed out waiting for subscribers: Expected {wait_n} subcribers but only "
-                                 f"got {pub.get_subscription_count()} subscribers")
+                raise TopicError(
+                    f"Timed out waiting for subscribers: Expected {wait_n} subcribers but only "
+                    f"got {pub.get_subscription_count()} subscribers"
+                )
             k += 1
             time.sleep(0.1)
             waited += 0.1
@@ -526,7 +677,14 @@ def cmd_pub(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-HANDLERS = {"list": cmd_list, "echo": cmd_echo, "hz": cmd_hz, "info": cmd_info, "type": cmd_type, "pub": cmd_pub}
+HANDLERS = {
+    "list": cmd_list,
+    "echo": cmd_echo,
+    "hz": cmd_hz,
+    "info": cmd_info,
+    "type": cmd_type,
+    "pub": cmd_pub,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

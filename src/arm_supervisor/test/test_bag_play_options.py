@@ -1,4 +1,4 @@
-"""``bag play`` --start-offset/--playback-duration/--exclude-topics/--remap and ``bag info -t/-v`` (rosbag2's)."""
+"""rosbag2's ``bag play`` --start-offset/--playback-duration/--exclude-topics/--remap, ``bag info -t/-v``."""
 
 from __future__ import annotations
 
@@ -31,8 +31,9 @@ def test_service_event_topics_are_recognised_like_rosbag2() -> None:
 
 
 @pytest.mark.ros
-def test_play_offset_duration_exclude_remap(tmp_path: Path, ros_process: Any, ros2_exe: Any,
-                                            rclpy_context: Any) -> None:
+def test_play_offset_duration_exclude_remap(
+    tmp_path: Path, ros_process: Any, ros2_exe: Any, rclpy_context: Any
+) -> None:
     import rclpy
     from trajectory_msgs.msg import JointTrajectory
 
@@ -44,12 +45,28 @@ def test_play_offset_duration_exclude_remap(tmp_path: Path, ros_process: Any, ro
     assert 8 <= len(want) <= 11
     node = rclpy.create_node("play_opts_test", context=rclpy_context)
     got: list[bytes] = []
-    node.create_subscription(JointTrajectory, "/armlab_remapped", got.append, qos_for("/arm/reference"), raw=True)
+    node.create_subscription(
+        JointTrajectory, "/armlab_remapped", got.append, qos_for("/arm/reference"), raw=True
+    )
     spin = Spinner(node, rclpy_context)
     try:
-        play = ros_process([ros2_exe("arm_supervisor", "bag"), "play", str(tmp_path / "run"),
-                            "--start-offset", "0.4", "--playback-duration", "0.4", "--exclude-topics", "/joint_states",
-                            "--remap", "/arm/reference:=/armlab_remapped", "--wait-for-subscribers", "1"])
+        play = ros_process(
+            [
+                ros2_exe("arm_supervisor", "bag"),
+                "play",
+                str(tmp_path / "run"),
+                "--start-offset",
+                "0.4",
+                "--playback-duration",
+                "0.4",
+                "--exclude-topics",
+                "/joint_states",
+                "--remap",
+                "/arm/reference:=/armlab_remapped",
+                "--wait-for-subscribers",
+                "1",
+            ]
+        )
         out = Lines(play)
         assert play.wait(timeout=60) == 0, out.text()
         assert wait_until(lambda: len(got) == len(want), 5), (len(got), len(want))
@@ -61,9 +78,11 @@ def test_play_offset_duration_exclude_remap(tmp_path: Path, ros_process: Any, ro
 
 
 def test_play_refuses_bad_window_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    for opts, text in ((["--start-offset", "-1"], "must be a finite number"),
-                       (["--playback-duration", "nan"], "must be a finite number of seconds"),
-                       (["--remap", "/a:=b c"], "expected old_topic:=new_topic")):
+    for opts, text in (
+        (["--start-offset", "-1"], "must be a finite number"),
+        (["--playback-duration", "nan"], "must be a finite number of seconds"),
+        (["--remap", "/a:=b c"], "expected old_topic:=new_topic"),
+    ):
         try:
             code = bag_cli.main(["play", str(tmp_path), *opts])
         except SystemExit as exc:

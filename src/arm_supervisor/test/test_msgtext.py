@@ -43,9 +43,11 @@ def test_csv_and_flow_style_layouts() -> None:
     js.header.stamp.sec, js.header.stamp.nanosec = 12, 40000000
     # rosidl_runtime_py.message_to_csv: fields in order, nested messages flattened, empty lists empty
     assert T.message_to_csv(js) == "12,40000000,,a,b,1.0,2.5,,"
-    assert T.message_to_csv(js, no_arr=True) == ("12,40000000,,<sequence type: string, length: 2>,"
-                                                 "<sequence type: double, length: 2>,"
-                                                 "<sequence type: double, length: 0>,<sequence type: double, length: 0>")
+    assert T.message_to_csv(js, no_arr=True) == (
+        "12,40000000,,<sequence type: string, length: 2>,"
+        "<sequence type: double, length: 2>,"
+        "<sequence type: double, length: 0>,<sequence type: double, length: 0>"
+    )
     long = JointState(position=[float(i) for i in range(5)])
     assert T.message_to_csv(long, truncate=3).split(",")[4:] == ["0.0", "1.0", "2.0", "...", "", ""]
     assert T.message_to_yaml(String(data="hi"), flow_style=True) == "{data: hi}\n"
@@ -57,8 +59,12 @@ def test_set_fields_fills_nested_messages_and_lists() -> None:
     from trajectory_msgs.msg import JointTrajectory
 
     js = JointState()
-    stamps = T.set_message_fields(js, yaml.safe_load(
-        "{header: {stamp: {sec: 3, nanosec: 5}, frame_id: base}, name: [a, b], position: [1, 2.5]}"))
+    stamps = T.set_message_fields(
+        js,
+        yaml.safe_load(
+            "{header: {stamp: {sec: 3, nanosec: 5}, frame_id: base}, name: [a, b], position: [1, 2.5]}"
+        ),
+    )
     assert stamps == []
     assert (js.header.stamp.sec, js.header.stamp.nanosec, js.header.frame_id) == (3, 5, "base")
     assert list(js.name) == ["a", "b"] and list(js.position) == [1.0, 2.5]
@@ -74,22 +80,29 @@ def test_set_fields_fills_nested_messages_and_lists() -> None:
     assert (js2.header.stamp.sec, js2.header.stamp.nanosec) == (7, 8)
 
 
-@pytest.mark.parametrize(("msg", "values", "message"), [
-    ("String", {"dta": "x"}, "dta: String has no field 'dta' (fields: data)"),
-    ("JointState", {"header": {"stampp": {}}}, "header.stampp: Header has no field 'stampp'"),
-    ("Float64", {"data": float("nan")}, "data: nan is not a finite number"),
-    ("Float64", {"data": float("inf")}, "data: inf is not a finite number"),
-    ("Float64", {"data": "fast"}, "data: expected a number, got 'fast'"),
-    ("Int32", {"data": 2**40}, "data: 1099511627776 is out of range of int32"),
-    ("Int32", {"data": True}, "data: expected an integer (int32), got True"),
-    ("Int32", {"data": 1.5}, "data: expected an integer (int32), got 1.5"),
-    ("Bool", {"data": 1}, "data: expected true or false, got 1"),
-    ("Imu", {"orientation_covariance": [1.0, 2.0]}, "orientation_covariance: expected exactly 9 items, got 2"),
-    ("JointState", {"position": [1.0, float("nan")]}, "position[1]: nan is not a finite number"),
-    ("JointState", {"name": "slew"}, "name: expected a list, got 'slew'"),
-    ("String", {"data": 5}, "data: expected a string, got 5"),
-    ("String", [1, 2], "expected a mapping of field names"),
-])
+@pytest.mark.parametrize(
+    ("msg", "values", "message"),
+    [
+        ("String", {"dta": "x"}, "dta: String has no field 'dta' (fields: data)"),
+        ("JointState", {"header": {"stampp": {}}}, "header.stampp: Header has no field 'stampp'"),
+        ("Float64", {"data": float("nan")}, "data: nan is not a finite number"),
+        ("Float64", {"data": float("inf")}, "data: inf is not a finite number"),
+        ("Float64", {"data": "fast"}, "data: expected a number, got 'fast'"),
+        ("Int32", {"data": 2**40}, "data: 1099511627776 is out of range of int32"),
+        ("Int32", {"data": True}, "data: expected an integer (int32), got True"),
+        ("Int32", {"data": 1.5}, "data: expected an integer (int32), got 1.5"),
+        ("Bool", {"data": 1}, "data: expected true or false, got 1"),
+        (
+            "Imu",
+            {"orientation_covariance": [1.0, 2.0]},
+            "orientation_covariance: expected exactly 9 items, got 2",
+        ),
+        ("JointState", {"position": [1.0, float("nan")]}, "position[1]: nan is not a finite number"),
+        ("JointState", {"name": "slew"}, "name: expected a list, got 'slew'"),
+        ("String", {"data": 5}, "data: expected a string, got 5"),
+        ("String", [1, 2], "expected a mapping of field names"),
+    ],
+)
 def test_set_fields_refuses_bad_values(msg: str, values: object, message: str) -> None:
     import sensor_msgs.msg
     import std_msgs.msg
@@ -118,22 +131,25 @@ def test_filter_allows_field_logic() -> None:
     assert T.compile_filter("m.data == 'x' if len(m.data) > 3 else True")(String(data="ab"))
 
 
-@pytest.mark.parametrize(("expr", "why"), [
-    ("__import__('os').system('true')", "only calls of"),
-    ("m.__class__", "attribute '__class__' is not allowed"),
-    ("m._data", "attribute '_data' is not allowed"),
-    ("(lambda: 1)()", "only calls of"),
-    ("[1, 2][0:1] if (lambda: 0) else 0", "Lambda is not allowed"),
-    ("[x for x in m.position]", "ListComp is not allowed"),
-    ("open('/etc/passwd')", "only calls of"),
-    ("len(m.data, key=1)", "with positional arguments"),
-    ("2 ** 1000", "Pow is not allowed"),
-    ("'a' * 10", "repetition"),
-    ("m.data * 100000000", "repetition"),
-    ("x.data", "unknown name 'x'"),
-    ("m.data ==", "not a Python expression"),
-    ("m.data := 1", "not a Python expression"),
-])
+@pytest.mark.parametrize(
+    ("expr", "why"),
+    [
+        ("__import__('os').system('true')", "only calls of"),
+        ("m.__class__", "attribute '__class__' is not allowed"),
+        ("m._data", "attribute '_data' is not allowed"),
+        ("(lambda: 1)()", "only calls of"),
+        ("[1, 2][0:1] if (lambda: 0) else 0", "Lambda is not allowed"),
+        ("[x for x in m.position]", "ListComp is not allowed"),
+        ("open('/etc/passwd')", "only calls of"),
+        ("len(m.data, key=1)", "with positional arguments"),
+        ("2 ** 1000", "Pow is not allowed"),
+        ("'a' * 10", "repetition"),
+        ("m.data * 100000000", "repetition"),
+        ("x.data", "unknown name 'x'"),
+        ("m.data ==", "not a Python expression"),
+        ("m.data := 1", "not a Python expression"),
+    ],
+)
 def test_filter_refuses_everything_else(expr: str, why: str) -> None:
     with pytest.raises(T.FilterError) as exc:
         T.compile_filter(expr)

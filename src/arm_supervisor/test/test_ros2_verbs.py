@@ -28,6 +28,7 @@ ROOT = Path(__file__).resolve().parents[3]
 FRONTEND = ROOT / "tools" / "ros2"
 
 pytestmark = pytest.mark.ros
+JS = "sensor_msgs/msg/JointState"
 
 
 def _env() -> dict[str, str]:
@@ -44,13 +45,25 @@ def _env() -> dict[str, str]:
 
 def ros2(*args: str, timeout: float = 60, stdin: str | None = None) -> subprocess.CompletedProcess[str]:
     """Run ``ros2 ARGS`` through the front-end; stdout and stderr kept apart."""
-    return subprocess.run([sys.executable, str(FRONTEND), *args], capture_output=True, text=True, env=_env(),
-                          timeout=timeout, input=stdin)
+    return subprocess.run(
+        [sys.executable, str(FRONTEND), *args],
+        capture_output=True,
+        text=True,
+        env=_env(),
+        timeout=timeout,
+        input=stdin,
+    )
 
 
 def ros2_bg(*args: str) -> subprocess.Popen[str]:
-    return subprocess.Popen([sys.executable, str(FRONTEND), *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, env=_env(), start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, str(FRONTEND), *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=_env(),
+        start_new_session=True,
+    )
 
 
 def _stop(proc: subprocess.Popen[str]) -> None:
@@ -66,7 +79,7 @@ def _stop(proc: subprocess.Popen[str]) -> None:
 
 @pytest.fixture(scope="module")
 def bridge() -> Iterator[subprocess.Popen[str]]:
-    """A running daq_bridge (sim backend, 25 Hz), started with the front-end's ``ros2 run``."""
+    """Run the real daq_bridge for the module (sim backend, 25 Hz), started by ``ros2 run``."""
     proc = ros2_bg("run", "arm_daq_bridge", "daq_bridge")
     out = Lines(proc)
     try:
@@ -78,7 +91,7 @@ def bridge() -> Iterator[subprocess.Popen[str]]:
 
 @pytest.fixture
 def probe(rclpy_context: Any, bridge: Any) -> Iterator[Any]:
-    """An in-process node 'verb_probe' (spinning) that has seen the bridge's /joint_states."""
+    """Create and spin an in-process node 'verb_probe' that has seen the bridge's /joint_states."""
     import rclpy
 
     node = rclpy.create_node("verb_probe", context=rclpy_context)
@@ -97,8 +110,12 @@ def test_service_list_type_and_call_estop(probe: Any) -> None:
     from arm_description.ros_common import qos_for
 
     states: list[str] = []
-    probe.create_subscription(DiagnosticArray, "/arm/status", lambda m: states.extend(
-        kv.value for s in m.status for kv in s.values if kv.key == "state"), qos_for("/arm/status"))
+    probe.create_subscription(
+        DiagnosticArray,
+        "/arm/status",
+        lambda m: states.extend(kv.value for s in m.status for kv in s.values if kv.key == "state"),
+        qos_for("/arm/status"),
+    )
     out = ros2("service", "list", "-t")
     assert out.returncode == 0, out.stderr
     lines = out.stdout.splitlines()
@@ -110,38 +127,56 @@ def test_service_list_type_and_call_estop(probe: Any) -> None:
     out = ros2("service", "call", "/arm/estop", "std_srvs/srv/Trigger")
     assert out.returncode == 0, out.stderr
     text = out.stdout.replace("waiting for service to become available...\n", "")
-    assert re.fullmatch(r"requester: making request: std_srvs\.srv\.Trigger_Request\(\)\n\n"
-                        r"response:\nstd_srvs\.srv\.Trigger_Response\(success=True, message='[^']*e-stop[^']*'\)\n\n",
-                        text), text
+    assert re.fullmatch(
+        r"requester: making request: std_srvs\.srv\.Trigger_Request\(\)\n\n"
+        r"response:\nstd_srvs\.srv\.Trigger_Response\(success=True, message='[^']*e-stop[^']*'\)\n\n",
+        text,
+    ), text
     assert wait_until(lambda: states[-1:] == ["estop"], 10), states[-5:]  # the bridge really latched it
     out = ros2("service", "call", "/arm/reset", "std_srvs/srv/Trigger", "{}")
     assert out.returncode == 0 and "Trigger_Response(success=" in out.stdout
 
 
-@pytest.mark.parametrize(("args", "message"), [
-    (["service", "call", "/arm/estop", "std_srvs/srv/Trigger", "{fast: true}"],
-     "error: Failed to populate field: fast: Trigger_Request has no field 'fast'"),
-    (["service", "call", "/arm/estop", "std_srvs/srv/Nope"], "'std_srvs/srv/Nope' is not installed"),
-    (["service", "call", "/arm/estop", "std_msgs/msg/String"], "is not of the form pkg/srv/Name"),
-    (["service", "call", "/arm/estop", "std_srvs/srv/Trigger", "{a: [1"], "not valid YAML"),
-    (["service", "call", "/no/such", "std_srvs/srv/Trigger", "--timeout", "0.5"],
-     "service /no/such (std_srvs/srv/Trigger) did not become available within 0.5 s"),
-    (["service", "type", "/no/such", "--spin-time", "0.3"], "error: Unknown service '/no/such'"),
-    (["topic", "pub", "/x", "std_msgs/msg/Float64", "{data: .nan}", "--once"], "data: nan is not a finite number"),
-    (["topic", "pub", "/x", "std_msgs/msg/String", "{dat: a}", "--once"], "String has no field 'dat'"),
-    (["topic", "pub", "/x", "std_msgs/msg/String", "[1, 2]", "--once"], "needs to be a dictionary"),
-    (["topic", "info", "/no/such", "--spin-time", "0.3"], "error: Unknown topic '/no/such'"),
-    (["topic", "type", "/no/such", "--spin-time", "0.3"], "error: Unknown topic '/no/such'"),
-    (["topic", "echo", "/x", "std_msgs/msg/String", "--filter", "__import__('os')"], "only calls of"),
-    (["topic", "echo", "/x", "std_msgs/msg/String", "--raw", "--csv"], "--raw prints the serialized bytes"),
-    (["node", "info", "/no_such_node", "--spin-time", "0.3"], "error: Unable to find node '/no_such_node'"),
-    (["param", "get", "/no_such_node", "x", "--timeout", "0.3"], "error: Node not found: /no_such_node"),
-    (["param", "list", "--filter", "(", "/daq_bridge"], "not a regular expression"),
-    (["interface", "show", "std_srvs/srv/Nope"], "Could not find the interface"),
-    (["interface", "show", "nope_pkg/msg/X"], "error: Unknown package 'nope_pkg'"),
-    (["interface", "show", "std_msgs/String"], "Expected three parts"),
-    (["bag", "play", "/nonexistent", "--remap", "a:b"], "--remap 'a:b': expected old_topic:=new_topic"),
-])
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (
+            ["service", "call", "/arm/estop", "std_srvs/srv/Trigger", "{fast: true}"],
+            "error: Failed to populate field: fast: Trigger_Request has no field 'fast'",
+        ),
+        (["service", "call", "/arm/estop", "std_srvs/srv/Nope"], "'std_srvs/srv/Nope' is not installed"),
+        (["service", "call", "/arm/estop", "std_msgs/msg/String"], "is not of the form pkg/srv/Name"),
+        (["service", "call", "/arm/estop", "std_srvs/srv/Trigger", "{a: [1"], "not valid YAML"),
+        (
+            ["service", "call", "/no/such", "std_srvs/srv/Trigger", "--timeout", "0.5"],
+            "service /no/such (std_srvs/srv/Trigger) did not become available within 0.5 s",
+        ),
+        (["service", "type", "/no/such", "--spin-time", "0.3"], "error: Unknown service '/no/such'"),
+        (
+            ["topic", "pub", "/x", "std_msgs/msg/Float64", "{data: .nan}", "--once"],
+            "data: nan is not a finite number",
+        ),
+        (["topic", "pub", "/x", "std_msgs/msg/String", "{dat: a}", "--once"], "String has no field 'dat'"),
+        (["topic", "pub", "/x", "std_msgs/msg/String", "[1, 2]", "--once"], "needs to be a dictionary"),
+        (["topic", "info", "/no/such", "--spin-time", "0.3"], "error: Unknown topic '/no/such'"),
+        (["topic", "type", "/no/such", "--spin-time", "0.3"], "error: Unknown topic '/no/such'"),
+        (["topic", "echo", "/x", "std_msgs/msg/String", "--filter", "__import__('os')"], "only calls of"),
+        (
+            ["topic", "echo", "/x", "std_msgs/msg/String", "--raw", "--csv"],
+            "--raw prints the serialized bytes",
+        ),
+        (
+            ["node", "info", "/no_such_node", "--spin-time", "0.3"],
+            "error: Unable to find node '/no_such_node'",
+        ),
+        (["param", "get", "/no_such_node", "x", "--timeout", "0.3"], "error: Node not found: /no_such_node"),
+        (["param", "list", "--filter", "(", "/daq_bridge"], "not a regular expression"),
+        (["interface", "show", "std_srvs/srv/Nope"], "Could not find the interface"),
+        (["interface", "show", "nope_pkg/msg/X"], "error: Unknown package 'nope_pkg'"),
+        (["interface", "show", "std_msgs/String"], "Expected three parts"),
+        (["bag", "play", "/nonexistent", "--remap", "a:b"], "--remap 'a:b': expected old_topic:=new_topic"),
+    ],
+)
 def test_bad_input_exits_2_with_a_specific_message(args: list[str], message: str) -> None:
     out = ros2(*args)
     assert out.returncode == 2, (out.stdout, out.stderr)
@@ -160,10 +195,14 @@ def test_param_list_get_set_through_rcl_interfaces(probe: Any, rclpy_context: An
     try:
         out = ros2("param", "list", "/param_probe", "--param-type")
         assert out.returncode == 0, out.stderr
-        assert out.stdout.splitlines() == ["  flags (type: boolean array)", "  gain (type: integer)",
-                                           "  label (type: string)", "  ratio (type: double)",
-                                           "  start_type_description_service (type: boolean)",
-                                           "  use_sim_time (type: boolean)"]
+        assert out.stdout.splitlines() == [
+            "  flags (type: boolean array)",
+            "  gain (type: integer)",
+            "  label (type: string)",
+            "  ratio (type: double)",
+            "  start_type_description_service (type: boolean)",
+            "  use_sim_time (type: boolean)",
+        ]
         assert ros2("param", "get", "/param_probe", "gain").stdout == "Integer value is: 25\n"
         assert ros2("param", "get", "param_probe", "ratio").stdout == "Double value is: 0.5\n"
         assert ros2("param", "get", "/param_probe", "label").stdout == "String value is: arm\n"
@@ -196,9 +235,15 @@ def test_node_list_and_info(probe: Any) -> None:
     lines = out.stdout.splitlines()
     heads = [i for i, x in enumerate(lines) if x.startswith("  ") and not x.startswith("    ")]
     assert lines[0] == "/daq_bridge"
-    assert [lines[i] for i in heads] == ["  Subscribers:", "  Publishers:", "  Service Servers:",
-                                         "  Service Clients:", "  Action Servers:", "  Action Clients:"]
-    section = lambda k: lines[heads[k] + 1:heads[k + 1] if k + 1 < len(heads) else None]  # noqa: E731
+    assert [lines[i] for i in heads] == [
+        "  Subscribers:",
+        "  Publishers:",
+        "  Service Servers:",
+        "  Service Clients:",
+        "  Action Servers:",
+        "  Action Clients:",
+    ]
+    section = lambda k: lines[heads[k] + 1 : heads[k + 1] if k + 1 < len(heads) else None]  # noqa: E731
     assert "    /arm/command: sensor_msgs/msg/JointState" in section(0)
     assert "    /joint_states: sensor_msgs/msg/JointState" in section(1)
     assert "    /arm/status: diagnostic_msgs/msg/DiagnosticArray" in section(1)
@@ -216,7 +261,9 @@ def test_topic_info_type_and_hz(probe: Any) -> None:
     assert (out.returncode, out.stdout) == (0, "sensor_msgs/msg/JointState\n")
     out = ros2("topic", "info", "/joint_states")
     assert out.returncode == 0, out.stderr
-    m = re.fullmatch(r"Type: sensor_msgs/msg/JointState\nPublisher count: 1\nSubscription count: (\d+)\n", out.stdout)
+    m = re.fullmatch(
+        r"Type: sensor_msgs/msg/JointState\nPublisher count: 1\nSubscription count: (\d+)\n", out.stdout
+    )
     assert m and int(m.group(1)) >= 1, out.stdout
     out = ros2("topic", "info", "/joint_states", "-v")
     blocks = out.stdout.split("\n\n")
@@ -230,14 +277,17 @@ def test_topic_info_type_and_hz(probe: Any) -> None:
     hz = ros2_bg("topic", "hz", "/joint_states")
     lines = Lines(hz)
     try:
-        assert wait_until(lambda: sum(x.startswith("average rate:") for x in lines.lines) >= 2, 20), lines.text()
+        assert wait_until(lambda: sum(x.startswith("average rate:") for x in lines.lines) >= 2, 20), (
+            lines.text()
+        )
     finally:
         _stop(hz)
     rates = [float(x.split(":")[1]) for x in lines.lines if x.startswith("average rate:")]
     assert all(22.0 < r < 28.0 for r in rates), rates  # the bridge runs at 25 Hz
     detail = [x for x in lines.lines if x.startswith("\tmin: ")]
-    assert detail and re.fullmatch(r"\tmin: \d+\.\d{3}s max: \d+\.\d{3}s std dev: \d+\.\d{5}s window: \d+",
-                                   detail[0]), detail
+    assert detail and re.fullmatch(
+        r"\tmin: \d+\.\d{3}s max: \d+\.\d{3}s std dev: \d+\.\d{5}s window: \d+", detail[0]
+    ), detail
 
 
 def test_topic_pub_once_and_times(probe: Any) -> None:
@@ -250,10 +300,13 @@ def test_topic_pub_once_and_times(probe: Any) -> None:
     assert "publisher: beginning loop\n" in out.stdout
     assert "publishing #1: std_msgs.msg.String(data='hello')\n" in out.stdout
     assert wait_until(lambda: got == ["hello"], 5), got
-    out = ros2("topic", "pub", "-t", "3", "-r", "20", "/armlab_pub_test", "std_msgs/msg/String", "data: again")
+    out = ros2(
+        "topic", "pub", "-t", "3", "-r", "20", "/armlab_pub_test", "std_msgs/msg/String", "data: again"
+    )
     assert out.returncode == 0, out.stderr
     assert [x for x in out.stdout.splitlines() if x.startswith("publishing #")] == [
-        f"publishing #{k}: std_msgs.msg.String(data='again')" for k in (1, 2, 3)]
+        f"publishing #{k}: std_msgs.msg.String(data='again')" for k in (1, 2, 3)
+    ]
     assert wait_until(lambda: got == ["hello"] + ["again"] * 3, 5), got
 
 
@@ -263,12 +316,33 @@ def test_echo_csv_filter_flow_raw_and_qos(probe: Any) -> None:
     pub = probe.create_publisher(JointState, "/armlab_echo_opts", 10)
     procs = {
         "csv": ros2_bg("topic", "echo", "/armlab_echo_opts", "--csv", "--once"),
-        "filter": ros2_bg("topic", "echo", "/armlab_echo_opts", "--filter", "m[0] >= 3", "--count", "2",
-                          "--field", "position"),
-        "flow": ros2_bg("topic", "echo", "/armlab_echo_opts", "sensor_msgs/msg/JointState", "--flow-style", "--once"),
-        "raw": ros2_bg("topic", "echo", "/armlab_echo_opts", "sensor_msgs/msg/JointState", "--raw", "--once"),
-        "qos": ros2_bg("topic", "echo", "/armlab_echo_opts", "sensor_msgs/msg/JointState", "--qos-reliability",
-                       "reliable", "--qos-depth", "5", "--qos-history", "keep_last", "--once", "--no-arr"),
+        "filter": ros2_bg(
+            "topic",
+            "echo",
+            "/armlab_echo_opts",
+            "--filter",
+            "m[0] >= 3",
+            "--count",
+            "2",
+            "--field",
+            "position",
+        ),
+        "flow": ros2_bg("topic", "echo", "/armlab_echo_opts", JS, "--flow-style", "--once"),
+        "raw": ros2_bg("topic", "echo", "/armlab_echo_opts", JS, "--raw", "--once"),
+        "qos": ros2_bg(
+            "topic",
+            "echo",
+            "/armlab_echo_opts",
+            JS,
+            "--qos-reliability",
+            "reliable",
+            "--qos-depth",
+            "5",
+            "--qos-history",
+            "keep_last",
+            "--once",
+            "--no-arr",
+        ),
     }
     outs = {k: Lines(p) for k, p in procs.items()}
     try:
@@ -284,7 +358,9 @@ def test_echo_csv_filter_flow_raw_and_qos(probe: Any) -> None:
     finally:
         for p in procs.values():
             _stop(p)
-    txt = {n: "\n".join(x for x in o.text().splitlines() if not x.startswith("WARNING")) for n, o in outs.items()}
+    txt = {
+        n: "\n".join(x for x in o.text().splitlines() if not x.startswith("WARNING")) for n, o in outs.items()
+    }
     sec, nsec, frame, name, pos, vel, eff = txt["csv"].split(",")
     assert (nsec, frame, name, vel, eff) == ("0", "", "slew", "", "") and float(pos) == float(sec)
     docs = [yaml.safe_load(d) for d in txt["filter"].split("---") if d.strip()]
@@ -293,7 +369,8 @@ def test_echo_csv_filter_flow_raw_and_qos(probe: Any) -> None:
     assert flow[1] == "---" and flow[0].startswith("{header: {stamp: {sec: ") and "name: [slew]" in flow[0]
     assert txt["raw"].startswith("b'\\x00\\x01\\x00\\x00") and txt["raw"].endswith("\n---")
     q = yaml.safe_load(txt["qos"].split("---")[0])
-    assert q["position"] == "<sequence type: double, length: 1>" and q["name"] == "<sequence type: string, length: 1>"
+    assert q["position"] == "<sequence type: double, length: 1>"
+    assert q["name"] == "<sequence type: string, length: 1>"
 
 
 def test_interface_show_prints_the_installed_definitions() -> None:
@@ -305,8 +382,16 @@ def test_interface_show_prints_the_installed_definitions() -> None:
     out = ros2("interface", "show", "--no-comments", "sensor_msgs/msg/JointState")
     # ros2cli keeps a bare '#' line: rosidl_adapter's parser records no comment text for it
     assert [x for x in out.stdout.splitlines() if x != "#"] == [
-        "std_msgs/Header header", "\tbuiltin_interfaces/Time stamp", "\t\tint32 sec", "\t\tuint32 nanosec",
-        "\tstring frame_id", "string[] name", "float64[] position", "float64[] velocity", "float64[] effort"]
+        "std_msgs/Header header",
+        "\tbuiltin_interfaces/Time stamp",
+        "\t\tint32 sec",
+        "\t\tuint32 nanosec",
+        "\tstring frame_id",
+        "string[] name",
+        "float64[] position",
+        "float64[] velocity",
+        "float64[] effort",
+    ]
     full = ros2("interface", "show", "sensor_msgs/msg/JointState").stdout.splitlines()
     own = Path(interface_path("sensor_msgs/msg/JointState")).read_text().splitlines()
     assert [x for x in full if not x.startswith("\t")] == [x.rstrip() for x in own]  # top level: verbatim
@@ -321,8 +406,14 @@ def _graph_tries(probe: Any, topic_tries: int, node_tries: int) -> list[str]:
     from std_msgs.msg import String
 
     probe.create_publisher(String, "/armlab_graph_probe", 10)
-    want_topics = {"/joint_states", "/arm/status", "/arm/command", "/armlab_graph_probe", "/rosout",
-                   "/parameter_events"}
+    want_topics = {
+        "/joint_states",
+        "/arm/status",
+        "/arm/command",
+        "/armlab_graph_probe",
+        "/rosout",
+        "/parameter_events",
+    }
     want_nodes = {"/daq_bridge", "/verb_probe"}
     misses: list[str] = []
 
