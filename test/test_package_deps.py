@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = sorted(p.name for p in (ROOT / "src").iterdir() if (p / "package.xml").is_file())
 ROS_PACKAGES = {"rclpy", "std_msgs", "sensor_msgs", "builtin_interfaces", "std_srvs", "diagnostic_msgs",
                 "trajectory_msgs", "rosgraph_msgs", "rcl_interfaces", "geometry_msgs", "launch", "launch_ros",
-                "ament_index_python", "rosidl_adapter", *PACKAGES}
+                "ament_index_python", "rosidl_adapter", "rosidl_parser", *PACKAGES}
 ROSDEP = {
     "numpy": "python3-numpy",
     "scipy": "python3-scipy",

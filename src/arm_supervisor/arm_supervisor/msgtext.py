@@ -178,6 +178,17 @@ def message_to_csv(
     msg: Any, truncate: int | None = DEFAULT_TRUNCATE, no_arr: bool = False, no_str: bool = False
 ) -> str:
     """Comma-separated values of every (recursive) field, rosidl_runtime_py's ``message_to_csv``."""
+    return ",".join(
+        value_to_csv(getattr(msg, n), t, truncate, no_arr, no_str)
+        for n, t in zip(msg.get_fields_and_field_types(), msg.SLOT_TYPES)
+    )
+
+
+def value_to_csv(
+    value: Any, field_type: Any = None, truncate: int | None = DEFAULT_TRUNCATE, no_arr: bool = False,
+    no_str: bool = False,
+) -> str:
+    """CSV text of one value: a message, a sequence (items joined by commas) or a scalar."""
 
     def one(val: Any, ftype: Any = None) -> str:
         if _is_seq(val):
@@ -202,7 +213,7 @@ def message_to_csv(
             val = val[:truncate] + "..."
         return str(val)
 
-    return ",".join(one(getattr(msg, n), t) for n, t in zip(msg.get_fields_and_field_types(), msg.SLOT_TYPES))
+    return one(value, field_type)
 
 
 # ---------------------------------------------------------------------------------------------

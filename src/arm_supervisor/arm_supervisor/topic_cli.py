@@ -443,11 +443,7 @@ def cmd_echo(args: argparse.Namespace) -> int:
                 if args.include_message_info and info is not None:
                     sys.stdout.write(msgtext.to_yaml(dict(info)) + "---\n")
                 if args.csv:
-                    text = (
-                        msgtext.message_to_csv(value, truncate, args.no_arr, args.no_str)
-                        if msgtext.is_message(value)
-                        else str(msgtext.convert_value(value, None, truncate))
-                    )
+                    text = msgtext.value_to_csv(value, None, truncate, args.no_arr, args.no_str)
                     sys.stdout.write(text + "\n")
                 else:
                     sys.stdout.write(

@@ -28,7 +28,6 @@ def test_no_arr_prints_ros2cli_array_and_sequence_forms() -> None:
 
 
 def test_bounded_sequence_form() -> None:
-    from rcl_interfaces.msg import ParameterDescriptor  # noqa: F401  (a message with no bounded field)
     from rosidl_parser.definition import BasicType, BoundedSequence
 
     ft = BoundedSequence(BasicType("int32"), 5)
@@ -50,6 +49,7 @@ def test_csv_and_flow_style_layouts() -> None:
     )
     long = JointState(position=[float(i) for i in range(5)])
     assert T.message_to_csv(long, truncate=3).split(",")[4:] == ["0.0", "1.0", "2.0", "...", "", ""]
+    assert T.value_to_csv([0.5, 1.0]) == "0.5,1.0" and T.value_to_csv(js) == T.message_to_csv(js)
     assert T.message_to_yaml(String(data="hi"), flow_style=True) == "{data: hi}\n"
     assert T.message_to_yaml(js, flow_style=True).startswith("{header: {stamp: {sec: 12, nanosec: 40000000}")
 
