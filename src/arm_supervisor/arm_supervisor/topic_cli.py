@@ -121,6 +121,23 @@ def select_field(msg: Any, path: str) -> Any:
     return value
 
 
+def check_field_path(msg: Any, path: str) -> None:
+    """Check the field names of ``path`` on a default message (indexes into sequences are not checked)."""
+    value = msg
+    for part in [p for p in path.split(".") if p]:
+        if msgtext.is_message(value):
+            select_field(value, part)
+            value = getattr(value, part)
+        elif msgtext._is_seq(value):
+            if not part.lstrip("-").isdigit():
+                raise TopicError(f"--field {path}: {part!r} is not an index of a sequence")
+            return  # the items' fields are checked on the first message
+        else:
+            raise TopicError(f"--field {path}: {part!r}: value {value!r} has no fields")
+    if not [p for p in path.split(".") if p]:
+        raise TopicError(f"Invalid field value '{path}'")
+
+
 def _add_qos(p: argparse.ArgumentParser, what: str, default: str) -> None:
     p.add_argument(
         "--qos-profile",
@@ -423,7 +440,7 @@ def cmd_echo(args: argparse.Namespace) -> int:
         qos = choose_qos(node, topic, args)
         truncate = None if args.full_length else args.truncate_length
         if args.field:
-            select_field(cls(), args.field)  # fail early on a bad field name
+            check_field_path(cls(), args.field)  # fail early on a bad field name
         printed = [0]
         failure: list[str] = []
 

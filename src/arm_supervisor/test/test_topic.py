@@ -56,6 +56,15 @@ def test_select_field() -> None:
         select_field(m, "header.stampp")
     with pytest.raises(TopicError, match="not an index"):
         select_field(m, "position.5")
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from arm_supervisor.topic_cli import check_field_path
+
+    check_field_path(DiagnosticArray(), "status.0.message")  # empty default sequence: index not checked
+    with pytest.raises(TopicError, match="has no field 'stat'"):
+        check_field_path(DiagnosticArray(), "stat")
+    with pytest.raises(TopicError, match="'x' is not an index"):
+        check_field_path(DiagnosticArray(), "status.x")
 
 
 def _chatter(ctx: Any, topic: str) -> tuple[Any, Any]:
