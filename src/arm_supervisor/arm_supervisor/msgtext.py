@@ -64,6 +64,8 @@ def _type_name(t: Any) -> str:
 def _abbreviate(value: Any, field_type: Any) -> str:
     """``--no-arr`` text of an array/sequence field, exactly rosidl_runtime_py's."""
     cls = type(field_type).__name__
+    if not hasattr(field_type, "value_type"):
+        return "unknown"
     vt = _type_name(field_type.value_type)
     if cls == "Array":
         return f"<array type: {vt}[{field_type.size}]>"
@@ -228,7 +230,6 @@ _INT_RANGES = {
     "uint32": (0, 2**32 - 1),
     "int64": (-(2**63), 2**63 - 1),
     "uint64": (0, 2**64 - 1),
-    "octet": (0, 255),
     "char": (0, 255),
 }
 _FLOATS = ("float", "double", "long double")
@@ -261,7 +262,7 @@ def _check_basic(path: str, typename: str, v: Any) -> Any:
         if not lo <= v <= hi:
             raise MessageValueError(f"{path}: {v} is out of range of {typename} [{lo}, {hi}]")
         return v
-    if typename == "byte":
+    if typename in ("byte", "octet"):  # rclpy holds these as bytes of length 1
         if isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 255:
             return bytes([v])
         if isinstance(v, bytes) and len(v) == 1:
@@ -281,10 +282,7 @@ def _check_value(
             raise MessageValueError(f"{path}: expected exactly {ftype.size} items, got {len(v)}")
         if cls == "BoundedSequence" and len(v) > ftype.maximum_size:
             raise MessageValueError(f"{path}: at most {ftype.maximum_size} items, got {len(v)}")
-        out = [_check_value(f"{path}[{i}]", ftype.value_type, x, stamps, None, "") for i, x in enumerate(v)]
-        if _type_name(ftype.value_type) == "byte":
-            return [b for b in out]
-        return out
+        return [_check_value(f"{path}[{i}]", ftype.value_type, x, stamps, None, "") for i, x in enumerate(v)]
     if cls in ("UnboundedString", "BoundedString", "UnboundedWString", "BoundedWString"):
         if not isinstance(v, str):
             raise MessageValueError(f"{path}: expected a string, got {v!r}")

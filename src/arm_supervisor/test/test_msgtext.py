@@ -184,3 +184,61 @@ def test_hz_statistics_match_an_independent_computation() -> None:
     hz.add(int(t[0]))  # time went backwards: restart
     assert hz.stats() is None and T.HzStats().text() is None
     assert math.isclose(rate, 25.0, rel_tol=0.01)
+
+
+def test_set_fields_of_every_basic_kind() -> None:
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Byte, Char, Float32, UInt8MultiArray
+
+    b = Byte()
+    T.set_message_fields(b, {"data": 5})
+    assert b.data == b"\x05"
+    with pytest.raises(
+        T.MessageValueError, match=r"data: expected a byte \(an integer in \[0, 255\]\), got 300"
+    ):
+        T.set_message_fields(Byte(), {"data": 300})
+    c = Char()
+    T.set_message_fields(c, {"data": 65})
+    assert c.data == 65
+    with pytest.raises(T.MessageValueError, match="out of range of float32"):
+        T.set_message_fields(Float32(), {"data": 1e39})
+    u = UInt8MultiArray()
+    T.set_message_fields(u, {"data": [1, 2, 255], "layout": None})
+    assert list(u.data) == [1, 2, 255]
+    with pytest.raises(T.MessageValueError, match=r"data\[1\]: 256 is out of range of uint8 \[0, 255\]"):
+        T.set_message_fields(UInt8MultiArray(), {"data": [1, 256]})
+    st = DiagnosticStatus()
+    T.set_message_fields(st, {"level": 2, "name": "bridge"})
+    assert st.level == b"\x02" and st.name == "bridge"
+    clk = Clock()
+    stamps = T.set_message_fields(clk, {"clock": "now"})
+    from builtin_interfaces.msg import Time
+
+    stamps[0](Time(sec=11))
+    assert clk.clock.sec == 11
+
+
+def test_text_of_scalars_bytes_and_type_names() -> None:
+    from rosidl_parser.definition import NamedType, NamespacedType, UnboundedWString
+
+    assert T.convert_value(b"abcdef", truncate=3) == "abc..." and T.convert_value(b"ab") == "ab"
+    assert T.convert_value("abcdef", truncate=3) == "abc..."
+    v = T.convert_value(np.float64(1.5))
+    assert v == 1.5 and type(v) is float
+    assert (
+        T.value_to_csv("abcdef", truncate=3) == "abc..."
+        and T.value_to_csv(b"abcdef", truncate=3) == "b'abc...'"
+    )
+    assert T.value_to_csv("abc", no_str=True) == "<string length: <3>>" and T.value_to_csv(np.int32(4)) == "4"
+    assert T._type_name(UnboundedWString()) == "wstring"
+    assert T._type_name(NamespacedType(["geometry_msgs", "msg"], "Point")) == "geometry_msgs/msg/Point"
+    assert T._type_name(NamedType("Thing")) == "Thing" and T._type_name(object()) == "unknown"
+    assert T._abbreviate([], NamedType("Thing")) == "unknown"
+
+
+def test_filter_limits() -> None:
+    with pytest.raises(T.FilterError, match="longer than 1000"):
+        T.compile_filter("m.a == 1 and " * 100 + "True")
+    with pytest.raises(T.FilterError, match="limited to 256 characters"):
+        T.compile_filter("m.data == '" + "x" * 300 + "'")
