@@ -41,7 +41,7 @@ def test_nested_sequences_bytes_and_truncation() -> None:
     assert len(doc["points"][0]["positions"]) == 200
     assert doc["points"][0]["time_from_start"] == {"sec": 0, "nanosec": 0}
     doc = yaml.safe_load(message_to_yaml(t.points[0], no_arr=True))
-    assert doc["positions"] == "<sequence type: float, length: 200>"
+    assert doc["positions"] == "<sequence type: double, length: 200>"  # ros2cli: the IDL type name
 
 
 def test_select_field() -> None:
@@ -56,6 +56,15 @@ def test_select_field() -> None:
         select_field(m, "header.stampp")
     with pytest.raises(TopicError, match="not an index"):
         select_field(m, "position.5")
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from arm_supervisor.topic_cli import check_field_path
+
+    check_field_path(DiagnosticArray(), "status.0.message")  # empty default sequence: index not checked
+    with pytest.raises(TopicError, match="has no field 'stat'"):
+        check_field_path(DiagnosticArray(), "stat")
+    with pytest.raises(TopicError, match="'x' is not an index"):
+        check_field_path(DiagnosticArray(), "status.x")
 
 
 def _chatter(ctx: Any, topic: str) -> tuple[Any, Any]:
