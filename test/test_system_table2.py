@@ -6,7 +6,8 @@ outside its goal tolerance (exit 3). Checked here:
 
 * the graph exits 3 (the move's status), the other nodes exit 0, and the report is written anyway,
   with the goal miss stated at its top;
-* the DBM node inverted the SDP models (``graph.json`` ``dbm_model: sdp``, ``-p model:=sdp``);
+* the DBM node inverted the SDP models (``graph.json`` ``dbm_model: sdp``, ``model: sdp`` in its
+  parameter file);
 * along the measured path (the paper's method) the DBM (SDP) predicts the applied input within
   5 u RMSE on every joint over the move: the models are the plant.
 
@@ -18,9 +19,11 @@ from __future__ import annotations
 import json
 import os
 import subprocess
+from pathlib import Path
 from typing import Any
 
 import pytest
+import yaml
 from systest import exe
 
 pytestmark = pytest.mark.ros
@@ -62,7 +65,10 @@ def test_the_dbm_node_inverts_the_sdp_models(table2_run: dict[str, Any]) -> None
     out = table2_run["out"]
     info = json.loads((out / "graph.json").read_text())
     assert info["plant"] == "table2" and info["dbm_model"] == "sdp"
-    assert "model:=sdp" in info["processes"]["dbm_feedforward"]
+    argv = info["processes"]["dbm_feedforward"]
+    files = [argv[i + 1] for i, a in enumerate(argv) if a == "--params-file"]
+    params = yaml.safe_load(Path(files[-1]).read_text(encoding="utf-8"))["dbm_feedforward"]["ros__parameters"]
+    assert params["model"] == "sdp"
     assert "(sdp)" in (out / "logs" / "dbm_feedforward.log").read_text()
 
 

@@ -65,6 +65,7 @@ import importlib
 import importlib.util
 import json
 import os
+import shutil
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -453,21 +454,24 @@ def main(args: Sequence[str] | None = None) -> int:
     except OSError as exc:
         print(f"error: graph: --out {out}: cannot create the output folder: {exc}", file=sys.stderr)
         return _exit(2, args)
+
+    def refuse(message: str) -> int:  # nothing started: leave no output folder behind that we made
+        print(f"error: graph: {message}", file=sys.stderr)
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        return _exit(2, args)
+
+    try:  # every option and file is checked before anything starts, and before the domain check
+        specs, info = build_specs(ns, move_args, out, env)
+    except GraphError as exc:
+        return refuse(str(exc))
     busy = other_bridges(child_env)
     if busy:
-        print(f"error: graph: {busy}", file=sys.stderr)
-        if created:
-            with contextlib.suppress(OSError):
-                out.rmdir()
-        return _exit(2, args)
+        return refuse(busy)
     try:
-        specs, info = build_specs(ns, move_args, out, env)
         if info["rig"] is not None:  # the concrete rig (arm_daq_bridge.rig.load_run_rig reads it back)
             (out / "rig.yaml").write_text(info["rig"].pop("yaml"), encoding="utf-8")
         (out / "graph.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
-    except GraphError as exc:
-        print(f"error: graph: {exc}", file=sys.stderr)
-        return _exit(2, args)
     except OSError as exc:
         print(f"error: graph: --out {out}: cannot write {out / 'graph.json'}: {exc}", file=sys.stderr)
         return _exit(2, args)

@@ -23,9 +23,17 @@ def _specs(argv: list[str], tmp_path: Path) -> tuple[dict[str, list[str]], dict[
     return {s.name: list(s.argv) for s in specs}, info
 
 
+def _params(argv: list[str]) -> dict[str, Any]:
+    """The parameters the graph generated for a node (its last --params-file)."""
+    files = [argv[i + 1] for i, a in enumerate(argv) if a == "--params-file"]
+    doc = yaml.safe_load(Path(files[-1]).read_text(encoding="utf-8"))
+    return dict(next(iter(doc.values()))["ros__parameters"])
+
+
 def test_graph_default_is_the_default_rig_with_the_documented_seed(tmp_path: Path) -> None:
     by, info = _specs([], tmp_path)
-    assert "rig:=default" in by["daq_bridge"] and f"rig_seed:={R.DEFAULT_RIG_SEED}" in by["daq_bridge"]
+    bridge = _params(by["daq_bridge"])
+    assert bridge["rig"] == "default" and bridge["rig_seed"] == R.DEFAULT_RIG_SEED
     assert R.DEFAULT_RIG_SEED == 1
     expect = R.load_rig("default", 1, load_arm())
     assert info["rig"]["name"] == "default" and info["rig"]["seed"] == 1
@@ -34,16 +42,16 @@ def test_graph_default_is_the_default_rig_with_the_documented_seed(tmp_path: Pat
 
 def test_graph_rig_options_reach_the_bridge(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     by, info = _specs(["--rig", "nominal", "--rig-seed", "5"], tmp_path)
-    assert "rig:=nominal" in by["daq_bridge"] and "rig_seed:=5" in by["daq_bridge"]
+    assert _params(by["daq_bridge"])["rig"] == "nominal" and _params(by["daq_bridge"])["rig_seed"] == 5
     assert yaml.safe_load(info["rig"]["yaml"])["arm"]["payload"]["mass"] == 0.5
     spec = tmp_path / "lab.yaml"
     spec.write_text("format: armlab-rig/1\nname: lab\npayload: {mass: 0.7}\n")
     monkeypatch.chdir(tmp_path)
     by, info = _specs(["--rig", "lab.yaml"], tmp_path)
-    assert f"rig:={spec.resolve()}" in by["daq_bridge"]  # absolute: the bridge may run elsewhere
+    assert _params(by["daq_bridge"])["rig"] == str(spec.resolve())  # absolute: the bridge may run elsewhere
     assert info["rig"]["name"] == "lab"
     by, info = _specs(["--plant", "table2"], tmp_path)  # the rig is a physics-plant thing
-    assert not any(a.startswith("rig") for a in by["daq_bridge"]) and info["rig"] is None
+    assert "rig" not in _params(by["daq_bridge"]) and info["rig"] is None
 
 
 @pytest.mark.parametrize("argv,needle", [
