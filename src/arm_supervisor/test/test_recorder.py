@@ -167,6 +167,25 @@ def test_recorder_refuses_existing_output(tmp_path: Path, ros_process: Any, ros2
     assert "error:" in out and "exists already" in out and "Traceback" not in out
 
 
+@pytest.mark.parametrize("param,value,needle", [
+    ("flush_interval", "1e9", "flush_interval=1000000000.0: must be a finite number in [0.01, 5] s"),
+    ("flush_interval", ".nan", "flush_interval=nan: must be a finite number in [0.01, 5] s"),
+    ("flush_interval", "0.0", "flush_interval=0.0: must be a finite number in [0.01, 5] s"),
+    ("flush_interval", "-1.0", "flush_interval=-1.0: must be a finite number"),
+    ("queue_depth", "0", "queue_depth=0: must be in [1, 1000000]"),
+])
+def test_recorder_refuses_unbounded_parameters(tmp_path: Path, ros_process: Any, ros2_exe: Any,
+                                               param: str, value: str, needle: str) -> None:
+    """flush_interval bounds what a SIGKILL loses (1e9 lost a whole recording): exit 2, no bag."""
+    bag = tmp_path / "bag"
+    proc = ros_process([ros2_exe("arm_supervisor", "recorder"), "--ros-args", "-p", f"output:={bag}",
+                        "-p", f"{param}:={value}"])
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 2, out
+    assert needle in out and "Traceback" not in out
+    assert not bag.exists()
+
+
 def test_drain_takes_the_backlog_before_closing(tmp_path: Path, rclpy_context: Any) -> None:
     """A recorder that fell behind keeps what the middleware queued for it (in-process node)."""
     import rclpy
