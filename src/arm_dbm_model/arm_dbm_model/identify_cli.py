@@ -15,7 +15,9 @@ x = y - y0, y0 the angle at the first sample whose input is non-zero (the releas
 when u[0] != 0), the reading of Table 2 the rig and the table2 plant follow, with an offset
 nuisance parameter (``--no-offset`` drops it) that absorbs the noise of that one sample and gives
 the input operating point u0 (written per model). ``--gravity JOINTS`` adds the state-dependent
-input offset u_g(q) (:mod:`arm_dbm_model.opinput`) for those joints. ``--absolute`` fits
+input offset u_g(q) (:mod:`arm_dbm_model.opinput`) for those joints; ``--integrator JOINTS`` fits
+those joints with a pole fixed at z = 1, SRIV on the velocity (:mod:`arm_dbm_model.integrator`:
+with u_g(q) a free A is confounded with the gravity term). ``--absolute`` fits
 the angles as they are (for comparison); the models file records ``form``. ``--skip N`` leaves out
 the first N samples (the transient from the release pose into the excitation band).
 
@@ -59,7 +61,8 @@ from .opinput import (
     terms_from_fit,
 )
 from .sdp import SDPResult, SDPTermSpec, sdp_fit
-from .search import KAPPA, candidates, structure_search
+from .integrator import integrate_result, velocity_data, velocity_search
+from .search import KAPPA, NoAdmissibleError, candidates, structure_search
 from .sriv import DataError, SrivResult, operating_point, sriv
 from .tf import ModelError
 
@@ -296,6 +299,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--gravity", default="", metavar="JOINTS",
                     help="comma-separated joints that get the state-dependent input offset u_g(q) (cos/sin "
                     "of the joint's own angle; default none)")
+    ap.add_argument("--integrator", default="", metavar="JOINTS",
+                    help="comma-separated joints fitted with a pole fixed at z = 1 (SRIV on the velocity "
+                    "y_k - y_{k-1}; arm_dbm_model.integrator); default none")
     ap.add_argument("--skip", type=int, default=0, metavar="N",
                     help="leave out the first N samples (the transient from the release pose)")
     ap.add_argument("--arm-file", default="",
@@ -351,6 +357,12 @@ def run(argv: Sequence[str] | None = None) -> int:
         print(f"skipping the first {args.skip} samples (the transient into the excitation band)")
     for j, (u, y) in series.items():
         check_series(j, u, y)
+    integ = [j.strip() for j in args.integrator.split(",") if j.strip()]
+    if integ and args.absolute:
+        raise UsageError("--integrator needs the deviation form (not --absolute)")
+    unknown = [g for g in integ if g not in series]
+    if unknown:
+        raise UsageError(f"--integrator: joints {unknown} are not in the data (has {sorted(series)})")
     unknown = [g for g in gravity if g not in series]
     if unknown:
         raise UsageError(f"--gravity: joints {unknown} are not in the data (has {sorted(series)})")
@@ -390,9 +402,35 @@ def run(argv: Sequence[str] | None = None) -> int:
         def exo_for(d: int, angles: list[str] = angles) -> list[np.ndarray] | None:
             return [gravity_regressors(q_all, angles, d)[0]] if angles else None
 
+        res: SrivResult
         try:
-            if args.structure is not None:
-                res: SrivResult = sriv(u, y, tuple(args.structure), sample_time=args.dt, form=form,
+            if j in integ:
+                print("integrator: a pole fixed at z = 1, SRIV on the velocity v_k = y_k - y_{k-1} "
+                      "(the table's [n m d] and parameters are the velocity model's, n = n' + 1)")
+            if j in integ and args.structure is not None:
+                n_s, m_s, d_s = args.structure
+                if n_s < 1:
+                    raise UsageError(f"--structure {n_s} {m_s} {d_s}: --integrator needs n >= 1")
+                uv, v = velocity_data(u, y)
+                ex = exo_for(d_s)
+                res = integrate_result(sriv(uv, v, (n_s - 1, m_s, d_s), sample_time=args.dt, form="absolute",
+                                            offset=True, exo=None if ex is None else [r[..., 1:] for r in ex]))
+                print(f"fixed structure {list(res.structure)}: velocity R_T^2 {res.rt2:.4f}  YIC {res.yic:.3f}")
+            elif j in integ:
+                try:
+                    sr = velocity_search(u, y, args.max_n, range(1, args.max_m + 1),
+                                         range(args.min_delay, args.max_delay + 1),
+                                         exo_for=exo_for if angles else None, sample_time=args.dt,
+                                         kappa=args.kappa)
+                except NoAdmissibleError as exc:
+                    raise UsageError(f"joint {j!r}: {exc}") from None
+                print(sr.table(args.top))
+                res = integrate_result(sr.best)
+                print(f"chosen: {list(res.structure)} (velocity [{res.structure[0] - 1} {res.structure[1]} "
+                      f"{res.structure[2]}] and the pole at 1; residual variance within (1 + {args.kappa:g}) of "
+                      "the best, then the most negative YIC)")
+            elif args.structure is not None:
+                res = sriv(u, y, tuple(args.structure), sample_time=args.dt, form=form,
                                        offset=offset, exo=exo_for(args.structure[2]))
                 print(
                     f"fixed structure {list(res.structure)}: R_T^2 {res.rt2:.4f}  YIC {res.yic:.3f}  "
@@ -404,15 +442,14 @@ def run(argv: Sequence[str] | None = None) -> int:
                     range(1, args.max_m + 1),
                     range(args.min_delay, args.max_delay + 1),
                 )
-                # u_g at lag 1 for every candidate (it changes little over d samples); the chosen
-                # structure is refitted with its own lag d below.
-                sr = structure_search(u, y, cands, sample_time=args.dt, kappa=args.kappa, form=form,
-                                      offset=offset, exo=exo_for(1))
+                # u_g at each candidate's own lag d: the chosen fit is the one used (no refit).
+                try:
+                    sr = structure_search(u, y, cands, sample_time=args.dt, kappa=args.kappa, form=form,
+                                          offset=offset, exo=exo_for if angles else None)
+                except NoAdmissibleError as exc:
+                    raise UsageError(f"joint {j!r}: {exc}") from None
                 print(sr.table(args.top))
                 res = sr.best
-                if angles and res.structure[2] != 1:
-                    res = sriv(u, y, res.structure, sample_time=args.dt, form=form, offset=offset,
-                               exo=exo_for(res.structure[2]))
                 print(
                     f"chosen: {list(res.structure)} (residual variance within (1 + {args.kappa:g}) of the "
                     "best, then the most negative YIC)"
@@ -430,6 +467,10 @@ def run(argv: Sequence[str] | None = None) -> int:
             "method": "sriv",
             "y0": [round(y0, 6)],
         }
+        if j in integ:
+            stats["rt2_domain"] = "velocity"
+            stats["a_se"] = res.se[: res.model.n - 1].tolist()
+            stats["b_se"] = res.se[res.model.n - 1 : res.model.n - 1 + res.model.m].tolist()
         op: OperatingInput | None = None
         if offset and res.u0:
             stats["u0"] = [round(v, 6) for v in res.u0]

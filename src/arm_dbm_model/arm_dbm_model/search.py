@@ -18,13 +18,24 @@ right at 1 % / 5 % noise; with the relative rule all four Table 2 models are fou
 The ranking of the table follows the same rule: candidates inside the tolerance first (by YIC),
 then the rest by sigma^2.
 
+Only admissible candidates are ever chosen. When none is admissible the search raises
+:class:`NoAdmissibleError` (the CLI prints it naming the joint, exit 2) instead of returning the
+"best" of the unstable ones: on the default simulated rig (seed 1) an earlier version chose a
+shoulder [3 2 5] with complex poles of modulus 1.95, whose simulation then diverged. A candidate
+whose estimation fails (singular system, a simulation that diverges: ``ModelError``) is skipped
+and listed under the table as failed, with the reason. ``exo`` may be a function of the
+candidate's delay d (the state-dependent input offset u_g(q) at lag d,
+:func:`arm_dbm_model.opinput.gravity_regressors`), so that every candidate is fitted with the
+regressors it is then used with (an earlier version searched with lag 1 and refitted the chosen
+structure at its own lag, and the refit could diverge).
+
 This module knows nothing of ROS.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,6 +50,10 @@ KAPPA = 0.02
 EXACT_FLOOR = 1e-9
 #: Largest admissible pole magnitude (an estimated integrator lands a hair either side of 1).
 MAX_POLE = 1.001
+
+
+class NoAdmissibleError(ValueError):
+    """No candidate structure is admissible (every one unstable, unconverged or failed)."""
 
 
 @dataclass(frozen=True)
@@ -64,10 +79,11 @@ class SearchResult:
         for i, r in enumerate(self.ranked[: top or len(self.ranked)], 1):
             n, m, d = r.structure
             par = "  ".join(f"{v:.5g}({s:.2g})" for v, s in zip(r.model.theta, r.se))
-            mark = " *" if r is self.best else ""
+            why = inadmissible_reason(r)
+            mark = " *" if r is self.best else (f"  (inadmissible: {why})" if why else "")
             lines.append(f"{i:>4}  [{n} {m} {d}]{'':<3} {r.rt2:8.4f} {r.yic:9.3f} {r.aic:9.3f}  {par}{mark}")
         for s, why in self.failed:
-            lines.append(f"   -  [{s[0]} {s[1]} {s[2]}]    failed: {why}")
+            lines.append(f"   -  [{s[0]} {s[1]} {s[2]}]    skipped, its estimation failed: {why}")
         lines.append(self.rule())
         return "\n".join(lines)
 
@@ -81,21 +97,30 @@ def candidates(
     return [(n, m, d) for n in n_range for m in m_range for d in d_range]
 
 
-def _admissible(r: SrivResult, max_pole: float) -> bool:
-    """Converged, finite statistics, no real pole beyond ``max_pole`` and no growing oscillation.
+def inadmissible_reason(r: SrivResult, max_pole: float = MAX_POLE) -> str:
+    """Why ``r`` is not admissible ('' when it is): unconverged, non-finite statistics, unstable.
 
-    Complex poles beyond 1 + :data:`arm_dbm_model.opinput.POLE_TOL` are a growing oscillation
-    (no joint has one); a real pole just above 1 is an estimated integrator.
+    Admissible: converged, finite statistics, no real pole beyond ``max_pole`` and no growing
+    oscillation (complex poles beyond 1 + :data:`arm_dbm_model.opinput.POLE_TOL`; no joint has
+    one); a real pole just above 1 is an estimated integrator.
     """
+    if not r.converged:
+        return "not converged"
+    if not (math.isfinite(r.yic) and math.isfinite(r.rt2)):
+        return "non-finite R_T^2 or YIC"
     p = r.model.poles()
-    growing = bool(p.size) and bool(np.any((np.abs(np.imag(p)) > 1e-12) & (np.abs(p) > 1.0 + POLE_TOL)))
-    return bool(
-        r.converged
-        and math.isfinite(r.yic)
-        and math.isfinite(r.rt2)
-        and (p.size == 0 or np.max(np.abs(p)) <= max_pole)
-        and not growing
-    )
+    if p.size:
+        cplx = np.abs(np.imag(p)) > 1e-12
+        if np.any(cplx & (np.abs(p) > 1.0 + POLE_TOL)):
+            return f"complex poles of modulus {float(np.max(np.abs(p[cplx]))):.4g} (beyond 1 + {POLE_TOL:g})"
+        if np.max(np.abs(p)) > max_pole:
+            return f"a pole of modulus {float(np.max(np.abs(p))):.6g} (beyond {max_pole:g})"
+    return ""
+
+
+def _admissible(r: SrivResult, max_pole: float) -> bool:
+    """Tell whether :func:`inadmissible_reason` finds nothing."""
+    return not inadmissible_reason(r, max_pole)
 
 
 def structure_search(
@@ -107,12 +132,14 @@ def structure_search(
     max_pole: float = MAX_POLE,
     form: str = "deviation",
     offset: bool | None = None,
-    exo: Sequence[ArrayLike] | None = None,
+    exo: Sequence[ArrayLike] | Callable[[int], Sequence[ArrayLike] | None] | None = None,
 ) -> SearchResult:
     """Estimate every structure and pick one by the documented rule (module docstring).
 
     ``form``: ``deviation`` (default: y - y0 per experiment) or ``absolute`` (see :func:`sriv.to_form`);
-    ``offset``/``exo`` as in :func:`arm_dbm_model.sriv.sriv` (default: the offset in deviation form).
+    ``offset``/``exo`` as in :func:`arm_dbm_model.sriv.sriv` (default: the offset in deviation form);
+    ``exo`` may be a function of the candidate's delay d. Raises :class:`NoAdmissibleError` when no
+    candidate is admissible.
     """
     if not (math.isfinite(kappa) and kappa >= 0):
         raise ValueError(f"kappa: must be finite and >= 0, got {kappa}")
@@ -128,7 +155,7 @@ def structure_search(
         try:
             results.append(
                 sriv([e.u for e in exps], [e.y for e in exps], s, sample_time=sample_time, form=form,
-                     offset=offset, exo=exo)
+                     offset=offset, exo=exo(int(s[2])) if callable(exo) else exo)
             )
         except DataError as exc:
             first_data_error = first_data_error or exc
@@ -140,7 +167,13 @@ def structure_search(
             raise first_data_error
         raise ValueError("every candidate structure failed: " + "; ".join(f"{s}: {w}" for s, w in failed))
     ok = [r for r in results if _admissible(r, max_pole)]
-    pool = ok or results
+    if not ok:
+        results.sort(key=lambda r: -r.rt2 if math.isfinite(r.rt2) else math.inf)
+        why = "; ".join(f"{list(r.structure)}: {inadmissible_reason(r, max_pole)}" for r in results[:5])
+        raise NoAdmissibleError(
+            f"no admissible structure among {len(cands)} candidates ({len(failed)} failed; "
+            f"best by R_T^2: {why})")
+    pool = ok
     # sigma^2 relative to var(y) (= 1 - R_T^2: the same var(y) for every candidate up to the few
     # start samples), with a floor for noise-free data, where sigma^2 is rounding.
     best_s2 = min(1.0 - r.rt2 for r in pool)

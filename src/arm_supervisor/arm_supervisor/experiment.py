@@ -39,6 +39,18 @@ things the paper leaves open are needed on a real arm, and are decided here:
    (a real arm needs it not to fall); the fit estimates the input operating point (u0 and, for the
    joints with gravity, u_g(q): arm_dbm_model.opinput), so u is in deviation form too.
 
+5. **The holding input is the arm's, not the drawing's: a trim phase.** The FE model's holding
+   input o_j is the drawn arm's; a real arm (and the default simulated rig: heavier links, a real
+   payload, gearbox friction) needs more or less. With o_j off by a few u the balanced PRBS, which
+   sums to zero about o_j, drifts the joint to a band edge and keeps it there: on the default rig
+   (seed 1) the shoulder never got above 31 deg of its 0..70 deg band and the guard was on 19 % of
+   the time, so cos/sin of its angle (the u_g(q) regressors) were collinear with the angle itself
+   and every gravity-aware fit diverged. With ``trim_samples`` = T > 0 the first T samples hold
+   every joint at its band centre with a PI (``trim_kp`` u/deg, ``trim_ki`` u/(deg s), no PRBS);
+   at sample T each joint's offset becomes o_j + the PI's integral term (the input that held it
+   there), the PI is switched off, and the open-loop PRBS starts. The trim is closed-loop, so it
+   is never identification data: :meth:`PrbsExperiment.fit_start` is at least T.
+
 The guard makes the experiment closed-loop near the band edges only; the fraction of guarded
 samples is reported per joint (``guard_fraction``). Measured on the simulated plants (2000 samples,
 3 seeds): 0-10 % on most joints, about 20 % on the table2 shoulder (Table 2's shoulder model decays
@@ -109,6 +121,9 @@ class ExperimentConfig:
     balance_block: int = 8  # clock periods per zero-sum block of the PRBS (0: not balanced)
     center_deg: tuple[float, ...] = DEFAULT_CENTER_DEG
     joints: tuple[JointExcitation, ...] = DEFAULT_EXCITATION
+    trim_samples: int = 0  # samples of the trim phase (module docstring, 5; 0: no trim)
+    trim_kp: float = 2.0  # u per degree from the band centre (trim phase)
+    trim_ki: float = 2.0  # u per degree-second (trim phase)
 
     def validated(self, arm: ArmParams) -> ExperimentConfig:
         """Return self after checking every value against ``arm`` (raises ExperimentError)."""
@@ -120,6 +135,13 @@ class ExperimentConfig:
             raise ExperimentError(f"lookahead: must be >= 0 s, got {self.lookahead}")
         if int(self.balance_block) < 0 or int(self.balance_block) % 2:
             raise ExperimentError(f"balance_block: must be an even number >= 0, got {self.balance_block}")
+        if not 0 <= int(self.trim_samples) < int(self.n_samples):
+            raise ExperimentError(
+                f"trim_samples: must lie in 0..samples - 1 ({int(self.n_samples) - 1}), got {self.trim_samples}")
+        for key in ("trim_kp", "trim_ki"):
+            v = float(getattr(self, key))
+            if not (math.isfinite(v) and v >= 0):
+                raise ExperimentError(f"{key}: must be finite and >= 0, got {v}")
         if not (math.isfinite(self.margin_deg) and self.margin_deg >= 0):
             raise ExperimentError(f"margin_deg: must be >= 0, got {self.margin_deg}")
         if len(self.center_deg) != len(JOINT_NAMES) or not all(math.isfinite(c) for c in self.center_deg):
@@ -227,6 +249,8 @@ class PrbsExperiment:
         self.bias_limit = np.array([ex.bias_limit for ex in self.cfg.joints])
         self.offset = np.array([ex.offset for ex in self.cfg.joints])
         self.integral = np.zeros(len(JOINT_NAMES))
+        self.trim_integral = np.zeros(len(JOINT_NAMES))
+        self.trimmed_offset: FloatArray | None = None  # the offsets after the trim phase
         self.prev: FloatArray | None = None
         self.k = 0
         self.log = ExperimentLog()
@@ -253,6 +277,22 @@ class PrbsExperiment:
         vel = np.zeros_like(th) if self.prev is None else (th - self.prev) / dt
         self.prev = th
         err = self.center - th
+        trim = int(self.cfg.trim_samples)
+        if self.k < trim:  # trim phase: PI hold at the band centre, no PRBS (module docstring, 5)
+            lim = U_LIMIT - np.abs(self.offset)
+            pi_unclipped = self.cfg.trim_kp * err + self.cfg.trim_ki * self.trim_integral
+            grow = ~((np.abs(pi_unclipped) >= lim) & (np.sign(err) == np.sign(pi_unclipped)))
+            self.trim_integral = np.where(grow, self.trim_integral + err * dt, self.trim_integral)
+            pi = np.clip(self.cfg.trim_kp * err + self.cfg.trim_ki * self.trim_integral, -lim, lim)
+            u = np.asarray(np.clip(self.offset + pi, -U_LIMIT, U_LIMIT), dtype=np.float64)
+            self.log.u.append(u)
+            self.log.theta.append(th)
+            self.log.guard.append(np.zeros(len(JOINT_NAMES), dtype=bool))
+            self.k += 1
+            if self.k == trim:
+                self.offset = np.clip(self.offset + self.cfg.trim_ki * self.trim_integral, -U_LIMIT, U_LIMIT)
+                self.trimmed_offset = self.offset.copy()
+            return u
         # Anti-windup: integrate only while the bias is not at its limit in the same direction.
         bias_unclipped = self.kp * err + self.ki * self.integral
         grow = ~((np.abs(bias_unclipped) >= self.bias_limit) & (np.sign(err) == np.sign(bias_unclipped)))
@@ -281,8 +321,9 @@ class PrbsExperiment:
         if not self.log.theta:
             return 0
         th = np.array(self.log.theta)
-        inside = (th >= self.lo) & (th <= self.hi)
-        entered = [int(np.argmax(inside[:, j])) if inside[:, j].any() else th.shape[0]
+        trim = min(int(self.cfg.trim_samples), th.shape[0])
+        inside = (th[trim:] >= self.lo) & (th[trim:] <= self.hi)
+        entered = [trim + int(np.argmax(inside[:, j])) if inside[:, j].any() else th.shape[0]
                    for j in range(th.shape[1])]
         return min(max(entered) + int(settle), th.shape[0])
 

@@ -76,6 +76,9 @@ from .experiment import ExperimentConfig, ExperimentError, PrbsExperiment, gravi
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 #: Joints whose gravity-holding input at the band centre exceeds this (u) get the u_g(q) model.
 GRAVITY_MIN_U = 0.5
+#: Samples of the experiment's trim phase when the gravity offset is on (arm_supervisor.experiment,
+#: point 5: the holding input measured on the arm itself; 8 s at 0.04 s, left out of the fit).
+TRIM_SAMPLES = 200
 PLANTS = ("physics", "table2")
 BAD_BRIDGE_STATES = ("estop", "watchdog")
 
@@ -175,7 +178,7 @@ def build_config(argv: Sequence[str], now: _dt.datetime | None = None) -> tuple[
     gravity_joints: tuple[str, ...] = ()
     if gravity:
         offsets = [float(v) for v in gravity_offsets(exp, arm)]
-        exp = exp.with_offsets(offsets)
+        exp = replace(exp.with_offsets(offsets), trim_samples=min(TRIM_SAMPLES, max(int(exp.n_samples) // 4, 0)))
         if ns.gravity_model != "off":
             gravity_joints = tuple(j for j, o in zip(JOINT_NAMES, offsets) if abs(o) > GRAVITY_MIN_U)
     elif ns.gravity_model == "on":
@@ -521,8 +524,12 @@ class _Tee(io.TextIOBase):
 
 def run_fit(csv: Path, models_out: Path, figure: Path, dt: float, sdp: bool,
             coordinates: str = "joint", skip: int = 0, gravity: Sequence[str] = (),
-            arm_file: str = "") -> tuple[int, str]:
-    """Run ``dbm_identify`` on the CSV (in-process); its exit status and what it printed."""
+            arm_file: str = "", integrator: Sequence[str] = ()) -> tuple[int, str]:
+    """Run ``dbm_identify`` on the CSV (in-process); its exit status and what it printed.
+
+    ``integrator``: joints fitted with the pole at z = 1 (``dbm_identify --integrator``: the
+    gravity-aware joints, whose u_g(q) a free denominator would absorb; arm_dbm_model.integrator).
+    """
     argv = [str(csv), "--out", str(models_out), "--dt", repr(dt), "--figure", str(figure),
             "--coordinates", coordinates]
     if sdp:
@@ -531,6 +538,8 @@ def run_fit(csv: Path, models_out: Path, figure: Path, dt: float, sdp: bool,
         argv += ["--skip", str(int(skip))]
     if gravity:
         argv += ["--gravity", ",".join(gravity)]
+    if integrator:
+        argv += ["--integrator", ",".join(integrator)]
     if arm_file:
         argv += ["--arm-file", arm_file]
     from arm_dbm_model import identify_cli
@@ -572,7 +581,7 @@ def write_report(out: Path, info: dict[str, Any], fit_text: str) -> Path:
               f"* bag: `{info.get('bag', '')}`; data: `{info.get('data_csv', '')}` (u = applied input of "
               "sample k, the effort of the next /joint_states; y = angle in degrees)",
               f"* fit from sample {info.get('fit_start', 0)} (the transient from the release pose into the "
-              "bands left out); gravity-aware joints (u_g(q)): "
+              "bands, and the trim phase, left out); gravity-aware joints (u_g(q), pole fixed at 1): "
               f"{', '.join(info.get('gravity_joints', [])) or 'none'}",
               f"* models: `{info.get('models', '')}`", ""]
     lines += ["| joint | levels (u) | clock | offset (u) | band (deg) | θ range (deg) | u range | guarded |",
@@ -727,8 +736,14 @@ def main(args: list[str] | None = None) -> None:
             say(f"fitting from sample {skip}" + (" (every joint inside its band)" if skip else "")
                 + "; gravity-aware joints: "
                 f"{', '.join(cfg.gravity_joints) or 'none'}")
+            if runner.exp.trimmed_offset is not None:
+                info["trimmed_offset"] = [round(float(v), 4) for v in runner.exp.trimmed_offset]
+                say("trim phase: holding inputs at the band centre "
+                    + ", ".join(f"{n} {v:.2f}" for n, v in zip(JOINT_NAMES, runner.exp.trimmed_offset))
+                    + " u (the PRBS offsets from there on)")
             rc, fit_text = run_fit(csv, cfg.models_out, figure, arm.sample_time, cfg.sdp, cfg.coordinates,
-                                   skip=skip, gravity=cfg.gravity_joints, arm_file=cfg.arm_file)
+                                   skip=skip, gravity=cfg.gravity_joints, arm_file=cfg.arm_file,
+                                   integrator=cfg.gravity_joints)
             if rc != 0:
                 print(f"error: identify: dbm_identify failed with exit status {rc}", file=sys.stderr)
                 code = EXIT_FAILED
