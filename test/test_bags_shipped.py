@@ -18,6 +18,7 @@ import pytest
 import yaml
 from scipy.signal import lfilter
 
+from arm_dbm_model.integrator import integrate_result, velocity_data
 from arm_dbm_model.models_io import default_models_path, load_models
 from arm_dbm_model.opinput import gravity_regressors
 from arm_dbm_model.sriv import operating_point, sriv
@@ -183,10 +184,19 @@ def test_identification_run_reads_back_and_its_models_refit() -> None:
         assert rt2 == pytest.approx(stats["rt2"], abs=1e-4), name
         assert stats["rt2"] > 0.99, name
         # a refit at its structure gives it back (to the iteration's convergence)
-        res = sriv(uj, yj, tf.structure, sample_time=0.04, exo=[exo] if angles else None)
+        if stats.get("integrator"):  # the pole fixed at 1: SRIV on the velocity (arm_dbm_model.integrator)
+            n, m, d = tf.structure
+            assert 1.0 + sum(tf.a) == pytest.approx(0.0, abs=1e-9)  # A(1) = 0
+            uv, v = velocity_data(uj, yj)
+            res = integrate_result(sriv(uv, v, (n - 1, m, d), sample_time=0.04, form="absolute", offset=True,
+                                        exo=[exo[:, 1:]] if angles else None))
+            rt2_fit = stats["rt2_velocity"]
+        else:
+            res = sriv(uj, yj, tf.structure, sample_time=0.04, exo=[exo] if angles else None)
+            rt2_fit = stats["rt2"]
         np.testing.assert_allclose(res.model.a, tf.a, rtol=1e-3, atol=1e-6)
         np.testing.assert_allclose(res.model.b, tf.b, rtol=1e-3, atol=1e-6)
         assert res.u0[0] == pytest.approx(op.u0, abs=1e-3 * max(1.0, abs(op.u0)))
-        assert res.rt2 == pytest.approx(stats["rt2"], abs=1e-3)
+        assert res.rt2 == pytest.approx(rt2_fit, abs=1e-3)
     for f in ("report.md", "fig7.png"):
         assert (run_dir / f).is_file()

@@ -2,33 +2,11 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 8147977875
+    nanoseconds: 7864262647
   starting_time:
-    nanoseconds_since_epoch: 1797446796302387888
-  message_count: 8274
+    nanoseconds_since_epoch: 1797447426849406465
+  message_count: 8272
   topics_with_message_count:
-    - topic_metadata:
-        name: /clock
-        type: rosgraph_msgs/msg/Clock
-        serialization_format: cdr
-        offered_qos_profiles:
-          - history: unknown
-            depth: 0
-            reliability: reliable
-            durability: volatile
-            deadline:
-              sec: 9223372036
-              nsec: 854775807
-            lifespan:
-              sec: 9223372036
-              nsec: 854775807
-            liveliness: automatic
-            liveliness_lease_duration:
-              sec: 9223372036
-              nsec: 854775807
-            avoid_ros_namespace_conventions: false
-        type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-      message_count: 2049
     - topic_metadata:
         name: /joint_states
         type: sensor_msgs/msg/JointState
@@ -50,7 +28,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-      message_count: 2050
+      message_count: 2049
     - topic_metadata:
         name: /tf_static
         type: tf2_msgs/msg/TFMessage
@@ -94,10 +72,10 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
-      message_count: 2050
+      message_count: 2049
     - topic_metadata:
-        name: /arm/command
-        type: sensor_msgs/msg/JointState
+        name: /clock
+        type: rosgraph_msgs/msg/Clock
         serialization_format: cdr
         offered_qos_profiles:
           - history: unknown
@@ -115,8 +93,8 @@ rosbag2_bagfile_information:
               sec: 9223372036
               nsec: 854775807
             avoid_ros_namespace_conventions: false
-        type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-      message_count: 2039
+        type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
+      message_count: 2050
     - topic_metadata:
         name: /arm/status
         type: diagnostic_msgs/msg/DiagnosticArray
@@ -139,6 +117,28 @@ rosbag2_bagfile_information:
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
       message_count: 85
+    - topic_metadata:
+        name: /arm/command
+        type: sensor_msgs/msg/JointState
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: unknown
+            depth: 0
+            reliability: reliable
+            durability: volatile
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+      message_count: 2038
   compression_format: ""
   compression_mode: ""
   relative_file_paths:
@@ -146,9 +146,9 @@ rosbag2_bagfile_information:
   files:
     - path: bag_0.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797446796302387888
+        nanoseconds_since_epoch: 1797447426849406465
       duration:
-        nanoseconds: 8147977875
-      message_count: 8274
+        nanoseconds: 7864262647
+      message_count: 8272
   custom_data: ~
   ros_distro: jazzy

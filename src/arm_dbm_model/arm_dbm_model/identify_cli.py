@@ -61,7 +61,7 @@ from .opinput import (
     terms_from_fit,
 )
 from .sdp import SDPResult, SDPTermSpec, sdp_fit
-from .integrator import integrate_result, velocity_data, velocity_search
+from .integrator import angle_rt2, integrate_result, velocity_data, velocity_search
 from .search import KAPPA, NoAdmissibleError, candidates, structure_search
 from .sriv import DataError, SrivResult, operating_point, sriv
 from .tf import ModelError
@@ -467,8 +467,11 @@ def run(argv: Sequence[str] | None = None) -> int:
             "method": "sriv",
             "y0": [round(y0, 6)],
         }
-        if j in integ:
-            stats["rt2_domain"] = "velocity"
+        if j in integ:  # rt2: the angle model's on the angle record, as for every joint
+            stats["rt2"] = round(angle_rt2(res, u, y, y0, exo_for(res.structure[2])), 6)
+            stats["rt2_velocity"] = round(res.rt2, 6)
+            stats["integrator"] = True
+            print(f"angle model R_T^2 {stats['rt2']:.4f} (velocity fit {res.rt2:.4f})")
             stats["a_se"] = res.se[: res.model.n - 1].tolist()
             stats["b_se"] = res.se[res.model.n - 1 : res.model.n - 1 + res.model.m].tolist()
         op: OperatingInput | None = None

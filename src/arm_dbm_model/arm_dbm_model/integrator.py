@@ -17,9 +17,9 @@ u0 = -c/B(1) and the u_g coefficients -c_r/B(1) have the same meaning as in the 
 (the equation is the same one: A y = A' v). The search runs over n' = n - 1 (``n' = 0``:
 v = B u, a pure speed gain) and :func:`integrate` turns the velocity model back into the angle
 model the tools use (A = A' (1 - z^-1), the same B and d). R_T^2, YIC and the standard errors
-are those of the velocity fit (``rt2_domain: velocity`` in the models file); the velocity is
-noisier than the angle, so its R_T^2 is lower for the same model (0.96 for the default rig's
-shoulder, against 0.9996 for the angle fits on the same record).
+are those of the velocity fit; the models file's ``rt2`` is the angle model's on the angle
+record (:func:`angle_rt2`, the R_T^2 every other joint reports), ``rt2_velocity`` the velocity
+fit's (lower for the same model: the velocity is the noisier signal), ``integrator: true``.
 
 This module knows nothing of ROS.
 """
@@ -91,3 +91,28 @@ def velocity_search(
 def angle_result(sr: SearchResult) -> SrivResult:
     """Return the chosen velocity fit of :func:`velocity_search` as the angle model."""
     return integrate_result(sr.best)
+
+
+def angle_rt2(res: SrivResult, u: ArrayLike, y: ArrayLike, y0: float,
+              exo: Sequence[ArrayLike] | None = None) -> float:
+    """R_T^2 of the angle model of the velocity fit ``res`` on the angle record (DESIGN.md section 5).
+
+    The model ``A (y - y0) = B u + c + sum_r c_r f_r(q)`` (A with the pole at 1, c and c_r of the
+    fit, f_r(q) the measured regressors ``exo`` at the model's lag, as for :func:`sriv` on y) is
+    simulated with least-squares initial outputs (:meth:`TransferFunction.simulate_data`):
+    the known terms are filtered by 1/A into the output and the rest is B/A u. The same R_T^2 the
+    angle fits report, so that the models file's ``rt2`` means one thing for every joint.
+    """
+    from scipy.signal import lfilter
+
+    model = res.model  # the angle model (integrate_result)
+    uu = np.asarray(u, dtype=np.float64)
+    yy = np.asarray(y, dtype=np.float64) - float(y0)
+    w = np.full(uu.size, float(res.offset[0]) if res.offset else 0.0)
+    if exo is not None and res.exo_coef:
+        X = np.vstack([np.atleast_2d(np.asarray(r, dtype=np.float64)) for r in exo])
+        w = w + np.asarray(res.exo_coef, dtype=np.float64) @ X
+    y_eff = yy - np.asarray(lfilter([1.0], np.r_[1.0, np.asarray(model.a)], w), dtype=np.float64)
+    xh = model.simulate_data(uu, y_eff)
+    start = max(model.n, model.delay + len(model.b) - 1)
+    return float(1.0 - np.var(y_eff[start:] - xh[start:]) / np.var(yy[start:]))
