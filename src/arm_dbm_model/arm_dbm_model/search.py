@@ -4,7 +4,7 @@ Every candidate is estimated by :func:`arm_dbm_model.sriv.sriv`; the ranked tabl
 YIC, AIC and the parameter standard errors.
 
 The default selection rule (section 5's R_T^2 and YIC, made relative): among the admissible
-candidates (converged, finite YIC, no real pole outside radius ``max_pole`` = 1.001, no complex
+candidates (finite YIC; the converged ones if any converged; no real pole outside radius ``max_pole`` = 1.001, no complex
 pole beyond 1 + :data:`arm_dbm_model.opinput.POLE_TOL`) keep those whose response-error variance
 sigma^2 is within a factor ``1 + kappa`` (default kappa = 0.02) of the smallest (sigma^2 / var(y)
 = 1 - R_T^2; below :data:`EXACT_FLOOR` = 1e-9 of var(y) every fit counts as exact, for noise-free
@@ -67,8 +67,8 @@ class SearchResult:
 
     def rule(self) -> str:
         """Return the selection rule in words, with kappa (printed under the table)."""
-        return (f"rule: among admissible candidates (converged, finite YIC, real poles within {MAX_POLE:g}, "
-                f"complex ones within 1 + {POLE_TOL:g}) keep those with residual variance "
+        return (f"rule: among admissible candidates (finite YIC, real poles within {MAX_POLE:g}, complex ones "
+                f"within 1 + {POLE_TOL:g}; the converged ones if any converged) keep those with residual variance "
                 f"sigma^2 <= (1 + kappa) x the smallest, kappa = {self.kappa:g}; then the most negative YIC")
 
     def table(self, top: int | None = None) -> str:
@@ -81,6 +81,8 @@ class SearchResult:
             par = "  ".join(f"{v:.5g}({s:.2g})" for v, s in zip(r.model.theta, r.se))
             why = inadmissible_reason(r)
             mark = " *" if r is self.best else (f"  (inadmissible: {why})" if why else "")
+            if not r.converged:
+                mark += "  (not converged)"
             lines.append(f"{i:>4}  [{n} {m} {d}]{'':<3} {r.rt2:8.4f} {r.yic:9.3f} {r.aic:9.3f}  {par}{mark}")
         for s, why in self.failed:
             lines.append(f"   -  [{s[0]} {s[1]} {s[2]}]    skipped, its estimation failed: {why}")
@@ -100,12 +102,10 @@ def candidates(
 def inadmissible_reason(r: SrivResult, max_pole: float = MAX_POLE) -> str:
     """Why ``r`` is not admissible ('' when it is): unconverged, non-finite statistics, unstable.
 
-    Admissible: converged, finite statistics, no real pole beyond ``max_pole`` and no growing
+    Admissible: finite statistics, no real pole beyond ``max_pole`` and no growing
     oscillation (complex poles beyond 1 + :data:`arm_dbm_model.opinput.POLE_TOL`; no joint has
     one); a real pole just above 1 is an estimated integrator.
     """
-    if not r.converged:
-        return "not converged"
     if not (math.isfinite(r.yic) and math.isfinite(r.rt2)):
         return "non-finite R_T^2 or YIC"
     p = r.model.poles()
@@ -166,7 +166,11 @@ def structure_search(
         if first_data_error is not None:
             raise first_data_error
         raise ValueError("every candidate structure failed: " + "; ".join(f"{s}: {w}" for s, w in failed))
-    ok = [r for r in results if _admissible(r, max_pole)]
+    stable = [r for r in results if _admissible(r, max_pole)]
+    # Converged ones first; SRIV's 1e-7 relative-change criterion is often missed on records of a
+    # nonlinear plant (the iterations cycle at the 1e-6 level), so stable unconverged candidates
+    # are the pool when no stable one converged (the table marks them).
+    ok = [r for r in stable if r.converged] or stable
     if not ok:
         results.sort(key=lambda r: -r.rt2 if math.isfinite(r.rt2) else math.inf)
         why = "; ".join(f"{list(r.structure)}: {inadmissible_reason(r, max_pole)}" for r in results[:5])

@@ -216,3 +216,48 @@ def test_physics_identification_gives_models_that_hold_and_do_not_saturate(tmp_p
     u_dbm, _ = feedforward_sequence(ref, out, ARM.sample_time, joints=JOINT_NAMES)
     sat = np.mean(np.abs(u_dbm) >= 99.999, axis=0)
     assert np.all(sat <= 0.05), sat
+
+
+def _rig_record(trim: int, rig_seed: int = 1) -> tuple[PrbsExperiment, object]:
+    """The default experiment (FE model's gravity offsets) on the default rig's plant, ROS-free."""
+    from arm_daq_bridge import rig as R
+    from arm_daq_bridge.sim_physics import PhysicsConfig
+
+    rig = R.load_rig("default", rig_seed, ARM)
+    sim = PhysicsSim(rig.arm, START, seed=0, cfg=PhysicsConfig.from_rig(rig), rig=rig)
+    cfg = ExperimentConfig(n_samples=2000, seed=1, trim_samples=trim)
+    cfg = cfg.with_offsets(list(gravity_offsets(cfg, ARM)))
+    exp = PrbsExperiment(cfg, ARM)
+    _drive(sim, lambda th: None if exp.done else exp.step(th))
+    return exp, rig
+
+
+def test_trim_phase_measures_the_rigs_holding_input_and_the_shoulder_covers_its_band() -> None:
+    """Issue 13 follow-up: on the default rig the FE model's offset let the shoulder sag to its band's
+    lower edge; the trim phase measures the rig's own holding input (its gravity, from the rig's true
+    arm through the FE model, plus the Coulomb friction it was lifted against) and the band is covered."""
+    plain, _ = _rig_record(0)
+    trimmed, rig = _rig_record(200)
+    sh = JOINT_NAMES.index("shoulder")
+    assert np.array(plain.log.theta)[:, sh].max() < 40.0  # measured 33.0 of the 0..70 deg band
+    th = np.array(trimmed.log.theta)[200:, sh]
+    assert th.max() > 60.0 and th.min() < 10.0
+    assert trimmed.trimmed_offset is not None
+    m = rig.arm.motors[sh]  # type: ignore[attr-defined]
+    per_u = m.K_m / m.R * rig.arm.supply_voltage / 100.0 * m.r  # type: ignore[attr-defined]  # N m per u (eq. 19)
+    truth = gravity_offsets(trimmed.cfg, rig.arm)[sh] + rig.coulomb[sh] / per_u  # type: ignore[attr-defined]
+    assert trimmed.trimmed_offset[sh] == pytest.approx(truth, abs=2.0)
+    assert trimmed.fit_start() >= 200
+    # from sample 200 on the input is the PRBS about the trimmed offset (guard aside)
+    u = np.array(trimmed.log.u)[200:, sh]
+    g = np.array(trimmed.log.guard)[200:, sh]
+    p = trimmed.prbs[200:, sh]
+    free = ~g & (np.abs(trimmed.trimmed_offset[sh] + p) < 100.0)
+    np.testing.assert_allclose(u[free], trimmed.trimmed_offset[sh] + p[free], atol=1e-9)
+
+
+def test_trim_samples_is_validated() -> None:
+    with pytest.raises(ExperimentError, match="trim_samples"):
+        PrbsExperiment(ExperimentConfig(n_samples=100, trim_samples=100), ARM)
+    with pytest.raises(ExperimentError, match="trim_ki"):
+        PrbsExperiment(ExperimentConfig(n_samples=100, trim_ki=-1.0), ARM)
