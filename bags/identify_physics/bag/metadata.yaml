@@ -2,11 +2,33 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 7864262647
+    nanoseconds: 14470086783
   starting_time:
-    nanoseconds_since_epoch: 1797447426849406465
-  message_count: 8272
+    nanoseconds_since_epoch: 1797447775634462253
+  message_count: 8270
   topics_with_message_count:
+    - topic_metadata:
+        name: /clock
+        type: rosgraph_msgs/msg/Clock
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: unknown
+            depth: 0
+            reliability: reliable
+            durability: volatile
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
+      message_count: 2048
     - topic_metadata:
         name: /joint_states
         type: sensor_msgs/msg/JointState
@@ -74,28 +96,6 @@ rosbag2_bagfile_information:
         type_description_hash: RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
       message_count: 2049
     - topic_metadata:
-        name: /clock
-        type: rosgraph_msgs/msg/Clock
-        serialization_format: cdr
-        offered_qos_profiles:
-          - history: unknown
-            depth: 0
-            reliability: reliable
-            durability: volatile
-            deadline:
-              sec: 9223372036
-              nsec: 854775807
-            lifespan:
-              sec: 9223372036
-              nsec: 854775807
-            liveliness: automatic
-            liveliness_lease_duration:
-              sec: 9223372036
-              nsec: 854775807
-            avoid_ros_namespace_conventions: false
-        type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-      message_count: 2050
-    - topic_metadata:
         name: /arm/status
         type: diagnostic_msgs/msg/DiagnosticArray
         serialization_format: cdr
@@ -146,9 +146,9 @@ rosbag2_bagfile_information:
   files:
     - path: bag_0.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797447426849406465
+        nanoseconds_since_epoch: 1797447775634462253
       duration:
-        nanoseconds: 7864262647
-      message_count: 8272
+        nanoseconds: 14470086783
+      message_count: 8270
   custom_data: ~
   ros_distro: jazzy

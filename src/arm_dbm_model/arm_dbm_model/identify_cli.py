@@ -50,6 +50,7 @@ import numpy as np
 
 from arm_description.interfaces import JOINT_NAMES
 
+from .integrator import angle_rt2, integrate_result, velocity_data, velocity_search
 from .models_io import COORDINATES, DEFAULT_COORDINATES, JointModels, ModelSet, load_models, save_models
 from .opinput import (
     OperatingInput,
@@ -61,7 +62,6 @@ from .opinput import (
     terms_from_fit,
 )
 from .sdp import SDPResult, SDPTermSpec, sdp_fit
-from .integrator import angle_rt2, integrate_result, velocity_data, velocity_search
 from .search import KAPPA, NoAdmissibleError, candidates, structure_search
 from .sriv import DataError, SrivResult, operating_point, sriv
 from .tf import ModelError
@@ -413,9 +413,11 @@ def run(argv: Sequence[str] | None = None) -> int:
                     raise UsageError(f"--structure {n_s} {m_s} {d_s}: --integrator needs n >= 1")
                 uv, v = velocity_data(u, y)
                 ex = exo_for(d_s)
+                ex_v = None if ex is None else [r[..., 1:] for r in ex]
                 res = integrate_result(sriv(uv, v, (n_s - 1, m_s, d_s), sample_time=args.dt, form="absolute",
-                                            offset=True, exo=None if ex is None else [r[..., 1:] for r in ex]))
-                print(f"fixed structure {list(res.structure)}: velocity R_T^2 {res.rt2:.4f}  YIC {res.yic:.3f}")
+                                            offset=True, exo=ex_v))
+                print(f"fixed structure {list(res.structure)}: velocity R_T^2 {res.rt2:.4f}  "
+                      f"YIC {res.yic:.3f}")
             elif j in integ:
                 try:
                     sr = velocity_search(u, y, args.max_n, range(1, args.max_m + 1),
@@ -426,12 +428,13 @@ def run(argv: Sequence[str] | None = None) -> int:
                     raise UsageError(f"joint {j!r}: {exc}") from None
                 print(sr.table(args.top))
                 res = integrate_result(sr.best)
-                print(f"chosen: {list(res.structure)} (velocity [{res.structure[0] - 1} {res.structure[1]} "
-                      f"{res.structure[2]}] and the pole at 1; residual variance within (1 + {args.kappa:g}) of "
-                      "the best, then the most negative YIC)")
+                n_c, m_c, d_c = res.structure
+                print(f"chosen: {[n_c, m_c, d_c]} (velocity [{n_c - 1} {m_c} {d_c}] and the pole at 1; "
+                      f"residual variance within (1 + {args.kappa:g}) of the best, then the most negative "
+                      "YIC)")
             elif args.structure is not None:
                 res = sriv(u, y, tuple(args.structure), sample_time=args.dt, form=form,
-                                       offset=offset, exo=exo_for(args.structure[2]))
+                           offset=offset, exo=exo_for(args.structure[2]))
                 print(
                     f"fixed structure {list(res.structure)}: R_T^2 {res.rt2:.4f}  YIC {res.yic:.3f}  "
                     f"AIC {res.aic:.3f}  theta {np.round(res.model.theta, 6).tolist()}  se {res.se.tolist()}"

@@ -47,7 +47,7 @@ def integrate(model: TransferFunction) -> TransferFunction:
 
 
 def integrate_result(res: SrivResult) -> SrivResult:
-    """The velocity fit ``res`` with its model replaced by the angle model (statistics kept)."""
+    """Return the velocity fit ``res`` with its model replaced by the angle model (statistics kept)."""
     return replace(res, model=integrate(res.model))
 
 

@@ -4,8 +4,9 @@ Every candidate is estimated by :func:`arm_dbm_model.sriv.sriv`; the ranked tabl
 YIC, AIC and the parameter standard errors.
 
 The default selection rule (section 5's R_T^2 and YIC, made relative): among the admissible
-candidates (finite YIC; the converged ones if any converged; no real pole outside radius ``max_pole`` = 1.001, no complex
-pole beyond 1 + :data:`arm_dbm_model.opinput.POLE_TOL`) keep those whose response-error variance
+candidates (finite YIC; the converged ones if any converged; no real pole outside radius
+``max_pole`` = 1.001, no complex pole beyond 1 + :data:`arm_dbm_model.opinput.POLE_TOL`) keep those
+whose response-error variance
 sigma^2 is within a factor ``1 + kappa`` (default kappa = 0.02) of the smallest (sigma^2 / var(y)
 = 1 - R_T^2; below :data:`EXACT_FLOOR` = 1e-9 of var(y) every fit counts as exact, for noise-free
 data), then take the most negative YIC among them. YIC alone rewards a poorer fit with very
@@ -67,9 +68,10 @@ class SearchResult:
 
     def rule(self) -> str:
         """Return the selection rule in words, with kappa (printed under the table)."""
-        return (f"rule: among admissible candidates (finite YIC, real poles within {MAX_POLE:g}, complex ones "
-                f"within 1 + {POLE_TOL:g}; the converged ones if any converged) keep those with residual variance "
-                f"sigma^2 <= (1 + kappa) x the smallest, kappa = {self.kappa:g}; then the most negative YIC")
+        return (f"rule: among admissible candidates (finite YIC, real poles within {MAX_POLE:g}, complex "
+                f"ones within 1 + {POLE_TOL:g}; the converged ones if any converged) keep those with "
+                f"residual variance sigma^2 <= (1 + kappa) x the smallest, kappa = {self.kappa:g}; "
+                "then the most negative YIC")
 
     def table(self, top: int | None = None) -> str:
         """Human-readable ranked table."""

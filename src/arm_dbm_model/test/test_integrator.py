@@ -80,7 +80,8 @@ def test_free_denominator_trades_a_pole_against_the_gravity_term_on_a_narrow_ban
         band = np.linspace(np.min(y), np.max(y), 9)
         exo1 = gravity_regressors(q, ["elbow"], 1)
         free = sriv(u, y, TRUE.structure, exo=[exo1[0]])  # free A (the search may refuse it)
-        fixed = integrate_result(velocity_search(u, y, 2, (1,), (1,), exo_for=lambda d: [exo1[0]]).best)
+        rows = exo1[0]
+        fixed = integrate_result(velocity_search(u, y, 2, (1,), (1,), exo_for=lambda d, r=rows: [r]).best)
         for res, errs in ((free, errs_free), (fixed, errs_fixed)):
             t = {x.fn: x.coeff for x in terms_from_fit(res.model, res.exo_coef, res.exo_se, exo1[1])}
             r = np.radians(band)

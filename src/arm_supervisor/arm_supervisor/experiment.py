@@ -137,7 +137,8 @@ class ExperimentConfig:
             raise ExperimentError(f"balance_block: must be an even number >= 0, got {self.balance_block}")
         if not 0 <= int(self.trim_samples) < int(self.n_samples):
             raise ExperimentError(
-                f"trim_samples: must lie in 0..samples - 1 ({int(self.n_samples) - 1}), got {self.trim_samples}")
+                f"trim_samples: must lie in 0..samples - 1 ({int(self.n_samples) - 1}), "
+                f"got {self.trim_samples}")
         for key in ("trim_kp", "trim_ki"):
             v = float(getattr(self, key))
             if not (math.isfinite(v) and v >= 0):

@@ -178,7 +178,8 @@ def build_config(argv: Sequence[str], now: _dt.datetime | None = None) -> tuple[
     gravity_joints: tuple[str, ...] = ()
     if gravity:
         offsets = [float(v) for v in gravity_offsets(exp, arm)]
-        exp = replace(exp.with_offsets(offsets), trim_samples=min(TRIM_SAMPLES, max(int(exp.n_samples) // 4, 0)))
+        trim = min(TRIM_SAMPLES, int(exp.n_samples) // 4)
+        exp = replace(exp.with_offsets(offsets), trim_samples=trim)
         if ns.gravity_model != "off":
             gravity_joints = tuple(j for j, o in zip(JOINT_NAMES, offsets) if abs(o) > GRAVITY_MIN_U)
     elif ns.gravity_model == "on":

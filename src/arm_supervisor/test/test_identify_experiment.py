@@ -219,7 +219,7 @@ def test_physics_identification_gives_models_that_hold_and_do_not_saturate(tmp_p
 
 
 def _rig_record(trim: int, rig_seed: int = 1) -> tuple[PrbsExperiment, object]:
-    """The default experiment (FE model's gravity offsets) on the default rig's plant, ROS-free."""
+    """Run the default experiment (FE model's gravity offsets) on the default rig's plant, ROS-free."""
     from arm_daq_bridge import rig as R
     from arm_daq_bridge.sim_physics import PhysicsConfig
 
@@ -233,9 +233,12 @@ def _rig_record(trim: int, rig_seed: int = 1) -> tuple[PrbsExperiment, object]:
 
 
 def test_trim_phase_measures_the_rigs_holding_input_and_the_shoulder_covers_its_band() -> None:
-    """Issue 13 follow-up: on the default rig the FE model's offset let the shoulder sag to its band's
-    lower edge; the trim phase measures the rig's own holding input (its gravity, from the rig's true
-    arm through the FE model, plus the Coulomb friction it was lifted against) and the band is covered."""
+    """Check the trim phase against the default rig's own holding input (issue 13 follow-up).
+
+    On the default rig the FE model's offset let the shoulder sag to its band's lower edge; the trim
+    phase measures the rig's holding input (its gravity, from the rig's true arm through the FE
+    model, plus the Coulomb friction it was lifted against) and the band is covered.
+    """
     plain, _ = _rig_record(0)
     trimmed, rig = _rig_record(200)
     sh = JOINT_NAMES.index("shoulder")
@@ -244,7 +247,8 @@ def test_trim_phase_measures_the_rigs_holding_input_and_the_shoulder_covers_its_
     assert th.max() > 60.0 and th.min() < 10.0
     assert trimmed.trimmed_offset is not None
     m = rig.arm.motors[sh]  # type: ignore[attr-defined]
-    per_u = m.K_m / m.R * rig.arm.supply_voltage / 100.0 * m.r  # type: ignore[attr-defined]  # N m per u (eq. 19)
+    # N m at the joint per unit u at stall (eq. 19)
+    per_u = m.K_m / m.R * rig.arm.supply_voltage / 100.0 * m.r  # type: ignore[attr-defined]
     truth = gravity_offsets(trimmed.cfg, rig.arm)[sh] + rig.coulomb[sh] / per_u  # type: ignore[attr-defined]
     assert trimmed.trimmed_offset[sh] == pytest.approx(truth, abs=2.0)
     assert trimmed.fit_start() >= 200
