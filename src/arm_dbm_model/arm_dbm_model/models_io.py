@@ -83,6 +83,8 @@ LINEAR_KEYS = {
     "u_g",
     "flags",
     "checks",
+    "integrator",
+    "rt2_velocity",
 }
 U_G_KEYS = {"fn", "angle", "coeff", "se"}
 SDP_KEYS = {"structure", "a", "b", "rt2", "se", "condition", "sigma2", "n_samples", "method", "y0"}
@@ -218,6 +220,15 @@ def _linear_from(d: Any, where: str, dt: float) -> tuple[TransferFunction, dict[
     for k in ("a_se", "b_se", "y0", "u0"):
         if k in d and d[k] is not None:
             stats[k] = _numlist(d[k], f"{where}.{k}")
+    # A pole fixed at 1 (arm_dbm_model.integrator): rt2 is the angle model's, rt2_velocity the fit's.
+    if "integrator" in d and d["integrator"] is not None:
+        if not isinstance(d["integrator"], bool):
+            raise ModelFileError(f"{where}.integrator: must be true or false, got {d['integrator']!r}")
+        if d["integrator"] and (n < 1 or abs(1.0 + sum(a)) > 1e-9):
+            raise ModelFileError(f"{where}.integrator: true needs a pole at 1 (1 + sum(a) = 0), got a = {a}")
+        stats["integrator"] = d["integrator"]
+    if "rt2_velocity" in d and d["rt2_velocity"] is not None:
+        stats["rt2_velocity"] = _num(d["rt2_velocity"], f"{where}.rt2_velocity")
     if "u_g" in d and d["u_g"] is not None:
         if "u0" not in stats:
             raise ModelFileError(f"{where}.u_g: needs u0 (the constant part of the input operating point)")
@@ -429,6 +440,10 @@ def models_to_dict(ms: ModelSet) -> dict[str, Any]:
             for k in ("flags", "checks"):
                 if jm.linear_stats.get(k):
                     lin[k] = jm.linear_stats[k]
+            if jm.linear_stats.get("integrator"):
+                lin["integrator"] = True
+                if "rt2_velocity" in jm.linear_stats:
+                    lin["rt2_velocity"] = float(jm.linear_stats["rt2_velocity"])
             jd["linear"] = lin
         if jm.sdp is not None:
             sd: dict[str, Any] = {

@@ -103,3 +103,23 @@ def test_required_joints_missing_are_named_and_a_subset_file_loads_otherwise(tmp
         load_models(p, require_joints=("slew", "shoulder", "elbow", "wrist"))
     assert sorted(load_models(require_joints=("slew", "shoulder", "elbow", "wrist")).joints) == [
         "elbow", "shoulder", "slew", "wrist"]
+
+
+def test_integrator_keys_round_trip_and_a_false_integrator_is_refused(tmp_path: Path) -> None:
+    """``integrator: true`` (pole fixed at 1, arm_dbm_model.integrator) and ``rt2_velocity`` are kept."""
+    ms = load_models()
+    from arm_dbm_model.tf import TransferFunction
+
+    ms.joints["slew"].linear = TransferFunction((-1.44, 0.44), (0.02,), 1)
+    ms.joints["slew"].linear_stats.update({"integrator": True, "rt2_velocity": 0.95, "rt2": 0.999})
+    p = tmp_path / "m.yaml"
+    save_models(ms, p)
+    back = load_models(p)
+    assert back.joints["slew"].linear_stats["integrator"] is True
+    assert back.joints["slew"].linear_stats["rt2_velocity"] == 0.95
+    lin = {"structure": [2, 1, 1], "a": [-1.5, 0.44], "b": [0.02], "integrator": True}
+    with pytest.raises(ModelFileError, match=r"slew.linear.integrator: true needs a pole at 1"):
+        models_from_dict({"joints": {"slew": {"linear": lin}}}, "f.yaml")
+    lin = {"structure": [2, 1, 1], "a": [-1.44, 0.44], "b": [0.02], "integrator": "yes"}
+    with pytest.raises(ModelFileError, match=r"integrator: must be true or false"):
+        models_from_dict({"joints": {"slew": {"linear": lin}}}, "f.yaml")
