@@ -8,7 +8,7 @@ units:
 provenance:
   source: CSV identification_data.csv
   tool: dbm_identify (arm_dbm_model)
-  created: '2026-12-16T19:03:20Z'
+  created: '2026-12-16T19:11:19Z'
 joints:
   elbow:
     linear:
@@ -39,6 +39,8 @@ joints:
         step_speed: 0.863575
         eq19_speed: 0.91617
         speed_ratio: 0.942593
+      integrator: true
+      rt2_velocity: 0.95056
   shoulder:
     linear:
       structure: [2, 2, 3]
@@ -68,6 +70,8 @@ joints:
         step_speed: 0.658959
         eq19_speed: 0.746907
         speed_ratio: 0.882251
+      integrator: true
+      rt2_velocity: 0.957889
   slew:
     linear:
       structure: [2, 2, 2]
@@ -117,3 +121,5 @@ joints:
         step_speed: 2.754475
         eq19_speed: 2.998796
         speed_ratio: 0.918527
+      integrator: true
+      rt2_velocity: 0.975034

@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 14470086783
+    nanoseconds: 9565870510
   starting_time:
-    nanoseconds_since_epoch: 1797447775634462253
-  message_count: 8270
+    nanoseconds_since_epoch: 1797448266999066903
+  message_count: 8269
   topics_with_message_count:
     - topic_metadata:
         name: /clock
@@ -50,7 +50,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-      message_count: 2049
+      message_count: 2048
     - topic_metadata:
         name: /tf_static
         type: tf2_msgs/msg/TFMessage
@@ -94,7 +94,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
-      message_count: 2049
+      message_count: 2048
     - topic_metadata:
         name: /arm/status
         type: diagnostic_msgs/msg/DiagnosticArray
@@ -138,7 +138,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-      message_count: 2038
+      message_count: 2039
   compression_format: ""
   compression_mode: ""
   relative_file_paths:
@@ -146,9 +146,9 @@ rosbag2_bagfile_information:
   files:
     - path: bag_0.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797447775634462253
+        nanoseconds_since_epoch: 1797448266999066903
       duration:
-        nanoseconds: 14470086783
-      message_count: 8270
+        nanoseconds: 9565870510
+      message_count: 8269
   custom_data: ~
   ros_distro: jazzy
