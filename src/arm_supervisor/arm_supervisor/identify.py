@@ -20,8 +20,10 @@
    when the gravity offset is on; on the table2 plant, whose models are deviations from the release
    angle, from the first sample), estimates the input
    operating point (u0) of every joint and, for the joints that needed a gravity-holding offset,
-   the state-dependent input offset u_g(q) (``dbm_identify --gravity``; ``--gravity-model off``
-   fits linear models with a constant u0 only). The sanity checks of ``dbm_identify`` (poles
+   the state-dependent input offset u_g(q) with the pole fixed at 1 (``dbm_identify --gravity
+   --integrator``; with the gravity offset on, the experiment starts with a trim phase of
+   :data:`TRIM_SAMPLES` that measures the holding input on the arm, left out of the fit;
+   ``--gravity-model off`` fits linear models with a constant u0 only). The sanity checks of ``dbm_identify`` (poles
    outside the unit circle; step-test speed against eq. 19, > 30 % off) are printed as
    ``identify: warning: ...``, and recorded in ``identify.json`` (``warnings``) and the report.
    ``OUT/identify.json`` records what ran (configuration, experiment summary, stamps, files).
