@@ -23,8 +23,8 @@
    the state-dependent input offset u_g(q) with the pole fixed at 1 (``dbm_identify --gravity
    --integrator``; with the gravity offset on, the experiment starts with a trim phase of
    :data:`TRIM_SAMPLES` that measures the holding input on the arm, left out of the fit;
-   ``--gravity-model off`` fits linear models with a constant u0 only). The sanity checks of ``dbm_identify`` (poles
-   outside the unit circle; step-test speed against eq. 19, > 30 % off) are printed as
+   ``--gravity-model off`` fits linear models with a constant u0 only). The sanity checks of
+   ``dbm_identify`` (poles outside the unit circle; step-test speed against eq. 19, > 30 % off) are printed as
    ``identify: warning: ...``, and recorded in ``identify.json`` (``warnings``) and the report.
    ``OUT/identify.json`` records what ran (configuration, experiment summary, stamps, files).
 
