@@ -147,3 +147,35 @@ def test_cli_no_admissible_structure_is_a_clear_error_naming_the_joint(tmp_path,
     assert rc == 2 and not out.exists()
     err = capsys.readouterr().err
     assert "error: joint 'wrist': no admissible structure" in err and "Traceback" not in err
+
+
+def test_cli_integrator_round_trip_and_usage_errors(tmp_path, capsys) -> None:
+    from arm_dbm_model.models_io import load_models
+
+    u, y = record(6, 50.0)
+    csv = tmp_path / "d.csv"
+    np.savetxt(csv, np.c_[u, y], delimiter=",", header="u_elbow,y_elbow", comments="")
+    for extra in ([], ["--structure", "2", "1", "1"]):
+        out = tmp_path / "m.yaml"
+        rc = dbm_identify([str(csv), "--out", str(out), "--gravity", "elbow", "--integrator", "elbow",
+                           "--no-speed-check", *extra])
+        assert rc == 0
+        jm = load_models(out).joints["elbow"]
+        st = jm.linear_stats
+        assert jm.linear.structure == TRUE.structure and st["integrator"] is True
+        assert 1.0 + sum(jm.linear.a) == pytest.approx(0.0, abs=1e-12)
+        np.testing.assert_allclose(jm.linear.theta, TRUE.theta, rtol=0.03)
+        assert st["rt2"] > 0.999 and 0.0 < st["rt2_velocity"] < st["rt2"]
+        op = load_models(out).operating_input("elbow")
+        assert op is not None
+        band = np.linspace(np.min(y), np.max(y), 9)
+        pred = [op.hold(float(b), {"elbow": float(b)}) for b in band]
+        np.testing.assert_allclose(pred, u_op(band), atol=0.5)
+    capsys.readouterr()
+    assert dbm_identify([str(csv), "--out", str(tmp_path / "x.yaml"), "--integrator", "elbow", "--absolute"]) == 2
+    assert "--integrator needs the deviation form" in capsys.readouterr().err
+    assert dbm_identify([str(csv), "--out", str(tmp_path / "x.yaml"), "--integrator", "wrist"]) == 2
+    assert "--integrator: joints ['wrist'] are not in the data" in capsys.readouterr().err
+    assert dbm_identify([str(csv), "--out", str(tmp_path / "x.yaml"), "--integrator", "elbow",
+                         "--structure", "0", "1", "1"]) == 2
+    assert "--integrator needs n >= 1" in capsys.readouterr().err
