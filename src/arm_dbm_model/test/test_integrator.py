@@ -172,7 +172,8 @@ def test_cli_integrator_round_trip_and_usage_errors(tmp_path, capsys) -> None:
         pred = [op.hold(float(b), {"elbow": float(b)}) for b in band]
         np.testing.assert_allclose(pred, u_op(band), atol=0.5)
     capsys.readouterr()
-    assert dbm_identify([str(csv), "--out", str(tmp_path / "x.yaml"), "--integrator", "elbow", "--absolute"]) == 2
+    bad = tmp_path / "x.yaml"
+    assert dbm_identify([str(csv), "--out", str(bad), "--integrator", "elbow", "--absolute"]) == 2
     assert "--integrator needs the deviation form" in capsys.readouterr().err
     assert dbm_identify([str(csv), "--out", str(tmp_path / "x.yaml"), "--integrator", "wrist"]) == 2
     assert "--integrator: joints ['wrist'] are not in the data" in capsys.readouterr().err
