@@ -24,7 +24,7 @@ def _specs(argv: list[str], tmp_path: Path) -> tuple[dict[str, list[str]], dict[
 
 
 def _params(argv: list[str]) -> dict[str, Any]:
-    """The parameters the graph generated for a node (its last --params-file)."""
+    """Return the parameters the graph generated for a node (its last --params-file)."""
     files = [argv[i + 1] for i, a in enumerate(argv) if a == "--params-file"]
     doc = yaml.safe_load(Path(files[-1]).read_text(encoding="utf-8"))
     return dict(next(iter(doc.values()))["ros__parameters"])
