@@ -17,6 +17,7 @@ truncated copy is readable (with fewer messages, none invented).
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -78,7 +79,12 @@ def _command(tool: str, bag: Path, out: Path) -> list[str]:
         return [exe("arm_supervisor", "bag"), "play", str(bag), "--rate", "20"]
     if tool == "compare":
         return [exe("arm_supervisor", "compare"), str(bag), "--out", str(out)]
-    return [exe("arm_dbm_model", "dbm_identify"), str(bag), "--out", str(out)]
+    # the options `identify` fitted the shipped run with (identify.json): motor coordinates, the
+    # trim phase skipped, the gravity term and the pole fixed at 1 on the gravity-loaded joints
+    info = json.loads((IDENT_BAG.parent / "identify.json").read_text(encoding="utf-8"))
+    joints = ",".join(info["gravity_joints"])
+    return [exe("arm_dbm_model", "dbm_identify"), str(bag), "--out", str(out), "--coordinates", "motor",
+            "--skip", str(int(info["fit_start"])), "--gravity", joints, "--integrator", joints]
 
 
 @pytest.fixture(scope="module")

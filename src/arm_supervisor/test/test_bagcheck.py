@@ -76,12 +76,13 @@ def test_a_chunk_lost_inside_the_writer_is_found_by_reading_the_bag_back(tmp_pat
     w.add_topic("/joint_states", SAMPLES["/joint_states"][0])
     _write(w, "/joint_states", range(100))
     tracer, state = interrupt_inside_chunk_flush(1)
+    previous = sys.gettrace()  # coverage's tracer: put it back afterwards
     sys.settrace(tracer)
     try:
         with pytest.raises(KeyboardInterrupt):
             w.flush()  # the periodic flush the recorder's timer does
     finally:
-        sys.settrace(None)
+        sys.settrace(previous)
     assert state["fired"]
     _write(w, "/joint_states", range(100, 150))
     w.close()  # closes without complaint: summary and metadata.yaml count 150

@@ -327,12 +327,13 @@ def test_a_bag_that_lost_a_chunk_fails_the_recorder(tmp_path: Path, rclpy_contex
         for k in range(80):
             rec.writer.write("/joint_states", 10**18 + k * 40_000_000, serialize_message(_joint_state(k)))
         tracer, state = interrupt_inside_chunk_flush(1)
+        previous = sys.gettrace()  # coverage's tracer: put it back afterwards
         sys.settrace(tracer)
         try:
             with pytest.raises(KeyboardInterrupt):
                 rec.writer.flush()
         finally:
-            sys.settrace(None)
+            sys.settrace(previous)
         assert state["fired"]
         for k in range(80, 100):
             rec.writer.write("/joint_states", 10**18 + k * 40_000_000, serialize_message(_joint_state(k)))
