@@ -252,6 +252,26 @@ def default_models_file(run: Run) -> Path:
     return physics_models_file()
 
 
+def run_rig(run: Run, warnings: list[str]) -> dict[str, Any] | None:
+    """Return the simulated rig the run's bridge ran (``rig.yaml`` beside the bag), None if none.
+
+    The plant of a physics-sim run is a rig that differs from the nominal arm the FEM uses
+    (arm_daq_bridge.rig); the report names it with its seed and deviations. An unreadable rig
+    file is a warning, not a failure of the comparison.
+    """
+    from arm_daq_bridge.rig import RigError, load_run_rig
+
+    try:
+        data = load_run_rig(Path(run.path))
+    except RigError as exc:
+        warnings.append(f"the run's rig.yaml could not be read: {exc}")
+        return None
+    if data is None:
+        return None
+    keep = ("name", "seed", "spec", "spec_digest", "deviations")
+    return {k: data[k] for k in keep if k in data}
+
+
 def run_folder_file(run: Run, name: str) -> dict[str, Any]:
     """Return the JSON file ``name`` of the run folder (``<run>/bag`` -> ``<run>/name``), {} if absent.
 
@@ -558,6 +578,7 @@ def compare(run: Run, arm: ArmParams, pred: Predictions | None = None,
         d = d[np.isfinite(d)]
         cmd_diff[name] = float(np.max(np.abs(d))) if d.size else None
     t0 = int(run.stamp_ns[move.start])
+    rig = run_rig(run, warnings)
     return {
         "format": FORMAT,
         "bag": run_label(run.path),
@@ -574,6 +595,7 @@ def compare(run: Run, arm: ArmParams, pred: Predictions | None = None,
         "bridge": {k: v for k, v in run.status.items()
                    if k in ("torque_constant", "supply_voltage", "limit_clamps", "watchdog_misses",
                             "bad_commands", "overruns", "state", "reason")},
+        "rig": rig,
         "arm": {"file": display_path(arm.source), "torque_constant": arm.torque_constant,
                 "supply_voltage": arm.supply_voltage, "payload_mass": arm.payload_mass},
         "run": {

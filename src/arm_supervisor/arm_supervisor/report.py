@@ -209,6 +209,28 @@ def _verdict_text(block: dict[str, Any], key: str, verdict_key: str) -> str:
     return "; ".join(parts)
 
 
+def rig_text(rig: Any) -> str:
+    """One line on the run's simulated rig: name, seed and its largest deviations from the nominal arm."""
+    if not rig:
+        return "none recorded (a hardware run, the table2 plant, or a run from before rigs existed)"
+    dev = rig.get("deviations") or {}
+
+    def row(key: str, fmt: str) -> str:
+        vals = [dev.get(f"{key}.{j}") for j in JOINT_NAMES]
+        return " / ".join(format(v, fmt) if isinstance(v, (int, float)) else "—" for v in vals)
+
+    parts = [f"`{rig.get('name')}`, seed {rig.get('seed')} ({rig.get('spec', '')})"]
+    if dev:
+        parts.append(f"link mass × {row('links.mass_factor', '.3f')}")
+        if isinstance(dev.get("payload.mass"), (int, float)):
+            parts.append(f"payload {dev['payload.mass']:.3f} kg")
+        parts.append(f"Coulomb friction {row('transmission.coulomb', '.2f')} N m")
+        parts.append(f"backlash {row('transmission.backlash_deg', '.2f')} deg")
+    parts.append("every value in metrics.json `rig.deviations` and in rig.yaml beside the bag; "
+                 "the FEM uses the nominal arm file")
+    return "; ".join(parts)
+
+
 def answer(metrics: dict[str, Any]) -> str:
     """One paragraph answering the paper's question from the move-window metrics.
 
@@ -272,6 +294,7 @@ def write_markdown(metrics: dict[str, Any], out: Path) -> Path:
               f"* DBM along the measured path: {along.get('dbm', 'not computed')}",
               f"* FEM plan-based feedforward: {metrics['sources'].get('fem')}",
               f"* DBM plan-based feedforward: {metrics['sources'].get('dbm')}",
+              f"* simulated rig: {rig_text(metrics.get('rig'))}",
               f"* arm file: {metrics['arm']['file']}, K_m {metrics['arm']['torque_constant']}, "
               f"V_s {metrics['arm']['supply_voltage']} V, payload {metrics['arm']['payload_mass']} kg",
               f"* applied input: {metrics['applied_u_convention']}",

@@ -359,3 +359,39 @@ def test_without_a_measured_path_the_report_says_so_at_the_top(tmp_path: Path,
     assert compare_cli.main([str(good), "--out", str(tmp_path / "r2"), "--recompute", "--models", str(models),
                              "--dbm-model", "sdp"]) == 2
     assert "has no sdp model" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- the run's rig
+
+def test_the_report_names_the_runs_rig_and_its_deviations(
+        fem_run: tuple[Path, dict[str, np.ndarray]], tmp_path: Path) -> None:
+    """A run folder with rig.yaml (what graph writes): metrics.json and report.md carry that rig."""
+    import shutil
+
+    from arm_daq_bridge.rig import load_rig
+
+    bag, _ = fem_run
+    run = tmp_path / "run"
+    shutil.copytree(bag, run / "bag")
+    rig = load_rig("default", 3, load_arm())
+    (run / "rig.yaml").write_text(rig.to_yaml())
+    out = tmp_path / "report"
+    assert compare_cli.main([str(run / "bag"), "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    truth = rig.to_dict()
+    assert m["rig"]["name"] == "default" and m["rig"]["seed"] == 3
+    assert m["rig"]["deviations"] == pytest.approx(truth["deviations"])
+    md = (out / "report.md").read_text()
+    mass = " / ".join(f"{truth['deviations'][f'links.mass_factor.{j}']:.3f}" for j in JOINT_NAMES)
+    assert "* simulated rig: `default`, seed 3" in md and f"link mass × {mass}" in md
+    # without rig.yaml: said so, not invented
+    out2 = tmp_path / "report2"
+    assert compare_cli.main([str(bag), "--out", str(out2)]) == 0
+    assert json.loads((out2 / "metrics.json").read_text())["rig"] is None
+    assert "* simulated rig: none recorded" in (out2 / "report.md").read_text()
+    # an unreadable rig.yaml is a warning, the comparison is still written
+    (run / "rig.yaml").write_text("format: something-else\n")
+    out3 = tmp_path / "report3"
+    assert compare_cli.main([str(run / "bag"), "--out", str(out3)]) == 0
+    m3 = json.loads((out3 / "metrics.json").read_text())
+    assert m3["rig"] is None and any("rig.yaml could not be read" in w for w in m3["run"]["warnings"])
