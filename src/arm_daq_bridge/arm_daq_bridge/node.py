@@ -449,6 +449,7 @@ def main(args: list[str] | None = None) -> int:
         previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     status = 0
+    executors: list[SingleThreadedExecutor] = []
     try:
         try:
             with rc.parameter_errors("daq_bridge"):
@@ -469,6 +470,7 @@ def main(args: list[str] | None = None) -> int:
             status = EXIT_BAD_PARAMS
             return status
         executor = SingleThreadedExecutor()
+        executors.append(executor)
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok() and node.thread.is_alive():
             executor.spin_once(timeout_sec=0.1)
@@ -477,6 +479,8 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        for ex in executors:  # before the context goes: its __del__ would then raise at exit
+            ex.shutdown(timeout_sec=0)
         if node is not None:
             node.shutdown(received[0] if received else "shutdown")
             if node.open_error:
