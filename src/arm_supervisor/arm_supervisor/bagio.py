@@ -727,6 +727,17 @@ class _Buf:
             out[k] = v
         return out
 
+    def id_map(self) -> dict[int, int]:
+        """A length-prefixed map<uint16, uint64> (channel id -> offset or count) of an MCAP record."""
+        n = self.u32()
+        end = self.p + n
+        self.need(n)
+        out: dict[int, int] = {}
+        while self.p < end:
+            cid = self.u16()
+            out[cid] = self.u64()
+        return out
+
 
 def _decompress(kind: str, data: bytes, size: int) -> bytes:
     if kind == "":
@@ -908,13 +919,7 @@ def _read_summary(res: ScanResult, blob: bytes) -> _Summary | None:
             rb = _Buf(body)
             if op == OP_CHUNK_INDEX:
                 t0, t1, off, clen = rb.u64(), rb.u64(), rb.u64(), rb.u64()
-                mlen = rb.u32()
-                mend = rb.p + mlen
-                rb.need(mlen)
-                idx: dict[int, int] = {}
-                while rb.p < mend:
-                    cid = rb.u16()
-                    idx[cid] = rb.u64()
+                idx = rb.id_map()
                 rb.u64()  # message_index_length
                 comp = rb.string()
                 s.chunk_indexes.append((off, clen, t0, t1, comp, idx))
@@ -927,14 +932,7 @@ def _read_summary(res: ScanResult, blob: bytes) -> _Summary | None:
                 chunk_count = rb.u32()
                 rb.u64()
                 rb.u64()
-                mlen = rb.u32()
-                mend = rb.p + mlen
-                rb.need(mlen)
-                per: dict[int, int] = {}
-                while rb.p < mend:
-                    cid = rb.u16()
-                    per[cid] = rb.u64()
-                s.statistics = (count, chunk_count, per)
+                s.statistics = (count, chunk_count, rb.id_map())
             elif op == OP_METADATA_INDEX:
                 s.metadata_offsets.append(rb.u64())
             elif op in (OP_SCHEMA, OP_CHANNEL):
