@@ -728,7 +728,7 @@ class _Buf:
         return out
 
     def id_map(self) -> dict[int, int]:
-        """A length-prefixed map<uint16, uint64> (channel id -> offset or count) of an MCAP record."""
+        """Read a length-prefixed map<uint16, uint64> (channel id -> offset or count) of an MCAP record."""
         n = self.u32()
         end = self.p + n
         self.need(n)
