@@ -1,28 +1,27 @@
 """The ROS-free per-sample cycle of the DAQ bridge.
 
-Each sample k (stamp t_k), in this order (docs/DESIGN.md section 2 / ros2_control read-update-write):
+Each sample k (stamp t_k), in this order (docs/DESIGN.md section 7; ros2_control's read-update-write):
 
 1. :meth:`Bridge.sense`: read the backend -> validate (rails, finiteness) and calibrate ->
    the state to publish (theta, velocity estimate, effort = u applied during [t_{k-1}, t_k)).
-2. commands arrive through :meth:`Bridge.submit` (bad ones latch the e-stop).
-3. :meth:`Bridge.actuate`: watchdog and soft limits -> write the outputs for [t_k, t_{k+1}).
+2. :meth:`Bridge.actuate`: the controller (:mod:`arm_daq_bridge.control`: servo, open loop or
+   direct input) takes sample k's values from the stream buffers, then the watchdog and the soft
+   limits, then the write of the outputs for [t_k, t_{k+1}).
 
-Lockstep: :meth:`Bridge.command_for` tells the node whether the command stamped t_k is in.
-Real time: the newest valid command not older than the last applied one is used.
+Stream samples (reference, feedforward, command) arrive ahead of their sample through
+:meth:`Bridge.submit_stream` (:meth:`Bridge.submit` for ``/arm/command``); a malformed or
+non-finite one of a stream in use latches the e-stop (so does a reference outside the joint limits
+or an input outside +-100). Sample k takes the stream sample stamped s with
 
-Which commands may be applied at sample k (stamp t_k): a command stamped s with
+    t_k - command_max_age  <=  s  <  t_k + T/2
 
-* ``s <= t_k`` (none from the future),
-* ``s > `` the stamp of the last applied command (none applied twice, none older),
-* ``s >= t_k - command_max_age`` (default one sample period: the command of this sample or of
-  the previous one; a command older than its sample's window is never applied),
-* ``s >= `` the *floor*: the stamp of the sample at which the bridge last changed state
-  (activation, deactivation, e-stop, reset, watchdog trip). A command stamped before the bridge
-  was (re)activated or re-armed, e.g. one replayed from an old bag or one delayed past a watchdog
-  trip, cannot drive the arm.
-
-Others are ignored and counted (``ignored_commands``; the old ones also in ``stale_commands``).
-The lockstep handshake's command is stamped exactly t_k, so it always qualifies.
+(default ``command_max_age`` T/2: exactly this sample's), and never one stamped before the *floor*:
+the sample at which the bridge last changed state (activation, deactivation, e-stop, reset,
+watchdog trip). Every state change also empties the buffers, so a sample sent before the bridge was
+(re)activated or re-armed, e.g. one replayed from an old bag or one delayed past a watchdog trip,
+cannot drive the arm. A sample that lacks its values holds the last ones for at most
+``watchdog_samples`` samples, then the outputs go neutral and the state is ``watchdog``.
+Refused samples are counted (``ignored_commands``; the stale ones also in ``stale_commands``).
 """
 
 from __future__ import annotations
@@ -38,7 +37,8 @@ from arm_description.params import ArmParams
 
 from .backend import Backend, BackendError
 from .calibration import Calibration
-from .safety import Command, CommandError, Safety, SafetyConfig, State, limit_clamp, validate_command
+from .control import ControlConfig, Controller
+from .safety import CommandError, Safety, SafetyConfig, State, limit_clamp, validate_command
 
 
 @dataclass
@@ -62,6 +62,8 @@ class Counters:
     ignored_commands: int = 0
     stale_commands: int = 0  # ignored because older than the window or than the floor
     watchdog_misses: int = 0
+    waiting_samples: int = 0  # active, before the first stream sample (neutral output)
+    late_samples: int = 0  # stream samples that arrived after their sample's window
     limit_clamps: int = 0
     io_errors: int = 0
     last_limits: list[str] = field(default_factory=list)
@@ -71,11 +73,14 @@ class Bridge:
     """Backend + calibration + safety: one sample at a time."""
 
     def __init__(self, backend: Backend, calibration: Calibration, arm: ArmParams,
-                 safety: SafetyConfig | None = None, command_max_age: float | None = None) -> None:
+                 safety: SafetyConfig | None = None, command_max_age: float | None = None,
+                 control: ControlConfig | None = None, start_timeout: float = 1.0) -> None:
         """Wire the parts; call :meth:`open` next.
 
-        ``command_max_age`` (s, default one sample period): a command stamped more than this before
-        the current sample is ignored.
+        ``command_max_age`` (s, default half a sample period): a stream sample stamped more than this
+        before the current sample is never applied. ``control`` (default: direct input, the
+        ``/arm/command`` stream) chooses what is applied while active (:mod:`arm_daq_bridge.control`).
+        ``start_timeout`` (s): active this long without any stream sample -> ``watchdog``.
         """
         self.backend = backend
         self.cal = calibration
@@ -86,13 +91,15 @@ class Bridge:
         self.upper = np.array([lim.upper for lim in arm.limits])
         self.counters = Counters()
         self.applied = np.zeros(4)  # u during the current interval
-        self.pending: Command | None = None
-        self._held = np.zeros(4)  # the last applied command, held for one missed sample
-        self.last_applied_stamp = -1
-        age = self.dt if command_max_age is None else float(command_max_age)
+        self.controller = Controller(control or ControlConfig(control="direct"), self.dt)
+        self.half_ns = round(self.dt * 1e9) // 2
+        age = self.dt / 2 if command_max_age is None else float(command_max_age)
         if not (math.isfinite(age) and age >= 0.0):
             raise ValueError(f"command_max_age: must be a finite number >= 0 s, got {command_max_age!r}")
         self.max_age_ns = round(age * 1e9)
+        self.reference_applied: tuple[float, ...] | None = None
+        self.start_samples = max(1, round(float(start_timeout) / self.dt))
+        self.waited = 0  # consecutive waiting samples since the last state change
         self.floor_ns = -1  # commands stamped before this are ignored (moved on every state change)
         self._transitions = 0
         self.prev_position: np.ndarray | None = None
@@ -129,8 +136,6 @@ class Bridge:
             return False, "backend not open"
         if self.fault:
             return False, f"fault present: {self.fault}"
-        self.pending = None
-        self._held = np.zeros(4)
         result = self.safety.activate()
         self._sync_floor()
         return result
@@ -160,13 +165,20 @@ class Bridge:
         if self.safety.transitions != self._transitions:
             self._transitions = self.safety.transitions
             self.floor_ns = max(self.floor_ns, self.stamp_ns)
-            if self.pending is not None and self.pending.stamp_ns < self.floor_ns:
-                self.pending = None
+            self.waited = 0
+            self.controller.reset()  # buffered samples from before the change never apply
 
-    def _too_old(self, stamp_ns: int) -> bool:
-        """Return True if a command stamped ``stamp_ns`` may not be applied at the current sample."""
-        return (stamp_ns <= self.last_applied_stamp or stamp_ns < self.floor_ns
-                or stamp_ns < self.stamp_ns - self.max_age_ns)
+    def configure(self, control: ControlConfig) -> tuple[bool, str]:
+        """Choose what is applied while active (servo, open loop, direct; gains): only while inactive."""
+        if self.safety.state in (State.ACTIVE, State.WATCHDOG):
+            return False, f"the bridge is {self.safety.state.value}: deactivate it first"
+        self.controller.configure(control)
+        return True, f"control {control.control}, feedforward {control.feedforward}"
+
+    def window(self, stamp_ns: int | None = None) -> tuple[int, int]:
+        """Return the stamps [lo, hi) a stream sample may carry to apply at the sample ``stamp_ns``."""
+        t = self.stamp_ns if stamp_ns is None else int(stamp_ns)
+        return t - self.max_age_ns, t + self.half_ns
 
     @property
     def state(self) -> State:
@@ -211,58 +223,98 @@ class Bridge:
         self.last = sample
         return sample
 
+    def _bad(self, what: str, exc: Exception) -> bool:
+        self.counters.bad_commands += 1
+        self.safety.estop(f"bad {what}: {exc}")
+        self._neutral()
+        self._sync_floor()
+        return False
+
     def submit(self, names: Sequence[str], effort: Sequence[float], stamp_ns: int) -> bool:
-        """Take a command message; return True if accepted. A bad command latches the e-stop."""
+        """Take an ``/arm/command`` message; return True if buffered. A bad command latches the e-stop."""
         try:
             cmd = validate_command(names, effort, stamp_ns)
         except CommandError as exc:
-            self.counters.bad_commands += 1
-            self.safety.estop(f"bad command: {exc}")
-            self._neutral()
-            self._sync_floor()
-            return False
+            return self._bad("command", exc)
         self.safety.note_command(cmd)
-        if cmd.stamp_ns > self.stamp_ns:
-            self.counters.ignored_commands += 1  # from the future
+        return self._put("command", cmd.stamp_ns, tuple(float(v) for v in cmd.u))
+
+    def submit_stream(self, stream: str, values: Sequence[float], stamp_ns: int) -> bool:
+        """Buffer a reference (rad, joint order) or a feedforward (u) sample; True if kept.
+
+        Samples of a stream the controller does not use are ignored (False). Non-finite values,
+        a reference outside the joint limits or a feedforward outside +-100 latch the e-stop.
+        """
+        if not self.controller.uses(stream):
             return False
-        if self._too_old(cmd.stamp_ns):
+        v = np.asarray(values, dtype=float)
+        try:
+            if v.shape != (4,) or not np.all(np.isfinite(v)):
+                raise CommandError(f"expected 4 finite values, got {v.tolist()}")
+            if stream == "reference":
+                out = [f"{JOINT_NAMES[i]} {math.degrees(v[i]):.2f} deg" for i in range(4)
+                       if not self.lower[i] <= v[i] <= self.upper[i]]
+                if out:
+                    raise CommandError(f"outside the joint limits: {', '.join(out)}")
+            elif np.any(np.abs(v) > 100.0):
+                raise CommandError(f"outside [-100, 100]: {v.tolist()}")
+        except CommandError as exc:
+            return self._bad(stream, exc)
+        return self._put(stream, int(stamp_ns), tuple(float(x) for x in v))
+
+    def _put(self, stream: str, stamp_ns: int, values: tuple[float, ...]) -> bool:
+        if not self.controller.uses(stream):
+            return False
+        why = self.controller.streams[stream].put(stamp_ns, values, self.window()[0], self.floor_ns)
+        if why:
             self.counters.ignored_commands += 1
-            self.counters.stale_commands += 1
+            if why == "stale":
+                self.counters.stale_commands += 1
+            elif why == "late":
+                self.counters.late_samples += 1
             return False
         self.counters.commands += 1
-        if self.pending is None or cmd.stamp_ns >= self.pending.stamp_ns:
-            self.pending = cmd
         return True
 
-    def command_for(self, stamp_ns: int) -> bool:
-        """Return True if the command stamped exactly ``stamp_ns`` is pending (lockstep handshake)."""
-        return self.pending is not None and self.pending.stamp_ns == stamp_ns
+    def ready(self) -> bool:
+        """Lockstep: tell whether the current sample may be stepped at once (its values are in, or
+        the streams begin later)."""
+        lo, hi = self.window()
+        return self.controller.ready(lo, hi) or self.controller.begins_later(hi)
 
     def actuate(self, timeout: bool = False, overrun: bool = False) -> np.ndarray:
-        """Watchdog and limits, then write the outputs for the coming interval; return u."""
+        """Controller, watchdog and limits, then write the outputs for the coming interval; return u.
+
+        ``timeout`` (lockstep): the sample's values did not arrive within the wall-clock timeout:
+        neutral and ``watchdog`` at once.
+        """
         self.safety.overrun(overrun)
         u = np.zeros(4)
+        self.reference_applied = None
         if self.safety.state in (State.ACTIVE, State.WATCHDOG):
-            cmd = self.pending
-            self.pending = None
-            if cmd is not None and self._too_old(cmd.stamp_ns):
-                # submitted in time, but this sample came before it was applied (outside its window now)
-                self.counters.ignored_commands += 1
-                self.counters.stale_commands += 1
-                cmd = None
-            if cmd is not None and not timeout:
+            lo, hi = self.window()
+            before = sum(b.counts.late for b in self.controller.streams.values())
+            step = self.controller.step(lo, hi, self.last.position if self.last is not None else np.zeros(4))
+            self.counters.late_samples += sum(b.counts.late for b in self.controller.streams.values()) - before
+            if step.fresh and not timeout:
                 self.safety.fresh()
-                self.last_applied_stamp = cmd.stamp_ns
-                self._held = cmd.u
-                u = cmd.u.copy()
+                u = step.u.copy()
+                self.reference_applied = step.reference
+            elif step.waiting and not timeout and self.waited < self.start_samples:
+                self.counters.waiting_samples += 1  # neutral until the streams begin
+                self.waited += 1
             else:
                 self.counters.watchdog_misses += 1
-                if not self.safety.miss(immediate=timeout):
-                    u = self._held.copy()
+                why = (f"no {'/'.join(step.missing)} sample within {self.start_samples} samples of "
+                       "activation") if step.waiting else (
+                       f"lockstep timeout: no {'/'.join(step.missing)} for the sample" if timeout else
+                       f"no {'/'.join(step.missing)} for {self.safety.misses + 1} samples")
+                if not self.safety.miss(immediate=timeout or step.waiting, reason=why):
+                    u = step.u.copy()  # the last values held (at most watchdog_samples samples)
+                    self.reference_applied = step.reference
             if self.safety.state != State.ACTIVE:
                 u = np.zeros(4)
-        else:
-            self.pending = None
+                self._sync_floor()
         if np.any(u != 0.0) and self.last is not None:
             clamped, hits = limit_clamp(u, self.last.position, self.last.velocity, self.lower,
                                         self.upper, self.safety.cfg)

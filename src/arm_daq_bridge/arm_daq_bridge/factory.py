@@ -15,8 +15,11 @@ from arm_description.params import ArmParams, ParameterError, load_arm
 from .backend import Backend, BackendConfigError
 from .bridge import Bridge
 from .calibration import Calibration, load_calibration, parse_calibration
+from .control import ControlConfig
 from .rig import DEFAULT_RIG_SEED, Rig, RigError, load_rig
 from .safety import SafetyConfig
+from .servo import BOUNDS as SERVO_BOUNDS
+from .servo import DEFAULT_KI, DEFAULT_KP, ServoError, gains_from_parameters
 from .sim_physics import PhysicsConfig, PhysicsSim
 from .simcommon import PotModel
 
@@ -39,7 +42,8 @@ BOUNDS: dict[str, Bound] = {
     "lockstep_timeout": Bound(0.0, 10.0, "s", lo_open=True),
     "physics_dt": Bound(1e-5, 0.5, "s"),
     "command_max_age": Bound(0.0, MAX_REACTION_S, "s"),
-    "command_deadline": Bound(0.0, 1.0, "of the sample period", lo_open=True, hi_open=True),
+    "start_timeout": Bound(0.0, 10.0, "s", lo_open=True),
+    "kp": SERVO_BOUNDS["kp"], "ki": SERVO_BOUNDS["ki"],
     "discovery_wait": Bound(0.1, 10.0, "s"),
     "pot_noise_volts": Bound(0.0, 0.5, "V"),
 }
@@ -72,7 +76,13 @@ class Settings:
     limit_margin_deg: float = 2.0
     stop_time: tuple[float, ...] = SafetyConfig.stop_time
     lockstep_timeout: float = 1.0
-    command_max_age: float | None = None  # s; None: one sample period
+    command_max_age: float | None = None  # s; None: half a sample period (this sample's values only)
+    #: what is applied while active (arm_daq_bridge.control): servo | open_loop | direct
+    control: str = "direct"
+    feedforward: str = "none"  # none | fem | dbm (servo and open_loop)
+    kp: tuple[float, ...] = DEFAULT_KP
+    ki: tuple[float, ...] = DEFAULT_KI
+    start_timeout: float = 1.0  # s: active without any stream sample this long -> watchdog
     labjack_ip: str = ""
     nidaqmx_device: str = "Dev1"
     #: simulated rig of the physics plant: nominal | default | a rig spec file (arm_daq_bridge.rig)
@@ -118,8 +128,9 @@ def _bounded(key: str, value: Any) -> None:
 def check(s: Settings) -> None:
     """Validate the choices and bounds (raises BackendConfigError naming the key and the range)."""
     for key in ("rate", "limit_margin_deg", "stop_time", "watchdog_samples", "overrun_limit",
-                "lockstep_timeout", "physics_dt", "pot_noise_volts"):
+                "lockstep_timeout", "physics_dt", "pot_noise_volts", "start_timeout", "kp", "ki"):
         _bounded(key, getattr(s, key))
+    control_config(s)
     if s.command_max_age is not None:
         _bounded("command_max_age", s.command_max_age)
     period = 1.0 / s.rate
@@ -255,4 +266,14 @@ def make_bridge(s: Settings) -> Bridge:
     cal = make_calibration(s, pot)
     safety = SafetyConfig(watchdog_samples=int(s.watchdog_samples), overrun_limit=int(s.overrun_limit),
                           limit_margin=math.radians(s.limit_margin_deg), stop_time=tuple(s.stop_time))
-    return Bridge(backend, cal, arm, safety, command_max_age=s.command_max_age)
+    return Bridge(backend, cal, arm, safety, command_max_age=s.command_max_age, control=control_config(s),
+                  start_timeout=s.start_timeout)
+
+
+def control_config(s: Settings) -> ControlConfig:
+    """The controller's choice and gains of the settings (BackendConfigError naming the key)."""
+    try:
+        gains = gains_from_parameters({"kp": list(s.kp), "ki": list(s.ki)}, 4)
+        return ControlConfig(control=str(s.control), feedforward=str(s.feedforward), gains=gains)
+    except ServoError as exc:
+        raise BackendConfigError(str(exc)) from None

@@ -1,19 +1,25 @@
 """``daq_bridge``: the node that owns the arm (thin shell around :mod:`arm_daq_bridge.bridge`).
 
 Publishes /joint_states, /arm/status (diagnostic_msgs/DiagnosticArray) and, in lockstep, /clock;
-subscribes /arm/command; services /arm/activate, /arm/deactivate, /arm/estop, /arm/reset
-(std_srvs/Trigger). Parameters: see :class:`arm_daq_bridge.factory.Settings` and docs/DAQ.md.
+subscribes the streams /arm/reference, /arm/fem/feedforward, /arm/dbm/feedforward and /arm/command
+(samples stamped with the time at which they apply, sent ahead: docs/DESIGN.md section 7); services
+/arm/activate, /arm/deactivate, /arm/estop, /arm/reset (std_srvs/Trigger). Parameters: see
+:class:`arm_daq_bridge.factory.Settings` and docs/DAQ.md; ``control`` (servo | open_loop | direct),
+``feedforward`` (none | fem | dbm), ``kp``, ``ki`` may be set (``ros2 param set``) while inactive.
 
-Timing ``realtime``: a sample every 1/rate s of wall clock (absolute deadlines); after
-publishing sample k the bridge waits for the command stamped t_k until ``command_deadline``
-(fraction of the period), else applies the newest valid one (watchdog counting).
-Timing ``lockstep`` (simulated backend only): /clock = t_k, then /joint_states(t_k); while
-active it waits for the command stamped t_k (wall-clock ``lockstep_timeout``, a timeout is a
-watchdog: neutral, state watchdog) and then steps at once; inactive, it free-runs at wall pace.
+Each sample k: read, then the controller (:mod:`arm_daq_bridge.control`: the joint servo runs
+here, in the sample loop) takes sample k's values from the stream buffers, then the write; then
+/joint_states(t_k) is published. Nobody is waited for:
+timing ``realtime``: a sample every 1/rate s of wall clock (absolute deadlines); a sample whose
+values are not in by t_k holds the last ones (watchdog counting);
+timing ``lockstep`` (simulated backend only): /clock = t_k; while active, a sample is stepped as
+soon as its values are buffered (the plan is streamed ahead, so the simulation runs as fast as the
+plant allows); values missing for the wall-clock ``lockstep_timeout`` -> watchdog (neutral);
+inactive, it free-runs at wall pace.
 
 Parameters with a safety meaning are finite and bounded (:data:`arm_daq_bridge.factory.BOUNDS`:
 e.g. ``limit_margin_deg`` in [0, 20], ``rate`` in [2, 2000] Hz, ``watchdog_samples`` x period
-<= 0.5 s, ``command_deadline`` in (0, 1), ``command_max_age`` in [0, 0.5] s, default one period).
+<= 0.5 s, ``command_max_age`` in [0, 0.5] s, default half a period, ``kp``/``ki`` in [0, 1e5]).
 
 One bridge per graph: before it opens the backend or publishes anything, the node listens for
 ``discovery_wait`` s (default 3.5) on /joint_states and /arm/status; another bridge there makes it
@@ -42,21 +48,32 @@ from typing import Any
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from arm_description import interfaces as ifc
 from arm_description import ros_common as rc
+from arm_description.bounds import BoundError, check
+from arm_description.messages import MessageError, joint_vector
 from arm_description.ros_common import clock_qos, control_qos, joint_state, ns_to_time, time_to_ns
 
-from .backend import BackendError, BackendUnavailable
+from .backend import BackendConfigError, BackendError, BackendUnavailable
 from .bridge import Bridge
-from .factory import BOUNDS, Settings, make_bridge
+from .factory import BOUNDS, Settings, control_config, make_bridge
 from .safety import State
+
+#: the stream topics the bridge takes samples from, and the stream each feeds
+STREAM_TOPICS = {ifc.REFERENCE: "reference", ifc.FEM_FEEDFORWARD: "fem", ifc.DBM_FEEDFORWARD: "dbm",
+                 ifc.COMMAND: "command"}
+#: parameters that may change between runs (while inactive); every other one is fixed at start
+RUN_PARAMETERS = ("control", "feedforward", "kp", "ki")
 
 EXIT_LOOP_FAILED = 1
 EXIT_BAD_PARAMS = 2
@@ -123,12 +140,14 @@ class DaqBridgeNode(Node):
             limit_margin_deg=float(p("limit_margin_deg", d.limit_margin_deg)),
             stop_time=tuple(p("stop_time", list(d.stop_time))),
             lockstep_timeout=float(p("lockstep_timeout", d.lockstep_timeout)),
-            command_max_age=float(p("command_max_age", 1.0 / rate)),  # default: one sample period
+            command_max_age=float(p("command_max_age", 0.5 / rate)),  # default: half a sample period
+            control=str(p("control", d.control)), feedforward=str(p("feedforward", d.feedforward)),
+            kp=tuple(float(v) for v in p("kp", list(d.kp))), ki=tuple(float(v) for v in p("ki", list(d.ki))),
+            start_timeout=float(p("start_timeout", d.start_timeout)),
             labjack_ip=p("labjack_ip", ""), nidaqmx_device=p("nidaqmx_device", d.nidaqmx_device),
         )
         self.settings.rig = str(p("rig", d.rig))  # the simulated rig (arm_daq_bridge.rig)
         self.settings.rig_seed = int(p("rig_seed", d.rig_seed))
-        self.command_deadline = float(p("command_deadline", 0.5))
         self.discovery_wait = float(p("discovery_wait", DISCOVERY_WAIT))
         self.max_samples = int(p("max_samples", 0))
         self.status_every = int(p("status_every", 25))
@@ -148,7 +167,6 @@ class DaqBridgeNode(Node):
             self.get_logger().error(f"backend {self.settings.backend!r} unavailable, staying inactive: {exc}")
         self.lock = threading.RLock()
         self.cmd_event = threading.Event()
-        self.wait_stamp = -1
         self.periods: deque[float] = deque(maxlen=1000)
         self.io_times: deque[float] = deque(maxlen=1000)
         self.overruns = 0
@@ -158,6 +176,11 @@ class DaqBridgeNode(Node):
         self.pub_status = self.create_publisher(DiagnosticArray, ifc.STATUS, qos)
         self.pub_clock = self.create_publisher(Clock, ifc.CLOCK, clock_qos()) if self.lockstep else None
         self.create_subscription(JointState, ifc.COMMAND, self._on_command, qos)
+        self.create_subscription(JointTrajectory, ifc.REFERENCE, self._on_reference, qos)
+        self.create_subscription(JointState, ifc.FEM_FEEDFORWARD, self._on_feedforward("fem"), qos)
+        self.create_subscription(JointState, ifc.DBM_FEEDFORWARD, self._on_feedforward("dbm"), qos)
+        self.waiting_lockstep = False
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         for name, fn in ((ifc.SRV_ACTIVATE, self._activate),
                          (ifc.SRV_DEACTIVATE, self.bridge.deactivate),
                          (ifc.SRV_ESTOP, self.bridge.estop), (ifc.SRV_RESET, self.bridge.reset)):
@@ -256,22 +279,90 @@ class DaqBridgeNode(Node):
             return resp
         return handle
 
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """``control``, ``feedforward``, ``kp``, ``ki`` while inactive; every other parameter is fixed."""
+        fixed = [p.name for p in params if p.name not in RUN_PARAMETERS]
+        if fixed:
+            return SetParametersResult(successful=False, reason=(
+                f"{', '.join(fixed)}: fixed at start (restart the bridge); between runs only "
+                f"{', '.join(RUN_PARAMETERS)} may change"))
+        new = {p.name: p.value for p in params}
+        s = self.settings
+        try:
+            trial = Settings(control=str(new.get("control", s.control)),
+                             feedforward=str(new.get("feedforward", s.feedforward)),
+                             kp=tuple(float(v) for v in new.get("kp", s.kp)),
+                             ki=tuple(float(v) for v in new.get("ki", s.ki)))
+            for key in ("kp", "ki"):
+                for v in getattr(trial, key):
+                    check(key, v, BOUNDS[key])
+            cfg = control_config(trial)
+        except (BackendConfigError, BoundError, ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        with self.lock:
+            ok, msg = self.bridge.configure(cfg)
+            if ok:
+                for key in RUN_PARAMETERS:
+                    setattr(self.settings, key, getattr(trial, key))
+        if ok:
+            self.get_logger().info(f"now {msg}")
+        return SetParametersResult(successful=ok, reason="" if ok else msg)
+
+    def _wake(self) -> None:
+        """Wake a lockstep loop waiting for the current sample's values once they are in."""
+        if self.waiting_lockstep and (self.bridge.ready() or self.bridge.state != State.ACTIVE):
+            self.cmd_event.set()
+
     def _on_command(self, msg: JointState) -> None:
+        if not self.bridge.controller.uses("command"):
+            return
         stamp = time_to_ns(msg.header.stamp)
         with self.lock:
             self.bridge.submit(list(msg.name), list(msg.effort), stamp)
-            if self.bridge.command_for(self.wait_stamp) or self.bridge.state == State.ESTOP:
-                self.cmd_event.set()
+            self._wake()
+
+    def _on_reference(self, msg: JointTrajectory) -> None:
+        if not self.bridge.controller.uses("reference"):
+            return
+        stamp = time_to_ns(msg.header.stamp)
+        with self.lock:
+            try:
+                if len(msg.points) != 1:
+                    raise MessageError(f"{ifc.REFERENCE}: one point per sample, got {len(msg.points)}")
+                values = joint_vector(list(msg.joint_names), list(msg.points[0].positions), ifc.REFERENCE)
+            except MessageError as exc:
+                self.bridge._bad("reference", exc)
+            else:
+                self.bridge.submit_stream("reference", values, stamp)
+            self._wake()
+
+    def _on_feedforward(self, stream: str) -> Any:
+        topic = ifc.FEM_FEEDFORWARD if stream == "fem" else ifc.DBM_FEEDFORWARD
+
+        def cb(msg: JointState) -> None:
+            if not self.bridge.controller.uses(stream):
+                return
+            stamp = time_to_ns(msg.header.stamp)
+            with self.lock:
+                try:
+                    values = joint_vector(list(msg.name), list(msg.effort), topic)
+                except MessageError as exc:
+                    self.bridge._bad(stream, exc)
+                else:
+                    self.bridge.submit_stream(stream, values, stamp)
+                self._wake()
+        return cb
 
     # ------------------------------------------------------------------ loop
     def _stamp(self, k: int, t0_ns: int) -> int:
         return (LOCKSTEP_T0_NS if self.lockstep else t0_ns) + k * self.period_ns
 
     def _wait_for_graph(self, timeout: float = 30.0) -> None:
-        """start_active: wait for a /joint_states subscriber and an /arm/command publisher, activate."""
+        """start_active: wait for a /joint_states subscriber and a publisher of each stream used, activate."""
         end = time.monotonic() + timeout
+        topics = [t for t, stream in STREAM_TOPICS.items() if self.bridge.controller.uses(stream)]
         while self.running and time.monotonic() < end:
-            if self.count_subscribers(ifc.JOINT_STATES) > 0 and self.count_publishers(ifc.COMMAND) > 0:
+            if self.count_subscribers(ifc.JOINT_STATES) > 0 and all(self.count_publishers(t) for t in topics):
                 break
             time.sleep(0.02)
         if self.stopping.wait(0.2):  # let the matched endpoints finish their handshake
@@ -323,38 +414,41 @@ class DaqBridgeNode(Node):
                 self.bridge.deactivate()
 
     def _one_sample(self, stamp: int, overrun: bool) -> None:
+        """Read, control, write, then publish the sample (docs/DESIGN.md section 7)."""
         before = self.bridge.state
         t_io = time.perf_counter()
         with self.lock:
             self.cmd_event.clear()
-            self.wait_stamp = stamp
             sample = self.bridge.sense(stamp) if not self.open_error else None
+            self.waiting_lockstep = self.lockstep and self.bridge.state == State.ACTIVE
+            ready = self.bridge.ready()
         io = time.perf_counter() - t_io
+        timeout = False
+        if not self.open_error:
+            if self.waiting_lockstep and not ready:
+                # lockstep: step as soon as this sample's values are in (they are streamed ahead)
+                end = time.monotonic() + self.settings.lockstep_timeout
+                while True:
+                    left = end - time.monotonic()
+                    with self.lock:
+                        ready = self.bridge.ready() or self.bridge.state != State.ACTIVE
+                        if ready or left <= 0 or self.stopping.is_set():
+                            break
+                        self.cmd_event.clear()
+                    self.cmd_event.wait(left)
+                timeout = not ready
+            self.waiting_lockstep = False
+            t_io = time.perf_counter()
+            with self.lock:
+                if self.stopping.is_set():
+                    return  # shutdown requested: no further write (shutdown() sets the outputs neutral)
+                self.bridge.actuate(timeout=timeout and self.bridge.state == State.ACTIVE, overrun=overrun)
+            io += time.perf_counter() - t_io
         if self.pub_clock is not None:
             self.pub_clock.publish(Clock(clock=ns_to_time(stamp)))
         if sample is not None:
             self.pub_js.publish(joint_state(ifc.JOINT_NAMES, stamp, sample.position.tolist(),
                                             sample.velocity.tolist(), sample.effort.tolist()))
-        timeout = False
-        if not self.open_error:
-            state = self.bridge.state
-            if self.lockstep and state == State.ACTIVE:
-                got = self.cmd_event.wait(self.settings.lockstep_timeout)
-                with self.lock:
-                    timeout = not got and not self.bridge.command_for(stamp)
-            elif self.lockstep and state == State.WATCHDOG:
-                self.cmd_event.wait(self.period_ns / 1e9)
-            elif not self.lockstep and state in (State.ACTIVE, State.WATCHDOG):
-                self.cmd_event.wait(self.command_deadline * self.period_ns / 1e9)
-            t_io = time.perf_counter()
-            with self.lock:
-                if self.stopping.is_set():
-                    return  # shutdown requested: no further write (shutdown() sets the outputs neutral)
-                if self.bridge.state == State.ACTIVE and timeout:
-                    self.bridge.actuate(timeout=True, overrun=overrun)
-                else:
-                    self.bridge.actuate(overrun=overrun)
-            io += time.perf_counter() - t_io
         self.io_times.append(io * 1e3)
         changed = self.bridge.state != before
         if changed:
@@ -391,7 +485,12 @@ class DaqBridgeNode(Node):
             "overruns": str(self.overruns), "samples": str(c.samples), "commands": str(c.commands),
             "bad_commands": str(c.bad_commands), "ignored_commands": str(c.ignored_commands),
             "stale_commands": str(c.stale_commands),
-            "watchdog_misses": str(c.watchdog_misses), "limit_clamps": str(c.limit_clamps),
+            "watchdog_misses": str(c.watchdog_misses), "late_samples": str(c.late_samples),
+            "waiting_samples": str(c.waiting_samples),
+            "control": b.controller.config.control, "feedforward": b.controller.config.feedforward,
+            "buffered": ",".join(f"{n}:{len(buf)}" for n, buf in b.controller.streams.items()
+                                 if b.controller.uses(n)),
+            "limit_clamps": str(c.limit_clamps),
             "io_errors": str(c.io_errors), "limits": ",".join(c.last_limits), "error": self.open_error,
         }
         values.update(self.rig_status)
@@ -431,6 +530,7 @@ class DaqBridgeNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``daq_bridge``."""
+    sys.setswitchinterval(0.0005)  # the sample loop thread waits at most this long for the GIL
     # The node handles SIGINT/SIGTERM itself: rclpy's handlers would shut the context down under
     # the running sample loop (publish -> RCLError "context is invalid" -> a spurious e-stop).
     try:

@@ -207,14 +207,14 @@ class Safety:
         if self.state == State.WATCHDOG:
             self._go(State.ACTIVE, "fresh command")
 
-    def miss(self, immediate: bool = False) -> bool:
+    def miss(self, immediate: bool = False, reason: str = "") -> bool:
         """No fresh command this sample; return True if outputs must go neutral."""
         if self.state not in (State.ACTIVE, State.WATCHDOG):
             return True
         self.misses += 1
         if immediate or self.misses >= self.cfg.watchdog_samples:
-            self._go(State.WATCHDOG, "lockstep command timeout" if immediate
-                     else f"no valid command for {self.misses} samples")
+            self._go(State.WATCHDOG, reason or ("lockstep timeout: no values for the sample" if immediate
+                                                else f"no valid values for {self.misses} samples"))
             return True
         return False
 

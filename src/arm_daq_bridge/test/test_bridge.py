@@ -195,14 +195,19 @@ def test_repeated_overruns_latch_only_when_active() -> None:
     assert b.state == State.ESTOP and "overruns" in b.safety.reason
 
 
-def test_stale_and_future_commands_are_ignored() -> None:
+def test_stale_commands_are_ignored_and_future_ones_wait_for_their_sample() -> None:
     b = make()
     b.activate()
     run(b, 5, [10, 0, 0, 0])
     b.sense(6 * T)
     assert not b.submit(NAMES, [20, 0, 0, 0], 5 * T)  # already applied stamp
-    assert not b.submit(NAMES, [20, 0, 0, 0], 7 * T)  # from the future
-    assert b.counters.ignored_commands == 2
+    assert b.submit(NAMES, [30, 0, 0, 0], 7 * T)  # streamed ahead: buffered
+    assert b.counters.ignored_commands == 1
+    b.actuate()  # sample 6 has no command: the last one (10) is held, one miss
+    assert b.applied[0] == 10 and b.counters.watchdog_misses == 1
+    b.sense(7 * T)
+    b.actuate()
+    assert b.applied[0] == 30 and b.state == State.ACTIVE
 
 
 def test_soft_limit_full_speed_slew_stops_inside_the_limit() -> None:
@@ -268,9 +273,9 @@ def test_replayed_old_commands_never_apply_to_a_freshly_activated_bridge() -> No
     assert np.allclose(b.backend.theta(), start, atol=1e-3)  # type: ignore[attr-defined]
 
 
-@pytest.mark.parametrize("max_age,accepted", [(None, [0, 1]), (0.0, [0]), (0.12, [0, 1, 2, 3])])
+@pytest.mark.parametrize("max_age,accepted", [(None, [0]), (0.0, [0]), (0.04, [0, 1]), (0.12, [0, 1, 2, 3])])
 def test_command_max_age_is_the_window(max_age: float | None, accepted: list[int]) -> None:
-    """A command stamped ``lag`` samples before t_k applies iff lag T <= command_max_age (default T)."""
+    """A command stamped ``lag`` samples before t_k applies iff lag T <= command_max_age (default T/2)."""
     for lag in range(5):
         b = make(command_max_age=max_age)
         b.sense(0)
@@ -281,7 +286,7 @@ def test_command_max_age_is_the_window(max_age: float | None, accepted: list[int
         b.actuate()
         assert ok == (lag in accepted), (max_age, lag)
         assert (b.applied[0] == 10) == (lag in accepted)
-        assert b.counters.stale_commands == (0 if lag in accepted else 1)
+        assert b.counters.ignored_commands == (0 if lag in accepted else 1)
 
 
 def test_activation_moves_the_floor_to_the_current_sample() -> None:
@@ -307,7 +312,8 @@ def test_lockstep_command_of_the_activation_sample_still_applies() -> None:
     b = make(timing="lockstep")
     b.sense(5 * T)
     assert b.activate()[0]
-    assert b.submit(NAMES, [15, 0, 0, 0], 5 * T) and b.command_for(5 * T)
+    assert not b.ready()  # lockstep: the bridge would wait for this sample's command
+    assert b.submit(NAMES, [15, 0, 0, 0], 5 * T) and b.ready()
     b.actuate()
     assert b.applied[0] == 15 and b.state == State.ACTIVE
 
@@ -373,7 +379,7 @@ def test_a_pending_command_that_aged_out_before_actuate_is_dropped() -> None:
     assert b.submit(NAMES, [20, 0, 0, 0], 3 * T)
     b.sense(4 * T)  # the loop moved on before actuating (a late sample)
     b.actuate()
-    assert not np.any(b.applied) and b.counters.stale_commands == 1
+    assert not np.any(b.applied) and b.counters.late_samples == 1
 
 
 def test_command_max_age_must_be_finite_and_bounded() -> None:

@@ -31,7 +31,11 @@ def _status_values(msg: Any) -> dict[str, str]:
 
 
 class Servo:
-    """A deterministic servo: on /joint_states(t_k) publish /arm/command(t_k); records raw states."""
+    """A deterministic direct-input client: on /joint_states(t_k) publish /arm/command(t_k+1).
+
+    The command is stamped with the sample at which it applies, one sample ahead (the runtime
+    protocol, docs/DESIGN.md section 7); records the raw states.
+    """
 
     def __init__(self, ctx: Any, target_deg: list[float] | None) -> None:
         import rclpy
@@ -58,8 +62,10 @@ class Servo:
             return
         from sensor_msgs.msg import JointState
 
+        from arm_description.ros_common import ns_to_time, time_to_ns
+
         cmd = JointState()
-        cmd.header.stamp = msg.header.stamp
+        cmd.header.stamp = ns_to_time(time_to_ns(msg.header.stamp) + 40_000_000)
         cmd.name = list(NAMES)
         if self.override is not None:
             cmd.effort = list(self.override)

@@ -21,12 +21,12 @@ from .interfaces import TOPIC_TYPES, ns_to_stamp, stamp_to_ns
 
 #: History depth of the control topics, in samples. A reliable keep-last writer keeps this many
 #: samples for a reader that has not acknowledged them (a stalled recorder, a model node that fell
-#: behind); older ones are gone. 100 samples are 4 s at the paper's 25 Hz and still 1 s at 100 Hz in
-#: real time; the lockstep sim runs faster than real time (about 140 samples per wall second here:
-#: bags/paper_move_physics has 141 in 1.02 s), so there it covers about 0.7 s of wall time. A stall
-#: longer than that loses samples, and the graph's bag check (arm_supervisor.bagcheck) says so.
-#: (It was 10: 0.4 s at 25 Hz.)
-CONTROL_DEPTH = 100
+#: behind); older ones are gone. References, feedforward and commands are streamed ahead of the
+#: bridge (up to the whole plan in lockstep), and the lockstep bridge then runs tens of times faster
+#: than real time, so the depth is sized in samples, not seconds: 1000 samples are 40 s at the
+#: paper's 25 Hz and 1 s at 1 kHz; a stall longer than the run's share of that loses samples, and
+#: the graph's bag check (arm_supervisor.bagcheck) says so. (It was 10, then 100.)
+CONTROL_DEPTH = 1000
 
 
 def control_qos() -> QoSProfile:

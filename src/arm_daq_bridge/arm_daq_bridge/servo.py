@@ -20,11 +20,9 @@ Anti-windup (both rules apply):
 * conditional integration: when the unclipped output is saturated and the new error would push it
   further into saturation, the integral is not advanced in that sample.
 
-:class:`StampJoiner` pairs the reference, the measured joint state and the feedforward of the
-same sample by their header stamp (docs/DESIGN.md section 2: every message computed for a sample
-carries exactly that sample's stamp). It never produces a pair from different samples, drops
-samples older than the newest complete one, and rejects malformed or non-finite data with a
-reason, so the node never commands on stale, mismatched or NaN data.
+The servo runs inside the bridge's sample loop, between the read and the write of each sample
+(:mod:`arm_daq_bridge.control`; docs/DESIGN.md section 7): reference and feedforward come from the
+bridge's time-indexed buffer (:mod:`arm_daq_bridge.stream`), the measured angles from the read.
 
 This module knows nothing of ROS.
 """
@@ -45,12 +43,13 @@ U_LIMIT = 100.0
 BOUNDS: dict[str, Bound] = {
     "u_limit": Bound(0.0, U_LIMIT, lo_open=True),
     "sample_time": Bound(0.0005, 1.0, "s"),
-    "joint_state_timeout": Bound(0.0, 10.0, "s", lo_open=True),
-    "reset_gap": Bound(0.0, 60.0, "s", lo_open=True),
     "kp": Bound(0.0, 1e5, "u/rad"),
     "ki": Bound(0.0, 1e5, "u/(rad s)"),
 }
 FEEDFORWARD_CHOICES = ("none", "fem", "dbm")
+#: what the bridge applies while active: the servo (PI + feedforward), the feedforward alone
+#: (open loop: the purest test of a feedforward model) or the /arm/command stream (direct input)
+CONTROL_CHOICES = ("servo", "open_loop", "direct")
 COORDINATE_CHOICES = ("motor", "dh")
 
 #: q = T theta: the absolute link angles the motors drive (belt drives from the base,
@@ -101,6 +100,13 @@ def validate_feedforward(choice: str) -> str:
     """Return ``choice`` if it is one of none|fem|dbm, else raise :class:`ServoError`."""
     if choice not in FEEDFORWARD_CHOICES:
         raise ServoError(f"feedforward: must be one of {'|'.join(FEEDFORWARD_CHOICES)}, got {choice!r}")
+    return choice
+
+
+def validate_control(choice: str) -> str:
+    """Return ``choice`` if it is one of servo|open_loop|direct, else raise :class:`ServoError`."""
+    if choice not in CONTROL_CHOICES:
+        raise ServoError(f"control: must be one of {'|'.join(CONTROL_CHOICES)}, got {choice!r}")
     return choice
 
 
@@ -171,106 +177,6 @@ class PIServo:
         self.integral = np.where(pushing, self.integral, candidate)
         u = ff + kp * e + ki * self.integral
         return np.asarray(np.clip(u, -self.u_limit, self.u_limit), dtype=float)
-
-
-@dataclass(frozen=True)
-class Sample:
-    """One stream's data for one sample: the values in joint order (rad or u)."""
-
-    stamp_ns: int
-    values: tuple[float, ...]
-
-
-@dataclass(frozen=True)
-class Joined:
-    """A complete sample: reference, measured angles and feedforward of one stamp."""
-
-    stamp_ns: int
-    reference: tuple[float, ...]
-    measured: tuple[float, ...]
-    feedforward: tuple[float, ...] | None
-
-
-def reorder(names: Sequence[str], values: Sequence[float], joint_names: Sequence[str],
-            what: str) -> tuple[float, ...]:
-    """``values`` (given for ``names``) in ``joint_names`` order; raise :class:`ServoError` if unusable.
-
-    An empty ``names`` means the values are already in joint order (a trajectory point has no names).
-    """
-    if names:
-        if len(names) != len(values):
-            raise ServoError(f"{what}: {len(names)} names but {len(values)} values")
-        index = {n: i for i, n in enumerate(names)}
-        missing = [j for j in joint_names if j not in index]
-        if missing:
-            raise ServoError(f"{what}: joint(s) {missing} missing (got {list(names)})")
-        out = tuple(float(values[index[j]]) for j in joint_names)
-    else:
-        if len(values) != len(joint_names):
-            raise ServoError(f"{what}: expected {len(joint_names)} values, got {len(values)}")
-        out = tuple(float(v) for v in values)
-    bad = [j for j, v in zip(joint_names, out) if not math.isfinite(v)]
-    if bad:
-        raise ServoError(f"{what}: non-finite value for joint(s) {bad}")
-    return out
-
-
-class StampJoiner:
-    """Join reference, joint state and (optionally) feedforward samples by header stamp.
-
-    Streams are ``"reference"``, ``"state"`` and, when ``need_feedforward``, ``"feedforward"``.
-    :meth:`add` stores one stream's sample and returns the :class:`Joined` sample as soon as all
-    streams have that stamp. A sample is emitted at most once; stamps at or before the last
-    emitted one are stale and refused; partial samples older than ``max_pending`` samples
-    behind the newest are discarded.
-    """
-
-    STREAMS = ("reference", "state", "feedforward")
-
-    def __init__(self, need_feedforward: bool, max_pending: int = 20) -> None:
-        """Start empty."""
-        self.need_feedforward = need_feedforward
-        self.max_pending = max_pending
-        self.pending: dict[int, dict[str, tuple[float, ...]]] = {}
-        self.last_emitted_ns: int | None = None
-        self.stale_count = 0
-
-    @property
-    def required(self) -> tuple[str, ...]:
-        """Return the streams a sample needs before it is complete."""
-        return self.STREAMS if self.need_feedforward else self.STREAMS[:2]
-
-    def reset(self) -> None:
-        """Forget everything (a new run, or the bridge's clock went backwards)."""
-        self.pending.clear()
-        self.last_emitted_ns = None
-
-    def add(self, stream: str, stamp_ns: int, values: tuple[float, ...]) -> Joined | None:
-        """Store one sample of ``stream``; return the joined sample once it is complete."""
-        if stream not in self.STREAMS:
-            raise ServoError(f"unknown stream {stream!r}")
-        if stream == "feedforward" and not self.need_feedforward:
-            return None
-        if self.last_emitted_ns is not None and stamp_ns <= self.last_emitted_ns:
-            self.stale_count += 1
-            return None
-        slot = self.pending.setdefault(stamp_ns, {})
-        slot[stream] = values
-        self._prune()
-        if all(s in slot for s in self.required):
-            del self.pending[stamp_ns]
-            # Anything older than an emitted sample can never be used.
-            for old in [s for s in self.pending if s < stamp_ns]:
-                del self.pending[old]
-            self.last_emitted_ns = stamp_ns
-            return Joined(stamp_ns, slot["reference"], slot["state"],
-                          slot.get("feedforward") if self.need_feedforward else None)
-        return None
-
-    def _prune(self) -> None:
-        if len(self.pending) > self.max_pending:
-            for old in sorted(self.pending)[: len(self.pending) - self.max_pending]:
-                del self.pending[old]
 
 
 def gains_from_parameters(params: Mapping[str, Sequence[float]], n: int) -> ServoGains:

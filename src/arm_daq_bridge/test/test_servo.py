@@ -7,16 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from arm_supervisor.servo import (
+from arm_daq_bridge.servo import (
     DEFAULT_KI,
     DEFAULT_KP,
     MOTOR_TRANSMISSION,
     PIServo,
     ServoError,
     ServoGains,
-    StampJoiner,
     gains_from_parameters,
-    reorder,
     validate_feedforward,
 )
 
@@ -131,74 +129,6 @@ def test_feedforward_choice_is_validated() -> None:
     with pytest.raises(ServoError, match="none\\|fem\\|dbm"):
         validate_feedforward("model")
 
-
-def test_reorder_by_name_and_refusals() -> None:
-    assert reorder(["wrist", "slew", "elbow", "shoulder"], [4, 1, 3, 2], NAMES, "x") == (1, 2, 3, 4)
-    assert reorder([], [1, 2, 3, 4], NAMES, "x") == (1, 2, 3, 4)
-    with pytest.raises(ServoError, match="missing"):
-        reorder(["slew", "shoulder", "elbow", "hand"], [1, 2, 3, 4], NAMES, "x")
-    with pytest.raises(ServoError, match="4 names but 3 values"):
-        reorder(list(NAMES), [1, 2, 3], NAMES, "x")
-    with pytest.raises(ServoError, match=r"non-finite.*'elbow'"):
-        reorder(list(NAMES), [1, 2, math.nan, 4], NAMES, "x")
-
-
-# ------------------------------------------------------------------ join by stamp
-
-V = (0.0, 0.0, 0.0, 0.0)
-
-
-def test_join_emits_only_when_every_stream_has_the_stamp() -> None:
-    j = StampJoiner(need_feedforward=True)
-    assert j.add("reference", 100, (1, 1, 1, 1)) is None
-    assert j.add("state", 100, (2, 2, 2, 2)) is None
-    assert j.add("state", 140, V) is None  # another sample: no mixing of stamps
-    out = j.add("feedforward", 100, (3, 3, 3, 3))
-    assert out is not None and out.stamp_ns == 100
-    assert (out.reference, out.measured, out.feedforward) == ((1, 1, 1, 1), (2, 2, 2, 2), (3, 3, 3, 3))
-
-
-def test_join_without_feedforward_ignores_that_stream() -> None:
-    j = StampJoiner(need_feedforward=False)
-    assert j.add("feedforward", 5, V) is None
-    assert j.add("state", 5, V) is None
-    out = j.add("reference", 5, V)
-    assert out is not None and out.feedforward is None
-
-
-def test_stale_samples_are_refused_and_never_emitted_twice() -> None:
-    j = StampJoiner(need_feedforward=False)
-    j.add("reference", 200, V)
-    assert j.add("state", 200, V) is not None
-    assert j.add("reference", 200, V) is None
-    assert j.add("state", 200, V) is None  # duplicate
-    j.add("reference", 160, V)  # older than the last emitted one
-    assert j.add("state", 160, V) is None
-    assert j.stale_count >= 3
-
-
-def test_an_incomplete_older_sample_is_dropped_once_a_newer_one_completes() -> None:
-    j = StampJoiner(need_feedforward=False)
-    j.add("reference", 100, V)  # the state of 100 never comes
-    j.add("reference", 140, V)
-    assert j.add("state", 140, V) is not None
-    assert 100 not in j.pending
-    assert j.add("state", 100, V) is None
-
-
-def test_pending_is_bounded() -> None:
-    j = StampJoiner(need_feedforward=False, max_pending=5)
-    for k in range(50):
-        j.add("reference", k, V)
-    assert len(j.pending) == 5 and min(j.pending) == 45
-
-
-def test_unknown_stream_is_an_error() -> None:
-    with pytest.raises(ServoError, match="unknown stream"):
-        StampJoiner(False).add("command", 1, V)
-
-
-# ------------------------------------------------------------------ closed loop on the physics sim
 
 def test_default_gains_bring_the_physics_sim_to_the_goal_of_the_paper_move() -> None:
     """The servo with feedforward none on arm_daq_bridge's MuJoCo plant (pots, driver delay/lag).
