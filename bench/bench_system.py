@@ -217,7 +217,8 @@ def bag_times(bag: Path) -> dict[str, list[tuple[int, int, int]]]:
     mcap = next(bag.glob("*.mcap"))
     with open(mcap, "rb") as fh:
         for schema, channel, message in make_reader(fh).iter_messages():
-            if channel.topic in ("/clock", "/arm/status", "/arm/planned_trajectory"):
+            if channel.topic in ("/clock", "/arm/status", "/arm/planned_trajectory", "/robot_description",
+                                 "/tf", "/tf_static"):
                 continue
             m: Any = store.deserialize_cdr(message.data, schema.name if schema else "")
             st = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec

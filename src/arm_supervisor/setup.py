@@ -20,7 +20,7 @@ setup(
     maintainer='armlab developers',
     maintainer_email='armlab@example.org',
     description=(
-        'Open-loop supervisor, joint servo, recorder, replay, echo '
+        'Open-loop supervisor, recorder, replay, echo '
         'and the FEM-vs-DBM comparison report.'
     ),
     license='Apache-2.0',
@@ -28,7 +28,6 @@ setup(
         'console_scripts': [
             'move = arm_supervisor.move:main',
             'identify = arm_supervisor.identify:main',
-            'servo = arm_supervisor.servo_node:main',
             'recorder = arm_supervisor.recorder_node:main',
             'topic = arm_supervisor.topic_cli:main',
             'bag = arm_supervisor.bag_cli:main',

@@ -175,10 +175,8 @@ class DaqBridgeNode(Node):
         self.pub_js = self.create_publisher(JointState, ifc.JOINT_STATES, qos)
         self.pub_status = self.create_publisher(DiagnosticArray, ifc.STATUS, qos)
         self.pub_clock = self.create_publisher(Clock, ifc.CLOCK, clock_qos()) if self.lockstep else None
-        self.create_subscription(JointState, ifc.COMMAND, self._on_command, qos)
-        self.create_subscription(JointTrajectory, ifc.REFERENCE, self._on_reference, qos)
-        self.create_subscription(JointState, ifc.FEM_FEEDFORWARD, self._on_feedforward("fem"), qos)
-        self.create_subscription(JointState, ifc.DBM_FEEDFORWARD, self._on_feedforward("dbm"), qos)
+        self._stream_subs: dict[str, Any] = {}
+        self._sync_subscriptions()
         self.waiting_lockstep = False
         self.add_on_set_parameters_callback(self._on_set_parameters)
         for name, fn in ((ifc.SRV_ACTIVATE, self._activate),
@@ -305,8 +303,25 @@ class DaqBridgeNode(Node):
                 for key in RUN_PARAMETERS:
                     setattr(self.settings, key, getattr(trial, key))
         if ok:
+            self._sync_subscriptions()
             self.get_logger().info(f"now {msg}")
         return SetParametersResult(successful=ok, reason="" if ok else msg)
+
+    def _sync_subscriptions(self) -> None:
+        """Subscribe to the streams the controller uses, and only those (no work for the others)."""
+        qos = control_qos()
+        for topic, stream in STREAM_TOPICS.items():
+            used = self.bridge.controller.uses(stream)
+            if used and stream not in self._stream_subs:
+                if stream == "reference":
+                    sub = self.create_subscription(JointTrajectory, topic, self._on_reference, qos)
+                elif stream == "command":
+                    sub = self.create_subscription(JointState, topic, self._on_command, qos)
+                else:
+                    sub = self.create_subscription(JointState, topic, self._on_feedforward(stream), qos)
+                self._stream_subs[stream] = sub
+            elif not used and stream in self._stream_subs:
+                self.destroy_subscription(self._stream_subs.pop(stream))
 
     def _wake(self) -> None:
         """Wake a lockstep loop waiting for the current sample's values once they are in."""

@@ -2,15 +2,15 @@
 
 Starts every node as its own process with its parameters (:mod:`arm_supervisor.procman`), in
 this order: ``recorder`` (first, so it records everything), ``daq_bridge`` (simulated arm,
-lockstep by default), ``fem_feedforward``, ``dbm_feedforward``, ``servo``, then the supervisor
-``move``; forwards their output prefixed with the node's name; tears everything down (SIGINT,
+lockstep by default; it runs the joint servo in its sample loop), ``fem_feedforward``,
+``dbm_feedforward``, then the supervisor ``move`` (once the domain check below has passed); forwards their output prefixed with the node's name; tears everything down (SIGINT,
 SIGTERM, SIGKILL) when ``move`` ends, on Ctrl-C, or when any node fails; then prints where the
 bag is and, if the comparison (``arm_supervisor.compare_cli``) is available, writes the report and
 prints where it is.
 
 Usage::
 
-    graph [--plant physics|table2] [--feedforward none|fem|dbm] [--timing lockstep|realtime]
+    graph [--plant physics|table2] [--feedforward none|fem|dbm] [--open-loop] [--timing lockstep|realtime]
           [--rig default|nominal|PATH] [--rig-seed N]
           [--out DIR] [--models FILE] [--dbm-model linear|sdp] [--no-compare] [--domain-check-only]
           [--foxglove [--foxglove-port 8765]] [-- MOVE ARGS...]
@@ -42,9 +42,13 @@ Parameters reach the nodes through generated parameter files (``params/<node>.ya
 folder, :func:`arm_supervisor.paramfile.params_yaml`), never as ``-p key:=value``: rcl would re-read
 a value such as ``runs/a #b`` or ``20261216`` as YAML (a comment, an integer).
 
-Before anything starts, the graph looks for another ``daq_bridge`` (or ``/joint_states`` publisher)
-on its ROS domain for 3.5 s and refuses to start if there is one (``--domain-check-only`` does only
-that). After the run, the bag is checked against the move's summary
+``--feedforward`` is the model input the bridge's servo adds to its PI; ``--open-loop`` applies that
+input alone, with no feedback (``control: open_loop``: the purest test of a feedforward model).
+
+While the other nodes start, the graph looks for another ``daq_bridge`` (or ``/joint_states``
+publisher) on its ROS domain for 3.5 s; ``move`` starts only after that, and the graph stops with
+exit 2 if there is one (``--domain-check-only`` does only that). Nothing moves before ``move``
+activates the bridge, and the graph's own bridge listens for another one before it publishes. After the run, the bag is checked against the move's summary
 (:func:`arm_supervisor.bagcheck.check_run`): every sample the supervisor answered must have its
 ``/arm/reference`` and ``/joint_states`` in the bag, else ``bag incomplete: N of M samples (...)``.
 
@@ -90,6 +94,10 @@ EXIT_GOAL = 3
 DOMAIN_CHECK_WAIT = 3.5
 #: s the graph's own bridge looks for another one (the graph's check just covered DOMAIN_CHECK_WAIT)
 BRIDGE_DISCOVERY_WAIT = 0.5
+#: how far ahead move streams the references (s): the whole paper move in lockstep (move caps it at
+#: half the topics' depth in samples), half a second in real time (a stalled supervisor costs nothing)
+LOCKSTEP_LOOKAHEAD = 60.0
+REALTIME_LOOKAHEAD = 0.5
 
 #: node name -> (package, executable); the order is the start order.
 NODES: dict[str, tuple[str, str]] = {
@@ -98,7 +106,6 @@ NODES: dict[str, tuple[str, str]] = {
     "daq_bridge": ("arm_daq_bridge", "daq_bridge"),
     "fem_feedforward": ("arm_fem_model", "fem_feedforward"),
     "dbm_feedforward": ("arm_dbm_model", "dbm_feedforward"),
-    "servo": ("arm_supervisor", "servo"),
     "move": ("arm_supervisor", "move"),
 }
 
@@ -177,11 +184,13 @@ def default_out_dir(now: _dt.datetime | None = None) -> Path:
 def argument_parser() -> argparse.ArgumentParser:
     """Build the parser of the graph's options; anything unknown goes to ``move``."""
     ap = argparse.ArgumentParser(
-        prog="graph", description="Run the whole armlab graph (bridge, FEM, DBM, servo, recorder, move), "
+        prog="graph", description="Run the whole armlab graph (bridge with its servo, FEM, DBM, recorder, move), "
         "each node its own process; unknown options and everything after -- go to move.")
     ap.add_argument("--plant", choices=PLANTS, default="physics", help="simulated plant (default physics)")
     ap.add_argument("--feedforward", choices=FEEDFORWARDS, default="none",
-                    help="feedforward the servo adds to its PI (default none: model-free input)")
+                    help="feedforward the bridge's servo adds to its PI (default none: model-free input)")
+    ap.add_argument("--open-loop", action="store_true",
+                    help="apply the --feedforward input alone, without feedback (needs fem or dbm)")
     ap.add_argument("--timing", choices=TIMINGS, default="lockstep", help="bridge timing (default lockstep)")
     ap.add_argument("--out", metavar="DIR", help="output folder (default runs/<UTC timestamp>/)")
     ap.add_argument("--models", metavar="FILE", help="DBM models file (default: depends on --plant)")
@@ -234,14 +243,15 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
         # so its own bridge repeats that check only briefly; it still refuses activation while
         # another bridge publishes its topics.
         "daq_bridge": {"backend": "sim", "plant": ns.plant, "timing": ns.timing,
-                       "discovery_wait": BRIDGE_DISCOVERY_WAIT},
+                       "discovery_wait": BRIDGE_DISCOVERY_WAIT,
+                       "control": "open_loop" if ns.open_loop else "servo", "feedforward": ns.feedforward},
         "description_publisher": {},
         "fem_feedforward": {},
         "dbm_feedforward": {"models_file": str(models), "model": dbm_kind},
-        "servo": {"feedforward": ns.feedforward},
         "move": {"summary_file": str((out / "summary.json").resolve()), "wait_for_recorder": True,
                  "models": ["fem", "dbm"], "wait_timeout": float(ns.wait_timeout),
-                 "pace_models": ns.timing == "lockstep"},
+                 # lockstep: the whole run is streamed at once (the bridge then steps as fast as the plant)
+                 "lookahead": LOCKSTEP_LOOKAHEAD if ns.timing == "lockstep" else REALTIME_LOOKAHEAD},
     }
     if ns.seed is not None:
         params["daq_bridge"]["seed"] = int(ns.seed)
@@ -281,6 +291,7 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
             find_executable(PACKAGE, "foxglove_bridge", env),
             *_ros_args("foxglove_bridge", env, params_dir / "foxglove_bridge.yaml")), kind="daemon"))
     info = {"plant": ns.plant, "feedforward": ns.feedforward, "timing": ns.timing,
+            "control": params["daq_bridge"]["control"],
             "dbm_models": str(models), "dbm_models_note": models_note, "dbm_model": dbm_kind,
             "move_args": list(move_args),
             "processes": {s.name: list(s.argv) for s in specs},
@@ -461,6 +472,8 @@ def main(args: Sequence[str] | None = None) -> int:
             shutil.rmtree(out, ignore_errors=True)
         return _exit(2, args)
 
+    if ns.open_loop and ns.feedforward == "none":
+        return refuse("--open-loop applies the feedforward alone: choose --feedforward fem or dbm")
     try:  # every option and file is checked before anything starts, and before the domain check
         specs, info = build_specs(ns, move_args, out, env)
     except GraphError as exc:

@@ -6,10 +6,14 @@
 2. Waits until the bridge publishes ``/joint_states``, subscribes ``/arm/command`` and offers
    ``/arm/activate`` / ``/arm/deactivate``, and the recorder is matched. Refuses to run when another
    node (a servo) publishes ``/arm/command``.
-3. Calls ``/arm/activate`` and answers every ``/joint_states`` sample t_k with one ``/arm/command``
-   stamped t_k: the position-aware multi-level PRBS with a slow outer loop of
+3. Calls ``/arm/activate`` and streams the ``/arm/command`` samples ahead of the bridge (direct
+   input, docs/DESIGN.md section 7): each ``/joint_states`` sample t_k tops the stream up to
+   t_k + ``--command-lead`` samples (default 2), each command stamped with the sample at which it
+   applies: the position-aware multi-level PRBS with a slow outer loop of
    :mod:`arm_supervisor.experiment` on all four joints at once (``--samples``, 2000 by default),
-   with a progress bar. Before activation and after the last sample it answers with u = 0.
+   with a progress bar; the guard's look-ahead grows by the lead (it sees the angles that much
+   earlier). After the last sample it sends u = 0. The bridge must be in direct-input mode
+   (``control: direct``; the bridge ``identify`` starts is): otherwise exit 1 naming the parameter.
 4. Calls ``/arm/deactivate``, stops the recorder (the bag is finalised), stops the bridge it started.
 5. Unless ``--no-fit``: writes the experiment's samples (``OUT/identification_data.csv``, u = the
    applied input of :data:`arm_supervisor.runio.APPLIED_U_CONVENTION`, y = measured angle in
@@ -39,7 +43,7 @@ Arguments: ``--samples N``, ``--seed S``, ``--out DIR`` (default ``runs/identify
 ``--lookahead S``, ``--margin DEG``, ``--gravity-offset auto|on|off``, ``--gravity-model auto|on|off``,
 ``--fit-from auto|band|start``,
 ``--no-record``, ``--no-fit``, ``--sdp``, ``--wait-timeout S``,
-``--joint-state-timeout S``. ROS arguments after ``--ros-args`` are passed to rclpy.
+``--joint-state-timeout S``, ``--command-lead N``. ROS arguments after ``--ros-args`` are passed to rclpy.
 """
 
 from __future__ import annotations
@@ -111,7 +115,8 @@ class IdentifyConfig:
     wait_timeout: float = 30.0
     joint_state_timeout: float = 2.0
     service_timeout: float = 5.0
-    settle: float = 1.5  # s between "graph ready" and activation when recording
+    settle: float = 0.3  # s between "graph ready" and activation when recording
+    command_lead: int = 2  # samples: each command is sent this many samples before it applies
     arm_file: str = ""
     rig: str = ""  # the bridge's rig parameter (physics plant), its seed and the concrete rig.yaml text
     rig_seed: int = 1
@@ -156,6 +161,8 @@ def argument_parser() -> argparse.ArgumentParser:
     ap.add_argument("--joint-state-timeout", type=float, default=2.0,
                     help="fail when /joint_states stop for this long (s)")
     ap.add_argument("--arm-file", default="", help="arm parameter file (default: the shipped one)")
+    ap.add_argument("--command-lead", type=int, default=2, metavar="N",
+                    help="send each command N samples before the sample it applies at (default 2, 1..50)")
     return ap
 
 
@@ -175,6 +182,11 @@ def build_config(argv: Sequence[str], now: _dt.datetime | None = None) -> tuple[
         exp = replace(exp, lookahead=float(ns.lookahead))
     if ns.margin is not None:
         exp = replace(exp, margin_deg=float(ns.margin))
+    lead = int(ns.command_lead)
+    if not 1 <= lead <= 50:
+        raise UsageError(f"--command-lead: must be 1..50 samples, got {lead}")
+    # the guard sees the angles `lead` samples before its input applies: it looks that much further
+    exp = replace(exp, lookahead=float(exp.lookahead) + lead * arm.sample_time)
     exp.validated(arm)
     gravity = ns.gravity_offset == "on" or (ns.gravity_offset == "auto" and ns.plant != "table2")
     gravity_joints: tuple[str, ...] = ()
@@ -216,7 +228,7 @@ def build_config(argv: Sequence[str], now: _dt.datetime | None = None) -> tuple[
         gravity_joints=gravity_joints,
         fit_from_band=ns.fit_from == "band" or (ns.fit_from == "auto" and gravity),
         wait_timeout=float(ns.wait_timeout), joint_state_timeout=float(ns.joint_state_timeout),
-        arm_file=str(ns.arm_file))
+        arm_file=str(ns.arm_file), command_lead=lead)
     return cfg, arm
 
 
@@ -349,6 +361,10 @@ class IdentifyRun:
         self.final_stamp: int | None = None
         self.progress = Progress(cfg.experiment.n_samples)
         self.malformed = 0
+        self.period_ns = round(arm.sample_time * 1e9)
+        self.next_stamp: int | None = None  # the next sample a command is to be sent for
+        self.theta = np.zeros(len(JOINT_NAMES))  # the newest measured angles
+        self.bridge_control: str | None = None
 
     def on_status(self, msg: Any) -> None:
         """Track the bridge state; e-stop or watchdog while running fails the experiment."""
@@ -356,6 +372,8 @@ class IdentifyRun:
             for kv in st.values:
                 if kv.key == "state":
                     self.state = str(kv.value).strip().lower()
+                elif kv.key == "control":
+                    self.bridge_control = str(kv.value).strip().lower()
         if self.state in BAD_BRIDGE_STATES and self.phase == "run" and not self.failure:
             self.failure = f"the bridge reports {self.state!r} on {STATUS}"
 
@@ -365,7 +383,7 @@ class IdentifyRun:
         self.cmd_pub.publish(joint_state(JOINT_NAMES, stamp, effort=[float(v) for v in u]))
 
     def on_joint_states(self, msg: Any) -> None:
-        """Answer one sample with its command (u = 0 outside the experiment)."""
+        """Record the newest sample and top the command stream up (u = 0 outside the experiment)."""
         from arm_description.ros_common import time_to_ns
 
         stamp = time_to_ns(msg.header.stamp)
@@ -379,19 +397,35 @@ class IdentifyRun:
             return
         self.last_stamp = stamp
         self.last_js_wall = time.monotonic()
-        if self.phase == "run" and not self.exp.done and not self.failure:
-            try:
-                u = self.exp.step(theta)
-            except ExperimentError as exc:
-                self.failure = f"bad measurement at sample {self.exp.k}: {exc}"
-                u = np.zeros(len(JOINT_NAMES))
-            if self.first_stamp is None:
-                self.first_stamp = stamp
-            self.final_stamp = stamp
+        self.theta = theta
+        if self.phase in ("run", "post"):
+            self.stream(stamp)
+
+    def stream(self, newest: int) -> None:
+        """Send the commands of every sample up to ``newest`` + the lead (each stamped with its sample).
+
+        Experiment inputs are computed from the newest measured angles; after the experiment's last
+        sample (or a failure) the commands are u = 0.
+        """
+        until = newest + self.cfg.command_lead * self.period_ns
+        if self.next_stamp is None:
+            self.next_stamp = newest + self.period_ns
+        while self.next_stamp <= until:
+            stamp = self.next_stamp
+            self.next_stamp += self.period_ns
+            u = np.zeros(len(JOINT_NAMES))
+            if self.phase == "run" and not self.exp.done and not self.failure:
+                try:
+                    u = self.exp.step(self.theta)
+                except ExperimentError as exc:
+                    self.failure = f"bad measurement at sample {self.exp.k}: {exc}"
+                    u = np.zeros(len(JOINT_NAMES))
+                else:
+                    if self.first_stamp is None:
+                        self.first_stamp = stamp
+                    self.final_stamp = stamp
+                    self.progress.update(self.exp.k)
             self._command(stamp, u)
-            self.progress.update(self.exp.k)
-        elif self.phase in ("pre", "run", "post"):
-            self._command(stamp, np.zeros(len(JOINT_NAMES)))
 
     def spin(self, seconds: float) -> None:
         """Process callbacks for about ``seconds``."""
@@ -407,7 +441,9 @@ class IdentifyRun:
         elif self.last_stamp is None:
             out.append(f"a message on {JOINT_STATES}")
         if self.node.count_subscribers(COMMAND) < 1:
-            out.append(f"a subscriber of {COMMAND} (daq_bridge)")
+            out.append(f"a subscriber of {COMMAND} (daq_bridge in control direct)")
+        if self.bridge_control is None:
+            out.append(f"an {STATUS} message of the bridge (its control mode)")
         for name, client in ((SRV_ACTIVATE, self.activate), (SRV_DEACTIVATE, self.deactivate)):
             if not client.service_is_ready():
                 out.append(f"the service {name} (daq_bridge)")
@@ -429,8 +465,12 @@ class IdentifyRun:
                                  "drives the bridge directly, stop them first")
             missing = self.missing()
             if not missing:
-                self.spin(0.3)
+                self.spin(0.1)
                 if not self.missing():
+                    if self.bridge_control != "direct":
+                        raise RunFailure(f"the bridge applies its {self.bridge_control} (control "
+                                         f"{self.bridge_control}), not {COMMAND}: set `ros2 param set "
+                                         "/daq_bridge control direct` while it is inactive")
                     return
             if time.monotonic() - start > self.cfg.wait_timeout:
                 raise RunFailure(f"the graph was not ready after {self.cfg.wait_timeout:g} s; missing: "
@@ -464,8 +504,11 @@ class IdentifyRun:
             raise RunFailure(f"the bridge refused {SRV_ACTIVATE}: {message}")
         self.activated = True
         say(f"bridge activated{': ' + message if message else ''}; {self.exp.n_samples} samples of "
-            "multi-level PRBS on all joints")
+            f"multi-level PRBS on all joints, each command {self.cfg.command_lead} samples ahead")
         self.phase = "run"
+        self.next_stamp = None  # the stream starts after the newest sample (the activation emptied
+        if self.last_stamp is not None:  # the bridge's buffer)
+            self.stream(self.last_stamp)
         self.last_js_wall = time.monotonic()
         while not self.exp.done and not self.failure:
             self.executor.spin_once(timeout_sec=0.02)
@@ -474,8 +517,8 @@ class IdentifyRun:
                 self.failure = (f"the bridge stopped publishing {JOINT_STATES} for {silent:.1f} s at sample "
                                 f"{self.exp.k}/{self.exp.n_samples}")
         self.phase = "post"
-        # One more sample so the bridge applies (and reports) the last experiment input.
-        end = time.monotonic() + 1.0
+        # Until the bridge has applied (and reported) the last experiment input; u = 0 meanwhile.
+        end = time.monotonic() + 1.0 + self.cfg.command_lead * self.period_ns / 1e9
         target = self.final_stamp
         while time.monotonic() < end and target is not None and (self.last_stamp or 0) <= target:
             self.executor.spin_once(timeout_sec=0.02)
@@ -662,6 +705,7 @@ def main(args: list[str] | None = None) -> None:
             children.append(Child("daq_bridge", [exe, "--ros-args", "-r", "__node:=daq_bridge",
                                                  "-p", "backend:=sim", "-p", f"plant:={cfg.plant}",
                                                  "-p", "timing:=lockstep", "-p", f"seed:={cfg.bridge_seed}",
+                                                 "-p", "control:=direct",
                                                  *(["-p", f"rig:={cfg.rig}", "-p",
                                                     f"rig_seed:={cfg.rig_seed}"] if cfg.rig else [])],
                                   cfg.out / "logs"))

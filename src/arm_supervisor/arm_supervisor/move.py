@@ -6,21 +6,22 @@ The paper's move of section 6 by default. In order:
    limit or motor-speed violation is refused before anything moves (``error: ...``, exit 2);
 2. wait until the graph is up and matched (timeout ``wait_timeout``, then a clear error listing what
    is missing, exit 1; more than one publisher of ``/joint_states`` or ``/arm/status``, i.e. more
-   than one bridge, is refused, exit 1): the bridge publishes ``/joint_states`` and subscribes
-   ``/arm/command``,
-   its services ``/arm/activate`` and ``/arm/deactivate`` answer, the servo publishes
-   ``/arm/command``, the model nodes publish their feedforward, and ``/arm/reference`` has the
-   expected number of matched subscribers (servo + model nodes + recorder);
+   than one bridge, is refused, exit 1): the bridge publishes ``/joint_states``, its services
+   ``/arm/activate`` and ``/arm/deactivate`` answer, its ``/arm/status`` says it applies its servo
+   (``control`` servo or open_loop; direct input is refused, exit 1), the model nodes publish their
+   feedforward, and ``/arm/reference`` has the expected number of matched subscribers (bridge +
+   model nodes + recorder);
 3. check that the arm is at the planned start (``start_tolerance_deg``; exit 2 otherwise);
 4. publish ``/arm/planned_trajectory`` (latched); probe the model nodes: publish the start
    reference for one sample and wait until every model node answers it (the DBM node inverts the
    plan first), so that no reference of the run goes unanswered;
-5. answer every ``/joint_states`` with the start reference and call ``/arm/activate``;
-6. from then on, for each ``/joint_states`` sample t_k publish exactly one ``/arm/reference`` point
-   stamped t_k (hold the start ``hold_start`` s, the N planned samples, hold the goal ``hold_goal`` s)
-   and print progress. With ``pace_models`` (lockstep) the reference of a sample is held back
-   until the model nodes have answered the previous one (at most ``pace_timeout`` s), so a slow
-   model node never falls behind its queue and loses samples;
+5. call ``/arm/activate``; the run's first sample is two samples after the newest ``/joint_states``;
+6. stream the run ahead of the bridge (docs/DESIGN.md section 7): every ``/arm/reference`` point is
+   stamped with the bridge sample at which it applies (hold the start ``hold_start`` s, the N
+   planned samples, hold the goal ``hold_goal`` s), each published once ``lookahead`` s before its
+   stamp (at most :data:`arm_description.ros_common.CONTROL_DEPTH` / 2 samples ahead: the topics'
+   depth); each ``/joint_states`` tops the stream up and is recorded; progress is printed. The
+   bridge's servo applies them at their samples without waiting for anybody;
 7. call ``/arm/deactivate``, print the summary (tracking RMS and max per joint, end-effector position
    and pitch error at the goal by FK of the last measured angles), write it as JSON
    (``summary_file``).
@@ -34,7 +35,7 @@ refused, bridge died or stopped, e-stop); 2 bad parameters, refused plan, arm no
 Arguments (override the ROS parameters of the same meaning): ``--start X Y Z``, ``--start-pitch DEG``,
 ``--goal X Y Z``, ``--goal-pitch DEG``, ``--duration S``, ``--law cubic|quintic|septic``,
 ``--elbow up|down``, ``--space joint|task``, ``--trajectory FILE``, ``--from-current``,
-``--hold-start S``, ``--hold-goal S``, ``--wait-timeout S``, ``--summary FILE``.
+``--hold-start S``, ``--hold-goal S``, ``--wait-timeout S``, ``--lookahead S``, ``--summary FILE``.
 """
 
 from __future__ import annotations
@@ -61,7 +62,6 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from arm_description import kinematics as kin
 from arm_description.bounds import Bound
 from arm_description.interfaces import (
-    COMMAND,
     DBM_FEEDFORWARD,
     FEM_FEEDFORWARD,
     JOINT_NAMES,
@@ -73,7 +73,9 @@ from arm_description.interfaces import (
     STATUS,
 )
 from arm_description.params import ArmParams, ParameterError, load_arm
+from arm_description.messages import MessageError, joint_vector
 from arm_description.ros_common import (
+    CONTROL_DEPTH,
     ParameterFailure,
     control_qos,
     init_ros,
@@ -84,7 +86,6 @@ from arm_description.ros_common import (
 )
 from arm_description.trajectory import PlanError, Trajectory, plan_joint
 
-from .servo import ServoError, reorder
 from .supervisor import (
     MoveRequest,
     MoveSequencer,
@@ -130,12 +131,12 @@ class MoveConfig:
     summary_file: str = ""
     arm_file: str = ""
     progress_every: float = 0.1  # fraction of the run between progress lines
-    plan_settle: float = 0.5  # s between publishing the plan and the first reference
-    settle: float = 1.0  # s to wait once the graph looks ready (discovery between the other nodes)
-    linger: float = 1.0  # s to stay alive after the run so reliable deliveries complete
-    pace_models: bool = True  # hold a sample back until the model nodes answered the previous one
-    pace_timeout: float = 0.5  # s; then go on without them (counted, warned)
-    probe_interval: float = 2.0  # s between start-reference probes of the model nodes
+    plan_settle: float = 0.1  # s between publishing the plan and the first reference
+    settle: float = 0.3  # s to wait once the graph looks ready (discovery between the other nodes)
+    linger: float = 0.3  # s to stay alive after the run so reliable deliveries complete
+    lookahead: float = 0.5  # s: each reference is published this long before the sample it applies at
+    lead: int = 2  # samples between the newest /joint_states at activation and the run's first sample
+    probe_interval: float = 0.25  # s between start-reference probes of the model nodes
 
 
 # ---------------------------------------------------------------------------- parameters + arguments
@@ -148,7 +149,7 @@ PARAMETERS: dict[str, Any] = {
     "hold_start": 0.4, "hold_goal": 2.0, "wait_timeout": 30.0, "joint_state_timeout": 1.0,
     "service_timeout": 5.0, "start_tolerance_deg": 2.0, "goal_tolerance_mm": 5.0,
     "goal_tolerance_deg": 0.5, "models": ["fem", "dbm"], "wait_for_recorder": False,
-    "wait_for_nodes": [""], "summary_file": "", "arm_file": "", "pace_models": True, "pace_timeout": 0.5,
+    "wait_for_nodes": [""], "summary_file": "", "arm_file": "", "lookahead": 0.5,
 }
 
 
@@ -170,6 +171,8 @@ def argument_parser() -> argparse.ArgumentParser:
     ap.add_argument("--hold-start", type=float, metavar="S", help="hold the start this long (s)")
     ap.add_argument("--hold-goal", type=float, metavar="S", help="hold the goal this long (s)")
     ap.add_argument("--wait-timeout", type=float, metavar="S", help="how long to wait for the graph (s)")
+    ap.add_argument("--lookahead", type=float, metavar="S",
+                    help="stream each reference this long before its sample (s, default 0.5)")
     ap.add_argument("--summary", metavar="FILE", help="write the summary as JSON here")
     return ap
 
@@ -186,7 +189,7 @@ BOUNDS: dict[str, Bound] = {
     "goal_tolerance_mm": Bound(0.0, 1000.0, "mm", lo_open=True),
     "goal_tolerance_deg": Bound(0.0, 180.0, "deg", lo_open=True),
     "speed_margin": Bound(0.0, 1.0, "of the motors' no-load speed", lo_open=True),
-    "pace_timeout": Bound(0.0, 10.0, "s", lo_open=True),
+    "lookahead": Bound(0.0, 600.0, "s", lo_open=True),
 }
 
 
@@ -225,7 +228,7 @@ def build_config(params: dict[str, Any], argv: list[str]) -> MoveConfig:
                  "goal_pitch": "goal_pitch_deg", "duration": "duration", "law": "time_law", "elbow": "elbow",
                  "space": "space", "trajectory": "trajectory_file", "from_current": "from_current",
                  "hold_start": "hold_start", "hold_goal": "hold_goal", "wait_timeout": "wait_timeout",
-                 "summary": "summary_file"}
+                 "lookahead": "lookahead", "summary": "summary_file"}
     for attr, key in overrides.items():
         v = getattr(ns, attr)
         if v is not None:
@@ -257,16 +260,20 @@ def build_config(params: dict[str, Any], argv: list[str]) -> MoveConfig:
         models=models, wait_for_recorder=bool(p["wait_for_recorder"]),
         wait_for_nodes=tuple(n for n in (str(x) for x in p["wait_for_nodes"]) if n),
         summary_file=str(p["summary_file"]), arm_file=str(p["arm_file"]),
-        pace_models=bool(p["pace_models"]),
-        pace_timeout=_finite("pace_timeout", p["pace_timeout"], positive=True),
+        lookahead=_finite("lookahead", p["lookahead"], positive=True),
     )
 
 
 def bridge_state(msg: DiagnosticArray) -> str | None:
     """Return the bridge's state (inactive/active/watchdog/estop) from an /arm/status message, if any."""
+    return status_value(msg, "state")
+
+
+def status_value(msg: DiagnosticArray, key: str) -> str | None:
+    """Return the value of ``key`` in an /arm/status message, if any (lower case)."""
     for status in msg.status:
         for kv in status.values:
-            if kv.key == "state":
+            if kv.key == key:
                 return str(kv.value).strip().lower()
     return None
 
@@ -331,9 +338,8 @@ class MoveRun:
         self.probe_wall = 0.0
         self.last_ref_stamp: int | None = None
         self.last_ref_wall = 0.0
-        self.pending: tuple[int, np.ndarray] | None = None
-        self.paced_waits = 0
-        self.pace_timeouts = 0
+        self.bridge_control: str | None = None  # the bridge's ``control`` as /arm/status says
+        self.streamed = 0  # references published for the run
         self.last_js: tuple[int, np.ndarray] | None = None
         self.last_js_wall = 0.0
         self.bad_js = 0
@@ -348,6 +354,9 @@ class MoveRun:
     def on_status(self, msg: DiagnosticArray) -> None:
         """Track the bridge's state; an e-stop or watchdog during the run fails it."""
         state = bridge_state(msg)
+        control = status_value(msg, "control")
+        if control is not None:
+            self.bridge_control = control
         if state is None:
             return
         if state != self.state:
@@ -359,11 +368,11 @@ class MoveRun:
             self.failure = f"the bridge reports {state!r} on {STATUS}"
 
     def on_joint_states(self, msg: JointState) -> None:
-        """Answer one sample with its reference (the runtime protocol's step 2)."""
+        """Record one sample and top the reference stream up (the runtime protocol, step 6)."""
         stamp = time_to_ns(msg.header.stamp)
         try:
-            theta = np.array(reorder(list(msg.name), list(msg.position), JOINT_NAMES, "/joint_states"))
-        except ServoError as exc:
+            theta = np.array(joint_vector(list(msg.name), list(msg.position), JOINT_STATES))
+        except MessageError as exc:
             self.bad_js += 1
             self.log.warning(f"ignoring a malformed joint state: {exc}", throttle_duration_sec=2.0)
             return
@@ -377,54 +386,43 @@ class MoveRun:
                 self._publish(self.seq.point(0), stamp)
                 self.probe_stamp, self.probe_wall = stamp, time.monotonic()
             return
-        if self.phase in ("pre", "run"):
-            if self.cfg.pace_models and not self._models_caught_up():
-                self.pending = (stamp, theta)
-                self.paced_waits += 1
-                return
-            self._answer(stamp, theta)
+        if self.phase == "run":
+            assert self.seq is not None
+            self.stream(stamp)
+            point = self.seq.on_sample(stamp, theta)
+            if point is not None:
+                self._progress(point, theta)
+            if self.seq.done:
+                self.phase = "done"
 
     def _on_model(self, model: str) -> Any:
         def cb(msg: JointState) -> None:
             stamp = time_to_ns(msg.header.stamp)
             if stamp > self.model_last.get(model, -1):
                 self.model_last[model] = stamp
-            self._release()
 
         return cb
-
-    def _models_caught_up(self) -> bool:
-        """Tell whether every model node has answered the last reference (or the pace timeout passed)."""
-        if self.last_ref_stamp is None:
-            return True
-        return all(self.model_last.get(m, -1) >= self.last_ref_stamp for m in self.cfg.models)
-
-    def _release(self, force: bool = False) -> None:
-        """Answer a held-back sample once the model nodes have caught up."""
-        if self.pending is None or self.phase not in ("pre", "run"):
-            return
-        if force or self._models_caught_up():
-            stamp, theta = self.pending
-            self.pending = None
-            self._answer(stamp, theta)
 
     def _publish(self, point: ReferencePoint, stamp: int) -> None:
         self.ref_pub.publish(reference_message(point, stamp))
         self.last_ref_stamp, self.last_ref_wall = stamp, time.monotonic()
 
-    def _answer(self, stamp: int, theta: np.ndarray) -> None:
-        """Publish the reference of the sample stamped ``stamp`` (the protocol's step 2)."""
+    def lookahead_ns(self) -> int:
+        """Return how far ahead of the newest sample references are streamed (ns).
+
+        ``lookahead`` s, at most half the topics' depth in samples (a deeper burst could overrun the
+        readers' queues), at least one sample.
+        """
         assert self.seq is not None
-        if self.phase == "pre":
-            self._publish(self.seq.point(0), stamp)
-        elif self.phase == "run":
-            point = self.seq.on_sample(stamp, theta)
-            if point is None:
-                return
+        samples = min(max(1, round(self.cfg.lookahead / self.seq.dt)), CONTROL_DEPTH // 2)
+        return samples * self.seq.period_ns
+
+    def stream(self, newest_ns: int) -> None:
+        """Publish every run reference stamped up to ``newest_ns`` + the lookahead."""
+        assert self.seq is not None
+        for stamp, point in self.seq.due(newest_ns + self.lookahead_ns()):
             self._publish(point, stamp)
-            self._progress(point, theta)
-            if self.seq.done:
-                self.phase = "done"
+            self.streamed += 1
 
     def _progress(self, point: ReferencePoint, theta: np.ndarray) -> None:
         assert self.seq is not None
@@ -459,10 +457,8 @@ class MoveRun:
             out.append(f"a publisher of {JOINT_STATES} (daq_bridge)")
         elif self.last_js is None:
             out.append(f"a message on {JOINT_STATES}")
-        if n.count_subscribers(COMMAND) < 1:
-            out.append(f"a subscriber of {COMMAND} (daq_bridge)")
-        if n.count_publishers(COMMAND) < 1:
-            out.append(f"a publisher of {COMMAND} (servo)")
+        if self.bridge_control is None:
+            out.append(f"an {STATUS} message of the bridge (its control mode)")
         for name, client in ((SRV_ACTIVATE, self.activate), (SRV_DEACTIVATE, self.deactivate)):
             if not client.service_is_ready():
                 out.append(f"the service {name} (daq_bridge)")
@@ -472,12 +468,12 @@ class MoveRun:
         want = 1 + len(self.cfg.models) + (1 if self.cfg.wait_for_recorder else 0)
         have = self.ref_pub.get_subscription_count()
         if have < want:
-            out.append(f"{want} matched subscribers of {REFERENCE} (servo, {len(self.cfg.models)} model "
+            out.append(f"{want} matched subscribers of {REFERENCE} (daq_bridge, {len(self.cfg.models)} model "
                        f"node(s){', recorder' if self.cfg.wait_for_recorder else ''}), have {have}")
         if self.cfg.wait_for_recorder:
             # the recorder's subscriptions to every control topic must be in the graph, so that it
             # has had the same chance as we did to match the model nodes' publishers
-            for topic in (JOINT_STATES, COMMAND, *(MODEL_TOPICS[m] for m in self.cfg.models)):
+            for topic in (JOINT_STATES, *(MODEL_TOPICS[m] for m in self.cfg.models)):
                 subs = {i.node_name for i in n.get_subscriptions_info_by_topic(topic)}
                 if "recorder" not in subs:
                     out.append(f"the recorder's subscription of {topic}")
@@ -498,7 +494,7 @@ class MoveRun:
 
     def wait_ready(self) -> None:
         """Block until :meth:`missing` is empty; raise :class:`RunFailure` on timeout."""
-        self.say(f"waiting up to {self.cfg.wait_timeout:g} s for the graph (bridge, servo"
+        self.say(f"waiting up to {self.cfg.wait_timeout:g} s for the graph (bridge"
                  + "".join(f", {m}_feedforward" for m in self.cfg.models)
                  + (", recorder" if self.cfg.wait_for_recorder else "") + ")")
         start = time.monotonic()
@@ -511,6 +507,10 @@ class MoveRun:
                 self.spin(self.cfg.settle)
                 if not self.missing():
                     extra = self.extra_bridges()
+                    if self.bridge_control == "direct":
+                        raise RunFailure("the bridge applies /arm/command (control direct), not its servo: "
+                                         "set `ros2 param set /daq_bridge control servo` (or open_loop) "
+                                         "while it is inactive")
                     if extra:
                         raise RunFailure(f"more than one bridge on the graph ({'; '.join(extra)}): refusing "
                                          "to move (each would apply the commands); stop all but one")
@@ -616,16 +616,17 @@ class MoveRun:
             return EXIT_FAILED
         self.activated = True
         self.say(f"bridge activated ({message})" if message else "bridge activated")
+        # The run begins `lead` samples after the newest sample seen: its first references are in
+        # the bridge's buffer before their sample (in lockstep the bridge waits for them).
+        newest = self.last_js[0] if self.last_js is not None else stamp0
+        self.seq.origin_ns = newest + cfg.lead * self.seq.period_ns
         self.phase = "run"
+        self.stream(newest)
+        self.say(f"streaming {self.seq.total} references from stamp {self.seq.origin_ns / 1e9:.3f} s, "
+                 f"{self.lookahead_ns() / 1e9:g} s ahead of the bridge ({self.bridge_control or '?'})")
         self.last_js_wall = time.monotonic()
         while self.phase == "run" and not self.failure:
             self.executor.spin_once(timeout_sec=0.02)
-            if self.pending is not None and time.monotonic() - self.last_ref_wall > cfg.pace_timeout:
-                self.pace_timeouts += 1
-                lagging = [m for m in cfg.models if self.model_last.get(m, -1) < (self.last_ref_stamp or 0)]
-                self.log.warning(f"model node(s) {lagging} did not answer within {cfg.pace_timeout:g} s; "
-                                 "going on without them", throttle_duration_sec=2.0)
-                self._release(force=True)
             silent = time.monotonic() - self.last_js_wall
             if silent > cfg.joint_state_timeout and self.phase == "run":
                 done = self.seq.last_index + 1
@@ -660,8 +661,8 @@ class MoveRun:
                 path = write_summary(summary, cfg.summary_file, {
                     "request": cfg.request.describe(), "goal_tolerance_mm": cfg.goal_tolerance_mm,
                     "goal_tolerance_deg": cfg.goal_tolerance_deg, "within_tolerance": within,
-                    "malformed_joint_states": self.bad_js, "paced_waits": self.paced_waits,
-                    "pace_timeouts": self.pace_timeouts,
+                    "malformed_joint_states": self.bad_js, "references_streamed": self.streamed,
+                    "lookahead_s": self.lookahead_ns() / 1e9, "bridge_control": self.bridge_control,
                 })
             except OSError as exc:
                 print(f"error: move: cannot write the summary to {cfg.summary_file}: {exc}", file=sys.stderr,

@@ -176,6 +176,7 @@ class MoveSequencer:
     stamps: list[int] = field(default_factory=list)
     indices: list[int] = field(default_factory=list)
     measured: list[FloatArray] = field(default_factory=list)
+    next_due: int = 0  # the next run sample whose reference is to be streamed
 
     def __post_init__(self) -> None:
         """Check the sample counts."""
@@ -212,10 +213,33 @@ class MoveSequencer:
         return ReferencePoint(i, "move", tr.q[k].copy(), tr.qd[k].copy(), tr.qdd[k].copy(),
                               float(tr.t[k] - tr.t[0]))
 
-    def on_sample(self, stamp_ns: int, measured: FloatArray) -> ReferencePoint | None:
-        """Return the reference for the sample stamped ``stamp_ns``.
+    @property
+    def period_ns(self) -> int:
+        """Return the sample period in integer nanoseconds (the bridge's stamps are k * period)."""
+        return round(self.dt * 1e9)
 
-        None for an old or duplicate stamp, or when the run is done.
+    def stamp_of(self, index: int) -> int:
+        """Return the stamp of run sample ``index`` (the origin must be set)."""
+        if self.origin_ns is None:
+            raise ValueError("the run's origin is not set")
+        return self.origin_ns + index * self.period_ns
+
+    def due(self, until_ns: int) -> list[tuple[int, ReferencePoint]]:
+        """Return (stamp, reference) of every run sample stamped up to ``until_ns`` not yet returned.
+
+        The references are streamed ahead of the bridge (docs/DESIGN.md section 7): each is stamped
+        with the sample at which it applies.
+        """
+        out = []
+        while self.next_due < self.total and self.stamp_of(self.next_due) <= until_ns:
+            out.append((self.stamp_of(self.next_due), self.point(self.next_due)))
+            self.next_due += 1
+        return out
+
+    def on_sample(self, stamp_ns: int, measured: FloatArray) -> ReferencePoint | None:
+        """Record the measured angles of the sample stamped ``stamp_ns``; return that sample's reference.
+
+        None for an old or duplicate stamp, a stamp before the origin, or when the run is done.
         """
         if self.origin_ns is None:
             self.origin_ns = stamp_ns

@@ -23,7 +23,6 @@ move:
     goal_tolerance_deg: 0.5
     models: [fem, dbm]         # model nodes to wait for
     wait_for_recorder: false   # also wait for the recorder's subscription of /arm/reference
-    pace_models: true          # lockstep: hold sample k+1 back until the model nodes answered sample k
-    pace_timeout: 0.5          # s; then go on without them (counted in the summary, warned)
+    lookahead: 0.5             # s: each reference is streamed this long before its sample (graph: 60 in lockstep)
     summary_file: ''           # write the summary as JSON here
     arm_file: ''               # default: arm_description's config/arm.yaml

@@ -2,7 +2,7 @@
 
 The same nodes and parameters as ``ros2 run arm_supervisor graph`` (the process manager used where
 launch is not available): recorder, daq_bridge (simulated arm, lockstep), fem_feedforward,
-dbm_feedforward, servo, each with ``config/<node>.yaml`` of this package, then the supervisor
+dbm_feedforward, each with ``config/<node>.yaml`` of this package, then the supervisor
 ``move``; when ``move`` exits the launch shuts down (the recorder finalises its bag on SIGINT).
 
 Arguments: ``plant:=physics|table2``, ``feedforward:=none|fem|dbm``, ``timing:=lockstep|realtime``,
@@ -29,7 +29,7 @@ def _config(node: str) -> str:
 
 
 def generate_launch_description() -> LaunchDescription:
-    """Launch recorder, bridge, FEM, DBM, servo and move, with the graph's parameters."""
+    """Launch recorder, bridge (with its servo), FEM, DBM and move, with the graph's parameters."""
     plant = LaunchConfiguration("plant")
     feedforward = LaunchConfiguration("feedforward")
     timing = LaunchConfiguration("timing")
@@ -43,30 +43,29 @@ def generate_launch_description() -> LaunchDescription:
                        name="description_publisher", output="screen",
                        parameters=[_config("description_publisher")])
     bridge = Node(package="arm_daq_bridge", executable="daq_bridge", name="daq_bridge", output="screen",
-                  parameters=[_config("daq_bridge"), {"backend": "sim", "plant": plant, "timing": timing}])
+                  parameters=[_config("daq_bridge"), {"backend": "sim", "plant": plant, "timing": timing,
+                                                         "feedforward": feedforward}])
     fem = Node(package="arm_fem_model", executable="fem_feedforward", name="fem_feedforward", output="screen",
                parameters=[_config("fem_feedforward")])
     dbm = Node(package="arm_dbm_model", executable="dbm_feedforward", name="dbm_feedforward", output="screen",
                parameters=[_config("dbm_feedforward"), {"models_file": models_file}])
-    servo = Node(package="arm_supervisor", executable="servo", name="servo", output="screen",
-                 parameters=[_config("servo"), {"feedforward": feedforward}])
     move = Node(package="arm_supervisor", executable="move", name="move", output="screen",
                 parameters=[_config("move"), {
                     "summary_file": PathJoinSubstitution([out, "summary.json"]),
                     "wait_for_recorder": True,
-                    "pace_models": PythonExpression(["'", timing, "' == 'lockstep'"]),
+                    "lookahead": PythonExpression(["60.0 if '", timing, "' == 'lockstep' else 0.5"]),
                 }])
     return LaunchDescription([
         DeclareLaunchArgument("plant", default_value="physics", choices=["physics", "table2"],
                               description="simulated plant"),
         DeclareLaunchArgument("feedforward", default_value="none", choices=["none", "fem", "dbm"],
-                              description="feedforward the servo adds to its PI"),
+                              description="feedforward the bridge's servo adds to its PI"),
         DeclareLaunchArgument("timing", default_value="lockstep", choices=["lockstep", "realtime"],
                               description="bridge timing"),
         DeclareLaunchArgument("out", default_value=os.path.join("runs", "launch"),
                               description="output folder (bag in OUT/bag)"),
         DeclareLaunchArgument("models_file", default_value=table2, description="DBM models file"),
-        recorder, description, bridge, fem, dbm, servo, move,
+        recorder, description, bridge, fem, dbm, move,
         RegisterEventHandler(OnProcessExit(target_action=move, on_exit=[EmitEvent(event=Shutdown(
             reason="move finished"))])),
     ])
