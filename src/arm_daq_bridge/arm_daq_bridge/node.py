@@ -82,9 +82,12 @@ LOCKSTEP_T0_NS = 1_000_000_000  # lockstep time starts at 1 s (0 means "unset" t
 #: how long a silent publisher of the bridge's topics may stay on the graph before the bridge refuses
 #: to start (s): a bridge killed a moment ago stays there until its DDS lease (20 s) runs out
 SILENT_PEER_WAIT = 25.0
-#: how long to listen for another bridge before starting (s): Fast DDS finds an existing participant
-#: between 0 and ~3 s after start (its announcement period; 20 trials here: 0.01 to 2.74 s)
-DISCOVERY_WAIT = 3.5
+#: how long to listen for another bridge before starting (s). With armlab's Fast DDS profile (every
+#: armlab process runs with it: announcements every 0.5 s) an existing bridge was found 0.06 to 0.72 s
+#: after start (20 trials, idle and at load 7); a participant on Fast DDS's default profile (every
+#: 3 s) 0.01 to 2.74 s: use discovery_wait 3.5 beside such neighbours. Activation is refused while
+#: another bridge is seen, whenever it is found.
+DISCOVERY_WAIT = 1.5
 BRIDGE_TOPICS = (ifc.JOINT_STATES, ifc.STATUS)
 
 

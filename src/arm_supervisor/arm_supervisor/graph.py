@@ -68,10 +68,14 @@ import datetime as _dt
 import importlib
 import importlib.util
 import json
+import math
 import os
 import shutil
+import signal
 import sys
+import threading
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -87,11 +91,12 @@ FEEDFORWARDS = ("none", "fem", "dbm")
 DBM_MODELS = ("linear", "sdp")
 #: The move's exit status when it completed outside the goal tolerance (arm_supervisor.move).
 EXIT_GOAL = 3
-#: s the graph looks for another bridge on its domain before starting. A participant with Fast DDS's
-#: default profile announces itself every 3 s and does not answer a newcomer at once: a bridge
-#: started by hand was seen after 0.16-2.97 s (12 tries; 0.21-2.78 s with the graph's profile on
-#: the checking side), so less than 3 s can miss it.
-DOMAIN_CHECK_WAIT = 3.5
+#: s the graph looks for another bridge on its domain (while its nodes start; move waits for it).
+#: Every armlab process runs with the shipped Fast DDS profile (announcements every 0.5 s): a bridge
+#: started so was seen after 0.06-0.72 s (20 tries, idle and at load 7). A participant with Fast
+#: DDS's default profile announces every 3 s and was seen after 0.16-2.97 s: for such a neighbour,
+#: ``--domain-check-wait 3.5`` (the bridge also refuses activation while it sees another one).
+DOMAIN_CHECK_WAIT = 1.5
 #: s the graph's own bridge looks for another one (the graph's check just covered DOMAIN_CHECK_WAIT)
 BRIDGE_DISCOVERY_WAIT = 0.5
 #: how far ahead move streams the references (s): the whole paper move in lockstep (move caps it at
@@ -209,6 +214,9 @@ def argument_parser() -> argparse.ArgumentParser:
                     help="serve the live view (Foxglove WebSocket, 127.0.0.1) while the graph runs")
     ap.add_argument("--foxglove-port", type=int, default=8765, metavar="PORT",
                     help="port of the live view (default 8765)")
+    ap.add_argument("--domain-check-wait", type=float, default=DOMAIN_CHECK_WAIT, metavar="S",
+                    help=f"how long to look for another bridge on the domain (s, default {DOMAIN_CHECK_WAIT:g}; "
+                    "3.5 also finds participants without armlab's discovery profile)")
     ap.add_argument("--domain-check-only", action="store_true",
                     help="only check for a daq_bridge on this ROS domain (exit 0 if none, 2 if one runs)")
     return ap
@@ -449,8 +457,12 @@ def main(args: Sequence[str] | None = None) -> int:
     if profile is not None and "FASTRTPS_DEFAULT_PROFILES_FILE" not in env \
             and env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp":
         child_env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+    if not (math.isfinite(ns.domain_check_wait) and 0.1 <= ns.domain_check_wait <= 30.0):
+        print(f"error: graph: --domain-check-wait: must be in [0.1, 30] s, got {ns.domain_check_wait!r}",
+              file=sys.stderr)
+        return _exit(2, args)
     if ns.domain_check_only:
-        busy = other_bridges(child_env)
+        busy = other_bridges(child_env, ns.domain_check_wait)
         print(f"error: graph: {busy}" if busy else
               f"graph: no daq_bridge on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID')}",
               file=sys.stderr if busy else sys.stdout)
@@ -478,9 +490,13 @@ def main(args: Sequence[str] | None = None) -> int:
         specs, info = build_specs(ns, move_args, out, env)
     except GraphError as exc:
         return refuse(str(exc))
-    busy = other_bridges(child_env)
-    if busy:
-        return refuse(busy)
+    # The domain check runs while the nodes start; move (the only node that activates the bridge)
+    # starts once it has passed, and a busy domain stops the graph before anything moved.
+    checked = threading.Event()
+    busy_box: list[str] = []
+    for spec in specs:
+        if spec.name == "move":
+            specs[specs.index(spec)] = replace(spec, gate=checked)
     try:
         if info["rig"] is not None:  # the concrete rig (arm_daq_bridge.rig.load_run_rig reads it back)
             (out / "rig.yaml").write_text(info["rig"].pop("yaml"), encoding="utf-8")
@@ -488,13 +504,24 @@ def main(args: Sequence[str] | None = None) -> int:
     except OSError as exc:
         print(f"error: graph: --out {out}: cannot write {out / 'graph.json'}: {exc}", file=sys.stderr)
         return _exit(2, args)
-    pm = ProcessManager(specs, env=child_env, log_dir=out / "logs", drain_time=1.0,
+    pm = ProcessManager(specs, env=child_env, log_dir=out / "logs", drain_time=0.3,
                         task_grace=5.0)
+
+    def domain_check() -> None:
+        busy_box.append(other_bridges(child_env, ns.domain_check_wait))
+        if busy_box[0]:
+            pm.request_stop(signal.SIGTERM)
+        checked.set()
+
+    threading.Thread(target=domain_check, name="graph-domain-check", daemon=True).start()
     pm.say(f"plant {ns.plant}, timing {ns.timing}, feedforward {ns.feedforward}; output {out}")
     pm.say(f"DBM models: {info['dbm_models_note']}")
     if info["rig"] is not None:
         pm.say(f"rig: {info['rig']['name']}, seed {info['rig']['seed']} ({out / 'rig.yaml'})")
     result = pm.run()
+    checked.wait(ns.domain_check_wait + 5.0)
+    if busy_box and busy_box[0]:  # nothing moved: move never started
+        return refuse(busy_box[0])
     code, reason = result.returncode, result.reason
     bag_problem = ""
     bag = out / "bag"

@@ -50,6 +50,8 @@ class ProcessSpec:
     env: Mapping[str, str] | None = None  # extra environment on top of the manager's
     cwd: str | None = None
     start_delay: float = 0.0  # seconds to wait after starting the previous process
+    #: start only once this event is set (e.g. a check running beside the children started before)
+    gate: threading.Event | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         """Validate the kind and the command line."""
@@ -235,12 +237,15 @@ class ProcessManager:
             if sig != signal.SIGINT:
                 self.say(f"{', '.join(c.spec.name for c in alive)} still running: sending "
                          f"{signal.Signals(sig).name}")
+            first = self._children[0] if self._children else None
+            # SIGINT: every child but the first at once, then the first (the graph starts the recorder
+            # first: it still sees the others' last messages); later signals go to all at once.
             for c in alive:
-                # Stop in order: a child gets a moment to finish before the next one is signalled,
-                # so that (for example) the recorder still sees the others' last messages.
-                self._signal(c, sig)
-                if sig == signal.SIGINT:
-                    self._wait_all([c], min(0.5, timeout))
+                if sig != signal.SIGINT or c is not first:
+                    self._signal(c, sig)
+            if sig == signal.SIGINT and first in alive:
+                self._wait_all([c for c in alive if c is not first], min(2.0, timeout))
+                self._signal(first, sig)
             self._wait_all(alive, timeout)
         for c in order:
             if c.reader is not None:
@@ -274,6 +279,16 @@ class ProcessManager:
                     self._stop_requested.wait(child.spec.start_delay)
                     if self._stop_requested.is_set():
                         break
+                early = ""
+                while child.spec.gate is not None and not child.spec.gate.is_set():
+                    early = self._first_failure()  # the children started so far keep being watched
+                    if early or self._stop_requested.wait(self.poll_interval):
+                        break
+                if early:
+                    reason, failed = early, True
+                    break
+                if self._stop_requested.is_set():
+                    break
                 try:
                     self._start(child)
                 except OSError as exc:
