@@ -3,12 +3,14 @@
 Runs ``ros2 run arm_supervisor graph`` (the README's main command) three times:
 
 * the paper's move: the bag reads back with rosbags (every message deserialises, >= 81 reference
-  samples, stamps monotonic), FEM and DBM outputs exist for every reference sample, the servo
-  commanded every sample of the run, and the end effector ends within 5 mm and 0.5 deg of the goal
-  (FK of the last recorded joint angles);
-* a longer move with the bridge SIGKILLed mid-move: the servo's commands stop, the supervisor fails
-  with a non-zero exit and says why, the graph exits non-zero, and the recorder finalises its bag;
-* a longer move with ``/arm/estop`` called mid-move: the bridge reports it and the supervisor fails.
+  samples, stamps monotonic), FEM and DBM outputs exist for every reference sample, every
+  reference was streamed before its sample and the bridge's servo applied an input (within +-100)
+  at every sample of the run, no sample lacked its values, and the end effector ends within 5 mm
+  and 0.5 deg of the goal (FK of the last recorded joint angles);
+* a longer move in real time with the bridge SIGKILLed mid-move: the supervisor fails with a
+  non-zero exit and says why, the graph exits non-zero, and the recorder finalises its bag;
+* a longer move in real time with ``/arm/estop`` called mid-move: the bridge reports it and the
+  supervisor fails.
 
 Needs `make build` (installed executables) and the network rule (conftest refuses otherwise).
 """
@@ -34,7 +36,7 @@ pytestmark = pytest.mark.ros
 
 JOINTS = ["slew", "shoulder", "elbow", "wrist"]
 CONTROL_TOPICS = ["/joint_states", "/arm/reference", "/arm/fem/joint_torque", "/arm/fem/feedforward",
-                  "/arm/dbm/feedforward", "/arm/command"]
+                  "/arm/dbm/feedforward"]
 
 
 def run_graph(ros_process: Any, ros2_exe: Any, out: Path, *args: str) -> subprocess.Popen[str]:
@@ -64,7 +66,7 @@ def test_graph_runs_the_paper_move_and_reports(paper_run: dict[str, Any]) -> Non
     assert paper_run["proc"].returncode == 0, text[-6000:]
     out: Path = paper_run["out"]
     assert f"[graph] bag: {out / 'bag'}" in text
-    for node in ("recorder", "daq_bridge", "fem_feedforward", "dbm_feedforward", "servo"):
+    for node in ("recorder", "daq_bridge", "fem_feedforward", "dbm_feedforward"):
         assert f"[graph] {node}: exit 0 after SIGINT" in text, text[-4000:]
     assert "[graph] move: exit 0" in text
     summary = json.loads((out / "summary.json").read_text())
@@ -105,12 +107,23 @@ def test_fem_and_dbm_outputs_exist_for_every_reference_sample(paper_run: dict[st
         missing = [s for s in refs if s not in got]
         assert not missing, f"{topic}: no output for {len(missing)} of {len(refs)} reference samples"
         assert all(len(got[s].effort) == 4 and all(math.isfinite(v) for v in got[s].effort) for s in refs)
-    # the servo answered every sample of the run, with that sample's stamp, within +-100
-    js = {stamp(m) for _, m in msgs["/joint_states"]}
-    cmds = [m for _, m in msgs["/arm/command"]]
-    assert {stamp(m) for m in cmds} >= set(refs)
-    assert all(stamp(m) in js for m in cmds)
-    assert all(abs(v) <= 100.0 for m in cmds for v in m.effort)
+    # every reference was streamed before its sample was published (ahead of the bridge), every run
+    # sample has its /joint_states, and the input applied there (the next sample's effort) is within
+    # +-100 and not all zero during the move
+    js = {stamp(m): (t, m) for t, m in msgs["/joint_states"]}
+    ref_log = {stamp(m): t for t, m in msgs["/arm/reference"]}
+    origin = json.loads((paper_run["out"] / "summary.json").read_text())["origin_stamp_ns"]
+    run = sorted(s for s in refs if s >= origin)  # earlier ones: the models' probes (inactive bridge)
+    assert all(s in js for s in run)
+    assert sum(ref_log[s] < js[s][0] for s in run) == len(run)
+    period = run[1] - run[0]
+    applied = [js[s + period][1].effort for s in run if s + period in js]
+    assert len(applied) >= len(run) - 1 and all(abs(v) <= 100.0 for e in applied for v in e)
+    assert sum(any(v != 0.0 for v in e) for e in applied) >= 81
+    # the bridge never lacked a sample's values (no hold, no watchdog, nothing late)
+    status = [dict((kv.key, kv.value) for kv in m.status[0].values) for _, m in msgs["/arm/status"]]
+    last_active = [v for v in status if v["state"] == "active"][-1]
+    assert last_active["watchdog_misses"] == "0" and last_active["late_samples"] == "0", last_active
 
 
 def test_end_effector_ends_within_5mm_and_half_a_degree_of_the_goal(paper_run: dict[str, Any]) -> None:
@@ -132,7 +145,8 @@ def test_end_effector_ends_within_5mm_and_half_a_degree_of_the_goal(paper_run: d
 def test_killing_the_bridge_mid_move_fails_the_run_and_the_bag_is_finalised(
         tmp_path: Path, ros_process: Any, ros2_exe: Any) -> None:
     out = tmp_path / "run"
-    proc = run_graph(ros_process, ros2_exe, out, "--no-compare", "--", "--duration", "8")
+    proc = run_graph(ros_process, ros2_exe, out, "--no-compare", "--timing", "realtime", "--",
+                     "--duration", "8")
     assert proc.stdout is not None
     lines: list[str] = []
     bridge_pid = None
@@ -162,21 +176,15 @@ def test_killing_the_bridge_mid_move_fails_the_run_and_the_bag_is_finalised(
     assert "daq_bridge exited with status -9" in text
     summary = json.loads((out / "summary.json").read_text())
     assert not summary["completed"] and summary["samples_seen"] < summary["samples_total"]
-    # the servo said it stopped commanding
-    assert re.search(r"\[servo\].*/joint_states stopped", text), text[-3000:]
     # the recorder finalised: metadata written, every message deserialises
     bag = out / "bag"
     assert (bag / "metadata.yaml").is_file(), text[-3000:]
     assert f"[graph] bag: {bag}" in text
     msgs = read_bag(bag)
-    js_stamps = {stamp(m) for _, m in msgs["/joint_states"]}
-    cmds = msgs["/arm/command"]
-    assert cmds, "no commands recorded before the kill"
-    # no command without its sample, and none after the bridge died (small margin for delivery)
-    assert all(stamp(m) in js_stamps for _, m in cmds)
-    last_cmd_ns = max(t for t, _ in cmds)
-    assert last_cmd_ns < killed_at_ns + 200_000_000
-    assert max(stamp(m) for _, m in cmds) <= max(js_stamps)
+    js = msgs["/joint_states"]
+    assert js, "no joint states recorded before the kill"
+    # nothing from the bridge after it died (small margin for delivery)
+    assert max(t for t, _ in js) < killed_at_ns + 200_000_000
 
 
 def test_estop_mid_move_fails_the_run(tmp_path: Path, ros_process: Any, ros2_exe: Any,
@@ -187,7 +195,8 @@ def test_estop_mid_move_fails_the_run(tmp_path: Path, ros_process: Any, ros2_exe
     from std_srvs.srv import Trigger
 
     out = tmp_path / "run"
-    proc = run_graph(ros_process, ros2_exe, out, "--no-compare", "--", "--duration", "8")
+    proc = run_graph(ros_process, ros2_exe, out, "--no-compare", "--timing", "realtime", "--",
+                     "--duration", "8")
     assert proc.stdout is not None
     node = rclpy.create_node("estop_test", context=rclpy_context)
     client = node.create_client(Trigger, "/arm/estop")

@@ -50,7 +50,7 @@ def test_goal_missed_exits_3_and_still_writes_the_report(table2_run: dict[str, A
     text, out = table2_run["text"], table2_run["out"]
     assert table2_run["proc"].returncode == 3, text[-6000:]
     assert "[graph] move: exit 3" in text
-    for node in ("recorder", "daq_bridge", "fem_feedforward", "dbm_feedforward", "servo"):
+    for node in ("recorder", "daq_bridge", "fem_feedforward", "dbm_feedforward"):
         assert f"[graph] {node}: exit 0 after SIGINT" in text, text[-4000:]
     assert f"[graph] report: {out / 'report' / 'report.md'}" in text, text[-4000:]
     summary = json.loads((out / "summary.json").read_text())

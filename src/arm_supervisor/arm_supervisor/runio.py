@@ -60,7 +60,7 @@ REPAIR_HINT = "repair it first with `ros2 bag reindex BAG` (or `ros2 run arm_sup
 #: The convention, stated once for reports.
 APPLIED_U_CONVENTION = (
     "applied u[k] = effort of /joint_states stamped t_(k+1): the input the bridge applied during "
-    "[t_k, t_(k+1)) in response to the command stamped t_k"
+    "[t_k, t_(k+1)) (its servo's output for the reference stamped t_k, or the command stamped t_k)"
 )
 
 

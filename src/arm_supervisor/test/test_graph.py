@@ -17,7 +17,7 @@ from arm_supervisor import graph
 from arm_supervisor.move import PARAMETERS as MOVE_PARAMETERS
 from arm_supervisor.paramfile import params_yaml
 from arm_supervisor.procman import ProcessSpec
-from arm_supervisor.servo import DEFAULT_KI, DEFAULT_KP
+from arm_daq_bridge.servo import DEFAULT_KI, DEFAULT_KP
 
 PKG = Path(__file__).resolve().parents[1]
 SRC = PKG.parent
@@ -31,7 +31,6 @@ NODE_SOURCES = {
     "recorder": PKG / "arm_supervisor" / "recorder_node.py",
     "description_publisher": SRC / "arm_description" / "arm_description" / "description_node.py",
     "foxglove_bridge": PKG / "arm_supervisor" / "foxglove_node.py",
-    "servo": PKG / "arm_supervisor" / "servo_node.py",
 }
 
 
@@ -60,10 +59,10 @@ def test_config_keys_are_parameters_the_node_declares(node: str) -> None:
         assert f'"{key}"' in text or f"'{key}'" in text, f"{node}.yaml: {key!r} is not a parameter of {node}"
 
 
-def test_servo_config_matches_the_tuned_defaults() -> None:
-    p = load("servo")
+def test_bridge_servo_config_matches_the_tuned_defaults() -> None:
+    p = load("daq_bridge")
     assert tuple(p["kp"]) == DEFAULT_KP and tuple(p["ki"]) == DEFAULT_KI  # type: ignore[arg-type]
-    assert p["feedforward"] == "none"
+    assert p["feedforward"] == "none" and p["control"] == "servo"
 
 
 def test_move_config_matches_the_node_defaults() -> None:
@@ -152,9 +151,11 @@ def test_specs_start_every_node_with_its_parameters(tmp_path: Path) -> None:
         assert "-p" not in argv  # no value goes through rcl's YAML re-parsing of -p key:=value
         assert argv[-1] == str((tmp_path / "out" / "params" / f"{name}.yaml").resolve())
     assert params["daq_bridge"]["timing"] == "lockstep" and params["daq_bridge"]["plant"] == "physics"
-    assert params["servo"]["feedforward"] == "none"
+    assert params["daq_bridge"]["feedforward"] == "none" and params["daq_bridge"]["control"] == "servo"
+    assert "servo" not in graph.NODES  # the servo runs inside the bridge
     assert by["move"][1:3] == ["--duration", "4"]  # move's own arguments come before --ros-args
-    assert params["move"]["pace_models"] is True and params["move"]["wait_for_recorder"] is True
+    assert params["move"]["lookahead"] == graph.LOCKSTEP_LOOKAHEAD and params["move"]["wait_for_recorder"] is True
+    assert next(s for s in specs if s.name == "move").gate is None  # main() gates it on the domain check
     assert params["move"]["models"] == ["fem", "dbm"] and params["move"]["wait_timeout"] == 60.0
     assert params["recorder"]["output"] == str((tmp_path / "out" / "bag").resolve())
     assert "using Table 2" in info["dbm_models_note"]  # no identified physics models in this prefix
@@ -180,8 +181,12 @@ def test_options_reach_the_nodes(tmp_path: Path) -> None:
                                        "--seed", "7"])
     params = {s.name: node_params(s) for s in specs}
     assert params["daq_bridge"]["plant"] == "table2" and params["daq_bridge"]["timing"] == "realtime"
-    assert params["daq_bridge"]["seed"] == 7 and params["servo"]["feedforward"] == "dbm"
-    assert params["move"]["pace_models"] is False
+    assert params["daq_bridge"]["seed"] == 7 and params["daq_bridge"]["feedforward"] == "dbm"
+    assert params["daq_bridge"]["control"] == "servo"
+    assert params["move"]["lookahead"] == graph.REALTIME_LOOKAHEAD
+    specs, _ = specs_for(tmp_path / "b", ["--feedforward", "fem", "--open-loop"])
+    bridge = next(node_params(s) for s in specs if s.name == "daq_bridge")
+    assert bridge["control"] == "open_loop" and bridge["feedforward"] == "fem"
     assert info["dbm_models"].endswith("arm_dbm_model/config/table2.yaml")
 
 

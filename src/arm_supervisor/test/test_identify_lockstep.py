@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import subprocess
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -46,16 +47,22 @@ def test_short_identification_run_streams_every_sample(
     bag = out / "bag"
     u, y = load_identification(bag, info["first_stamp_ns"], info["last_stamp_ns"])
     assert u.shape == (n, 4)
-    # Replay the experiment offline on the recorded angles: the same inputs, sample by sample.
-    exp = PrbsExperiment(ExperimentConfig(n_samples=n, seed=4), load_arm())
-    replay = np.array([exp.step(np.radians(row)) for row in y])
+    # Replay the experiment offline on the recorded angles: the same inputs, sample by sample. Each
+    # command is sent `lead` samples before its sample (default 2), computed from the newest angles
+    # then: those of the sample `lead` before (the first ones: of the sample before the stream).
+    lead, period = 2, 40_000_000
+    base = ExperimentConfig(n_samples=n, seed=4)
+    exp = PrbsExperiment(replace(base, lookahead=base.lookahead + lead * 0.04), load_arm())
     msgs, _ = read_topics(bag, ["/arm/command"])
     cmds = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: np.array(m.effort)
             for _, m in msgs["/arm/command"]}
     js, _ = read_topics(bag, ["/joint_states"])
-    stamps = sorted(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in js["/joint_states"])
+    theta = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: np.array(m.position)
+             for _, m in js["/joint_states"]}
+    stamps = sorted(theta)
     window = [s for s in stamps if info["first_stamp_ns"] <= s <= info["last_stamp_ns"]]
     assert len(window) == n
+    replay = np.array([exp.step(theta[max(s - lead * period, window[0] - period)]) for s in window])
     recorded = np.array([cmds[s] for s in window])  # a command for every sample, stamped with it
     np.testing.assert_allclose(recorded, replay, rtol=0, atol=1e-9)
     # The bridge applied them unchanged (no limit clamp inside the band).
