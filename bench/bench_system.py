@@ -10,11 +10,11 @@ Prints:
 
 1. the raw rclpy pub/sub floor: JointState at 25 Hz from this process to a subscriber process
    (receive wall time minus the stamp set just before publishing);
-2. the control latency of the whole graph at 25 Hz real time (``graph --timing realtime``, the paper's
-   move): from the bridge publishing /joint_states(t_k) to the command stamped t_k arriving, taken
-   from the bag (the command's receive time at the recorder minus the /joint_states publish time, both
-   stamped by the middleware; the recorder sits on the same host as the bridge would), median/p99/max,
-   and the bridge's period jitter (publish-time differences of /joint_states);
+2. the whole graph at 25 Hz real time (``graph --timing realtime``, the paper's move; references
+   streamed 0.5 s ahead of the bridge, the servo in the bridge's sample loop): how far ahead of its
+   sample each reference reached the recorder (the bridge's host), samples that lacked their values
+   (the bridge's own counters), and the bridge's period error (publish-time differences of
+   /joint_states), |error| p99;
 3. peak RSS (VmHWM) per node of that run;
 4. lockstep speed in x real time for the paper's move (graph, lockstep) and for a 2000-sample
    identification (``identify --plant physics``; ``--quick``: 500 samples);
@@ -25,12 +25,15 @@ Prints:
    the DBM feedforward's cost per sample next to an SRIV and an OE fit of 2000 samples
    (bench/bench_dbm.py's ``simulate``/``oe_fit``).
 
-2b. the highest rate the full graph sustains in real time: the same move with the bridge's ``rate``,
-   the servo's ``sample_time`` and the arm file's ``sample_time`` (move, bridge, FEM) set to 25, 100,
-   250, 500 Hz (``--quick``: 25, 100), stopping at the first rate where the move fails; a rate is
-   sustained when no sample of the run lacks its command by the bridge's deadline (0.5 T, from the
-   bag); the bridge's own counters (watchdog misses, overruns; they include the samples around
-   activation and deactivation) are printed next to it;
+2b. the highest rate the full graph sustains in real time, recorder on: the same move with the
+   bridge's ``rate`` and the arm file's ``sample_time`` (move, bridge, FEM) set to 25, 100, 250, 500,
+   1000 Hz (``--quick``: 25, 100, 250), stopping at the first rate where the move fails; a rate is
+   sustained when no sample of the run lacked its values at its stamp (the bridge's
+   ``watchdog_misses`` and ``late_samples`` over the run: 0);
+2c. the stall test: at 25 Hz real time, the supervisor (``move``) SIGSTOPped for 0.3 s mid-move with
+   the default lookahead (0.5 s): samples that lacked their values (must be 0);
+4. (above) also the ``graph`` command's wall time end to end (start-up, move, shutdown, bag check;
+   ``--no-compare``) and the identification's.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -142,7 +146,9 @@ def vmhwm_kb(pid: int) -> int | None:
     return None
 
 
-def run_graph(out: Path, timing: str, move_args: list[str], rate: float = 25.0) -> dict[str, Any]:
+def run_graph(
+    out: Path, timing: str, move_args: list[str], rate: float = 25.0, stall: float = 0.0
+) -> dict[str, Any]:
     """The graph in this process's manager; returns wall time, exit status and peak RSS per node."""
     import argparse as _ap
 
@@ -159,12 +165,17 @@ def run_graph(out: Path, timing: str, move_args: list[str], rate: float = 25.0) 
         no_compare=True,
         wait_timeout=60.0,
         out=str(out),
+        open_loop=False,
+        rig=None,
+        rig_seed=None,
+        dbm_model=None,
+        foxglove=False,
     )
     specs, _info = graph.build_specs(ns, move_args, out, env)
     if rate != 25.0:
         # The supervisor maps stamps to samples with the arm file's sample_time: give the move (and
-        # the bridge, FEM) an arm file with T = 1/rate; the bridge's rate and the servo's sample_time
-        # follow (later -p override the params files). The plan keeps its 81 samples: it runs faster.
+        # the bridge, FEM) an arm file with T = 1/rate; the bridge's rate follows (later -p override
+        # the params files). The plan keeps its 81 samples: it runs faster.
         from arm_description.params import default_arm_path
 
         text = Path(default_arm_path()).read_text()
@@ -175,7 +186,6 @@ def run_graph(out: Path, timing: str, move_args: list[str], rate: float = 25.0) 
             "daq_bridge": ["-p", f"rate:={rate!r}", *afile],
             "move": afile,
             "fem_feedforward": afile,
-            "servo": ["-p", f"sample_time:={1.0 / rate!r}"],
         }
         specs = [replace(s, argv=(*s.argv, *extra.get(s.name, []))) for s in specs]
     profile = graph.share_file("arm_supervisor", "config/fastdds_discovery.xml", env)
@@ -199,12 +209,33 @@ def run_graph(out: Path, timing: str, move_args: list[str], rate: float = 25.0) 
 
     th = threading.Thread(target=sample, daemon=True)
     th.start()
+    stalled: list[float] = []
+
+    def stall_move() -> None:  # SIGSTOP the supervisor mid-move for `stall` s (2c)
+        while not done.is_set() and "streaming" not in log.getvalue():
+            done.wait(0.01)
+        if done.wait(1.5) or "move" not in pids:
+            return
+        os.kill(pids["move"], signal.SIGSTOP)
+        t = time.monotonic()
+        time.sleep(stall)
+        os.kill(pids["move"], signal.SIGCONT)
+        stalled.append(time.monotonic() - t)
+
+    if stall > 0:
+        threading.Thread(target=stall_move, daemon=True).start()
     t0 = time.monotonic()
     res = pm.run(install_signal_handlers=False)
     wall = time.monotonic() - t0
     done.set()
     th.join()
-    return {"returncode": res.returncode, "wall": wall, "rss_kb": peak, "log": log.getvalue()}
+    return {
+        "returncode": res.returncode,
+        "wall": wall,
+        "rss_kb": peak,
+        "log": log.getvalue(),
+        "stalled": stalled,
+    }
 
 
 def bag_times(bag: Path) -> dict[str, list[tuple[int, int, int]]]:
@@ -217,8 +248,14 @@ def bag_times(bag: Path) -> dict[str, list[tuple[int, int, int]]]:
     mcap = next(bag.glob("*.mcap"))
     with open(mcap, "rb") as fh:
         for schema, channel, message in make_reader(fh).iter_messages():
-            if channel.topic in ("/clock", "/arm/status", "/arm/planned_trajectory", "/robot_description",
-                                 "/tf", "/tf_static"):
+            if channel.topic in (
+                "/clock",
+                "/arm/status",
+                "/arm/planned_trajectory",
+                "/robot_description",
+                "/tf",
+                "/tf_static",
+            ):
                 continue
             m: Any = store.deserialize_cdr(message.data, schema.name if schema else "")
             st = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
@@ -226,108 +263,102 @@ def bag_times(bag: Path) -> dict[str, list[tuple[int, int, int]]]:
     return out
 
 
-def latency_from_bag(bag: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(command latency ms, /joint_states period ms, recorder one-hop ms) of a real-time run."""
+def run_window(bag: Path) -> tuple[int, int]:
+    """Stamps (first, last) of the run: the samples move streamed after activation (summary.json)."""
+    summary = json.loads((bag.parent / "summary.json").read_text())
+    origin = int(summary["origin_stamp_ns"])
+    period = round(float(summary["sample_time_s"]) * 1e9)
+    return origin, origin + (int(summary["samples_total"]) - 1) * period
+
+
+def reference_lead(bag: Path) -> np.ndarray:
+    """How long before its sample's /joint_states went out each run reference reached the recorder (ms)."""
     t = bag_times(bag)
     js = {s: pub for s, _log, pub in t["/joint_states"]}
-    cmd = {s: log for s, log, _pub in t["/arm/command"]}
-    lat = np.array([(cmd[s] - js[s]) / 1e6 for s in cmd if s in js])
-    pubs = np.array(sorted(pub for _s, _l, pub in t["/joint_states"]), dtype=float)
-    hop = np.array([(log - pub) / 1e6 for _s, log, pub in t["/joint_states"]])
-    return lat, np.diff(pubs) / 1e6, hop
+    lo, hi = run_window(bag)
+    return np.array(
+        [(js[s] - log) / 1e6 for s, log, _pub in t["/arm/reference"] if lo <= s <= hi and s in js]
+    )
 
 
-def missed_samples(bag: Path, period_ms: float, deadline: float = 0.5) -> tuple[int, int]:
-    """(samples of the run without a command by the bridge's deadline, samples of the run).
-
-    The run is every /joint_states sample from the activation (the first /arm/status with state
-    active; the supervisor's model probes before it are answered too) to the last commanded one; a sample is
-    missed when no command with its stamp was received within ``deadline`` x T of its publication
-    (receive time at the recorder, on the same host as the bridge).
-    """
-    t = bag_times(bag)
-    js = sorted((s, pub) for s, _log, pub in t["/joint_states"])
-    cmd = {s: log for s, log, _pub in t["/arm/command"]}
-    if not cmd:
-        return 0, 0
-    lo, hi = max(min(cmd), first_active(bag)), max(cmd)
-    run = [(s, pub) for s, pub in js if lo <= s <= hi]
-    late = sum(1 for s, pub in run if s not in cmd or (cmd[s] - pub) / 1e6 > deadline * period_ms)
-    return late, len(run)
+def periods_ms(bag: Path) -> np.ndarray:
+    """/joint_states publish-time differences over the run (ms)."""
+    lo, hi = run_window(bag)
+    pubs = sorted(pub for s, _l, pub in bag_times(bag)["/joint_states"] if lo <= s <= hi)
+    return np.diff(np.array(pubs, dtype=float)) / 1e6
 
 
-def first_active(bag: Path) -> int:
-    """Stamp of the first /arm/status reporting state active (0 if none)."""
+def statuses(bag: Path) -> list[dict[str, str]]:
+    """Every /arm/status in the bag, as key/values."""
     from mcap.reader import make_reader
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_JAZZY)
-    with open(next(bag.glob("*.mcap")), "rb") as fh:
-        for schema, _channel, message in make_reader(fh).iter_messages(topics=["/arm/status"]):
-            m: Any = store.deserialize_cdr(message.data, schema.name if schema else "")
-            if any(kv.key == "state" and kv.value == "active" for st in m.status for kv in st.values):
-                return int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
-    return 0
-
-
-def last_status(bag: Path) -> dict[str, str]:
-    """The key/values of the last /arm/status in the bag."""
-    from mcap.reader import make_reader
-    from rosbags.typesys import Stores, get_typestore
-
-    store = get_typestore(Stores.ROS2_JAZZY)
-    last: dict[str, str] = {}
+    out: list[dict[str, str]] = []
     with open(next(bag.glob("*.mcap")), "rb") as fh:
         for schema, _channel, message in make_reader(fh).iter_messages(topics=["/arm/status"]):
             m: Any = store.deserialize_cdr(message.data, schema.name if schema else "")
             for st in m.status:
-                last = {kv.key: kv.value for kv in st.values}
-    return last
+                out.append({kv.key: kv.value for kv in st.values})
+    return out
+
+
+def missed_samples(bag: Path) -> tuple[int, int, dict[str, str]]:
+    """(samples of the run that lacked their values, samples of the run, the run's last active status).
+
+    The bridge counts a sample that lacked its stream values at its stamp (held or neutral:
+    ``watchdog_misses``) and stream samples that arrived after their window (``late_samples``); both
+    are cumulative since start, and nothing is missing before activation, so the last status while
+    active (or the deactivation's) holds the run's counts.
+    """
+    lo, hi = run_window(bag)
+    active = [v for v in statuses(bag) if v.get("state") in ("active", "watchdog", "estop")]
+    last = active[-1] if active else {}
+    missed = int(last.get("watchdog_misses", "0")) + int(last.get("late_samples", "0"))
+    n = sum(1 for s, _l, _p in bag_times(bag)["/joint_states"] if lo <= s <= hi)
+    return missed, n, last
 
 
 def rate_sweep(tmp: Path, rates: list[float]) -> None:
     """The paper's move through the full graph in real time at each rate; stop at the first failure."""
     best = 0.0
     print(
-        "   rate    move     samples  commands  missed by deadline  bridge: watchdog misses  overruns  "
-        "latency median / p99 / max"
+        "   rate    move     run samples  missed  late  reference lead min / median ms   period |error| p99"
     )
     for rate in rates:
         out = tmp / f"rate_{int(rate)}"
         r = run_graph(out, "realtime", [], rate=rate)
         bag = out / "bag"
-        if not (bag / "metadata.yaml").is_file():
-            print(f"   {rate:5.0f} Hz  graph exit {r['returncode']}, no bag")
+        if not (bag / "metadata.yaml").is_file() or not (out / "summary.json").is_file():
+            print(f"   {rate:5.0f} Hz  graph exit {r['returncode']}, no bag or summary")
             break
-        t = bag_times(bag)
-        st = last_status(bag)
-        lat, _per, _hop = latency_from_bag(bag)
         ok = r["returncode"] == 0
-        late, n_run = missed_samples(bag, 1000.0 / rate)
-        q = f"{np.median(lat):.2f} / {np.percentile(lat, 99):.2f} / {lat.max():.2f} ms" if lat.size else "-"
+        missed, n_run, st = missed_samples(bag)
+        lead = reference_lead(bag)
+        per = periods_ms(bag)
+        err = np.percentile(np.abs(per - 1000.0 / rate), 99) if per.size else float("nan")
+        q = f"{lead.min():.1f} / {np.median(lead):.1f}" if lead.size else "-"
         print(
-            f"   {rate:5.0f} Hz  {'done  ' if ok else 'FAILED'}  {len(t.get('/joint_states', [])):7d}  "
-            f"{len(t.get('/arm/command', [])):8d}  {f'{late}/{n_run}':>18s}  "
-            f"{st.get('watchdog_misses', '?'):>23s}  {st.get('overruns', '?'):>8s}  {q}"
+            f"   {rate:5.0f} Hz  {'done  ' if ok else 'FAILED'}  {n_run:11d}  {missed:6d}  "
+            f"{st.get('late_samples', '?'):>4s}  {q:>30s}   {err:.3f} ms"
         )
-        if ok and late == 0:
+        if ok and missed == 0:
             best = rate
-        if not ok:
-            reason = [ln for ln in r["log"].splitlines() if "error:" in ln][:1]
+        if not ok or missed:
+            reason = [ln for ln in r["log"].splitlines() if "error:" in ln or "FAILED" in ln][:1]
             print(
-                f"   -> the move fails at {rate:g} Hz ({'; '.join(reason) or 'see log'}); higher rates not "
-                "tried. The bridge waits command_deadline x T (0.5 T) for the command of a sample."
+                f"   -> {'the move fails' if not ok else 'samples missed'} at {rate:g} Hz "
+                f"({'; '.join(reason) or 'see the bridge counters'}); higher rates not tried"
             )
             break
     print(f"   highest rate without a missed sample in this run: {f'{best:g} Hz' if best else 'none'}")
 
 
 def lockstep_speed(bag: Path) -> tuple[float, int]:
-    """Simulated seconds per wall second over the references (the active run), and their count."""
-    refs = bag_times(bag)["/arm/reference"]
-    stamps = [s for s, _l, _p in refs]
-    logs = [log for _s, log, _p in refs]
-    return (max(stamps) - min(stamps)) / max(1, max(logs) - min(logs)), len(refs)
+    """Simulated s per wall s over the run's /joint_states (bridge publish times), and their count."""
+    lo, hi = run_window(bag)
+    js = sorted((s, pub) for s, _l, pub in bag_times(bag)["/joint_states"] if lo <= s <= hi)
+    return (js[-1][0] - js[0][0]) / max(1, js[-1][1] - js[0][1]), len(js)
 
 
 def dbm_and_oe(repeat: int = 5) -> None:
@@ -417,72 +448,117 @@ def main(argv: list[str] | None = None) -> int:
         print(f"   one hop: {stats_ms(fl)}")
 
         rt = run_graph(tmp / "rt", "realtime", [])
-        print("\n2. full graph, real time 25 Hz, paper's move (graph --timing realtime):")
+        print(
+            "\n2. full graph, real time 25 Hz, paper's move (graph --timing realtime; references 0.5 s "
+            "ahead, the servo in the bridge's loop):"
+        )
         if rt["returncode"] != 0:
             print(f"   graph exited {rt['returncode']}; log tail:\n{rt['log'][-1500:]}")
-        if (tmp / "rt" / "bag" / "metadata.yaml").is_file():
-            lat, per, hop = latency_from_bag(tmp / "rt" / "bag")
-            print(f"   /joint_states publish -> command received: {stats_ms(lat)}")
+        if (tmp / "rt" / "bag" / "metadata.yaml").is_file() and (tmp / "rt" / "summary.json").is_file():
+            lead = reference_lead(tmp / "rt" / "bag")
+            missed, n_run, st = missed_samples(tmp / "rt" / "bag")
+            per = periods_ms(tmp / "rt" / "bag")
+            print(f"   each reference reached the bridge's host before its sample by: {stats_ms(lead)}")
             print(
-                f"   ratio to the floor (median): {np.median(lat) / np.median(fl):.1f}x "
-                f"(the path is bridge -> supervisor -> servo (+models) -> bridge: 2-3 hops)"
+                f"   samples of the run that lacked their values: {missed} of {n_run} (bridge: watchdog "
+                f"misses {st.get('watchdog_misses')}, late {st.get('late_samples')})"
             )
-            print(f"   recorder's own one hop in that run: {stats_ms(hop)}")
             print(
-                f"   bridge period: mean {per.mean():.3f} ms, std {per.std():.3f} ms, "
-                f"min {per.min():.3f} ms, max {per.max():.3f} ms; |error| p99 "
-                f"{np.percentile(np.abs(per - 40.0), 99):.3f} ms"
+                f"   bridge period: mean {per.mean():.3f} ms, min {per.min():.3f} ms, "
+                f"max {per.max():.3f} ms; "
+                f"|error| median {np.median(np.abs(per - 40.0)):.3f} ms, "
+                f"p99 {np.percentile(np.abs(per - 40.0), 99):.3f} ms (target <= 1 ms)"
             )
-            missed = int(np.sum(per > 60.0))
-            print(f"   periods > 1.5 T (missed samples): {missed} of {per.size}")
-        rates = [25.0, 100.0] if args.quick else [25.0, 100.0, 250.0, 500.0]
+            print(
+                f"   bridge's own figures: period p99 {st.get('period_p99_ms')} ms, max "
+                f"{st.get('period_max_ms')} ms, I/O mean {st.get('io_mean_ms')} ms, "
+                f"overruns {st.get('overruns')}"
+            )
+        rates = [25.0, 100.0, 250.0] if args.quick else [25.0, 100.0, 250.0, 500.0, 1000.0]
         print(
-            "\n2b. highest rate the full graph sustains in real time (bridge rate and servo sample_time "
-            "and arm sample_time set; the plan keeps its 81 samples, so it runs faster in time):"
+            "\n2b. highest rate the full graph sustains in real time, recorder on (bridge rate and arm "
+            "sample_time set; the plan keeps its 81 samples, so it runs faster in time):"
         )
         rate_sweep(tmp, rates)
-        print("\n3. peak RSS per node (VmHWM) in that run:")
+        st_run = run_graph(tmp / "stall", "realtime", [], stall=0.3)
+        print("\n2c. stall test: move SIGSTOPped mid-move at 25 Hz real time, default lookahead 0.5 s:")
+        if st_run["stalled"] and (tmp / "stall" / "summary.json").is_file():
+            missed, n_run, st = missed_samples(tmp / "stall" / "bag")
+            print(
+                f"   stalled {st_run['stalled'][0]:.3f} s; graph exit {st_run['returncode']}; samples that "
+                f"lacked their values: {missed} of {n_run} (target 0)"
+            )
+        else:
+            print(f"   the stall did not happen (graph exit {st_run['returncode']})")
+        print("\n3. peak RSS per node (VmHWM) in the 25 Hz run:")
         for name, kb in sorted(rt["rss_kb"].items()):
             print(f"   {name:16s} {kb / 1024:7.1f} MiB")
 
-        ls = run_graph(tmp / "ls", "lockstep", [])
-        print("\n4. lockstep speed:")
-        if (tmp / "ls" / "bag" / "metadata.yaml").is_file():
-            speed, n = lockstep_speed(tmp / "ls" / "bag")
-            print(
-                f"   paper's move (graph, {n} reference samples incl. holds): {speed:.1f}x real time "
-                f"(graph wall time incl. start-up {ls['wall']:.1f} s)"
+        print("\n4. lockstep speed (default rig, the graph's defaults):")
+        walls = []
+        for i in range(1 if args.quick else 3):
+            t0 = time.monotonic()
+            res = subprocess.run(
+                [_exe("arm_supervisor", "graph"), "--out", str(tmp / f"ls{i}"), "--no-compare"],
+                capture_output=True,
+                text=True,
+                timeout=300,
             )
-        else:
-            print(f"   graph exited {ls['returncode']}: no bag")
+            walls.append(time.monotonic() - t0)
+            if res.returncode != 0 or not (tmp / f"ls{i}" / "summary.json").is_file():
+                print(f"   graph exited {res.returncode}: {res.stdout[-800:]}")
+                break
+            speed, n = lockstep_speed(tmp / f"ls{i}" / "bag")
+            print(
+                f"   paper's move (graph, {n} run samples incl. holds): {speed:.1f}x real time "
+                "inside the move; "
+                f"graph wall time incl. start-up and shutdown {walls[-1]:.1f} s (--no-compare)"
+            )
         t0 = time.monotonic()
         res = subprocess.run(
-            [
-                _exe("arm_supervisor", "identify"),
-                "--plant",
-                "physics",
-                "--samples",
-                str(ident_n),
-                "--no-fit",
-                "--out",
-                str(tmp / "ident"),
-            ],
+            [_exe("arm_supervisor", "graph"), "--out", str(tmp / "lsr")],
             capture_output=True,
             text=True,
-            timeout=900,
+            timeout=300,
         )
-        wall = time.monotonic() - t0
-        if res.returncode == 0 and (tmp / "ident" / "bag" / "metadata.yaml").is_file():
-            t = bag_times(tmp / "ident" / "bag")["/arm/command"]
-            stamps = [s for s, _l, _p in t]
-            logs = [log for _s, log, _p in t]
-            sp = (max(stamps) - min(stamps)) / max(1, max(logs) - min(logs))
-            print(
-                f"   identification ({ident_n} samples, {ident_n * 0.04:.0f} s simulated): {sp:.1f}x real "
-                f"time during the experiment; whole command incl. start-up {wall:.1f} s"
+        print(
+            f"   with the comparison report: graph wall time {time.monotonic() - t0:.1f} s "
+            f"(exit {res.returncode})"
+        )
+        for fit in (False, True):
+            t0 = time.monotonic()
+            out_dir = tmp / f"ident{int(fit)}"
+            res = subprocess.run(
+                [
+                    _exe("arm_supervisor", "identify"),
+                    "--plant",
+                    "physics",
+                    "--samples",
+                    str(ident_n),
+                    *([] if fit else ["--no-fit"]),
+                    "--out",
+                    str(out_dir),
+                ],
+                capture_output=True,
+                text=True,
+                timeout=900,
             )
-        else:
-            print(f"   identify exited {res.returncode}: {res.stderr[-800:]}")
+            wall = time.monotonic() - t0
+            if res.returncode == 0 and (out_dir / "bag" / "metadata.yaml").is_file():
+                info = json.loads((out_dir / "identify.json").read_text())
+                lo, hi = int(info["first_stamp_ns"]), int(info["last_stamp_ns"])
+                js = sorted(
+                    (s_, p_) for s_, _l, p_ in bag_times(out_dir / "bag")["/joint_states"] if lo <= s_ <= hi
+                )
+                sp = (js[-1][0] - js[0][0]) / max(1, js[-1][1] - js[0][1])
+                print(
+                    f"   identification ({ident_n} samples, {ident_n * 0.04:.0f} s simulated"
+                    f"{', with the fit' if fit else ', --no-fit'}): {sp:.1f}x real time during the "
+                    "experiment; "
+                    f"whole command end to end {wall:.1f} s"
+                )
+            else:
+                print(f"   identify exited {res.returncode}: {res.stderr[-800:]}")
 
         print(f"\n5. recorder (bench_recorder.py functions), 25 Hz for {soak:g} s and 1 kHz for {khz:g} s:")
         br = _load_bench("bench_recorder")
