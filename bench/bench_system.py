@@ -314,7 +314,12 @@ def missed_samples(bag: Path) -> tuple[int, int, dict[str, str]]:
     lo, hi = run_window(bag)
     active = [v for v in statuses(bag) if v.get("state") in ("active", "watchdog", "estop")]
     last = active[-1] if active else {}
-    missed = int(last.get("watchdog_misses", "0")) + int(last.get("late_samples", "0"))
+    first = active[0] if active else {}
+
+    def count(v: dict[str, str]) -> int:
+        return int(v.get("watchdog_misses", "0")) + int(v.get("late_samples", "0"))
+
+    missed = count(last) - count(first)  # since the activation (the status sent at the transition)
     n = sum(1 for s, _l, _p in bag_times(bag)["/joint_states"] if lo <= s <= hi)
     return missed, n, last
 

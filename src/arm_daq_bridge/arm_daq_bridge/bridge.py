@@ -265,6 +265,9 @@ class Bridge:
     def _put(self, stream: str, stamp_ns: int, values: tuple[float, ...]) -> bool:
         if not self.controller.uses(stream):
             return False
+        if self.safety.state not in (State.ACTIVE, State.WATCHDOG):
+            self.counters.ignored_commands += 1  # never buffered: activation would empty it anyway
+            return False
         why = self.controller.streams[stream].put(stamp_ns, values, self.window()[0], self.floor_ns)
         if why:
             self.counters.ignored_commands += 1

@@ -43,6 +43,7 @@ BOUNDS: dict[str, Bound] = {
     "physics_dt": Bound(1e-5, 0.5, "s"),
     "command_max_age": Bound(0.0, MAX_REACTION_S, "s"),
     "start_timeout": Bound(0.0, 10.0, "s", lo_open=True),
+    "realtime_priority": Bound(0, 99, "(SCHED_FIFO; 0: off)", integer=True),
     "kp": SERVO_BOUNDS["kp"], "ki": SERVO_BOUNDS["ki"],
     "discovery_wait": Bound(0.1, 10.0, "s"),
     "pot_noise_volts": Bound(0.0, 0.5, "V"),

@@ -38,6 +38,7 @@ write), the outputs go neutral and the backend closes, the node is destroyed, rc
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import sys
 import threading
@@ -155,6 +156,9 @@ class DaqBridgeNode(Node):
         self.max_samples = int(p("max_samples", 0))
         self.status_every = int(p("status_every", 25))
         self.start_active = bool(p("start_active", False))
+        #: real time: the sample loop thread asks for SCHED_FIFO at this priority (0: no; like
+        #: ros2_control's update thread), refused without the privilege (a warning, then normal)
+        self.realtime_priority = int(p("realtime_priority", 50))
         self.bridge: Bridge = make_bridge(self.settings)  # raises BackendConfigError on bad params
         rig = getattr(self.bridge.backend, "rig", None)  # recorded in /arm/status (rig.yaml's digest)
         self.rig_status = {} if rig is None else {
@@ -389,7 +393,20 @@ class DaqBridgeNode(Node):
             _ok, msg = self._activate()
         self.get_logger().info(f"start_active: {msg}")
 
+    def _realtime_thread(self) -> None:
+        """Real time: SCHED_FIFO for the sample loop thread (``realtime_priority``), if permitted."""
+        if self.lockstep or self.realtime_priority <= 0 or not hasattr(os, "sched_setscheduler"):
+            return
+        try:
+            os.sched_setscheduler(threading.get_native_id(), os.SCHED_FIFO,
+                                  os.sched_param(self.realtime_priority))
+            self.get_logger().info(f"sample loop: SCHED_FIFO priority {self.realtime_priority}")
+        except (PermissionError, OSError) as exc:
+            self.get_logger().warning(f"sample loop: SCHED_FIFO {self.realtime_priority} not permitted "
+                                      f"({exc}); running at normal priority")
+
     def _loop(self) -> None:
+        self._realtime_thread()
         if self.start_active and not self.open_error:
             self._wait_for_graph()
         t0 = time.monotonic_ns()
