@@ -72,7 +72,7 @@ def _njit_sums(fn: F) -> F:
 def roots_inside(a: FloatArray, radius: float) -> bool:  # pragma: no cover - compiled
     """Whether every root of ``z^n + a1 z^(n-1) + ... + an`` lies strictly inside ``radius``.
 
-    Schur-Cohn step-down test (as :func:`arm_dbm_model.sriv._roots_inside`).
+    Schur-Cohn step-down test (as :func:`arm_dbm_model.sriv_common._roots_inside`).
     """
     c = np.empty(a.size)
     scale_r = 1.0

@@ -1,9 +1,19 @@
-"""The straightforward SRIV, kept as the executable specification of the fast one.
+"""The straightforward SRIV: the executable specification of the fast one, and its fallback.
 
 :func:`sriv_reference` is the implementation of :func:`arm_dbm_model.sriv.sriv` as first written
 (regressor matrices built column by column, one ``lfilter`` per signal and experiment, ``lstsq``
-for the initial outputs of the simulation). It is slower (see docs/DBM.md) and is used only by the
-tests, which pin the fast path to it, and by bench/bench_dbm.py, which times both.
+for the initial outputs of the simulation; the algorithm is described in :mod:`arm_dbm_model.sriv`,
+section 5 of the paper). It is slower (see docs/DBM.md). It serves three purposes:
+
+* production fallback: :func:`arm_dbm_model.sriv.sriv` hands it the cases its compiled kernel
+  does not take (numba missing; an exactly singular or non-finite IV system, e.g. an input that
+  is zero wherever the regressors need it; n >= 3 with a prefilter root to move), so its results
+  can end up in a models file;
+* specification: the tests pin the fast path to it;
+* benchmark baseline: bench/bench_dbm.py times both.
+
+It shares the data types and checks with the fast path through :mod:`arm_dbm_model.sriv_common`
+and imports nothing from :mod:`arm_dbm_model.sriv`.
 
 This module knows nothing of ROS.
 """
@@ -14,27 +24,26 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.signal import lfilter
 
-from .sriv import (
+from .sriv_common import (
     PREFILTER_RADIUS,
     Experiment,
+    FloatArray,
     SrivResult,
-    _check_structure,
-    _impulse,
-    _regressors,
-    _result,
     as_experiments,
+    assemble_result,
     check_data,
+    check_structure,
     default_offset,
     exo_matrix,
+    impulse,
+    regressors,
     stabilise,
     to_form,
 )
 from .tf import ModelError, TransferFunction
-
-FloatArray = NDArray[np.float64]
 
 
 def simulate_fit_reference(model: TransferFunction, u: FloatArray, y: FloatArray) -> FloatArray:
@@ -133,7 +142,7 @@ def sriv_reference(
     """Run the straightforward SRIV (same arguments and result as :func:`arm_dbm_model.sriv.sriv`)."""
     exps, y0 = to_form(as_experiments(u, y), form)
     n, m, d = (int(v) for v in structure)
-    _check_structure(n, m, d)
+    check_structure(n, m, d)
     check_data(exps, (n, m, d))
     use_offset = default_offset(form, offset)
     X = exo_matrix(exps, use_offset, exo)
@@ -146,7 +155,7 @@ def sriv_reference(
     n_ic = n if estimate_ic else 0
 
     # 1. LS-ARX start.
-    Phi0 = np.vstack([np.hstack([_regressors(e.y, e.u, n, m, d, start), Xe[i][:, start:].T])
+    Phi0 = np.vstack([np.hstack([regressors(e.y, e.u, n, m, d, start), Xe[i][:, start:].T])
                       for i, e in enumerate(exps)])
     Y0 = np.concatenate([e.y[start:] for e in exps])
     try:
@@ -169,7 +178,7 @@ def sriv_reference(
         num = np.concatenate([np.zeros(d), theta[n:nab]])
         rows_phi, rows_ins, rows_y = [], [], []
         n_exp = len(exps)
-        g = lfilter([1.0], den, _impulse(max_len + 1)) if n_ic else None
+        g = lfilter([1.0], den, impulse(max_len + 1)) if n_ic else None
         for ei, e in enumerate(exps):
             N = e.y.size
             ys, us = lfilter([1.0], den, np.vstack([e.y, e.u]), axis=1)
@@ -178,8 +187,8 @@ def sriv_reference(
             if nx:
                 xf = lfilter([1.0], den, Xe[ei], axis=1)
                 xs = xs + lfilter([1.0], den, theta[nab:] @ xf)
-            phi = _regressors(ys, us, n, m, d, start)
-            ins = _regressors(xs, us, n, m, d, start)
+            phi = regressors(ys, us, n, m, d, start)
+            ins = regressors(xs, us, n, m, d, start)
             if nx:
                 phi = np.hstack([phi, xf[:, start:].T])
                 ins = np.hstack([ins, xf[:, start:].T])
@@ -222,5 +231,5 @@ def sriv_reference(
     model = TransferFunction.from_structure((n, m, d), theta[:nab], sample_time)
     sigma2, rt2, yic, aic, cov, se, Nrows = _stats_reference(
         model, exps, info, theta[nab:] @ X if nx else None)
-    return _result(model, theta, cov, np.asarray(se), sigma2, rt2, yic, aic, it, converged, Nrows,
-                   [np.asarray(h[:nab]) for h in history], form, y0, use_offset, len(exps))
+    return assemble_result(model, theta, cov, np.asarray(se), sigma2, rt2, yic, aic, it, converged, Nrows,
+                           [np.asarray(h[:nab]) for h in history], form, y0, use_offset, len(exps))

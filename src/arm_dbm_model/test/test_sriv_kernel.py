@@ -12,6 +12,7 @@ import pytest
 from scipy.signal import lfilter
 
 from arm_dbm_model import sriv as sriv_module
+from arm_dbm_model import sriv_common
 from arm_dbm_model import sriv_kernel as K
 from arm_dbm_model.sriv import sriv, stabilise
 from arm_dbm_model.sriv_reference import sriv_reference
@@ -25,7 +26,7 @@ RNG = np.random.default_rng(7)
 def test_numba_is_there() -> None:
     # numba is a requirement (requirements.txt); without it sriv silently runs the reference.
     assert K.available()
-    assert sriv_module._kernel() is K
+    assert sriv_common.kernel() is K
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 5])
@@ -179,8 +180,8 @@ def test_without_numba_sriv_runs_the_reference(monkeypatch: pytest.MonkeyPatch) 
     true = MODELS["slew"]
     u, y, _ = simulate(true, seed=2)
     compiled = sriv(u, y, true.structure)
-    monkeypatch.setattr(sriv_module, "_kernel_module", False)
-    assert sriv_module._kernel() is None
+    monkeypatch.setattr(sriv_common, "_kernel_module", False)
+    assert sriv_common.kernel() is None
     plain = sriv(u, y, true.structure)
     ref = sriv_reference(u, y, true.structure)
     np.testing.assert_array_equal(plain.model.theta, ref.model.theta)  # it is the reference
@@ -245,7 +246,7 @@ def test_offsets_and_exogenous_regressors_equal_the_reference(monkeypatch: pytes
     w = np.array(list(fast.offset) + list(fast.exo_coef)) @ X
     s2 = sriv_module._stats(fast.model, exps, np.eye(true.n + true.m), compiled=False, w=w)[0]
     assert s2 == pytest.approx(fast.sigma2, rel=1e-9)
-    monkeypatch.setattr(sriv_module, "_kernel_module", False)
+    monkeypatch.setattr(sriv_common, "_kernel_module", False)
     plain = sriv(*args, true.structure, exo=exo)
     np.testing.assert_array_equal(plain.model.theta, ref.model.theta)
     with pytest.raises(sriv_module.DataError, match="exo: experiment 1 needs shape"):
