@@ -186,6 +186,8 @@ def _fit_joint(
         say(f"angle model R_T^2 {stats['rt2']:.4f} (velocity fit {res.rt2:.4f})")
         stats["a_se"] = res.se[: res.model.n - 1].tolist()
         stats["b_se"] = res.se[res.model.n - 1 : res.model.n - 1 + res.model.m].tolist()
+    if not stats["a_se"]:  # no free a (n = 0, or the pole at 1 alone): the models file has no empty lists
+        del stats["a_se"]
     op: OperatingInput | None = None
     if offset and res.u0:
         stats["u0"] = [round(v, 6) for v in res.u0]

@@ -136,6 +136,21 @@ def test_an_unstable_model_is_flagged_in_the_result() -> None:
     assert f"warning: {result.unstable[0]}" in result.lines
 
 
+@pytest.mark.parametrize("structure, integrator", [((0, 1, 1), ()), ((1, 1, 1), ("slew",))])
+def test_a_model_without_free_a_is_written(tmp_path: Path, structure: tuple[int, int, int],
+                                           integrator: tuple[str, ...]) -> None:
+    """FIR [0 1 1], and [1 1 1] with the pole fixed at 1: no a_se (an empty list was refused on writing)."""
+    u, y, _ = simulate(MODELS["slew"])
+    result = identify(Series({"slew": (u, y)}), IdentifyOptions(structure=structure, integrator=integrator))
+    path = tmp_path / "m.yaml"
+    save_models(result.models, path)
+    jm = load_models(path).joints["slew"]
+    assert jm.linear is not None and jm.linear.structure == structure and "a_se" not in jm.linear_stats
+    assert len(jm.linear_stats["b_se"]) == 1 and jm.linear_stats.get("integrator", False) == bool(integrator)
+    if integrator:  # the pole at 1 and nothing else
+        assert jm.linear.a == (-1.0,)
+
+
 @pytest.mark.parametrize(
     "series_kw, opts, match",
     [

@@ -13,8 +13,10 @@
 4. Calls ``/arm/deactivate``, stops the recorder (the bag is finalised), stops the bridge it started.
 5. Unless ``--no-fit``: writes the experiment's samples (``OUT/identification_data.csv``, u = the
    applied input of :data:`arm_supervisor.runio.APPLIED_U_CONVENTION`, y = measured angle in
-   degrees) and runs arm_dbm_model's ``dbm_identify`` on it, writing the models file
-   (``--models-out``, default ``OUT/models.yaml``) and the Fig. 7-style figure (``OUT/fig7.png``).
+   degrees, every value exact) and identifies the models from the same samples
+   (:func:`arm_dbm_model.identification.identify`, what ``dbm_identify`` runs on that CSV;
+   :mod:`arm_supervisor.identify_fit`), writing the models file (``--models-out``, default
+   ``OUT/models.yaml``), the Fig. 7-style figure (``OUT/fig7.png``) and ``OUT/report.md``.
    The fit starts where every joint has entered its band (``PrbsExperiment.fit_start``: the
    transient from the release pose is left out, ``dbm_identify --skip``; ``--fit-from auto``: so
    when the gravity offset is on; on the table2 plant, whose models are deviations from the release
@@ -45,9 +47,7 @@ Arguments: ``--samples N``, ``--seed S``, ``--out DIR`` (default ``runs/identify
 from __future__ import annotations
 
 import argparse
-import contextlib
 import datetime as _dt
-import io
 import json
 import math
 import os
@@ -74,6 +74,7 @@ from arm_description.params import ArmParams, ParameterError, load_arm
 
 from . import graph
 from .experiment import ExperimentConfig, ExperimentError, PrbsExperiment, gravity_offsets
+from .identify_fit import FitSettings, fit_experiment, run_fit, write_report  # noqa: F401 (re-exported)
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 #: Joints whose gravity-holding input at the band centre exceeds this (u) get the u_g(q) model.
@@ -500,111 +501,7 @@ def say(text: str) -> None:
 # ----------------------------------------------------------------------------- fitting
 
 
-def write_identification_csv(bag: Path, out: Path, start_ns: int, stop_ns: int) -> tuple[Path, int]:
-    """Write u (applied) and y (deg) of the experiment's samples [start_ns, stop_ns] as CSV."""
-    from .runio import load_identification
-
-    u, y = load_identification(bag, start_ns, stop_ns)
-    header = ",".join([f"u_{j}" for j in JOINT_NAMES] + [f"y_{j}" for j in JOINT_NAMES])
-    np.savetxt(out, np.hstack([u, y]), delimiter=",", header=header, comments="", fmt="%.9g")
-    return out, int(u.shape[0])
-
-
-class _Tee(io.TextIOBase):
-    """Write to a stream and keep a copy."""
-
-    def __init__(self, stream: IO[str]) -> None:
-        self.stream = stream
-        self.buf = io.StringIO()
-
-    def write(self, text: str) -> int:
-        self.buf.write(text)
-        return self.stream.write(text)
-
-    def flush(self) -> None:
-        self.stream.flush()
-
-
-def run_fit(csv: Path, models_out: Path, figure: Path, dt: float, sdp: bool,
-            coordinates: str = "joint", skip: int = 0, gravity: Sequence[str] = (),
-            arm_file: str = "", integrator: Sequence[str] = ()) -> tuple[int, str]:
-    """Run ``dbm_identify`` on the CSV (in-process); its exit status and what it printed.
-
-    ``integrator``: joints fitted with the pole at z = 1 (``dbm_identify --integrator``: the
-    gravity-aware joints, whose u_g(q) a free denominator would absorb; arm_dbm_model.integrator).
-    """
-    argv = [str(csv), "--out", str(models_out), "--dt", repr(dt), "--figure", str(figure),
-            "--coordinates", coordinates]
-    if sdp:
-        argv.append("--sdp")
-    if skip:
-        argv += ["--skip", str(int(skip))]
-    if gravity:
-        argv += ["--gravity", ",".join(gravity)]
-    if integrator:
-        argv += ["--integrator", ",".join(integrator)]
-    if arm_file:
-        argv += ["--arm-file", arm_file]
-    from arm_dbm_model import identify_cli
-
-    tee = _Tee(sys.stdout)
-    with contextlib.redirect_stdout(tee):
-        try:
-            code = identify_cli.main(argv)
-        except SystemExit as exc:
-            code = exc.code if isinstance(exc.code, int) else 1
-    return int(code or 0), tee.buf.getvalue()
-
-
-def model_warnings(models_file: Path) -> list[str]:
-    """Return the sanity flags ``dbm_identify`` wrote into the models file (empty if unreadable)."""
-    from arm_dbm_model.models_io import ModelFileError, load_models
-
-    try:
-        ms = load_models(models_file)
-    except ModelFileError:
-        return []
-    return [str(f) for jm in ms.joints.values() for f in jm.linear_stats.get("flags", [])]
-
-
-def write_report(out: Path, info: dict[str, Any], fit_text: str) -> Path:
-    """``OUT/report.md``: what ran, the excitation per joint, the ranked models, the figure."""
-    lines = ["# Identification run (section 5): multi-level PRBS on all joints", ""]
-    warnings = info.get("warnings") or []
-    if warnings:
-        lines += ["**Sanity checks failed** (the models are written, flagged in the models file):", ""]
-        lines += [f"* warning: {w}" for w in warnings] + [""]
-    exp = info.get("experiment", {})
-    lines += [f"* plant: {info.get('plant')}",
-              f"* samples: {info.get('samples_done')} of {exp.get('n_samples')} at "
-              f"{exp.get('sample_time')} s, "
-              f"PRBS seed {exp.get('seed')}, balanced blocks of {exp.get('balance_block')} clock periods, "
-              f"guard look-ahead {exp.get('lookahead')} s, margin {exp.get('margin_deg')} deg",
-              f"* wall time of the experiment: {info.get('wall_time_s')} s (lockstep when simulated)",
-              f"* bag: `{info.get('bag', '')}`; data: `{info.get('data_csv', '')}` (u = applied input of "
-              "sample k, the effort of the next /joint_states; y = angle in degrees)",
-              f"* fit from sample {info.get('fit_start', 0)} (the transient from the release pose into the "
-              "bands, and the trim phase, left out); gravity-aware joints (u_g(q), pole fixed at 1): "
-              f"{', '.join(info.get('gravity_joints', [])) or 'none'}",
-              f"* models: `{info.get('models', '')}`", ""]
-    lines += ["| joint | levels (u) | clock | offset (u) | band (deg) | θ range (deg) | u range | guarded |",
-              "|---|---|---:|---:|---|---|---|---:|"]
-    for j, name in enumerate(JOINT_NAMES):
-        ex = exp.get("joints", [{}] * 4)[j]
-        sm = info.get("summary", {}).get(name)
-        if not sm:
-            continue
-        lines.append(
-            f"| {name} | {', '.join(f'{v:g}' for v in ex.get('levels', []))} | {ex.get('clock')} | "
-            f"{ex.get('offset', 0.0):.1f} | {sm['band_deg'][0]:.0f} .. {sm['band_deg'][1]:.0f} | "
-            f"{sm['theta_min_deg']:.1f} .. {sm['theta_max_deg']:.1f} | "
-            f"{sm['u_min']:.1f} .. {sm['u_max']:.1f} | "
-            f"{100 * sm['guard_fraction']:.1f} % |")
-    lines += ["", "## dbm_identify (ranked structures per joint, chosen model, SDP fit)", "", "```",
-              fit_text.strip(), "```", "", "![Fig. 7](fig7.png)", ""]
-    path = out / "report.md"
-    path.write_text("\n".join(lines), encoding="utf-8")
-    return path
+# The fit step (ROS-free): arm_supervisor.identify_fit (fit_experiment, run_fit, write_report).
 
 
 # ----------------------------------------------------------------------------- main
@@ -721,44 +618,17 @@ def main(args: list[str] | None = None) -> None:
     if code == EXIT_OK and cfg.fit and runner is not None and runner.first_stamp is not None:
         assert runner.final_stamp is not None
         try:
-            csv, n = write_identification_csv(bag, cfg.out / "identification_data.csv", runner.first_stamp,
-                                              runner.final_stamp)
-            if n != runner.exp.k:
-                raise ValueError(f"the recording holds {n} of the experiment's {runner.exp.k} samples "
+            from .runio import load_identification
+
+            u, y = load_identification(bag, runner.first_stamp, runner.final_stamp)
+            if u.shape[0] != runner.exp.k:
+                raise ValueError(f"the recording holds {u.shape[0]} of the experiment's {runner.exp.k} samples "
                                  f"(the recorder missed some; see {cfg.out / 'logs' / 'recorder.log'})")
-            info["data_csv"] = str(csv)
-            say(f"identification data: {csv} ({n} samples)")
-            figure = cfg.out / "fig7.png"
-            cfg.models_out.parent.mkdir(parents=True, exist_ok=True)
-            skip = runner.exp.fit_start() if cfg.fit_from_band else 0
-            if skip > n - 200:
-                raise ValueError(f"only {n - skip} samples after the joints entered their bands (from sample "
-                                 f"{skip}); more --samples needed")
-            info["fit_start"] = skip
-            info["gravity_joints"] = list(cfg.gravity_joints)
-            say(f"fitting from sample {skip}" + (" (every joint inside its band)" if skip else "")
-                + "; gravity-aware joints: "
-                f"{', '.join(cfg.gravity_joints) or 'none'}")
-            if runner.exp.trimmed_offset is not None:
-                info["trimmed_offset"] = [round(float(v), 4) for v in runner.exp.trimmed_offset]
-                say("trim phase: holding inputs at the band centre "
-                    + ", ".join(f"{n} {v:.2f}" for n, v in zip(JOINT_NAMES, runner.exp.trimmed_offset))
-                    + " u (the PRBS offsets from there on)")
-            rc, fit_text = run_fit(csv, cfg.models_out, figure, arm.sample_time, cfg.sdp, cfg.coordinates,
-                                   skip=skip, gravity=cfg.gravity_joints, arm_file=cfg.arm_file,
-                                   integrator=cfg.gravity_joints)
-            if rc != 0:
-                print(f"error: identify: dbm_identify failed with exit status {rc}", file=sys.stderr)
-                code = EXIT_FAILED
-            else:
-                info["models"] = str(cfg.models_out)
-                info["figure"] = str(figure)
-                info["warnings"] = model_warnings(cfg.models_out)
-                for w in info["warnings"]:
-                    say(f"warning: {w}")
-                say(f"models: {cfg.models_out}")
-                say(f"figure: {figure}")
-                say(f"report: {write_report(cfg.out, info, fit_text)}")
+            settings = FitSettings(out=cfg.out, models_out=cfg.models_out, sample_time=arm.sample_time,
+                                   sdp=cfg.sdp, coordinates=cfg.coordinates, gravity_joints=cfg.gravity_joints,
+                                   arm_file=cfg.arm_file)
+            fit_experiment(u, y, settings, runner.exp.fit_start() if cfg.fit_from_band else 0,
+                           runner.exp.trimmed_offset, info, say)
         except (ValueError, OSError) as exc:
             print(f"error: identify: {exc}", file=sys.stderr)
             code = EXIT_FAILED
