@@ -249,9 +249,7 @@ def search_bench(models: dict[str, TransferFunction], repeat: int) -> None:
 
 def sdp_bench(fig: str | None) -> None:
     """SDP slew fit on multi-level PRBS data (5 % noise), validated on fresh data; optional figure."""
-    import tempfile
-
-    from arm_dbm_model.identify_cli import main as identify
+    from arm_dbm_model.identification import IdentifyOptions, Series, identify, write_figure
     from arm_dbm_model.models_io import load_models
     from arm_dbm_model.prbs import prbs_multilevel
     from arm_dbm_model.sdp import sdp_fit
@@ -271,25 +269,9 @@ def sdp_bench(fig: str | None) -> None:
         f"\nSDP slew (multi-level PRBS, 5 % noise): fit {t:.2f} s, R_T^2 {res.rt2:.4f} (estimation), "
         f"{rt2v:.6f} (fresh validation vs noise-free), condition {res.condition:.3g}"
     )
-    if fig:
-        with tempfile.TemporaryDirectory() as tmp:
-            csv = Path(tmp) / "slew.csv"
-            rows = ["u_slew,y_slew"] + [f"{a!r},{b!r}" for a, b in zip(u.tolist(), y.tolist())]
-            csv.write_text("\n".join(rows) + "\n")
-            identify(
-                [
-                    str(csv),
-                    "--out",
-                    str(Path(tmp) / "m.yaml"),
-                    "--structure",
-                    "2",
-                    "1",
-                    "1",
-                    "--sdp",
-                    "--figure",
-                    fig,
-                ]
-            )
+    if fig:  # what dbm_identify --structure 2 1 1 --sdp --figure does, as the function
+        fitted = identify(Series({"slew": (u, y)}), IdentifyOptions(structure=(2, 1, 1), sdp=True))
+        write_figure(fitted, fig)
 
 
 if __name__ == "__main__":
