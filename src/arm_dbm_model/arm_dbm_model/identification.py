@@ -100,7 +100,7 @@ def _linear_fit(
     exo_for: Callable[[int], list[FloatArray] | None], has_exo: bool, say: Callable[[str], None],
     name: Namer,
 ) -> tuple[SrivResult, SearchResult | None]:
-    """The linear model of one joint: fixed structure or search, with or without the pole at 1."""
+    """Fit the linear model of one joint: fixed structure or search, with or without the pole at 1."""
     form = opts.form
     offset = opts.use_offset
     if integ:
@@ -246,7 +246,7 @@ def identify(
     :class:`IdentificationError` for bad options or data (nothing is written anywhere).
     """
     opts = options or IdentifyOptions()
-    name: Namer = (lambda key: names.get(key, key)) if names else str  # noqa: E731
+    name: Namer = (lambda key: names.get(key, key)) if names else str
     check_inputs(opts, series.sample_time, series.skip, name)
     lines: list[str] = []
 
@@ -266,7 +266,8 @@ def identify(
     for key, wanted in (("integrator", opts.integrator), ("gravity", opts.gravity)):
         unknown = [g for g in wanted if g not in data]
         if unknown:
-            raise IdentificationError(f"{name(key)}: joints {unknown} are not in the data (has {sorted(data)})")
+            raise IdentificationError(
+                f"{name(key)}: joints {unknown} are not in the data (has {sorted(data)})")
     if opts.coordinates == "motor":
         if sorted(data) != sorted(JOINT_NAMES):
             raise IdentificationError(

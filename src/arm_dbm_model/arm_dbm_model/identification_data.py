@@ -93,7 +93,7 @@ class IdentifyOptions:
 
     @property
     def use_offset(self) -> bool:
-        """Whether the offset is estimated (deviation form only)."""
+        """Tell whether the offset is estimated (deviation form only)."""
         return self.form == "deviation" and self.offset
 
 
@@ -128,12 +128,12 @@ class JointFit:
 
     @property
     def rt2(self) -> float:
-        """R_T^2 of the linear model on the angle record (the models file's ``rt2``)."""
+        """Return R_T^2 of the linear model on the angle record (the models file's ``rt2``)."""
         return float(self.models.linear_stats["rt2"])
 
     @property
     def yic(self) -> float:
-        """YIC of the linear estimate."""
+        """Return the YIC of the linear estimate."""
         return float(self.result.yic)
 
 
@@ -148,22 +148,22 @@ class Identification:
 
     @property
     def text(self) -> str:
-        """The text rendering (what ``dbm_identify`` prints): ranked tables, chosen models, checks."""
+        """Return the text rendering (what ``dbm_identify`` prints): ranked tables, chosen models, checks."""
         return "\n".join(self.lines)
 
     @property
     def flags(self) -> list[str]:
-        """Every joint's failed sanity checks (also in the models file's ``flags``)."""
+        """Return every joint's failed sanity checks (also in the models file's ``flags``)."""
         return [f for fit in self.joints.values() for f in fit.flags]
 
     @property
     def unstable(self) -> list[str]:
-        """The flags that report a pole outside the unit circle."""
+        """Return the flags that report a pole outside the unit circle."""
         return [f for f in self.flags if "unstable" in f]
 
     @property
     def warnings(self) -> list[str]:
-        """The sanity flags and the SDP fit's warnings."""
+        """Return the sanity flags and the SDP fit's warnings."""
         return self.flags + [w for fit in self.joints.values() for w in fit.sdp_warnings]
 
 
@@ -226,8 +226,8 @@ def check_series(joint: str, u: FloatArray, y: FloatArray) -> None:
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
             raise IdentificationError(
-                f"joint {joint!r}: {label} is NaN or infinite at sample {int(bad[0])} ({bad.size} bad samples)"
-            )
+                f"joint {joint!r}: {label} is NaN or infinite at sample {int(bad[0])} "
+                f"({bad.size} bad samples)")
     if np.ptp(u) == 0:
         raise IdentificationError(
             f"joint {joint!r}: constant input (u = {u[0]:g} in every sample): nothing to identify"

@@ -65,7 +65,8 @@ from .search import KAPPA
 from .sriv import DataError
 from .tf import ModelError
 
-__all__ = ["MAX_DELAY", "MAX_ORDER", "build_parser", "main", "options_from_args", "read_bag", "read_csv", "run"]
+__all__ = ["MAX_DELAY", "MAX_ORDER", "build_parser", "main", "options_from_args", "read_bag", "read_csv",
+           "run"]
 
 #: How dbm_identify spells the options in error messages (IdentifyOptions field -> flag).
 FLAGS = {
@@ -240,7 +241,7 @@ def _joint_list(text: str) -> tuple[str, ...]:
 
 
 def options_from_args(args: argparse.Namespace) -> IdentifyOptions:
-    """The :class:`IdentifyOptions` of parsed ``dbm_identify`` arguments."""
+    """Return the :class:`IdentifyOptions` of parsed ``dbm_identify`` arguments."""
     return IdentifyOptions(
         structure=tuple(args.structure) if args.structure is not None else None,  # type: ignore[arg-type]
         max_n=args.max_n, max_m=args.max_m, min_delay=args.min_delay, max_delay=args.max_delay,

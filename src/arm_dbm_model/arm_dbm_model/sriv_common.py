@@ -328,7 +328,6 @@ def impulse(length: int) -> FloatArray:
     return imp
 
 
-
 def check_structure(n: int, m: int, d: int) -> None:
     """Raise :class:`ModelError` for a triad that is no structure (n >= 0, m >= 1, d >= 0)."""
     if n < 0 or m < 1 or d < 0:

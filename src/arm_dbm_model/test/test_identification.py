@@ -24,18 +24,18 @@ JOINTS = ("slew", "shoulder", "elbow", "wrist")
 
 
 def _write_csv(path: Path, series: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
-    """A CSV as dbm_identify reads it (``repr``: every double exactly)."""
+    """Write a CSV as dbm_identify reads it (``repr``: every double exactly)."""
     names = list(series)
     rows = ["t," + ",".join(f"u_{j},y_{j}" for j in names)]
     n = len(series[names[0]][0])
     for k in range(n):
-        rows.append(f"{0.04 * k:.2f}," + ",".join(f"{float(series[j][0][k])!r},{float(series[j][1][k])!r}"
-                                                   for j in names))
+        values = [f"{float(series[j][0][k])!r},{float(series[j][1][k])!r}" for j in names]
+        rows.append(f"{0.04 * k:.2f}," + ",".join(values))
     path.write_text("\n".join(rows) + "\n")
 
 
 def _read_csv(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """The CSV back, read with numpy (not with the CLI's reader), joints in the CLI's (sorted) order."""
+    """Read the CSV back with numpy (not with the CLI's reader), joints in the CLI's (sorted) order."""
     data = np.genfromtxt(path, delimiter=",", names=True)
     names = sorted(n[2:] for n in data.dtype.names if n.startswith("u_"))
     return {j: (np.asarray(data[f"u_{j}"]), np.asarray(data[f"y_{j}"])) for j in names}
@@ -114,7 +114,7 @@ def test_identify_recovers_table2_and_reports_the_fits(tmp_path: Path) -> None:
         true = MODELS[j]
         assert fit.result.structure == true.structure, j
         se = np.r_[fit.result.a_se, fit.result.b_se]
-        assert np.all(np.abs(fit.result.model.theta - true.theta) < 5 * se + 1e-9), j  # within 5 standard errors
+        assert np.all(np.abs(fit.result.model.theta - true.theta) < 5 * se + 1e-9), j  # 5 standard errors
         assert fit.rt2 > 0.99 and fit.search is not None and fit.search.best is fit.result
         assert f"== {j}: 2000 samples" in result.text
     assert result.models.form == "absolute" and result.models.provenance["tool"].startswith("dbm_identify")
@@ -124,8 +124,8 @@ def test_identify_recovers_table2_and_reports_the_fits(tmp_path: Path) -> None:
 
 
 def test_an_unstable_model_is_flagged_in_the_result() -> None:
-    from arm_dbm_model.tf import TransferFunction
     from arm_dbm_model.prbs import prbs_binary
+    from arm_dbm_model.tf import TransferFunction
 
     unstable = TransferFunction((-1.01,), (0.01,), 1)
     u = prbs_binary(400, 50.0, clock=3, seed=4)
@@ -163,7 +163,8 @@ def test_a_model_without_free_a_is_written(tmp_path: Path, structure: tuple[int,
         ({"sample_time": 0.0}, {}, "sample_time: must be > 0"),
         ({"skip": 1990}, {}, "too short: 10 samples"),
         ({"joints": {"wirst": (np.ones(60), np.ones(60))}}, {}, "the data: 'wirst' not a joint"),
-        ({"joints": {"elbow": (np.r_[1.0, np.zeros(59)], np.zeros(59))}}, {}, "u has 60 samples but y has 59"),
+        ({"joints": {"elbow": (np.r_[1.0, np.zeros(59)], np.zeros(59))}}, {},
+         "u has 60 samples but y has 59"),
     ],
 )
 def test_bad_options_and_data_name_the_field(series_kw: dict[str, object], opts: dict[str, object],
@@ -175,5 +176,6 @@ def test_bad_options_and_data_name_the_field(series_kw: dict[str, object], opts:
     assert match in str(exc.value)
     # a caller's own spelling of the options
     if "max_n" in opts:
-        with pytest.raises(IdentificationError, match="^--max-n 0: must lie"):
-            identify(Series(**kw), IdentifyOptions(**opts), names={"max_n": "--max-n"})  # type: ignore[arg-type]
+        with pytest.raises(IdentificationError, match=r"^--max-n 0: must lie"):
+            identify(Series(**kw), IdentifyOptions(**opts),  # type: ignore[arg-type]
+                     names={"max_n": "--max-n"})

@@ -14,7 +14,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "arm_dbm_model"
 
 
 def import_graph(pkg_dir: Path) -> dict[str, set[str]]:
-    """Module -> the package modules it imports (self-imports left out)."""
+    """Map each module to the package modules it imports (self-imports left out)."""
     pkg = pkg_dir.name
     mods = {p.stem for p in pkg_dir.glob("*.py")}
     graph: dict[str, set[str]] = {}
@@ -36,7 +36,7 @@ def import_graph(pkg_dir: Path) -> dict[str, set[str]]:
 
 
 def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
-    """A cycle ``[a, b, ..., a]`` of the graph, or None (depth-first search, colours)."""
+    """Return a cycle ``[a, b, ..., a]`` of the graph, or None (depth-first search, colours)."""
     state: dict[str, int] = {}  # 1 on the stack, 2 done
     stack: list[str] = []
 
@@ -45,7 +45,7 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
         stack.append(node)
         for nxt in sorted(graph.get(node, ())):
             if state.get(nxt) == 1:
-                return stack[stack.index(nxt):] + [nxt]
+                return [*stack[stack.index(nxt):], nxt]
             if nxt not in state:
                 found = visit(nxt)
                 if found:

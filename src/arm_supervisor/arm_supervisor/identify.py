@@ -622,11 +622,12 @@ def main(args: list[str] | None = None) -> None:
 
             u, y = load_identification(bag, runner.first_stamp, runner.final_stamp)
             if u.shape[0] != runner.exp.k:
-                raise ValueError(f"the recording holds {u.shape[0]} of the experiment's {runner.exp.k} samples "
-                                 f"(the recorder missed some; see {cfg.out / 'logs' / 'recorder.log'})")
+                log = cfg.out / "logs" / "recorder.log"
+                raise ValueError(f"the recording holds {u.shape[0]} of the experiment's {runner.exp.k} "
+                                 f"samples (the recorder missed some; see {log})")
             settings = FitSettings(out=cfg.out, models_out=cfg.models_out, sample_time=arm.sample_time,
-                                   sdp=cfg.sdp, coordinates=cfg.coordinates, gravity_joints=cfg.gravity_joints,
-                                   arm_file=cfg.arm_file)
+                                   sdp=cfg.sdp, coordinates=cfg.coordinates,
+                                   gravity_joints=cfg.gravity_joints, arm_file=cfg.arm_file)
             fit_experiment(u, y, settings, runner.exp.fit_start() if cfg.fit_from_band else 0,
                            runner.exp.trimmed_offset, info, say)
         except (ValueError, OSError) as exc:

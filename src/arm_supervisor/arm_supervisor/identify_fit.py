@@ -91,7 +91,7 @@ def run_fit(u: np.ndarray, y: np.ndarray, models_out: Path, figure: Path, dt: fl
 
 
 def fit_experiment(u: np.ndarray, y: np.ndarray, settings: FitSettings, skip: int,
-                   trimmed_offset: Sequence[float] | None, info: dict[str, Any],
+                   trimmed_offset: Sequence[float] | np.ndarray | None, info: dict[str, Any],
                    say: Callable[[str], None]) -> Identification:
     """Write the data, fit from sample ``skip``, write models, figure and report; fill ``info``.
 

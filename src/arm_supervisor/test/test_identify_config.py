@@ -4,9 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
-
 import numpy as np
+import pytest
 
 from arm_dbm_model.identification import IdentifyOptions, Series, identify
 from arm_dbm_model.models_io import load_models, save_models
@@ -35,7 +34,7 @@ def test_flags_of_the_fit_become_warnings_in_the_report(tmp_path: Path) -> None:
     """An unstable shoulder (issue 13's complex poles): flagged by the fit, listed in the report."""
     r = 1.00083  # issue 13: the shipped shoulder model's complex poles
     shoulder = TransferFunction((-2 * r * 0.99875, r * r), (0.01, 0.01), 1)
-    flags, checks = sanity_flags("shoulder", shoulder)  # the truth's own flags
+    flags, _ = sanity_flags("shoulder", shoulder)  # the truth's own flags
     assert len(flags) == 1 and "complex pole of modulus 1.00083" in flags[0]
     u = prbs_binary(600, 50.0, clock=3, seed=4)
     y = shoulder.simulate(u) + 1e-4 * np.random.default_rng(4).standard_normal(u.size)
@@ -53,7 +52,7 @@ def test_flags_of_the_fit_become_warnings_in_the_report(tmp_path: Path) -> None:
 
 
 def test_the_fit_step_writes_what_dbm_identify_fits_from_its_csv(tmp_path: Path) -> None:
-    """identify's fit step (no bag, no ROS): the models file equals dbm_identify's on the CSV it wrote."""
+    """The fit step of identify (no bag, no ROS): the models file is dbm_identify's on the CSV it wrote."""
     from arm_dbm_model import identify_cli
     from arm_dbm_model.synthetic import simulate, table2
 
@@ -68,7 +67,8 @@ def test_the_fit_step_writes_what_dbm_identify_fits_from_its_csv(tmp_path: Path)
     info: dict[str, object] = {"experiment": {}, "summary": {}}
     said: list[str] = []
     fit = fit_experiment(u, y, settings, 30, [0.0, 1.5, 2.5, 0.5], info, said.append)
-    assert info["fit_start"] == 30 and info["warnings"] == fit.flags and info["trimmed_offset"] == [0.0, 1.5, 2.5, 0.5]
+    assert info["fit_start"] == 30 and info["warnings"] == fit.flags
+    assert info["trimmed_offset"] == [0.0, 1.5, 2.5, 0.5]
     csv = out / "identification_data.csv"
     np.testing.assert_array_equal(np.loadtxt(csv, delimiter=",", skiprows=1), np.hstack([u, y]))  # exact
     again = tmp_path / "cli.yaml"
@@ -81,7 +81,8 @@ def test_the_fit_step_writes_what_dbm_identify_fits_from_its_csv(tmp_path: Path)
     assert body(settings.models_out) == body(again)
     assert (out / "fig7.png").stat().st_size > 10_000
     report = (out / "report.md").read_text()
-    assert fit.text.strip() in report and "gravity-aware joints (u_g(q), pole fixed at 1): shoulder, elbow" in report
+    assert fit.text.strip() in report
+    assert "gravity-aware joints (u_g(q), pole fixed at 1): shoulder, elbow" in report
     assert any(s.startswith("report: ") for s in said)
     for j in ("shoulder", "elbow"):
         assert fit.joints[j].integrator and fit.joints[j].gravity_angles
