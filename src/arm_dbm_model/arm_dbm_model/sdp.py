@@ -34,7 +34,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .sriv_common import DataError, Experiment, as_experiments, check_data, to_form
+from .sriv import DataError, Experiment, as_experiments, check_data, to_form
 from .tf import ModelError, TransferFunction
 
 FloatArray = NDArray[np.float64]
