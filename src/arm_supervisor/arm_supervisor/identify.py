@@ -74,7 +74,7 @@ from arm_description.params import ArmParams, ParameterError, load_arm
 
 from . import graph
 from .experiment import ExperimentConfig, ExperimentError, PrbsExperiment, gravity_offsets
-from .identify_fit import FitSettings, fit_experiment, run_fit, write_report  # noqa: F401 (re-exported)
+from .identify_fit import FitSettings, fit_experiment, write_report  # noqa: F401 (write_report: re-exported)
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 #: Joints whose gravity-holding input at the band centre exceeds this (u) get the u_g(q) model.
