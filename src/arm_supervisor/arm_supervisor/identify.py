@@ -50,17 +50,13 @@ Arguments: ``--samples N``, ``--seed S``, ``--out DIR`` (default ``runs/identify
 
 from __future__ import annotations
 
-import argparse
-import datetime as _dt
 import json
-import math
 import os
 import signal
 import subprocess
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import IO, Any
 
@@ -71,167 +67,23 @@ from arm_description.interfaces import (
     JOINT_NAMES,
     JOINT_STATES,
     SRV_ACTIVATE,
-    SRV_DEACTIVATE,
     STATUS,
 )
-from arm_description.params import ArmParams, ParameterError, load_arm
+from arm_description.params import ArmParams, ParameterError
 
 from . import graph
-from .experiment import ExperimentConfig, ExperimentError, PrbsExperiment, gravity_offsets
-from .identify_fit import FitSettings, fit_experiment, write_report  # noqa: F401 (write_report: re-exported)
-
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
-#: Joints whose gravity-holding input at the band centre exceeds this (u) get the u_g(q) model.
-GRAVITY_MIN_U = 0.5
-#: Samples of the experiment's trim phase when the gravity offset is on (arm_supervisor.experiment,
-#: point 5: the holding input measured on the arm itself; 8 s at 0.04 s, left out of the fit).
-TRIM_SAMPLES = 200
-PLANTS = ("physics", "table2")
-BAD_BRIDGE_STATES = ("estop", "watchdog")
-
-
-class UsageError(ValueError):
-    """Bad arguments (exit 2)."""
-
-
-class RunFailure(RuntimeError):
-    """The experiment failed at runtime (exit 1)."""
-
-
-@dataclass(frozen=True)
-class IdentifyConfig:
-    """Everything ``identify`` needs."""
-
-    experiment: ExperimentConfig
-    out: Path
-    models_out: Path
-    plant: str | None = None
-    bridge_seed: int = 0
-    record: bool = True
-    fit: bool = True
-    sdp: bool = False
-    coordinates: str = "motor"
-    gravity_joints: tuple[str, ...] = ()
-    fit_from_band: bool = True
-    wait_timeout: float = 30.0
-    joint_state_timeout: float = 2.0
-    service_timeout: float = 5.0
-    settle: float = 0.3  # s between "graph ready" and activation when recording
-    command_lead: int = 2  # samples: each command is sent this many samples before it applies
-    arm_file: str = ""
-    rig: str = ""  # the bridge's rig parameter (physics plant), its seed and the concrete rig.yaml text
-    rig_seed: int = 1
-    rig_yaml: str = ""
-
-
-def argument_parser() -> argparse.ArgumentParser:
-    """Arguments of ``identify``."""
-    ap = argparse.ArgumentParser(prog="identify", description="PRBS identification experiment (section 5): "
-                                 "excite all joints, record, identify the DBM models.")
-    ap.add_argument("--samples", type=int, default=2000, help="experiment samples (default 2000)")
-    ap.add_argument("--seed", type=int, default=1, help="PRBS seed (default 1)")
-    ap.add_argument("--out", help="output folder (default runs/identify_<UTC timestamp>)")
-    ap.add_argument("--models-out", metavar="FILE", help="models file to write (default OUT/models.yaml)")
-    ap.add_argument("--plant", choices=PLANTS, help="start a simulated bridge with this plant (lockstep)")
-    ap.add_argument("--rig", metavar="default|nominal|PATH", default=None,
-                    help="simulated rig of --plant physics (default: default, seed 1; docs/DAQ.md)")
-    ap.add_argument("--rig-seed", type=int, default=None, metavar="N", help="seed of the rig (default 1)")
-    ap.add_argument("--bridge-seed", type=int, default=0, help="simulation seed of the started bridge")
-    ap.add_argument("--center", type=float, nargs=4, metavar="DEG",
-                    help="centre of the excitation bands, DH angles in degrees")
-    ap.add_argument("--lookahead", type=float, help="guard look-ahead in seconds (default 0.3)")
-    ap.add_argument("--margin", type=float, help="distance kept from the soft limits, deg (default 10)")
-    ap.add_argument("--gravity-offset", choices=("auto", "on", "off"), default="auto",
-                    help="add the FE model's gravity-holding input at the band centre to every joint's "
-                    "PRBS (auto: on, except for --plant table2, whose models have no gravity)")
-    ap.add_argument("--gravity-model", choices=("auto", "on", "off"), default="auto",
-                    help="fit the state-dependent input offset u_g(q) for the joints that get a gravity "
-                    "offset (auto: when the gravity offset is on)")
-    ap.add_argument("--fit-from", choices=("auto", "band", "start"), default="auto",
-                    help="fit from where every joint entered its band (band) or from the first sample "
-                    "(start); auto: band when the gravity offset is on, else start (Table 2's deviations are "
-                    "from the release angle)")
-    ap.add_argument("--no-record", action="store_true", help="do not start the recorder (and do not fit)")
-    ap.add_argument("--no-fit", action="store_true", help="do not run dbm_identify afterwards")
-    ap.add_argument("--sdp", action="store_true", help="also fit SDP models (dbm_identify --sdp)")
-    ap.add_argument("--coordinates", choices=("auto", "joint", "motor"), default="auto",
-                    help="angles the models describe (dbm_identify --coordinates; auto: joint for --plant "
-                    "table2, whose models are Table 2's per-joint angles, else motor: the belt-driven "
-                    "elbow and wrist motors drive absolute link angles)")
-    ap.add_argument("--wait-timeout", type=float, default=30.0, help="seconds to wait for the graph")
-    ap.add_argument("--joint-state-timeout", type=float, default=2.0,
-                    help="fail when /joint_states stop for this long (s)")
-    ap.add_argument("--arm-file", default="", help="arm parameter file (default: the shipped one)")
-    ap.add_argument("--command-lead", type=int, default=2, metavar="N",
-                    help="send each command N samples before the sample it applies at (default 2, 1..50)")
-    return ap
-
-
-def build_config(argv: Sequence[str], now: _dt.datetime | None = None) -> tuple[IdentifyConfig, ArmParams]:
-    """Parse and validate the arguments (raises UsageError / ParameterError / ExperimentError)."""
-    ap = argument_parser()
-    try:
-        ns = ap.parse_args(list(argv))
-    except SystemExit as exc:
-        raise UsageError("bad arguments (see above)") from exc
-    arm = load_arm(ns.arm_file or None)
-    exp = replace(ExperimentConfig(), n_samples=int(ns.samples), seed=int(ns.seed),
-                  sample_time=arm.sample_time)
-    if ns.center is not None:
-        exp = replace(exp, center_deg=tuple(float(v) for v in ns.center))
-    if ns.lookahead is not None:
-        exp = replace(exp, lookahead=float(ns.lookahead))
-    if ns.margin is not None:
-        exp = replace(exp, margin_deg=float(ns.margin))
-    lead = int(ns.command_lead)
-    if not 1 <= lead <= 50:
-        raise UsageError(f"--command-lead: must be 1..50 samples, got {lead}")
-    # the guard sees the angles `lead` samples before its input applies: it looks that much further
-    exp = replace(exp, lookahead=float(exp.lookahead) + lead * arm.sample_time)
-    exp.validated(arm)
-    gravity = ns.gravity_offset == "on" or (ns.gravity_offset == "auto" and ns.plant != "table2")
-    gravity_joints: tuple[str, ...] = ()
-    if gravity:
-        offsets = [float(v) for v in gravity_offsets(exp, arm)]
-        trim = min(TRIM_SAMPLES, int(exp.n_samples) // 4)
-        exp = replace(exp.with_offsets(offsets), trim_samples=trim)
-        if ns.gravity_model != "off":
-            gravity_joints = tuple(j for j, o in zip(JOINT_NAMES, offsets) if abs(o) > GRAVITY_MIN_U)
-    elif ns.gravity_model == "on":
-        gravity_joints = tuple(j for j, o in zip(JOINT_NAMES, gravity_offsets(exp, arm))
-                               if abs(o) > GRAVITY_MIN_U)
-    for name in ("wait_timeout", "joint_state_timeout"):
-        v = float(getattr(ns, name))
-        if not (math.isfinite(v) and v > 0):
-            raise UsageError(f"--{name.replace('_', '-')}: must be > 0, got {v}")
-    now = now or _dt.datetime.now(_dt.UTC)
-    out = Path(ns.out) if ns.out else Path("runs") / f"identify_{now.strftime('%Y%m%dT%H%M%SZ')}"
-    if (out / "bag").exists() and not ns.no_record:
-        raise UsageError(f"{out / 'bag'} already exists; choose another --out")
-    models_out = Path(ns.models_out) if ns.models_out else out / "models.yaml"
-    rig, rig_seed, rig_yaml = "", 1, ""
-    if ns.plant == "physics":  # the rig the started bridge simulates (written to OUT/rig.yaml)
-        from arm_daq_bridge.rig import RigError, rig_for_run
-        try:
-            concrete, rig = rig_for_run(ns.rig, ns.rig_seed)
-        except RigError as exc:
-            raise UsageError(str(exc)) from None
-        rig_seed, rig_yaml = concrete.seed, concrete.to_yaml()
-    elif ns.rig is not None or ns.rig_seed is not None:
-        raise UsageError(
-            f"--rig/--rig-seed: the rig is simulated by --plant physics only, got --plant {ns.plant}")
-    cfg = IdentifyConfig(
-        rig=rig, rig_seed=rig_seed, rig_yaml=rig_yaml,
-        experiment=exp, out=out, models_out=models_out, plant=ns.plant, bridge_seed=int(ns.bridge_seed),
-        record=not ns.no_record, fit=not (ns.no_fit or ns.no_record), sdp=bool(ns.sdp),
-        coordinates=(("joint" if ns.plant == "table2" else "motor") if ns.coordinates == "auto"
-                     else str(ns.coordinates)),
-        gravity_joints=gravity_joints,
-        fit_from_band=ns.fit_from == "band" or (ns.fit_from == "auto" and gravity),
-        wait_timeout=float(ns.wait_timeout), joint_state_timeout=float(ns.joint_state_timeout),
-        arm_file=str(ns.arm_file), command_lead=lead)
-    return cfg, arm
-
+from .bridge_client import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_USAGE,
+    BridgeClient,
+    RunFailure,
+    UsageError,
+)
+from .experiment import ExperimentConfig, ExperimentError, PrbsExperiment
+from .identify_config import IdentifyConfig, build_config
+from .identify_fit import FitSettings, fit_experiment
 
 # ----------------------------------------------------------------------------- child processes
 
@@ -330,11 +182,8 @@ class IdentifyRun:
     """The experiment through the bridge (see the module docstring)."""
 
     def __init__(self, node: Any, cfg: IdentifyConfig, arm: ArmParams, expect_recorder: bool) -> None:
-        """Create the publisher, subscriptions and clients."""
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.executors import SingleThreadedExecutor
+        """Create the publisher, subscriptions and the bridge client."""
         from sensor_msgs.msg import JointState
-        from std_srvs.srv import Trigger
 
         from arm_description.ros_common import control_qos
 
@@ -342,21 +191,15 @@ class IdentifyRun:
         self.cfg = cfg
         self.arm = arm
         self.expect_recorder = expect_recorder
-        self.executor = SingleThreadedExecutor(context=node.context)
-        self.executor.add_node(node)
+        self.client = BridgeClient(node, cfg.service_timeout)
         qos = control_qos()
         self.cmd_pub = node.create_publisher(JointState, COMMAND, qos)
         self.js_sub = node.create_subscription(JointState, JOINT_STATES, self.on_joint_states, qos)
-        self.status_sub = node.create_subscription(DiagnosticArray, STATUS, self.on_status, qos)
-        self.activate = node.create_client(Trigger, SRV_ACTIVATE)
-        self.deactivate = node.create_client(Trigger, SRV_DEACTIVATE)
-        self.trigger = Trigger
         self.exp = PrbsExperiment(cfg.experiment, arm)
         self.phase = "wait"  # wait -> pre -> run -> post
         self.last_stamp: int | None = None
         self.last_js_wall = time.monotonic()
-        self.state: str | None = None
-        self.failure = ""
+        self._failure = ""
         self.activated = False
         self.first_stamp: int | None = None
         self.final_stamp: int | None = None
@@ -365,18 +208,15 @@ class IdentifyRun:
         self.period_ns = round(arm.sample_time * 1e9)
         self.next_stamp: int | None = None  # the next sample a command is to be sent for
         self.theta = np.zeros(len(JOINT_NAMES))  # the newest measured angles
-        self.bridge_control: str | None = None
 
-    def on_status(self, msg: Any) -> None:
-        """Track the bridge state; e-stop or watchdog while running fails the experiment."""
-        for st in msg.status:
-            for kv in st.values:
-                if kv.key == "state":
-                    self.state = str(kv.value).strip().lower()
-                elif kv.key == "control":
-                    self.bridge_control = str(kv.value).strip().lower()
-        if self.state in BAD_BRIDGE_STATES and self.phase == "run" and not self.failure:
-            self.failure = f"the bridge reports {self.state!r} on {STATUS}"
+    @property
+    def failure(self) -> str:
+        """Return why the experiment failed ('' while it has not): ours, or the bridge's state."""
+        return self._failure or self.client.failure
+
+    @failure.setter
+    def failure(self, why: str) -> None:
+        self._failure = why
 
     def _command(self, stamp: int, u: Sequence[float] | np.ndarray) -> None:
         from arm_description.ros_common import joint_state
@@ -428,12 +268,6 @@ class IdentifyRun:
                     self.progress.update(self.exp.k)
             self._command(stamp, u)
 
-    def spin(self, seconds: float) -> None:
-        """Process callbacks for about ``seconds``."""
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.02)
-
     def missing(self) -> list[str]:
         """List what the graph lacks before the experiment may start."""
         out = []
@@ -443,11 +277,9 @@ class IdentifyRun:
             out.append(f"a message on {JOINT_STATES}")
         if self.node.count_subscribers(COMMAND) < 1:
             out.append(f"a subscriber of {COMMAND} (daq_bridge in control direct)")
-        if self.bridge_control is None:
+        if self.client.control is None:
             out.append(f"an {STATUS} message of the bridge (its control mode)")
-        for name, client in ((SRV_ACTIVATE, self.activate), (SRV_DEACTIVATE, self.deactivate)):
-            if not client.service_is_ready():
-                out.append(f"the service {name} (daq_bridge)")
+        out += self.client.services_missing()
         if self.expect_recorder:
             if self.cmd_pub.get_subscription_count() < 2:
                 out.append(f"the recorder subscribed to {COMMAND}")
@@ -455,40 +287,22 @@ class IdentifyRun:
                 out.append(f"the recorder subscribed to {JOINT_STATES}")
         return out
 
-    def wait_ready(self) -> None:
-        """Block until the graph is ready; RunFailure on timeout or a second command publisher."""
-        start = time.monotonic()
-        while True:
-            self.spin(0.1)
-            others = self.node.count_publishers(COMMAND) - 1
-            if others > 0:
-                raise RunFailure(f"{others} other node(s) publish {COMMAND} (a servo?); the experiment "
-                                 "drives the bridge directly, stop them first")
-            missing = self.missing()
-            if not missing:
-                self.spin(0.1)
-                if not self.missing():
-                    if self.bridge_control != "direct":
-                        raise RunFailure(f"the bridge applies its {self.bridge_control} (control "
-                                         f"{self.bridge_control}), not {COMMAND}: set `ros2 param set "
-                                         "/daq_bridge control direct` while it is inactive")
-                    return
-            if time.monotonic() - start > self.cfg.wait_timeout:
-                raise RunFailure(f"the graph was not ready after {self.cfg.wait_timeout:g} s; missing: "
-                                 + "; ".join(missing))
+    def missing_or_refused(self) -> list[str]:
+        """:meth:`missing`, after refusing a second publisher of /arm/command (RunFailure)."""
+        others = self.node.count_publishers(COMMAND) - 1
+        if others > 0:
+            raise RunFailure(f"{others} other node(s) publish {COMMAND}; the experiment drives the bridge "
+                             "directly, stop them first")
+        return self.missing()
 
-    def call(self, client: Any, name: str) -> tuple[bool, str]:
-        """Call a Trigger service; (success, message)."""
-        if not client.service_is_ready():
-            return False, f"{name} is not available"
-        future = client.call_async(self.trigger.Request())
-        end = time.monotonic() + self.cfg.service_timeout
-        while not future.done() and time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.02)
-        if not future.done():
-            return False, f"{name} did not answer within {self.cfg.service_timeout:g} s"
-        res = future.result()
-        return bool(res.success), str(res.message)
+    def wait_ready(self) -> None:
+        """Block until the graph is ready; RunFailure on timeout, a second command publisher or a bridge
+        that does not take /arm/command."""
+        self.client.wait_ready(self.missing_or_refused, self.cfg.wait_timeout, 0.1)
+        if self.client.control != "direct":
+            raise RunFailure(f"the bridge applies its {self.client.control} (control {self.client.control}), "
+                             f"not {COMMAND}: set `ros2 param set /daq_bridge control direct` while it is "
+                             "inactive")
 
     def run(self) -> None:
         """Activate, excite every sample, deactivate; raises RunFailure."""
@@ -499,11 +313,12 @@ class IdentifyRun:
         if self.expect_recorder:
             # Discovery is pairwise: the recorder may match the bridge's /joint_states a moment after
             # it matched us. Let it settle (answering u = 0) before anything moves.
-            self.spin(self.cfg.settle)
-        ok, message = self.call(self.activate, SRV_ACTIVATE)
+            self.client.spin(self.cfg.settle)
+        ok, message = self.client.activate()
         if not ok:
             raise RunFailure(f"the bridge refused {SRV_ACTIVATE}: {message}")
         self.activated = True
+        self.client.watching = True
         say(f"bridge activated{': ' + message if message else ''}; {self.exp.n_samples} samples of "
             f"multi-level PRBS on all joints, each command {self.cfg.command_lead} samples ahead")
         self.phase = "run"
@@ -512,7 +327,7 @@ class IdentifyRun:
             self.stream(self.last_stamp)
         self.last_js_wall = time.monotonic()
         while not self.exp.done and not self.failure:
-            self.executor.spin_once(timeout_sec=0.02)
+            self.client.spin_once()
             silent = time.monotonic() - self.last_js_wall
             if silent > self.cfg.joint_state_timeout:
                 self.failure = (f"the bridge stopped publishing {JOINT_STATES} for {silent:.1f} s at sample "
@@ -522,7 +337,8 @@ class IdentifyRun:
         end = time.monotonic() + 1.0 + self.cfg.command_lead * self.period_ns / 1e9
         target = self.final_stamp
         while time.monotonic() < end and target is not None and (self.last_stamp or 0) <= target:
-            self.executor.spin_once(timeout_sec=0.02)
+            self.client.spin_once()
+        self.client.watching = False
         self.deactivate_bridge()
         if self.failure:
             raise RunFailure(self.failure)
@@ -531,7 +347,7 @@ class IdentifyRun:
         """Deactivate if activated (best effort)."""
         if not self.activated:
             return
-        ok, message = self.call(self.deactivate, SRV_DEACTIVATE)
+        ok, message = self.client.deactivate()
         self.activated = not ok
         say("bridge deactivated" if ok else f"could not deactivate the bridge: {message}")
 

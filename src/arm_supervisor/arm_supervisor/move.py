@@ -40,40 +40,26 @@ Arguments (override the ROS parameters of the same meaning): ``--start X Y Z``, 
 
 from __future__ import annotations
 
-import argparse
 import math
 import signal
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Duration
-from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from arm_description import kinematics as kin
-from arm_description.bounds import Bound
-from arm_description.interfaces import (
-    DBM_FEEDFORWARD,
-    FEM_FEEDFORWARD,
-    JOINT_NAMES,
-    JOINT_STATES,
-    PLANNED_TRAJECTORY,
-    REFERENCE,
-    SRV_ACTIVATE,
-    SRV_DEACTIVATE,
-    STATUS,
-)
-from arm_description.params import ArmParams, ParameterError, load_arm
+from arm_description.interfaces import JOINT_NAMES, JOINT_STATES, PLANNED_TRAJECTORY, REFERENCE, STATUS
 from arm_description.messages import MessageError, joint_vector
+from arm_description.params import ArmParams, ParameterError, load_arm
 from arm_description.ros_common import (
     CONTROL_DEPTH,
     ParameterFailure,
@@ -86,8 +72,19 @@ from arm_description.ros_common import (
 )
 from arm_description.trajectory import PlanError, Trajectory, plan_joint
 
+from .bridge_client import (
+    EXIT_FAILED,
+    EXIT_GOAL,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_USAGE,
+    SRV_ACTIVATE,
+    BridgeClient,
+    RunFailure,
+    UsageError,
+)
+from .move_config import MODEL_TOPICS, PARAMETERS, MoveConfig, build_config
 from .supervisor import (
-    MoveRequest,
     MoveSequencer,
     ReferencePoint,
     Summary,
@@ -97,185 +94,6 @@ from .supervisor import (
     summarise,
     write_summary,
 )
-
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_GOAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
-MODEL_TOPICS = {"fem": FEM_FEEDFORWARD, "dbm": DBM_FEEDFORWARD}
-BAD_BRIDGE_STATES = ("estop", "watchdog")
-
-
-class UsageError(ValueError):
-    """A parameter or argument is malformed (exit 2)."""
-
-
-class RunFailure(RuntimeError):
-    """The run failed at runtime (exit 1)."""
-
-
-@dataclass(frozen=True)
-class MoveConfig:
-    """Everything the run needs besides the plan."""
-
-    request: MoveRequest
-    from_current: bool = False
-    hold_start: float = 0.4
-    hold_goal: float = 2.0
-    wait_timeout: float = 30.0
-    joint_state_timeout: float = 1.0
-    service_timeout: float = 5.0
-    start_tolerance_deg: float = 2.0
-    goal_tolerance_mm: float = 5.0
-    goal_tolerance_deg: float = 0.5
-    models: tuple[str, ...] = ("fem", "dbm")
-    wait_for_recorder: bool = False
-    wait_for_nodes: tuple[str, ...] = ()
-    summary_file: str = ""
-    arm_file: str = ""
-    progress_every: float = 0.1  # fraction of the run between progress lines
-    plan_settle: float = 0.1  # s between publishing the plan and the first reference
-    settle: float = 0.3  # s to wait once the graph looks ready (discovery between the other nodes)
-    linger: float = 0.3  # s to stay alive after the run so reliable deliveries complete
-    lookahead: float = 0.5  # s: each reference is published this long before the sample it applies at
-    lead: int = 2  # samples between the newest /joint_states at activation and the run's first sample
-    probe_interval: float = 0.25  # s between start-reference probes of the model nodes
-
-
-# ---------------------------------------------------------------------------- parameters + arguments
-
-PARAMETERS: dict[str, Any] = {
-    "start_xyz": [0.3, 0.02, 0.0], "start_pitch_deg": -87.5,
-    "goal_xyz": [0.0, 0.73, 0.35], "goal_pitch_deg": -4.0,
-    "duration": 3.2, "time_law": "quintic", "elbow": "up", "space": "joint",
-    "trajectory_file": "", "from_current": False, "speed_margin": 0.9,
-    "hold_start": 0.4, "hold_goal": 2.0, "wait_timeout": 30.0, "joint_state_timeout": 1.0,
-    "service_timeout": 5.0, "start_tolerance_deg": 2.0, "goal_tolerance_mm": 5.0,
-    "goal_tolerance_deg": 0.5, "models": ["fem", "dbm"], "wait_for_recorder": False,
-    "wait_for_nodes": [""], "summary_file": "", "arm_file": "", "lookahead": 0.5,
-}
-
-
-def argument_parser() -> argparse.ArgumentParser:
-    """Build the command-line options parser (each option overrides its ROS parameter)."""
-    ap = argparse.ArgumentParser(prog="move", description="Plan and run a pose-to-pose move (default: the "
-                                 "paper's move of section 6) through the running graph.")
-    ap.add_argument("--start", nargs=3, type=float, metavar=("X", "Y", "Z"), help="start position (m)")
-    ap.add_argument("--start-pitch", type=float, metavar="DEG", help="start pitch (deg)")
-    ap.add_argument("--goal", nargs=3, type=float, metavar=("X", "Y", "Z"), help="goal position (m)")
-    ap.add_argument("--goal-pitch", type=float, metavar="DEG", help="goal pitch (deg)")
-    ap.add_argument("--duration", type=float, metavar="S", help="move duration (s)")
-    ap.add_argument("--law", choices=("cubic", "quintic", "septic"), help="time law")
-    ap.add_argument("--elbow", choices=("up", "down"), help="elbow branch")
-    ap.add_argument("--space", choices=("joint", "task"), help="interpolate in joint or task space")
-    ap.add_argument("--trajectory", metavar="FILE", help="planned-trajectory CSV file instead of poses")
-    ap.add_argument("--from-current", action="store_true", default=None,
-                    help="start from the measured pose instead of --start")
-    ap.add_argument("--hold-start", type=float, metavar="S", help="hold the start this long (s)")
-    ap.add_argument("--hold-goal", type=float, metavar="S", help="hold the goal this long (s)")
-    ap.add_argument("--wait-timeout", type=float, metavar="S", help="how long to wait for the graph (s)")
-    ap.add_argument("--lookahead", type=float, metavar="S",
-                    help="stream each reference this long before its sample (s, default 0.5)")
-    ap.add_argument("--summary", metavar="FILE", help="write the summary as JSON here")
-    return ap
-
-
-#: upper bounds of the move's numbers (parameters and the arguments that override them): a duration
-#: of 1e9 s would plan 2.5e10 samples (186 GiB); timeouts of hours leave a dead graph unnoticed
-BOUNDS: dict[str, Bound] = {
-    "duration": Bound(0.0, 600.0, "s", lo_open=True),
-    "hold_start": Bound(0.0, 600.0, "s"), "hold_goal": Bound(0.0, 600.0, "s"),
-    "wait_timeout": Bound(0.0, 3600.0, "s", lo_open=True),
-    "joint_state_timeout": Bound(0.0, 10.0, "s", lo_open=True),
-    "service_timeout": Bound(0.0, 60.0, "s", lo_open=True),
-    "start_tolerance_deg": Bound(0.0, 20.0, "deg", lo_open=True),
-    "goal_tolerance_mm": Bound(0.0, 1000.0, "mm", lo_open=True),
-    "goal_tolerance_deg": Bound(0.0, 180.0, "deg", lo_open=True),
-    "speed_margin": Bound(0.0, 1.0, "of the motors' no-load speed", lo_open=True),
-    "lookahead": Bound(0.0, 600.0, "s", lo_open=True),
-}
-
-
-def _finite(name: str, value: Any, positive: bool = False, nonneg: bool = False) -> float:
-    """Return ``value`` as a float: finite, > 0 / >= 0 if asked, inside ``BOUNDS[name]`` if listed."""
-    bound = BOUNDS.get(name)
-    within = f", in {bound.describe()}" if bound is not None else ""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise UsageError(f"{name}: expected a number{within}, got {value!r}") from None
-    bad = not math.isfinite(v) or (positive and v <= 0.0) or (nonneg and v < 0.0)
-    if bad or (bound is not None and not bound.contains(v)):
-        need = "> 0" if positive else ">= 0" if nonneg else "finite"
-        raise UsageError(f"{name}: must be {need}{within}, got {value!r}")
-    return v
-
-
-def _xyz(name: str, value: Any) -> tuple[float, float, float]:
-    vals = list(value)
-    if len(vals) != 3:
-        raise UsageError(f"{name}: expected 3 coordinates (m), got {vals!r}")
-    x, y, z = (_finite(f"{name}[{i}]", v) for i, v in enumerate(vals))
-    return (x, y, z)
-
-
-def build_config(params: dict[str, Any], argv: list[str]) -> MoveConfig:
-    """Merge ROS parameters and command-line arguments into a validated :class:`MoveConfig`."""
-    ap = argument_parser()
-    try:
-        ns = ap.parse_args(argv)
-    except SystemExit as exc:
-        raise UsageError("bad command-line arguments (see --help above)") from exc
-    p = dict(params)
-    overrides = {"start": "start_xyz", "start_pitch": "start_pitch_deg", "goal": "goal_xyz",
-                 "goal_pitch": "goal_pitch_deg", "duration": "duration", "law": "time_law", "elbow": "elbow",
-                 "space": "space", "trajectory": "trajectory_file", "from_current": "from_current",
-                 "hold_start": "hold_start", "hold_goal": "hold_goal", "wait_timeout": "wait_timeout",
-                 "lookahead": "lookahead", "summary": "summary_file"}
-    for attr, key in overrides.items():
-        v = getattr(ns, attr)
-        if v is not None:
-            p[key] = v
-    models = tuple(m for m in (str(x) for x in p["models"]) if m)
-    for m in models:
-        if m not in MODEL_TOPICS:
-            raise UsageError(f"models: each entry must be one of {sorted(MODEL_TOPICS)}, got {m!r}")
-    request = MoveRequest(
-        start_xyz=_xyz("start_xyz", p["start_xyz"]),
-        start_pitch=math.radians(_finite("start_pitch_deg", p["start_pitch_deg"])),
-        goal_xyz=_xyz("goal_xyz", p["goal_xyz"]),
-        goal_pitch=math.radians(_finite("goal_pitch_deg", p["goal_pitch_deg"])),
-        duration=_finite("duration", p["duration"], positive=True),
-        law=str(p["time_law"]), elbow=str(p["elbow"]), space=str(p["space"]),
-        trajectory_file=str(p["trajectory_file"]),
-        speed_margin=_finite("speed_margin", p["speed_margin"], positive=True),
-    )
-    return MoveConfig(
-        request=request, from_current=bool(p["from_current"]),
-        hold_start=_finite("hold_start", p["hold_start"], nonneg=True),
-        hold_goal=_finite("hold_goal", p["hold_goal"], nonneg=True),
-        wait_timeout=_finite("wait_timeout", p["wait_timeout"], positive=True),
-        joint_state_timeout=_finite("joint_state_timeout", p["joint_state_timeout"], positive=True),
-        service_timeout=_finite("service_timeout", p["service_timeout"], positive=True),
-        start_tolerance_deg=_finite("start_tolerance_deg", p["start_tolerance_deg"], positive=True),
-        goal_tolerance_mm=_finite("goal_tolerance_mm", p["goal_tolerance_mm"], positive=True),
-        goal_tolerance_deg=_finite("goal_tolerance_deg", p["goal_tolerance_deg"], positive=True),
-        models=models, wait_for_recorder=bool(p["wait_for_recorder"]),
-        wait_for_nodes=tuple(n for n in (str(x) for x in p["wait_for_nodes"]) if n),
-        summary_file=str(p["summary_file"]), arm_file=str(p["arm_file"]),
-        lookahead=_finite("lookahead", p["lookahead"], positive=True),
-    )
-
-
-def bridge_state(msg: DiagnosticArray) -> str | None:
-    """Return the bridge's state (inactive/active/watchdog/estop) from an /arm/status message, if any."""
-    return status_value(msg, "state")
-
-
-def status_value(msg: DiagnosticArray, key: str) -> str | None:
-    """Return the value of ``key`` in an /arm/status message, if any (lower case)."""
-    for status in msg.status:
-        for kv in status.values:
-            if kv.key == key:
-                return str(kv.value).strip().lower()
-    return None
 
 
 def reference_message(point: ReferencePoint, stamp_ns: int) -> JointTrajectory:
@@ -321,15 +139,11 @@ class MoveRun:
         self.arm = arm
         self.traj = traj
         self.log = node.get_logger()
-        self.executor = SingleThreadedExecutor(context=node.context)
-        self.executor.add_node(node)
+        self.client = BridgeClient(node, cfg.service_timeout, on_state=self._on_state)
         qos = control_qos()
         self.ref_pub = node.create_publisher(JointTrajectory, REFERENCE, qos)
         self.plan_pub = node.create_publisher(JointTrajectory, PLANNED_TRAJECTORY, latched_qos())
         self.js_sub = node.create_subscription(JointState, JOINT_STATES, self.on_joint_states, qos)
-        self.status_sub = node.create_subscription(DiagnosticArray, STATUS, self.on_status, qos)
-        self.activate = node.create_client(Trigger, SRV_ACTIVATE)
-        self.deactivate = node.create_client(Trigger, SRV_DEACTIVATE)
         self.phase = "wait"  # wait -> probe -> pre -> run -> done
         self.model_last: dict[str, int] = {}
         for m in cfg.models:
@@ -338,34 +152,34 @@ class MoveRun:
         self.probe_wall = 0.0
         self.last_ref_stamp: int | None = None
         self.last_ref_wall = 0.0
-        self.bridge_control: str | None = None  # the bridge's ``control`` as /arm/status says
         self.streamed = 0  # references published for the run
         self.last_js: tuple[int, np.ndarray] | None = None
         self.last_js_wall = 0.0
         self.bad_js = 0
-        self.state: str | None = None
-        self.failure = ""
+        self._failure = ""
         self.seq: MoveSequencer | None = None
         self.next_progress = 0.0
         self.activated = False
         self.code: int | None = None  # the exit status once the summary is out
 
     # -------------------------------------------------------------- callbacks
-    def on_status(self, msg: DiagnosticArray) -> None:
-        """Track the bridge's state; an e-stop or watchdog during the run fails it."""
-        state = bridge_state(msg)
-        control = status_value(msg, "control")
-        if control is not None:
-            self.bridge_control = control
-        if state is None:
-            return
-        if state != self.state:
-            self.state = state
-            if self.phase in ("pre", "run"):
-                self.say(f"bridge state: {state}")
-        running = self.phase in ("pre", "run") and self.activated
-        if state in BAD_BRIDGE_STATES and running and not self.failure:
-            self.failure = f"the bridge reports {state!r} on {STATUS}"
+    @property
+    def failure(self) -> str:
+        """Return why the run failed ('' while it has not): ours, or the bridge's state."""
+        return self._failure or self.client.failure
+
+    @failure.setter
+    def failure(self, why: str) -> None:
+        self._failure = why
+
+    @property
+    def bridge_control(self) -> str | None:
+        """Return the bridge's ``control`` as its /arm/status says."""
+        return self.client.control
+
+    def _on_state(self, state: str) -> None:
+        if self.phase in ("pre", "run"):
+            self.say(f"bridge state: {state}")
 
     def on_joint_states(self, msg: JointState) -> None:
         """Record one sample and top the reference stream up (the runtime protocol, step 6)."""
@@ -442,12 +256,7 @@ class MoveRun:
     # -------------------------------------------------------------- steps
     def spin(self, seconds: float) -> None:
         """Process callbacks for about ``seconds``."""
-        end = time.monotonic() + seconds
-        while True:
-            left = end - time.monotonic()
-            if left <= 0:
-                break
-            self.executor.spin_once(timeout_sec=min(left, 0.02))
+        self.client.spin(seconds)
 
     def missing(self) -> list[str]:
         """List what the graph still lacks before the move may start (empty when ready)."""
@@ -459,9 +268,7 @@ class MoveRun:
             out.append(f"a message on {JOINT_STATES}")
         if self.bridge_control is None:
             out.append(f"an {STATUS} message of the bridge (its control mode)")
-        for name, client in ((SRV_ACTIVATE, self.activate), (SRV_DEACTIVATE, self.deactivate)):
-            if not client.service_is_ready():
-                out.append(f"the service {name} (daq_bridge)")
+        out += self.client.services_missing()
         for m in self.cfg.models:
             if n.count_publishers(MODEL_TOPICS[m]) < 1:
                 out.append(f"a publisher of {MODEL_TOPICS[m]} ({m}_feedforward)")
@@ -482,43 +289,16 @@ class MoveRun:
             out += [f"the node {name!r}" for name in self.cfg.wait_for_nodes if name not in present]
         return out
 
-    def extra_bridges(self) -> list[str]:
-        """Describe the bridge topics with more than one publisher (empty with exactly one bridge)."""
-        out = []
-        for topic in (JOINT_STATES, STATUS):
-            infos = self.node.get_publishers_info_by_topic(topic)
-            if len(infos) > 1:
-                names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
-                out.append(f"{topic} has {len(infos)} publishers: {', '.join(names)}")
-        return out
-
     def wait_ready(self) -> None:
-        """Block until :meth:`missing` is empty; raise :class:`RunFailure` on timeout."""
+        """Block until :meth:`missing` is empty; raise :class:`RunFailure` on timeout or a wrong bridge."""
         self.say(f"waiting up to {self.cfg.wait_timeout:g} s for the graph (bridge"
                  + "".join(f", {m}_feedforward" for m in self.cfg.models)
                  + (", recorder" if self.cfg.wait_for_recorder else "") + ")")
-        start = time.monotonic()
-        while True:
-            self.spin(0.1)
-            missing = self.missing()
-            if not missing:
-                # Everything matched from here; discovery between the other nodes runs in
-                # parallel: give it a moment to settle in every direction.
-                self.spin(self.cfg.settle)
-                if not self.missing():
-                    extra = self.extra_bridges()
-                    if self.bridge_control == "direct":
-                        raise RunFailure("the bridge applies /arm/command (control direct), not its servo: "
-                                         "set `ros2 param set /daq_bridge control servo` (or open_loop) "
-                                         "while it is inactive")
-                    if extra:
-                        raise RunFailure(f"more than one bridge on the graph ({'; '.join(extra)}): refusing "
-                                         "to move (each would apply the commands); stop all but one")
-                    self.say(f"graph ready after {time.monotonic() - start:.1f} s")
-                    return
-            if time.monotonic() - start > self.cfg.wait_timeout:
-                raise RunFailure(f"the graph was not ready after {self.cfg.wait_timeout:g} s; missing: "
-                                 + "; ".join(missing))
+        waited = self.client.wait_ready(self.missing, self.cfg.wait_timeout, self.cfg.settle)
+        if self.bridge_control == "direct":
+            raise RunFailure("the bridge applies /arm/command (control direct), not its servo: set "
+                             "`ros2 param set /daq_bridge control servo` (or open_loop) while it is inactive")
+        self.say(f"graph ready after {waited:.1f} s")
 
     def probe_models(self) -> None:
         """Publish the start reference for one sample and wait until every model node answers it.
@@ -530,7 +310,7 @@ class MoveRun:
         self.phase = "probe"
         start = time.monotonic()
         while True:
-            self.executor.spin_once(timeout_sec=0.02)
+            self.client.spin_once()
             if self.probe_stamp is not None and all(self.model_last.get(m, -1) >= self.probe_stamp
                                                     for m in self.cfg.models):
                 self.last_ref_stamp = self.probe_stamp
@@ -542,20 +322,6 @@ class MoveRun:
                 raise RunFailure(f"no answer on {', '.join(MODEL_TOPICS[m] for m in silent)} to "
                                  f"{REFERENCE} within {self.cfg.wait_timeout:g} s (are the model nodes "
                                  "rejecting the reference? see their log)")
-
-    def call(self, client: Any, name: str, timeout: float | None = None) -> tuple[bool, str]:
-        """Call a Trigger service; return (success, message)."""
-        if not client.service_is_ready():
-            return False, f"{name} is not available"
-        wait = self.cfg.service_timeout if timeout is None else timeout
-        future = client.call_async(Trigger.Request())
-        end = time.monotonic() + wait
-        while not future.done() and time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.02)
-        if not future.done():
-            return False, f"{name} did not answer within {wait:g} s"
-        res = future.result()
-        return bool(res.success), str(res.message)
 
     def plan_from_current(self, theta: np.ndarray) -> Trajectory:
         """Plan from the measured angles to the goal pose (``from_current``)."""
@@ -609,12 +375,13 @@ class MoveRun:
                 return EXIT_FAILED
         self.phase = "pre"
         self.last_js_wall = time.monotonic()
-        ok, message = self.call(self.activate, SRV_ACTIVATE)
+        ok, message = self.client.activate()
         if not ok:
             self.phase = "done"
             print(f"error: move: the bridge refused {SRV_ACTIVATE}: {message}", file=sys.stderr, flush=True)
             return EXIT_FAILED
         self.activated = True
+        self.client.watching = True
         self.say(f"bridge activated ({message})" if message else "bridge activated")
         # The run begins `lead` samples after the newest sample seen: its first references are in
         # the bridge's buffer before their sample (in lockstep the bridge waits for them).
@@ -626,7 +393,7 @@ class MoveRun:
                  f"{self.lookahead_ns() / 1e9:g} s ahead of the bridge ({self.bridge_control or '?'})")
         self.last_js_wall = time.monotonic()
         while self.phase == "run" and not self.failure:
-            self.executor.spin_once(timeout_sec=0.02)
+            self.client.spin_once()
             silent = time.monotonic() - self.last_js_wall
             if silent > cfg.joint_state_timeout and self.phase == "run":
                 done = self.seq.last_index + 1
@@ -637,8 +404,9 @@ class MoveRun:
         if self.failure:
             # say it now: the deactivation below may have to time out on a dead bridge
             print(f"move: FAILED: {self.failure}", flush=True)
-        ok, message = self.call(self.deactivate, SRV_DEACTIVATE,
-                                timeout=cfg.service_timeout if completed else min(1.0, cfg.service_timeout))
+        self.client.watching = False
+        ok, message = self.client.deactivate(
+            timeout=cfg.service_timeout if completed else min(1.0, cfg.service_timeout))
         if ok:
             self.say("bridge deactivated")
         else:
@@ -685,7 +453,7 @@ class MoveRun:
         """Best-effort deactivation after an interrupt."""
         if self.activated and self.phase != "done":
             try:
-                ok, message = self.call(self.deactivate, SRV_DEACTIVATE, timeout=1.0)
+                ok, message = self.client.deactivate(timeout=1.0)
                 self.say("interrupted: bridge deactivated" if ok else f"interrupted: {message}")
             except Exception as exc:  # the context may already be shut down
                 self.say(f"interrupted: could not deactivate the bridge ({exc})")

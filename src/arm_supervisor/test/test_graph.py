@@ -13,11 +13,11 @@ from typing import Any
 import pytest
 import yaml
 
+from arm_daq_bridge.servo import DEFAULT_KI, DEFAULT_KP
 from arm_supervisor import graph
-from arm_supervisor.move import PARAMETERS as MOVE_PARAMETERS
+from arm_supervisor.move_config import PARAMETERS as MOVE_PARAMETERS
 from arm_supervisor.paramfile import params_yaml
 from arm_supervisor.procman import ProcessSpec
-from arm_daq_bridge.servo import DEFAULT_KI, DEFAULT_KP
 
 PKG = Path(__file__).resolve().parents[1]
 SRC = PKG.parent

@@ -13,8 +13,8 @@ from arm_dbm_model.opinput import sanity_flags
 from arm_dbm_model.prbs import prbs_binary
 from arm_dbm_model.tf import TransferFunction
 from arm_description.interfaces import JOINT_NAMES
-from arm_supervisor.identify import build_config, write_report
-from arm_supervisor.identify_fit import FitError, FitSettings, fit_experiment
+from arm_supervisor.identify_config import build_config
+from arm_supervisor.identify_fit import FitError, FitSettings, fit_experiment, write_report
 
 
 def test_gravity_joints_follow_the_gravity_offset(tmp_path: Path) -> None:

@@ -45,7 +45,7 @@ def test_short_identification_run_streams_every_sample(
     info = json.loads((out / "identify.json").read_text())
     assert info["samples_done"] == n
     bag = out / "bag"
-    u, y = load_identification(bag, info["first_stamp_ns"], info["last_stamp_ns"])
+    u, _y = load_identification(bag, info["first_stamp_ns"], info["last_stamp_ns"])
     assert u.shape == (n, 4)
     # Replay the experiment offline on the recorded angles: the same inputs, sample by sample. Each
     # command is sent `lead` samples before its sample (default 2), computed from the newest angles
@@ -63,6 +63,8 @@ def test_short_identification_run_streams_every_sample(
     window = [s for s in stamps if info["first_stamp_ns"] <= s <= info["last_stamp_ns"]]
     assert len(window) == n
     replay = np.array([exp.step(theta[max(s - lead * period, window[0] - period)]) for s in window])
+    lost = [s for s in window if s not in cmds]
+    assert not lost, f"no command recorded for {len(lost)} samples: {lost[:5]}; {len(cmds)} commands"
     recorded = np.array([cmds[s] for s in window])  # a command for every sample, stamped with it
     np.testing.assert_allclose(recorded, replay, rtol=0, atol=1e-9)
     # The bridge applied them unchanged (no limit clamp inside the band).

@@ -10,14 +10,9 @@ import numpy as np
 import pytest
 
 from arm_description.trajectory import plan_paper_move
-from arm_supervisor.move import (
-    PARAMETERS,
-    UsageError,
-    bridge_state,
-    build_config,
-    planned_message,
-    reference_message,
-)
+from arm_supervisor.bridge_client import UsageError, status_values
+from arm_supervisor.move import planned_message, reference_message
+from arm_supervisor.move_config import PARAMETERS, build_config
 from arm_supervisor.supervisor import MoveSequencer
 
 
@@ -83,11 +78,11 @@ def test_bridge_state_from_status() -> None:
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
     msg = DiagnosticArray()
-    assert bridge_state(msg) is None
+    assert status_values(msg).get("state") is None
     st = DiagnosticStatus(name="arm_daq_bridge", values=[KeyValue(key="backend", value="sim"),
                                                          KeyValue(key="state", value="EStop ")])
     msg.status = [st]
-    assert bridge_state(msg) == "estop"
+    assert status_values(msg)["state"] == "estop"
 
 
 # ------------------------------------------------------------------ the executable

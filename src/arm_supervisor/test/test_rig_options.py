@@ -12,7 +12,7 @@ import yaml
 
 from arm_daq_bridge import rig as R
 from arm_description.params import load_arm
-from arm_supervisor import graph, identify
+from arm_supervisor import graph, identify_config
 
 BAD_SPEC = "format: armlab-rig/1\ntransmission: {coulomb: {slew: 0.1, shoulder: -3, elbow: 0, wrist: 0}}\n"
 
@@ -73,20 +73,20 @@ def test_graph_bad_rig_exits_2_before_anything_starts(
 
 
 def test_identify_passes_the_rig_to_the_bridge_it_starts(tmp_path: Path) -> None:
-    cfg, _ = identify.build_config(["--plant", "physics", "--out", str(tmp_path / "id")])
+    cfg, _ = identify_config.build_config(["--plant", "physics", "--out", str(tmp_path / "id")])
     assert (cfg.rig, cfg.rig_seed) == ("default", R.DEFAULT_RIG_SEED)
     assert cfg.rig_yaml == R.load_rig("default", 1, load_arm()).to_yaml()
-    cfg, _ = identify.build_config(["--plant", "physics", "--rig", "nominal", "--rig-seed", "3",
+    cfg, _ = identify_config.build_config(["--plant", "physics", "--rig", "nominal", "--rig-seed", "3",
                                     "--out", str(tmp_path / "id")])
     assert (cfg.rig, cfg.rig_seed) == ("nominal", 3)
-    cfg, _ = identify.build_config(["--plant", "table2", "--out", str(tmp_path / "id")])
+    cfg, _ = identify_config.build_config(["--plant", "table2", "--out", str(tmp_path / "id")])
     assert cfg.rig == ""
     bad = tmp_path / "bad.yaml"
     bad.write_text(BAD_SPEC)
-    with pytest.raises(identify.UsageError, match=r"transmission\.coulomb\.shoulder: must be >= 0"):
-        identify.build_config(["--plant", "physics", "--rig", str(bad)])
-    with pytest.raises(identify.UsageError, match="--plant physics only"):
-        identify.build_config(["--rig", "default"])
+    with pytest.raises(identify_config.UsageError, match=r"transmission\.coulomb\.shoulder: must be >= 0"):
+        identify_config.build_config(["--plant", "physics", "--rig", str(bad)])
+    with pytest.raises(identify_config.UsageError, match="--plant physics only"):
+        identify_config.build_config(["--rig", "default"])
 
 
 def test_identify_bad_rig_exits_2(tmp_path: Path, ros_env: dict[str, str]) -> None:

@@ -1,0 +1,162 @@
+"""The supervisor's side of the bridge conversation, shared by ``move`` and ``identify``.
+
+:class:`BridgeClient` is the one place that talks to ``daq_bridge`` (docs/DESIGN.md sections 6
+and 7): it follows ``/arm/status`` (state, control mode; an e-stop or watchdog while a run is on is
+a failure), calls ``/arm/activate`` and ``/arm/deactivate`` (std_srvs/Trigger) with a timeout,
+spins the node's executor, and lists the bridges on the graph (more than one is refused). The
+parsing of a status message is ROS-free (:func:`status_values`). Exit statuses and the two error
+types of the supervisor's executables live here too, so both speak the same way.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from arm_description.interfaces import JOINT_STATES, SRV_ACTIVATE, SRV_DEACTIVATE, STATUS
+
+__all__ = ["BAD_BRIDGE_STATES", "EXIT_FAILED", "EXIT_GOAL", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_USAGE",
+           "SRV_ACTIVATE", "SRV_DEACTIVATE", "BridgeClient", "RunFailure", "UsageError", "status_values"]
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_GOAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+#: bridge states that fail a run in progress
+BAD_BRIDGE_STATES = ("estop", "watchdog")
+
+
+class UsageError(ValueError):
+    """A parameter or argument is malformed (exit 2)."""
+
+
+class RunFailure(RuntimeError):
+    """The run failed at runtime (exit 1)."""
+
+
+def status_values(msg: Any) -> dict[str, str]:
+    """Return the key/values of an /arm/status (diagnostic_msgs/DiagnosticArray) message, lower-cased."""
+    out: dict[str, str] = {}
+    for status in getattr(msg, "status", []):
+        for kv in getattr(status, "values", []):
+            out[str(kv.key)] = str(kv.value).strip().lower()
+    return out
+
+
+class BridgeClient:
+    """Status, services and spinning for one supervisor node (see the module docstring)."""
+
+    def __init__(self, node: Any, service_timeout: float = 5.0,
+                 on_state: Callable[[str], None] | None = None) -> None:
+        """Subscribe to /arm/status, create the service clients and the executor."""
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.executors import SingleThreadedExecutor
+        from std_srvs.srv import Trigger
+
+        from arm_description.ros_common import control_qos
+
+        self.node = node
+        self.service_timeout = float(service_timeout)
+        self.on_state = on_state
+        self.executor = SingleThreadedExecutor(context=node.context)
+        self.executor.add_node(node)
+        self._trigger = Trigger
+        self.status_sub = node.create_subscription(DiagnosticArray, STATUS, self._on_status, control_qos())
+        self.clients = {SRV_ACTIVATE: node.create_client(Trigger, SRV_ACTIVATE),
+                        SRV_DEACTIVATE: node.create_client(Trigger, SRV_DEACTIVATE)}
+        self.values: dict[str, str] = {}
+        self.state: str | None = None
+        self.control: str | None = None
+        self.watching = False  # a run is on: an e-stop or watchdog fails it
+        self.failure = ""
+
+    # ------------------------------------------------------------------ status
+    def _on_status(self, msg: Any) -> None:
+        self.update(status_values(msg))
+
+    def update(self, values: Mapping[str, str]) -> None:
+        """Take one status message's values (the ROS-free part of the status callback)."""
+        if not values:
+            return
+        self.values = dict(values)
+        self.control = values.get("control", self.control)
+        state = values.get("state")
+        if state is None:
+            return
+        if state != self.state:
+            self.state = state
+            if self.on_state is not None:
+                self.on_state(state)
+        if state in BAD_BRIDGE_STATES and self.watching and not self.failure:
+            self.failure = f"the bridge reports {state!r} on {STATUS}"
+
+    # ------------------------------------------------------------------ graph
+    def services_missing(self) -> list[str]:
+        """Return the bridge's services that do not answer yet."""
+        return [f"the service {name} (daq_bridge)" for name, cli in self.clients.items()
+                if not cli.service_is_ready()]
+
+    def extra_bridges(self) -> list[str]:
+        """Describe the bridge topics with more than one publisher (empty with exactly one bridge)."""
+        out = []
+        for topic in (JOINT_STATES, STATUS):
+            infos = self.node.get_publishers_info_by_topic(topic)
+            if len(infos) > 1:
+                names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+                out.append(f"{topic} has {len(infos)} publishers: {', '.join(names)}")
+        return out
+
+    def wait_ready(self, missing: Callable[[], list[str]], timeout: float, settle: float) -> float:
+        """Spin until ``missing()`` stays empty for ``settle`` s; return the wait (s) or raise RunFailure.
+
+        More than one bridge on the graph is refused (each would apply the run).
+        """
+        start = time.monotonic()
+        while True:
+            self.spin(0.1)
+            left = missing()
+            if not left:
+                self.spin(settle)  # discovery between the other nodes runs in parallel: let it settle
+                if not missing():
+                    extra = self.extra_bridges()
+                    if extra:
+                        raise RunFailure(f"more than one bridge on the graph ({'; '.join(extra)}): refusing "
+                                         "to run (each would apply it); stop all but one")
+                    return time.monotonic() - start
+            if time.monotonic() - start > timeout:
+                raise RunFailure(f"the graph was not ready after {timeout:g} s; missing: " + "; ".join(left))
+
+    # ------------------------------------------------------------------ spinning, services
+    def spin(self, seconds: float) -> None:
+        """Process callbacks for about ``seconds``."""
+        end = time.monotonic() + seconds
+        while True:
+            left = end - time.monotonic()
+            if left <= 0:
+                break
+            self.executor.spin_once(timeout_sec=min(left, 0.02))
+
+    def spin_once(self, timeout: float = 0.02) -> None:
+        """Process at most one callback (waiting at most ``timeout`` s)."""
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def call(self, name: str, timeout: float | None = None) -> tuple[bool, str]:
+        """Call the bridge's Trigger service ``name``; return (success, message)."""
+        client = self.clients[name]
+        if not client.service_is_ready():
+            return False, f"{name} is not available"
+        wait = self.service_timeout if timeout is None else timeout
+        future = client.call_async(self._trigger.Request())
+        end = time.monotonic() + wait
+        while not future.done() and time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+        if not future.done():
+            return False, f"{name} did not answer within {wait:g} s"
+        res = future.result()
+        return bool(res.success), str(res.message)
+
+    def activate(self) -> tuple[bool, str]:
+        """Call /arm/activate."""
+        return self.call(SRV_ACTIVATE)
+
+    def deactivate(self, timeout: float | None = None) -> tuple[bool, str]:
+        """Call /arm/deactivate."""
+        return self.call(SRV_DEACTIVATE, timeout)
