@@ -53,6 +53,7 @@ import numpy as np
 
 from arm_description.params import ArmParams, Link
 
+from . import sim_physics_kernel
 from .backend import BackendConfigError, Vector
 from .rig import (
     NOMINAL_COULOMB,
@@ -74,6 +75,25 @@ TRANSMISSION_ROWS: tuple[tuple[int, ...], ...] = tuple(
 
 #: Mechanical end stops lie this far beyond the soft limits of arm.yaml (deg).
 END_STOP_EXTRA_DEG = 8.0
+
+
+#: the ways of running the 1 ms steps of a compliant or lagged rig (see :class:`PhysicsSim`)
+STEPPINGS = ("auto", "native", "kernel", "python", "reference")
+
+
+def resolve_stepping(stepping: str) -> str:
+    """Return the concrete stepping for ``stepping`` (``auto``: the fastest one available)."""
+    if stepping not in STEPPINGS:
+        raise BackendConfigError(f"stepping: must be one of {list(STEPPINGS)}, got {stepping!r}")
+    if stepping == "auto":
+        if sim_physics_kernel.native_step():
+            return "native"
+        return "kernel" if sim_physics_kernel.available() else "python"
+    if stepping == "native" and not sim_physics_kernel.native_step():
+        raise BackendConfigError("stepping: 'native' needs numba and MuJoCo's C library, not found here")
+    if stepping == "kernel" and not sim_physics_kernel.available():
+        raise BackendConfigError("stepping: 'kernel' needs numba, which cannot be imported here")
+    return stepping
 
 
 @dataclass(frozen=True)
@@ -221,10 +241,19 @@ class PhysicsSim(SimBackend):
     name = "sim/physics"
 
     def __init__(self, arm: ArmParams, initial_theta: Vector, seed: int = 0,
-                 cfg: PhysicsConfig | None = None, rig: Rig | None = None) -> None:
-        """Build the model; ``initial_theta`` are DH angles in rad; ``rig`` is recorded (describe)."""
+                 cfg: PhysicsConfig | None = None, rig: Rig | None = None, stepping: str = "auto") -> None:
+        """Build the model; ``initial_theta`` are DH angles in rad; ``rig`` is recorded (describe).
+
+        ``stepping``: how a compliant or lagged rig runs its 1 ms steps (:data:`STEPPINGS`; every
+        one gives the same trajectories to round-off): ``reference`` is the plain per-step Python
+        loop (:meth:`_step_reference`, the executable specification); the others schedule the
+        brake switches of a sample ahead (:meth:`_brake_schedule`) and compute the coupling in
+        Python (``python``), compiled with MuJoCo stepped from Python (``kernel``), or compiled
+        with MuJoCo stepped from the compiled loop (``native``); ``auto`` is the fastest available.
+        """
         self.cfg = cfg or PhysicsConfig()
         self.rig = rig
+        self.stepping = resolve_stepping(stepping)
         super().__init__(arm.sample_time, self.cfg.pot, seed)
         for key in ("coulomb", "dead_zone", "driver_tau", "input_delay", "viscous", "stiffness",
                     "coupling_damping", "backlash", "brake_engage", "brake_release"):
@@ -292,6 +321,14 @@ class PhysicsSim(SimBackend):
         self._k, self._c, self._h = self.k_c.tolist(), self.d_c.tolist(), self.h_c.tolist()
         # whole 1 ms steps are needed for the coupling force and for brake lags
         self.fine = bool(len(self.c_idx) or max(self.lag_on) > 0 or max(self.lag_off) > 0)
+        # the fast path: the kernel's arguments, and views of MuJoCo's buffers (valid as long as data)
+        self._links = np.array([self.th_q, self.th_v], dtype=np.int64)
+        self._rows = (TRANSMISSION != 0.0).astype(np.int64)
+        self._comp = np.array([[i, a, v] for i, a, v in zip(self.c_idx, self.m_q, self.m_v)],
+                              dtype=np.int64).reshape(-1, 3)
+        self._par = np.array([self.k_c, self.d_c, self.h_c], dtype=float).T.reshape(-1, 3).copy()
+        self._qpos, self._qvel, self._qfrc = self.data.qpos, self.data.qvel, self.data.qfrc_applied
+        self._addr = (int(getattr(m, "_address", 0)), int(getattr(self.data, "_address", 0)))
 
     def reset_state(self) -> None:
         """Back to the initial pose, at rest, time 0, seed re-applied (compliant: static equilibrium)."""
@@ -394,11 +431,78 @@ class PhysicsSim(SimBackend):
             mujoco.mj_step(self.model, self.data, self.n_sub)
             return
         want = [bool(v == 0.0) for v in target]
+        if self.stepping == "reference":
+            self._step_reference(want)
+        else:
+            self._step_fast(want)
+
+    def _step_reference(self, want: list[bool]) -> None:
+        """One sample of a fine rig, step by step in Python: brakes, coupling, one MuJoCo step."""
         for _ in range(self.n_sub):
             self._brake_lagged(want)
             if len(self.c_idx):
                 self._couple()
             mujoco.mj_step(self.model, self.data)
+
+    def _brake_schedule(self, want: list[bool]) -> dict[int, list[int]]:
+        """The steps of this sample at which brakes switch (step -> joints); advances the timers.
+
+        The brakes depend on the driver output only, which is constant over a sample, so the
+        per-step timers of :meth:`_brake_lagged` are run ahead for the whole sample (the same
+        additions and comparisons, so the same switching steps); a brake switches at most once.
+        """
+        dt = self.cfg.physics_dt
+        events: dict[int, list[int]] = {}
+        for i in range(N_JOINTS):
+            if want[i] == self.braked[i]:
+                self.brake_timer[i] = 0.0
+                continue
+            limit = (self.lag_on[i] if want[i] else self.lag_off[i]) - 1e-12
+            t = self.brake_timer[i]
+            for s in range(self.n_sub):
+                t += dt
+                if t >= limit:
+                    events.setdefault(s, []).append(i)
+                    t = 0.0
+                    break
+            self.brake_timer[i] = t
+        return events
+
+    def _step_fast(self, want: list[bool]) -> None:
+        """One sample of a fine rig: :meth:`_step_reference` with the brake switches scheduled ahead.
+
+        Between two switches the steps run as one stretch: a rigid rig (lags only) in one
+        multi-step ``mj_step``; a compliant one with the coupling of ``self.stepping``
+        (:mod:`arm_daq_bridge.sim_physics_kernel` compiled, or the Python :meth:`_couple`).
+        """
+        events = self._brake_schedule(want)
+        model, data, step = self.model, self.data, mujoco.mj_step
+        coupled = bool(len(self.c_idx))
+        mode = self.stepping
+        qpos, qvel, qfrc = self._qpos, self._qvel, self._qfrc
+        links, rows, comp, par = self._links, self._rows, self._comp, self._par
+        start = 0
+        for stop in (*sorted(events), self.n_sub):
+            n = stop - start
+            if n and not coupled:
+                step(model, data, n)
+            elif n and mode == "native":
+                sim_physics_kernel.couple_and_step(self._addr[0], self._addr[1], n, qpos, qvel, qfrc,
+                                                   links, rows, comp, par)
+            elif n and mode == "kernel":
+                couple = sim_physics_kernel.couple
+                for _ in range(n):
+                    couple(qpos, qvel, qfrc, links, rows, comp, par)
+                    step(model, data)
+            else:
+                for _ in range(n):
+                    self._couple()
+                    step(model, data)
+            if stop < self.n_sub:
+                for i in events[stop]:
+                    self.braked[i] = want[i]
+                self._set_friction(self.braked)
+            start = stop
 
     def neutral(self) -> None:
         """Driver input zero now (its output filter decays); the brake engages (after its lag)."""
