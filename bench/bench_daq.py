@@ -35,9 +35,9 @@ from arm_daq_bridge.factory import Settings, make_bridge  # noqa: E402
 NAMES = ["slew", "shoulder", "elbow", "wrist"]
 
 
-def sim_speed(plant: str, n: int) -> tuple[float, float]:
+def sim_speed(plant: str, n: int, rig: str = "nominal") -> tuple[float, float]:
     """(sim s per wall s through the bridge cycle, same for the bare plant)."""
-    b = make_bridge(Settings(plant=plant, table2_model="sdp"))
+    b = make_bridge(Settings(plant=plant, table2_model="sdp", rig=rig))
     b.open()
     b.activate()
     dt = b.dt
@@ -48,13 +48,21 @@ def sim_speed(plant: str, n: int) -> tuple[float, float]:
                  k * 40_000_000)
         b.actuate()
     bridge_rate = n * dt / (time.perf_counter() - t0)
-    plant_obj = make_bridge(Settings(plant=plant)).backend
+    return bridge_rate, bare_speed(plant, n, rig)
+
+
+def bare_speed(plant: str, n: int, rig: str = "nominal", stepping: str = "") -> float:
+    """Sim s per wall s of the bare plant (read, write), optionally with a PhysicsSim stepping."""
+    plant_obj = make_bridge(Settings(plant=plant, rig=rig)).backend
+    if stepping:
+        plant_obj.stepping = stepping  # type: ignore[attr-defined]
     plant_obj.open()
+    dt = plant_obj.sample_time
     t0 = time.perf_counter()
     for k in range(n):
         plant_obj.read()
         plant_obj.write([30 * math.sin(k / 10), 0.0, 0.0, 0.0])
-    return bridge_rate, n * dt / (time.perf_counter() - t0)
+    return n * dt / (time.perf_counter() - t0)
 
 
 def exe() -> str:
@@ -120,10 +128,14 @@ def main() -> int:
     n_sim = 500 if args.quick else 2500
     print(f"# bench_daq: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} (shared machine)")
     print("## 1. simulated seconds per wall second")
-    for plant in ("physics", "table2"):
-        br, bare = sim_speed(plant, n_sim)
-        print(f"plant {plant:8s}: bridge cycle {br:8.1f} x real time   bare plant {bare:8.1f} x real time"
-              f"   ({n_sim} samples)")
+    for plant, rig in (("physics", "nominal"), ("physics", "default"), ("table2", "nominal")):
+        br, bare = sim_speed(plant, n_sim, rig)
+        label = f"{plant} {rig} rig" if plant == "physics" else plant
+        print(f"plant {label:20s}: bridge cycle {br:8.1f} x real time   bare plant {bare:8.1f} x real time"
+              f"   ({n_sim} samples, {1e3 * 0.04 / bare:.3f} ms per 40 ms sample)")
+    ref = bare_speed("physics", n_sim // 5, "default", "reference")
+    print(f"plant physics default rig, per-step Python loop (stepping=reference): bare plant {ref:8.1f} x real"
+          f" time   ({n_sim // 5} samples, {1e3 * 0.04 / ref:.3f} ms per 40 ms sample)")
     n_ls = 300 if args.quick else 1000
     print("## 2. lockstep round trip per sample (bridge process <-> in-process servo)")
     arr, _ = ros_run(["-p", "timing:=lockstep", "-p", "start_active:=true"], n_ls, answer=True, timeout=120)

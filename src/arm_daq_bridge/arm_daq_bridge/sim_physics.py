@@ -41,6 +41,13 @@ applied explicitly every 1 ms step (stable: the stiffest pair, the slew, has ome
 start state is the static equilibrium (the links at ``initial_theta``, each spring holding its
 share of gravity, the brakes on). With every stiffness infinite, no viscous friction, no lag and no
 offset (the nominal rig) the MJCF and the stepping are exactly the tendon model above.
+
+Speed (``PhysicsSim(stepping=...)``): the per-step Python loop (``reference``) costs about three
+times the nominal plant. By default the brake switches of a sample are scheduled ahead (the
+driver output is constant over a sample) and the steps between them run in one compiled loop
+(:mod:`arm_daq_bridge.sim_physics_kernel`: the coupling, then MuJoCo's C ``mj_step``), with the
+same results to round-off (tests pin every stepping to ``reference``). Only plants that need
+whole 1 ms steps load numba.
 """
 
 from __future__ import annotations
@@ -53,7 +60,6 @@ import numpy as np
 
 from arm_description.params import ArmParams, Link
 
-from . import sim_physics_kernel
 from .backend import BackendConfigError, Vector
 from .rig import (
     NOMINAL_COULOMB,
@@ -81,10 +87,21 @@ END_STOP_EXTRA_DEG = 8.0
 STEPPINGS = ("auto", "native", "kernel", "python", "reference")
 
 
-def resolve_stepping(stepping: str) -> str:
-    """Return the concrete stepping for ``stepping`` (``auto``: the fastest one available)."""
+def _check_stepping(stepping: str) -> str:
     if stepping not in STEPPINGS:
         raise BackendConfigError(f"stepping: must be one of {list(STEPPINGS)}, got {stepping!r}")
+    return stepping
+
+
+def resolve_stepping(stepping: str) -> str:
+    """Return the concrete stepping for ``stepping`` (``auto``: the fastest one available).
+
+    Imports :mod:`arm_daq_bridge.sim_physics_kernel` (and numba): only plants that need whole
+    1 ms steps call this, so the nominal plant's processes do not load numba.
+    """
+    _check_stepping(stepping)
+    from . import sim_physics_kernel
+
     if stepping == "auto":
         if sim_physics_kernel.native_step():
             return "native"
@@ -253,7 +270,7 @@ class PhysicsSim(SimBackend):
         """
         self.cfg = cfg or PhysicsConfig()
         self.rig = rig
-        self.stepping = resolve_stepping(stepping)
+        requested = _check_stepping(stepping)
         super().__init__(arm.sample_time, self.cfg.pot, seed)
         for key in ("coulomb", "dead_zone", "driver_tau", "input_delay", "viscous", "stiffness",
                     "coupling_damping", "backlash", "brake_engage", "brake_release"):
@@ -289,6 +306,7 @@ class PhysicsSim(SimBackend):
         self.hold = np.asarray(self.cfg.hold_torque if self.cfg.hold_torque is not None else stall, float)
         self.coulomb = np.asarray(self.cfg.coulomb, float)
         self._index()
+        self.stepping = requested
         self.theta0 = initial_pose(initial_theta)
         self.reset_state()
 
@@ -329,6 +347,29 @@ class PhysicsSim(SimBackend):
         self._par = np.array([self.k_c, self.d_c, self.h_c], dtype=float).T.reshape(-1, 3).copy()
         self._qpos, self._qvel, self._qfrc = self.data.qpos, self.data.qvel, self.data.qfrc_applied
         self._addr = (int(getattr(m, "_address", 0)), int(getattr(self.data, "_address", 0)))
+
+    @property
+    def stepping(self) -> str:
+        """How the 1 ms steps of a compliant or lagged rig run (``__init__``; settable)."""
+        return self._stepping
+
+    @stepping.setter
+    def stepping(self, value: str) -> None:
+        self._stepping = resolve_stepping(value) if self.fine else _check_stepping(value)
+        if self.fine and self._stepping in ("native", "kernel"):
+            self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Load the compiled kernel now (numba's first call: ~1 s), not in the first sample."""
+        from . import sim_physics_kernel as kernel
+
+        self._kernel = kernel
+        qfrc = np.zeros_like(self._qfrc)
+        kernel.couple(self._qpos.copy(), self._qvel.copy(), qfrc, self._links, self._rows, self._comp,
+                      self._par)
+        if self.stepping == "native":  # zero steps: the data is not touched
+            kernel.couple_and_step(self._addr[0], self._addr[1], 0, self._qpos, self._qvel, qfrc,
+                                   self._links, self._rows, self._comp, self._par)
 
     def reset_state(self) -> None:
         """Back to the initial pose, at rest, time 0, seed re-applied (compliant: static equilibrium)."""
@@ -474,6 +515,7 @@ class PhysicsSim(SimBackend):
         Between two switches the steps run as one stretch: a rigid rig (lags only) in one
         multi-step ``mj_step``; a compliant one with the coupling of ``self.stepping``
         (:mod:`arm_daq_bridge.sim_physics_kernel` compiled, or the Python :meth:`_couple`).
+
         """
         events = self._brake_schedule(want)
         model, data, step = self.model, self.data, mujoco.mj_step
@@ -487,10 +529,10 @@ class PhysicsSim(SimBackend):
             if n and not coupled:
                 step(model, data, n)
             elif n and mode == "native":
-                sim_physics_kernel.couple_and_step(self._addr[0], self._addr[1], n, qpos, qvel, qfrc,
+                self._kernel.couple_and_step(self._addr[0], self._addr[1], n, qpos, qvel, qfrc,
                                                    links, rows, comp, par)
             elif n and mode == "kernel":
-                couple = sim_physics_kernel.couple
+                couple = self._kernel.couple
                 for _ in range(n):
                     couple(qpos, qvel, qfrc, links, rows, comp, par)
                     step(model, data)

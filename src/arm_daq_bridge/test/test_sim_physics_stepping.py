@@ -188,12 +188,22 @@ def test_coupling_kernel_is_the_spring_damper_with_dead_band() -> None:
     assert min(cases.values()) > 30, cases
 
 
-def test_stepping_is_checked() -> None:
+def test_stepping_is_checked_and_settable() -> None:
     assert resolve_stepping("reference") == "reference" and resolve_stepping("python") == "python"
     assert resolve_stepping("auto") in STEPPINGS[1:]
     assert K.available()  # numba is a requirement (requirements.txt)
     with pytest.raises(BackendConfigError, match=r"stepping: must be one of .*got 'fastest'"):
         PhysicsSim(ARM, START, stepping="fastest")
+    sim = default_rig_sim(1, "reference")
+    with pytest.raises(BackendConfigError, match=r"stepping: must be one of .*got 'numba'"):
+        sim.stepping = "numba"
+    assert sim.stepping == "reference"
+    u = prbs_with_stops(50, 3)
+    ref = run(sim, u)
+    sim.reset_state()
+    sim.stepping = "auto"  # switched after construction: resolved and loaded then
+    assert sim.stepping == ("native" if K.native_step() else "kernel")
+    assert_same(run(sim, u), ref)
 
 
 def test_without_numba_the_plant_runs_the_python_coupling(tmp_path: Path) -> None:
@@ -215,6 +225,8 @@ def test_without_numba_the_plant_runs_the_python_coupling(tmp_path: Path) -> Non
         sim = PhysicsSim(rig.arm, np.radians([0.0, -5.79, -62.46, -19.25]), seed=1,
                          cfg=PhysicsConfig.from_rig(rig), rig=rig)
         assert sim.stepping == "python", sim.stepping
+        nominal = PhysicsSim(arm, np.radians([0.0, -5.79, -62.46, -19.25]))  # no whole steps: no kernel
+        nominal.write([30.0, 0.0, 0.0, 0.0])
         sim.open()
         out = []
         for row in np.load({str(tmp_path / "u.npy")!r}):
