@@ -53,11 +53,11 @@ def sim_speed(plant: str, n: int, rig: str = "nominal") -> tuple[float, float]:
 
 def bare_speed(plant: str, n: int, rig: str = "nominal", stepping: str = "") -> float:
     """Sim s per wall s of the bare plant (read, write), optionally with a PhysicsSim stepping."""
-    plant_obj = make_bridge(Settings(plant=plant, rig=rig)).backend
+    bridge = make_bridge(Settings(plant=plant, rig=rig))
+    plant_obj, dt = bridge.backend, bridge.dt
     if stepping:
         plant_obj.stepping = stepping  # type: ignore[attr-defined]
     plant_obj.open()
-    dt = plant_obj.sample_time
     t0 = time.perf_counter()
     for k in range(n):
         plant_obj.read()
@@ -134,8 +134,8 @@ def main() -> int:
         print(f"plant {label:20s}: bridge cycle {br:8.1f} x real time   bare plant {bare:8.1f} x real time"
               f"   ({n_sim} samples, {1e3 * 0.04 / bare:.3f} ms per 40 ms sample)")
     ref = bare_speed("physics", n_sim // 5, "default", "reference")
-    print(f"plant physics default rig, per-step Python loop (stepping=reference): bare plant {ref:8.1f} x real"
-          f" time   ({n_sim // 5} samples, {1e3 * 0.04 / ref:.3f} ms per 40 ms sample)")
+    print(f"plant physics default rig, per-step Python loop (stepping=reference): bare plant {ref:8.1f}"
+          f" x real time   ({n_sim // 5} samples, {1e3 * 0.04 / ref:.3f} ms per 40 ms sample)")
     n_ls = 300 if args.quick else 1000
     print("## 2. lockstep round trip per sample (bridge process <-> in-process servo)")
     arr, _ = ros_run(["-p", "timing:=lockstep", "-p", "start_active:=true"], n_ls, answer=True, timeout=120)

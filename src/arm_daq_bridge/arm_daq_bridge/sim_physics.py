@@ -486,7 +486,7 @@ class PhysicsSim(SimBackend):
             mujoco.mj_step(self.model, self.data)
 
     def _brake_schedule(self, want: list[bool]) -> dict[int, list[int]]:
-        """The steps of this sample at which brakes switch (step -> joints); advances the timers.
+        """Return the steps of this sample at which brakes switch (step -> joints); advance the timers.
 
         The brakes depend on the driver output only, which is constant over a sample, so the
         per-step timers of :meth:`_brake_lagged` are run ahead for the whole sample (the same
@@ -530,7 +530,7 @@ class PhysicsSim(SimBackend):
                 step(model, data, n)
             elif n and mode == "native":
                 self._kernel.couple_and_step(self._addr[0], self._addr[1], n, qpos, qvel, qfrc,
-                                                   links, rows, comp, par)
+                                             links, rows, comp, par)
             elif n and mode == "kernel":
                 couple = self._kernel.couple
                 for _ in range(n):

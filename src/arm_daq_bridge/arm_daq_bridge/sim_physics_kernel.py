@@ -7,24 +7,29 @@ between each motor body and its absolute link angle (module docstring of
     L = phi - q,  q = (T theta)_i,  e = L - clip(L, -b/2, b/2),  f = k e + c L' (while e != 0),
 
 f acts on phi as -f and on theta as T^T f; with a dead band (b > 0) the teeth only push
-(f >= 0 for e > 0, f <= 0 for e < 0). In Python this is ~20 us per step, more than the
-MuJoCo step itself; here it is one numba call that reads ``qpos``/``qvel`` and writes
-``qfrc_applied`` of the MjData in place (the arrays are views of MuJoCo's buffers), and
-:func:`couple_and_step` runs a whole stretch of steps - coupling, then MuJoCo's C ``mj_step`` on
-the model's and data's addresses - without returning to Python (the library the bindings loaded,
-made visible to numba's linker by :func:`_load_mujoco`). ``mj_step`` called there is the same
-C function the bindings call, on the same model and data; only a MuJoCo *fatal* error (which
-the bindings turn into a Python exception) would abort the process instead - none can occur for
-this fixed model (no contacts, constant memory). Warnings (unstable simulation) behave as with
-the bindings.
+(f >= 0 for e > 0, f <= 0 for e < 0). In Python, with the brake timers and the call of
+``mujoco.mj_step``, that costs ~18 us per step, three times MuJoCo's step itself (the plant's
+``reference`` stepping; bench/bench_daq.py section 1 prints both). Here:
+
+* :func:`couple` is one numba call that reads ``qpos``/``qvel`` and writes ``qfrc_applied`` of
+  the MjData in place (the arrays are views of MuJoCo's buffers);
+* :func:`couple_and_step` runs a whole stretch of steps - the coupling, then MuJoCo's C
+  ``mj_step`` on the model's and data's addresses - without returning to Python. It is the C
+  function the bindings call (the library in the ``mujoco`` package, made visible to numba's
+  linker by :func:`_load_mujoco`), on the same model and data. One difference: a MuJoCo *fatal*
+  error, which the bindings turn into a Python exception, would abort the process here; none is
+  expected for this fixed model (no contacts, constant memory). Warnings (an unstable
+  simulation resets the data) are the same.
 
 The arithmetic is exactly that of :meth:`~arm_daq_bridge.sim_physics.PhysicsSim._couple` (the
-reference; a test pins the two together to round-off): the same operations in the same order,
-no fast-math. Numba is a required dependency; if it cannot be imported :func:`available` is False
-and the plant uses the reference coupling (same results, slower); if the MuJoCo library cannot
-be found, :func:`native_step` is False and the plant calls ``mujoco.mj_step`` from Python after
-each :func:`couple`. Compiled code is cached on disk
-next to this file (``cache=True``): only the first process after a change compiles (~1 s).
+reference; tests pin the two together to round-off): the same operations in the same order, no
+fast-math. Numba is a required dependency; if it cannot be imported :func:`available` is False
+and the plant uses the Python coupling (same results, slower); if MuJoCo's library is not
+found, :func:`native_step` is False and the plant calls ``mujoco.mj_step`` from Python after each
+:func:`couple`. Compiled code is cached on disk next to this file (``cache=True``): only the
+first process after a change compiles; every process still pays numba's start (~1 s CPU:
+import and loading from the cache), which :class:`~arm_daq_bridge.sim_physics.PhysicsSim` does
+at construction, not in the first sample.
 
 This module knows nothing of ROS.
 """
