@@ -46,6 +46,10 @@ $(BUILD_STAMP): $(STAMP) $(SOURCES)
 	@$(ROSENV) && { $(PY) -m arm_dbm_model.sriv_kernel & pid=$$!; \
 	  PYTHONPATH="$(CURDIR)/src/arm_dbm_model:$$PYTHONPATH" $(PY) -m arm_dbm_model.sriv_kernel; rc=$$?; \
 	  wait $$pid && [ $$rc = 0 ]; }
+	@# The same for the physics plant's coupling kernel (arm_daq_bridge.sim_physics_kernel).
+	@$(ROSENV) && { $(PY) -m arm_daq_bridge.sim_physics & pid=$$!; \
+	  PYTHONPATH="$(CURDIR)/src/arm_daq_bridge:$(CURDIR)/src/arm_description:$$PYTHONPATH" \
+	  $(PY) -m arm_daq_bridge.sim_physics; rc=$$?; wait $$pid && [ $$rc = 0 ]; }
 	@touch $@
 
 clean:

@@ -622,6 +622,7 @@ def main(args: list[str] | None = None) -> int:
                 status = EXIT_BACKEND_UNAVAILABLE
             elif node.loop_error:
                 status = EXIT_LOOP_FAILED
+            rc.flush_publishers(node, 2.0)  # a recorder behind a lockstep run still gets every sample
             node.destroy_node()
         rclpy.try_shutdown()
         for sig, handler in previous.items():

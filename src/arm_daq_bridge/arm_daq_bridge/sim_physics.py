@@ -552,3 +552,22 @@ class PhysicsSim(SimBackend):
         self.data.ctrl[:] = 0.0
         if not self.fine:
             self._brake(np.zeros(N_JOINTS))
+
+
+def warm_up() -> float:
+    """Compile (or load from the cache) the plant's kernels with the default rig; return the seconds."""
+    import time
+
+    from .factory import Settings, make_bridge
+
+    t0 = time.perf_counter()
+    bridge = make_bridge(Settings(rig="default"))
+    bridge.backend.open()
+    bridge.backend.write(np.full(4, 10.0))
+    bridge.backend.read()
+    bridge.backend.close()
+    return time.perf_counter() - t0
+
+
+if __name__ == "__main__":  # pragma: no cover - run by make build
+    print(f"armlab: physics plant kernels ready ({warm_up():.1f} s)")

@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import re
 import sys
+import time
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -252,3 +253,23 @@ def declare(node: Any, name: str, default: Any, descriptor: Any = None, bound: B
         except BoundError as exc:
             raise ParameterFailure(node.get_name(), str(exc)) from None
     return value
+
+
+def flush_publishers(node: Any, timeout: float = 2.0) -> bool:
+    """Wait until every reliable subscriber acknowledged what ``node`` published (at most ``timeout`` s).
+
+    A reliable writer that is destroyed takes its unacknowledged samples along: a recorder a few
+    hundred samples behind a lockstep run would lose the run's tail. Call before destroying the
+    node; returns False if some subscriber had not caught up in time (or the context is gone).
+    """
+    from rclpy.duration import Duration
+
+    end = time.monotonic() + max(0.0, timeout)
+    ok = True
+    for pub in list(node.publishers):
+        left = max(0.0, end - time.monotonic())
+        try:
+            ok = bool(pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))) and ok
+        except Exception:  # the context is already shut down: nothing more can be delivered
+            return False
+    return ok

@@ -459,6 +459,11 @@ def main(args: list[str] | None = None) -> None:
                 print(f"identify: could not deactivate the bridge ({exc})", file=sys.stderr, flush=True)
     finally:
         if node is not None:
+            from arm_description.ros_common import flush_publishers
+
+            if not flush_publishers(node, 5.0):  # the recorder may be behind a lockstep run
+                print("identify: warning: a subscriber had not received every command within 5 s",
+                      file=sys.stderr, flush=True)
             node.destroy_node()
         rclpy.try_shutdown()
         # Recorder first (while the bridge still runs nothing new is applied: it is inactive).

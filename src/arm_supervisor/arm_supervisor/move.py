@@ -64,6 +64,7 @@ from arm_description.ros_common import (
     CONTROL_DEPTH,
     ParameterFailure,
     control_qos,
+    flush_publishers,
     init_ros,
     latched_qos,
     ns_to_time,
@@ -517,6 +518,9 @@ def main(args: list[str] | None = None) -> None:
             code = EXIT_INTERRUPTED
     finally:
         if node is not None:
+            if not flush_publishers(node, 5.0):  # the recorder may be behind a lockstep run
+                print("move: warning: a subscriber had not received every reference within 5 s",
+                      file=sys.stderr, flush=True)
             node.destroy_node()
         rclpy.try_shutdown()
     sys.exit(code)
