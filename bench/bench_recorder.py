@@ -6,7 +6,7 @@ Run (the network rule applies: it starts a recorder process and a publisher)::
     source tools/ros_env.sh && source install/setup.bash \
         && tools/in_netns.sh .venv/bin/python bench/bench_recorder.py
 
-Prints, side by side in one run: messages/s of rosbags' MCAP writer and of bagio.BagWriter
+Prints, side by side in one run: messages/s of rosbags' MCAP writer and of armlab's bag.writer.BagWriter
 (writing the same JointState CDR payloads, zstd chunks for BagWriter, flush every 0.5 s), and
 for the recorder process at 25 Hz and 1 kHz: messages sent/recorded, its CPU use, and the
 receive-minus-publish latency it recorded.
@@ -29,7 +29,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(ROOT / "src" / "arm_supervisor"), str(ROOT / "src" / "arm_description")]
 
 from arm_description.rosenv import require_network_env  # noqa: E402
-from arm_supervisor import bagio  # noqa: E402
+from arm_supervisor.bag.info import bag_info  # noqa: E402
+from arm_supervisor.bag.reader import read_messages  # noqa: E402
+from arm_supervisor.bag.writer import BagWriter  # noqa: E402
 
 
 def payloads(n: int) -> list[bytes]:
@@ -72,19 +74,19 @@ def bench_writers(n: int, tmp: Path) -> None:
             wz.write(c, 10**18 + k * 1000, data[k % 1000])
     t_rosbags_z = time.perf_counter() - t
     t = time.perf_counter()
-    with bagio.BagWriter(tmp / "bagio") as bw:
+    with BagWriter(tmp / "ours") as bw:
         bw.add_topic("/joint_states", "sensor_msgs/msg/JointState")
         for k in range(n):
             bw.write("/joint_states", 10**18 + k * 1000, data[k % 1000])
-    t_bagio = time.perf_counter() - t
+    t_ours = time.perf_counter() - t
     size_r = sum(p.stat().st_size for p in (tmp / "rosbags").iterdir())
-    size_b = sum(p.stat().st_size for p in (tmp / "bagio").iterdir())
+    size_b = sum(p.stat().st_size for p in (tmp / "ours").iterdir())
     size_z = sum(p.stat().st_size for p in (tmp / "rosbags_zstd").iterdir())
     print(f"writers, {n} JointState messages ({len(data[0])} B each):")
     print(f"  rosbags Writer (MCAP, uncompressed)  {n / t_rosbags:10.0f} msg/s   {size_r / 1e6:6.2f} MB")
     print(f"  rosbags Writer (MCAP, zstd chunks)   {n / t_rosbags_z:10.0f} msg/s   {size_z / 1e6:6.2f} MB")
-    print(f"  bagio.BagWriter (MCAP, zstd chunks)  {n / t_bagio:10.0f} msg/s   {size_b / 1e6:6.2f} MB"
-          f"   speed bagio/rosbags-zstd {t_rosbags_z / t_bagio:.2f}x")
+    print(f"  bag.writer.BagWriter (MCAP, zstd)    {n / t_ours:10.0f} msg/s   {size_b / 1e6:6.2f} MB"
+          f"   speed ours/rosbags-zstd {t_rosbags_z / t_ours:.2f}x")
 
 
 def cpu_seconds(pid: int) -> float:
@@ -135,7 +137,7 @@ def bench_recorder(rate: float, seconds: float, tmp: Path, exe: str) -> None:
         print(rest)
     node.destroy_node()
     rclpy.shutdown(context=ctx)
-    msgs = list(bagio.read_messages(out, ["/joint_states"]))
+    msgs = list(read_messages(out, ["/joint_states"]))
     if os.environ.get("BENCH_DEBUG"):
         got = [m.data for m in msgs]
         from rosbags.typesys import Stores, get_typestore
@@ -148,7 +150,7 @@ def bench_recorder(rate: float, seconds: float, tmp: Path, exe: str) -> None:
     print(f"  recorder at {rate:6.0f} Hz for {seconds:.0f} s: sent {n}, recorded {len(msgs)}, "
           f"CPU {100 * (cpu1 - cpu0) / (w1 - w0):5.1f} % of one core, "
           f"latency median {statistics.median(lat) if lat else float('nan'):.2f} ms p99 {p99:.2f} ms, "
-          f"{bagio.bag_info(out).chunk_count} chunks")
+          f"{bag_info(out).chunk_count} chunks")
 
 
 def main() -> int:

@@ -2,7 +2,7 @@
 
 ``exe`` resolves an installed executable the way ``ros2 run`` does (the graph's own
 :func:`arm_supervisor.graph.find_executable`); ``read_bag`` reads a bag with rosbags, independently
-of armlab's own reader (``arm_supervisor.bagio``), so that the tests check the files, not the code
+of armlab's own reader (``arm_supervisor.bag``), so that the tests check the files, not the code
 that wrote them.
 """
 

@@ -24,8 +24,8 @@ At the end ``play`` waits until reliable subscribers acknowledged everything (â‰
 Numbers are checked: ``--rate`` in [0.001, 1000], ``--clock`` in (0, 1000] Hz, ``--delay`` and
 ``--wait-timeout`` in [0, 86400] s, ``--wait-for-subscribers`` in [0, 1000] (NaN/inf refused).
 A bag is not trusted: paths leading out of it, links in it and malformed metadata are refused
-(``bagio.bag_member``, ``bagio.load_metadata``); ``play`` imports message classes only of
-installed ROS interface packages (``bagio.check_interface_type``). Indexes that disagree with
+(``bag.files.bag_member``, ``bag.metadata.load_metadata``); ``play`` imports message classes only
+of installed ROS interface packages (``bag.msgdefs.check_interface_type``). Indexes that disagree with
 intact data are read past with a ``warning:`` line on stderr.
 
 Exit status: 0 success (also when stopped with Ctrl-C); 1 runtime failure; 2 usage error or a
@@ -40,10 +40,15 @@ import math
 import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any
 
-from . import bagio
+from .bag.errors import BagError
+from .bag.info import format_info, summarise
+from .bag.metadata import bag_topics
+from .bag.msgdefs import check_interface_type
+from .bag.reader import RawMessage, load_bag
+from .bag.reindex import reindex
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 
@@ -120,7 +125,7 @@ def _remap_rules(rules: Sequence[str]) -> list[tuple[str, str]]:
     for r in rules:
         old, sep, new = r.partition(":=")
         if not sep or not re.fullmatch(_NAME, old) or not re.fullmatch(_NAME, new):
-            raise bagio.BagError(f"--remap {r!r}: expected old_topic:=new_topic with valid topic names")
+            raise BagError(f"--remap {r!r}: expected old_topic:=new_topic with valid topic names")
         out.append((old, new))
     return out
 
@@ -180,8 +185,8 @@ def is_service_event_topic(name: str, msgtype: str) -> bool:
     return "/srv/" in msgtype and msgtype.endswith("_Event") and name.endswith("/_service_event")
 
 
-def service_counts(bag: str, topics: Sequence[str]) -> dict[str, tuple[int, int]]:
-    """Count requests and responses per service event topic as rosbag2 does.
+def service_counts(msgs: Iterable[RawMessage], topics: Sequence[str]) -> dict[str, tuple[int, int]]:
+    """Count requests and responses per service event topic (``msgs``: a bag's messages) as rosbag2 does.
 
     Each event's ServiceEventInfo (event_type, stamp, client_gid, sequence_number) is read from
     its CDR: requests (REQUEST_SENT/RECEIVED) and responses (RESPONSE_SENT/RECEIVED) are counted
@@ -191,7 +196,7 @@ def service_counts(bag: str, topics: Sequence[str]) -> dict[str, tuple[int, int]
 
     req: dict[str, set[tuple[bytes, int]]] = {t: set() for t in topics}
     resp: dict[str, set[tuple[bytes, int]]] = {t: set() for t in topics}
-    for m in bagio.read_messages(bag, list(topics)):
+    for m in msgs:
         d = m.data
         if len(d) < 4 + 40:
             continue
@@ -210,16 +215,17 @@ def cmd_info(args: argparse.Namespace) -> int:
     """``bag info [-t] [-v]``."""
     if args.topic_name and args.verbose:
         print("Warning! You have set both the '-t' and '-v' parameters. The '-t' parameter will be ignored.")
-    info = bagio.bag_info(args.bag)
+    loaded = load_bag(args.bag)
+    info = summarise(loaded)
     if args.topic_name and not args.verbose:
         for t in info.topics:
             if not is_service_event_topic(t.name, t.msgtype):
                 print(t.name)
         return EXIT_OK
-    print(bagio.format_info(info))
+    print(format_info(info))
     if args.verbose:
         events = [t for t in info.topics if is_service_event_topic(t.name, t.msgtype)]
-        counts = service_counts(args.bag, [t.name for t in events])
+        counts = service_counts(loaded.messages([t.name for t in events]), [t.name for t in events])
         head = "Service information: "
         print(f"Service:           {len(events)}")
         lines = [f"Service: {t.name[:-len('/_service_event')]} | Type: {t.msgtype[:-len('_Event')]} | "
@@ -231,7 +237,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 def cmd_reindex(args: argparse.Namespace) -> int:
     """``bag reindex``."""
-    report = bagio.reindex(args.bag, keep_backup=not args.no_backup)
+    report = reindex(args.bag, keep_backup=not args.no_backup)
     print(report.summary())
     return EXIT_OK
 
@@ -300,7 +306,7 @@ def cmd_play(args: argparse.Namespace) -> int:
     from .recorder_node import message_class, qos_from_profiles
 
     remaps = _remap_rules(args.remap)
-    topics = {t.name: t for t in bagio.bag_topics(args.bag)}
+    topics = {t.name: t for t in bag_topics(args.bag)}
     if args.topics:
         missing = [t for t in args.topics if t not in topics]
         if missing:
@@ -317,12 +323,13 @@ def cmd_play(args: argparse.Namespace) -> int:
     classes = {}
     for t in chosen:
         try:
-            bagio.check_interface_type(topics[t].msgtype)
+            check_interface_type(topics[t].msgtype)
             classes[t] = message_class(topics[t].msgtype)
-        except bagio.BagError as exc:
+        except BagError as exc:
             print(f"bag play: skipping {t}: {exc}", file=sys.stderr)
-    msgs = [m for m in bagio.read_messages(args.bag, list(classes))]
-    meta_start = bagio.load_metadata(args.bag).get("starting_time", {})
+    loaded = load_bag(args.bag)
+    msgs = loaded.messages(list(classes))
+    meta_start = loaded.metadata.get("starting_time", {})
     start = meta_start.get("nanoseconds_since_epoch") if isinstance(meta_start, dict) else None
     first = msgs[0].log_time if msgs else 0
     # The bag's start (rosbag2 times playback from it); one that contradicts the data is not trusted.
@@ -392,7 +399,7 @@ def cmd_play(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _play_once(msgs: Sequence[bagio.RawMessage], pubs: dict[str, Any], clock_pub: Any, rate: float,
+def _play_once(msgs: Sequence[RawMessage], pubs: dict[str, Any], clock_pub: Any, rate: float,
                clock_hz: float | None, start: int | None = None) -> int:
     if not msgs:
         return 0
@@ -425,14 +432,14 @@ def _play_once(msgs: Sequence[bagio.RawMessage], pubs: dict[str, Any], clock_pub
 
 
 class _StderrHandler(logging.Handler):
-    """Print bagio's warnings (e.g. damaged indexes read past) as plain lines on the current stderr."""
+    """Print the bag reader's warnings (e.g. damaged indexes read past) as plain lines on stderr."""
 
     def emit(self, record: logging.LogRecord) -> None:
         print(record.getMessage(), file=sys.stderr)
 
 
-def _show_bagio_warnings() -> None:
-    log = logging.getLogger("arm_supervisor.bagio")
+def _show_bag_warnings() -> None:
+    log = logging.getLogger("arm_supervisor.bag")
     if not any(isinstance(h, _StderrHandler) for h in log.handlers):
         log.addHandler(_StderrHandler(logging.WARNING))
         log.propagate = False
@@ -441,11 +448,11 @@ def _show_bagio_warnings() -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``bag`` executable."""
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
-    _show_bagio_warnings()
+    _show_bag_warnings()
     handlers = {"info": cmd_info, "play": cmd_play, "record": cmd_record, "reindex": cmd_reindex}
     try:
         return handlers[args.verb](args)
-    except bagio.BagError as exc:
+    except BagError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as exc:  # e.g. a bag folder that may not be read or written

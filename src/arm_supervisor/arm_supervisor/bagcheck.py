@@ -38,28 +38,25 @@ class BagCheckError(ValueError):
 def stored_counts(mcap_file: str | Path) -> dict[str, int]:
     """Messages per topic stored in one MCAP file, counted from its records (chunk CRCs checked).
 
-    Raises ``ValueError`` (or ``OSError``) when the file cannot be read to its end.
+    Read by armlab's one MCAP reader (:func:`arm_supervisor.bag.scan.scan_mcap`), record by
+    record: not from the summary, which the writer's own counters fill. Raises ``ValueError``
+    when the file cannot be read to its end (truncated, a damaged record or chunk).
     """
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Message
-    from mcap.stream_reader import StreamReader
+    from .bag.errors import BagError
+    from .bag.scan import scan_mcap
 
-    topics: dict[int, str] = {}
-    counts: dict[int, int] = {}
     try:
-        with Path(mcap_file).open("rb") as fh:
-            for rec in StreamReader(fh, validate_crcs=True).records:
-                if isinstance(rec, Message):
-                    counts[rec.channel_id] = counts.get(rec.channel_id, 0) + 1
-                elif isinstance(rec, Channel):
-                    topics[rec.id] = rec.topic
-    except McapError as exc:
-        raise ValueError(f"{mcap_file}: {type(exc).__name__}: {exc}") from None
-    except Exception as exc:  # zstd and struct raise their own types on damaged data
-        if isinstance(exc, OSError):
-            raise
-        raise ValueError(f"{mcap_file}: {type(exc).__name__}: {exc}") from None
-    return {topics.get(cid, f"<channel {cid}>"): n for cid, n in counts.items()}
+        res = scan_mcap(mcap_file)
+    except BagError as exc:
+        raise ValueError(str(exc)) from None
+    bad = [c.error for c in res.chunks if c.error]
+    if res.problem or bad:
+        raise ValueError(f"{mcap_file}: {res.problem or bad[0]}")
+    counts: dict[int, int] = {}
+    for cid, *_ in res.messages:
+        counts[cid] = counts.get(cid, 0) + 1
+    return {res.channels[cid].topic if cid in res.channels else f"<channel {cid}>": n
+            for cid, n in counts.items()}
 
 
 def metadata_counts(bag: str | Path) -> dict[str, int]:

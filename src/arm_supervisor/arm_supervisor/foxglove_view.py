@@ -7,7 +7,7 @@ Foxglove app connects to ``ws://localhost:PORT``) and these channels:
   applied input, ``/arm/fem/feedforward`` and ``/arm/dbm/feedforward`` = the predicted inputs,
   ``/arm/status``, ``/arm/planned_trajectory``, ``/arm/fem/joint_torque``, ``/robot_description``)
   as the CDR bytes received from ROS, with the ``ros2msg`` schema rosbag2 would store
-  (:func:`arm_supervisor.bagio.message_definition`), so the app decodes them as it decodes a bag;
+  (:func:`arm_supervisor.bag.msgdefs.message_definition`), so the app decodes them as it decodes a bag;
 * ``/tf`` as ``foxglove.FrameTransforms``: for every joint state, the transforms of every link
   (the four joints from the measured angles, eq. (1), and the fixed ones; REP 103 frames,
   :mod:`arm_description.frames`) -- computed from the joint states exactly like the bag's /tf
@@ -34,7 +34,7 @@ from arm_description.frames import Transform, static_transforms
 from arm_description.interfaces import JOINT_STATES, ROBOT_DESCRIPTION, TF
 from arm_description.params import ArmParams, load_arm
 
-from . import bagio
+from .bag.msgdefs import jazzy_typestore, message_definition
 from .tfbag import transforms_of_joint_state
 
 DEFAULT_HOST = "127.0.0.1"
@@ -107,7 +107,7 @@ class LiveView:
         self.ctx = foxglove.Context()
         self.channels: dict[str, Any] = {}
         for topic, msgtype in topics.items():
-            encoding, text = bagio.message_definition(msgtype)
+            encoding, text = message_definition(msgtype)
             schema = foxglove.Schema(name=msgtype, encoding=encoding, data=text.encode("utf-8"))
             self.channels[topic] = foxglove.Channel(topic, schema=schema, message_encoding="cdr",
                                                     context=self.ctx)
@@ -156,7 +156,7 @@ class LiveView:
 
         self.joint_states += 1
         try:
-            msg = bagio._typestore().deserialize_cdr(bytes(data), "sensor_msgs/msg/JointState")
+            msg = jazzy_typestore().deserialize_cdr(bytes(data), "sensor_msgs/msg/JointState")
             moving = transforms_of_joint_state(msg, self.arm)
         except Exception:  # a joint state without the four joints: forwarded, no transforms
             self.skipped += 1

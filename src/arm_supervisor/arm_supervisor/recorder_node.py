@@ -2,7 +2,7 @@
 
 Subscribes with ``raw=True`` (the CDR bytes as they came off the wire; docs/DESIGN.md section 3) to
 every topic of docs/DESIGN.md section 2, or to the topics given, and writes them with
-:class:`arm_supervisor.bagio.BagWriter`. The receive time reported by the middleware is the
+:class:`arm_supervisor.bag.writer.BagWriter`. The receive time reported by the middleware is the
 message's log time (what ``ros2 bag record`` stores), the source time its publish time. Each
 topic's channel carries the QoS profiles its publishers offered (from the ROS graph) and the
 type hash.
@@ -56,8 +56,11 @@ from rclpy.parameter import Parameter
 from arm_description.interfaces import ROBOT_DESCRIPTION, TOPIC_TYPES
 from arm_description.ros_common import qos_for
 
+from .bag.errors import BagError
+from .bag.msgdefs import message_definition
+from .bag.qos import DURABILITY, HISTORY, LIVELINESS, RELIABILITY, QosProfile, policy_name
+from .bag.writer import BagWriter
 from .bagcheck import stored_problem
-from .bagio import BagError, BagWriter, QosProfile, message_definition
 from .tfbag import TfSynthesizer
 
 #: allowed flush_interval (s): what a SIGKILL can lose at most; queue_depth's upper bound
@@ -67,12 +70,6 @@ IGNORED_BY_ALL = ("/rosout", "/parameter_events")
 BATCH_TAKE = 100  # messages taken from one subscription per callback when it has a backlog
 DRAIN_LIMIT = 3.0  # s spent at most taking queued messages after SIGINT/SIGTERM
 SPIN_SLICE = 0.1  # s the executor waits at most before the stop flag is looked at again
-
-_HISTORY = {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"}
-_RELIABILITY = {0: "system_default", 1: "reliable", 2: "best_effort", 3: "unknown", 4: "best_available"}
-_DURABILITY = {0: "system_default", 1: "transient_local", 2: "volatile", 3: "unknown", 4: "best_available"}
-_LIVELINESS = {0: "system_default", 1: "automatic", 3: "manual_by_topic", 4: "unknown", 5: "best_available"}
-
 
 def message_class(msgtype: str) -> Any:
     """Return the Python class of ``pkg/msg/Name`` (raises ``BagError`` with the reason if absent)."""
@@ -96,11 +93,11 @@ def _duration_tuple(d: Any) -> tuple[int, int]:
 def profile_from_qos(qos: Any) -> QosProfile:
     """Convert an rclpy ``QoSProfile`` to the bag's :class:`QosProfile` (names as rosbag2 writes them)."""
     return QosProfile(
-        history=_HISTORY.get(int(qos.history), "unknown"), depth=int(qos.depth),
-        reliability=_RELIABILITY.get(int(qos.reliability), "unknown"),
-        durability=_DURABILITY.get(int(qos.durability), "unknown"),
+        history=policy_name(HISTORY, int(qos.history)), depth=int(qos.depth),
+        reliability=policy_name(RELIABILITY, int(qos.reliability)),
+        durability=policy_name(DURABILITY, int(qos.durability)),
         deadline=_duration_tuple(qos.deadline), lifespan=_duration_tuple(qos.lifespan),
-        liveliness=_LIVELINESS.get(int(qos.liveliness), "unknown"),
+        liveliness=policy_name(LIVELINESS, int(qos.liveliness)),
         liveliness_lease_duration=_duration_tuple(qos.liveliness_lease_duration),
         avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions))
 
@@ -290,11 +287,6 @@ class Recorder(Node):  # type: ignore[misc]
         print(f"bag written: {path} ({self.writer.message_count} messages: {counts or 'none'})",
               flush=True)
         return path
-
-
-def _make_node_class() -> type:
-    """Return :class:`Recorder` (kept for callers of the former factory)."""
-    return Recorder
 
 
 def drain(executor: Any, node: Any, limit: float = DRAIN_LIMIT) -> tuple[int, float]:

@@ -205,7 +205,7 @@ def interface_class(name: str, ns: str = "msg") -> Any:
     import importlib
     import re
 
-    from .bagio import _share_dirs
+    from .bag.msgdefs import share_dirs
 
     kind = {"msg": "message", "srv": "service"}[ns]
     if not re.fullmatch(_TYPE_RE.format(ns=ns), name or ""):
@@ -213,7 +213,7 @@ def interface_class(name: str, ns: str = "msg") -> Any:
     parts = name.split("/")
     pkg, base = parts[0], parts[-1]
     if not any(
-        (s / "ament_index" / "resource_index" / "rosidl_interfaces" / pkg).is_file() for s in _share_dirs()
+        (s / "ament_index" / "resource_index" / "rosidl_interfaces" / pkg).is_file() for s in share_dirs()
     ):
         raise CliError(
             f"The passed {kind} type is invalid: {name!r} is not installed (no ROS interface "

@@ -24,7 +24,6 @@ do not match. This module never imports rclpy.
 
 from __future__ import annotations
 
-import contextlib
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -47,6 +46,11 @@ from arm_description.interfaces import (
     TOPIC_TYPES,
     stamp_to_ns,
 )
+
+from .bag.errors import BagError
+from .bag.reader import LoadedBag, load_bag
+from .bag.records import ScanResult
+from .bag.scan import scan_mcap
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -215,77 +219,30 @@ def _reorder(names: Iterable[str], values: Iterable[float], what: str) -> FloatA
     return out
 
 
-def _check_integrity(path: Path) -> None:
-    """Scan every MCAP file of the bag, chunk CRCs included (rosbags does not check them).
+def _run_scan(f: Path, bag: Path) -> ScanResult:
+    """The run loader's scan policy: a storage file must be complete, every chunk and index intact.
 
-    Uses :func:`arm_supervisor.bagio.scan_mcap`, the recorder's own reader; a truncated file, a bad
-    record or a chunk whose CRC or decompression fails raises :class:`RunError` naming the file.
+    The indexes too (stricter than ``bag info``, which reads past them with a warning): a run
+    whose indexes disagree with its data is not what its recorder wrote. A truncated file, a bad
+    record, a chunk whose CRC or decompression fails, or a wrong index raises :class:`RunError`
+    naming the file.
     """
-    from .bagio import BagError, scan_mcap
-
-    files = sorted(path.glob("*.mcap")) if path.is_dir() else [path]
-    for f in files:
-        try:
-            res = scan_mcap(f)
-        except BagError as exc:
-            raise RunError(f"{f}: the bag is truncated or corrupt ({exc}); {REPAIR_HINT}") from None
-        bad = [c.error for c in res.chunks if c.error]
-        if res.truncated or res.problem or bad:
-            what = res.problem or bad[0]
-            raise RunError(f"{f}: the bag is {'truncated' if res.truncated else 'corrupt'} ({what}); "
-                           f"{REPAIR_HINT}")
-        problem = _message_index_problem(f)
-        if problem:
-            raise RunError(f"{f}: the bag is corrupt ({problem}); {REPAIR_HINT}")
-
-
-def _message_index_problem(path: Path) -> str:
-    """Check every MessageIndex record against its chunk ('' if all agree), chunk CRCs included.
-
-    The readers use the indexes to find messages; a damaged index (e.g. overwritten bytes between
-    two chunks) would otherwise go unnoticed.
-    """
-    import struct
-
-    from mcap.exceptions import McapError
-    from mcap.records import Chunk, MessageIndex
-    from mcap.stream_reader import StreamReader
-
-    chunk: bytes | None = None
     try:
-        with path.open("rb") as fh:
-            for rec in StreamReader(fh, emit_chunks=True, validate_crcs=True).records:
-                if isinstance(rec, Chunk):
-                    if rec.compression == "zstd":
-                        import zstandard
-
-                        chunk = zstandard.ZstdDecompressor().decompress(
-                            rec.data, max_output_size=rec.uncompressed_size)
-                    elif rec.compression == "":
-                        chunk = bytes(rec.data)
-                    else:
-                        chunk = None  # lz4 etc.: not produced by armlab's recorder; not checked
-                elif isinstance(rec, MessageIndex) and chunk is not None:
-                    for ts, off in rec.records:
-                        # Message record: opcode (1) length (8) channel (2) sequence (4) log_time (8)
-                        if off < 0 or off + 23 > len(chunk) or chunk[off] != 0x05:
-                            return (f"message index of channel {rec.channel_id} points at byte {off}, "
-                                    "not at a message")
-                        cid = struct.unpack_from("<H", chunk, off + 9)[0]
-                        log = struct.unpack_from("<Q", chunk, off + 15)[0]
-                        if cid != rec.channel_id or log != ts:
-                            return (f"message index of channel {rec.channel_id} disagrees with its chunk "
-                                    f"(entry {ts} ns at byte {off})")
-    except (McapError, ValueError, OSError, struct.error) as exc:
-        return f"{type(exc).__name__}: {exc}"
-    except Exception as exc:  # zstd and others raise their own types on garbage
-        return f"{type(exc).__name__}: {exc}"
-    return ""
+        res = scan_mcap(f)
+    except BagError as exc:
+        raise RunError(f"{f}: the bag is truncated or corrupt ({exc}); {REPAIR_HINT}") from None
+    bad = [c.error for c in res.chunks if c.error]
+    if res.truncated or res.problem or bad:
+        what = res.problem or bad[0]
+        raise RunError(f"{f}: the bag is {'truncated' if res.truncated else 'corrupt'} ({what}); "
+                       f"{REPAIR_HINT}")
+    if res.index_problems:
+        raise RunError(f"{f}: the bag is corrupt ({res.index_problems[0]}); {REPAIR_HINT}")
+    return res
 
 
-def _open_reader(path: Path) -> Any:
-    from rosbags.highlevel import AnyReader, AnyReaderError
-
+def _load(path: Path) -> LoadedBag:
+    """Load the bag through armlab's one bag reader (:func:`arm_supervisor.bag.reader.load_bag`)."""
     if not path.exists():
         raise RunError(f"bag not found: {path}")
     if path.is_dir() and not (path / "metadata.yaml").is_file():
@@ -293,31 +250,15 @@ def _open_reader(path: Path) -> Any:
             f"{path}: not a rosbag2 directory (metadata.yaml missing); if the recorder was killed, "
             f"{REPAIR_HINT}"
         )
-    _check_integrity(path)
     try:
-        reader = AnyReader([path], default_typestore=_typestore())
-        reader.open()
-    except (AnyReaderError, Exception) as exc:  # rosbags raises several error types here
+        return load_bag(path, scan=_run_scan)
+    except BagError as exc:
         raise RunError(f"{path}: cannot open the bag ({type(exc).__name__}: {exc}); it may be "
-                       f"truncated or corrupt ({REPAIR_HINT})"
-                       ) from None
-    return reader
+                       f"truncated or corrupt ({REPAIR_HINT})") from None
 
 
 def _stamp(msg: Any) -> int:
     return stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
-
-
-def _bag_metadata(path: Path) -> dict[str, Any]:
-    """Return the ``rosbag2_bagfile_information`` mapping of metadata.yaml ({} if unreadable)."""
-    import yaml
-
-    try:
-        doc = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
-        info = doc.get("rosbag2_bagfile_information", {}) if isinstance(doc, dict) else {}
-        return dict(info) if isinstance(info, dict) else {}
-    except Exception:  # informative only; the reader itself reports broken metadata
-        return {}
 
 
 def read_topics(
@@ -325,41 +266,38 @@ def read_topics(
 ) -> tuple[dict[str, list[tuple[int, Any]]], dict[str, Any]]:
     """Deserialise every message of ``topics``: {topic: [(log time ns, msg), ...]}, metadata.
 
-    Every message of the bag is deserialised (also of topics not asked for), so a corrupt payload
-    anywhere is reported. Raises :class:`RunError` naming the topic and message index.
+    The bag is read once, by armlab's bag reader (metadata.yaml checked, one pass over each MCAP
+    file with chunk CRCs and indexes checked, :func:`_run_scan`); messages are decoded by the
+    ``rosbags`` type store from the bag's own schemas. Every message of the bag is deserialised
+    (also of topics not asked for), so a corrupt payload anywhere is reported. Raises
+    :class:`RunError` naming the topic and message index.
     """
     p = Path(path)
     wanted = set(topics)
-    reader = _open_reader(p)
+    loaded = _load(p)
     out: dict[str, list[tuple[int, Any]]] = {t: [] for t in wanted}
     counts: dict[str, int] = {}
     try:
-        metadata = _bag_metadata(p)
+        msgs = loaded.messages()
+        store = loaded.typestore()
+    except BagError as exc:
+        raise RunError(f"{p}: cannot open the bag ({type(exc).__name__}: {exc}); it may be "
+                       f"truncated or corrupt ({REPAIR_HINT})") from None
+    for raw in msgs:
+        i = counts.get(raw.topic, 0)
+        counts[raw.topic] = i + 1
         try:
-            stream = reader.messages()
-            for conn, logtime, raw in stream:
-                i = counts.get(conn.topic, 0)
-                counts[conn.topic] = i + 1
-                try:
-                    msg = reader.deserialize(raw, conn.msgtype)
-                except Exception as exc:
-                    raise RunError(
-                        f"{p}: message {i} on {conn.topic} ({conn.msgtype}, log time {logtime} ns) does "
-                        f"not deserialise: {type(exc).__name__}: {exc}"
-                    ) from None
-                if conn.topic in wanted:
-                    out[conn.topic].append((int(logtime), msg))
-        except RunError:
-            raise
+            msg = store.deserialize_cdr(raw.data, raw.msgtype)
         except Exception as exc:
             raise RunError(
-                f"{p}: the bag is truncated or corrupt ({type(exc).__name__}: {exc}) after "
-                f"{sum(counts.values())} messages; {REPAIR_HINT}"
+                f"{p}: message {i} on {raw.topic} ({raw.msgtype}, log time {raw.log_time} ns) does "
+                f"not deserialise: {type(exc).__name__}: {exc}"
             ) from None
-        metadata["_topics"] = {c.topic: c.msgtype for c in reader.connections}
-    finally:
-        with contextlib.suppress(Exception):
-            reader.close()
+        if raw.topic in wanted:
+            out[raw.topic].append((raw.log_time, msg))
+    metadata = dict(loaded.metadata)
+    metadata["_topics"] = {str(t["topic_metadata"]["name"]): str(t["topic_metadata"]["type"])
+                           for t in loaded.metadata["topics_with_message_count"]}
     metadata["_counts"] = counts
     return out, metadata
 

@@ -11,7 +11,7 @@ times; before the first of them, one ``/tf_static`` message with the fixed joint
 The MCAP schema is what rosbag2 writes for tf2_msgs/msg/TFMessage: the .msg text of tf2_msgs
 (shipped in this package, ``TFMESSAGE_MSG``: tf2_msgs/msg/TFMessage.msg of ros2/geometry2,
 jazzy, BSD licence), then each dependency from the installed geometry_msgs/std_msgs/
-builtin_interfaces .msg files after the 80-``=`` separator, as :func:`arm_supervisor.bagio.
+builtin_interfaces .msg files after the 80-``=`` separator, as :func:`arm_supervisor.bag.msgdefs.
 message_definition` does for installed types. The channel's QoS metadata are what rosbag2 records
 for tf2_ros' broadcasters as the graph reports them (history unknown, depth 0, reliable;
 volatile for /tf, transient local for /tf_static; infinite durations; liveliness automatic).
@@ -27,8 +27,9 @@ from arm_description.frames import Transform, link_transforms, static_transforms
 from arm_description.interfaces import JOINT_STATES, TF, TF_STATIC
 from arm_description.params import ArmParams, load_arm
 
-from . import bagio
-from .bagio import QosProfile
+from .bag.errors import BagError
+from .bag.msgdefs import SEPARATOR, interface_file, jazzy_typestore, msg_dependencies, split_type
+from .bag.qos import QosProfile
 
 TFMESSAGE = "tf2_msgs/msg/TFMessage"
 #: tf2_msgs/msg/TFMessage.msg, byte for byte (ros2/geometry2, jazzy branch).
@@ -52,24 +53,24 @@ TF_STATIC_QOS = _offered("transient_local")
 def tfmessage_definition() -> tuple[str, str]:
     """Return ``("ros2msg", text)``: rosbag2's concatenated schema of tf2_msgs/msg/TFMessage.
 
-    Raises :class:`arm_supervisor.bagio.BagError` when geometry_msgs' .msg files are not installed.
+    Raises :class:`arm_supervisor.bag.errors.BagError` when geometry_msgs' .msg files are not installed.
     """
     seen: set[str] = set()
 
     def rec(text: str, pkg: str, depth: int) -> str:
         if depth <= 0:
-            raise bagio.BagError(f"{TFMESSAGE}: message definitions nest too deep")
+            raise BagError(f"{TFMESSAGE}: message definitions nest too deep")
         result = text
-        for dep in bagio._msg_dependencies(text, pkg):
+        for dep in msg_dependencies(text, pkg):
             if dep in seen:
                 continue
             seen.add(dep)
-            dpkg, ns, name = bagio._split_type(dep)
-            path = bagio._interface_file(dpkg, ns, name, ".msg")
+            dpkg, ns, name = split_type(dep)
+            path = interface_file(dpkg, ns, name, ".msg")
             if path is None:
-                raise bagio.BagError(f"{TFMESSAGE}: the definition of {dep} is not installed")
+                raise BagError(f"{TFMESSAGE}: the definition of {dep} is not installed")
             body = rec(path.read_text(encoding="utf-8"), dpkg, depth - 1)
-            result += "\n" + bagio.SEPARATOR + f"MSG: {dep}\n" + body
+            result += "\n" + SEPARATOR + f"MSG: {dep}\n" + body
         return result
 
     return "ros2msg", rec(TFMESSAGE_MSG, "tf2_msgs", 50)
@@ -77,7 +78,7 @@ def tfmessage_definition() -> tuple[str, str]:
 
 def serialize_tfmessage(transforms: Sequence[Transform], stamp: tuple[int, int]) -> bytes:
     """CDR bytes of a tf2_msgs/msg/TFMessage holding ``transforms`` stamped ``(sec, nanosec)``."""
-    ts = bagio._typestore()
+    ts = jazzy_typestore()
     t = ts.types
     Time = t["builtin_interfaces/msg/Time"]
     Header = t["std_msgs/msg/Header"]
@@ -102,7 +103,7 @@ def transforms_of_joint_state(msg: Any, arm: ArmParams) -> list[Transform]:
 
 
 class TfSynthesizer:
-    """Write /tf (and once /tf_static) into a :class:`~arm_supervisor.bagio.BagWriter` per joint state.
+    """Write /tf (and once /tf_static) into a :class:`~arm_supervisor.bag.writer.BagWriter` per joint state.
 
     Call :meth:`on_message` with every message the recorder writes; it acts on ``/joint_states``
     only. A joint state it cannot use (missing joint, length mismatch, non-finite angle,
@@ -131,7 +132,7 @@ class TfSynthesizer:
         if topic != self.source_topic:
             return False
         try:
-            msg = bagio._typestore().deserialize_cdr(bytes(data), "sensor_msgs/msg/JointState")
+            msg = jazzy_typestore().deserialize_cdr(bytes(data), "sensor_msgs/msg/JointState")
             transforms = transforms_of_joint_state(msg, self.arm)
         except Exception as exc:  # bad bytes or bad content: record the joint state, no /tf
             self.skipped += 1

@@ -38,6 +38,7 @@ import time
 from typing import Any
 
 from . import msgtext
+from .bag.qos import DURABILITY, HISTORY, RELIABILITY
 from .rosgraph_cli import (
     EXIT_OK,
     CliError,
@@ -68,9 +69,6 @@ QOS_PROFILES = (
     "action_status_default",
     "best_available",
 )
-QOS_HISTORY = ("system_default", "keep_last", "keep_all", "unknown")
-QOS_RELIABILITY = ("system_default", "reliable", "best_effort", "unknown", "best_available")
-QOS_DURABILITY = ("system_default", "transient_local", "volatile", "unknown", "best_available")
 
 
 class TopicError(CliError):
@@ -154,19 +152,19 @@ def _add_qos(p: argparse.ArgumentParser, what: str, default: str) -> None:
     )
     p.add_argument(
         "--qos-history",
-        choices=QOS_HISTORY,
+        choices=HISTORY,
         default=None,
         help="History of samples setting (overrides history value of --qos-profile option)",
     )
     p.add_argument(
         "--qos-reliability",
-        choices=QOS_RELIABILITY,
+        choices=RELIABILITY,
         default=None,
         help="reliability (overrides --qos-profile; default: compatible with running endpoints)",
     )
     p.add_argument(
         "--qos-durability",
-        choices=QOS_DURABILITY,
+        choices=DURABILITY,
         default=None,
         help="durability (overrides --qos-profile; default: compatible with running endpoints)",
     )

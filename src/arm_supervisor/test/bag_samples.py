@@ -7,7 +7,8 @@ from typing import Any
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
-from arm_supervisor.bagio import BagWriter, QosProfile
+from arm_supervisor.bag.qos import QosProfile
+from arm_supervisor.bag.writer import BagWriter
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 T0 = 1_700_000_000_000_000_000  # ns, an arbitrary epoch time

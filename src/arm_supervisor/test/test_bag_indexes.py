@@ -1,9 +1,10 @@
 """Damaged indexes, truncated and bit-flipped files: the reader never lies, reindex rebuilds indexes.
 
-The MCAP files are real ones (written through the ``mcap`` library by :class:`bagio.BagWriter`,
-and the recorded bags that ship in ``bags/``). The indexes are checked independently of bagio
-with the ``mcap`` library's own stream reader: every message index entry must point at a message
-record of its channel with its log time inside the decompressed chunk.
+The MCAP files are real ones (written through the ``mcap`` library by
+:class:`arm_supervisor.bag.writer.BagWriter`, and the recorded bags that ship in ``bags/``). The
+indexes are checked independently of armlab's reader with the ``mcap`` library's own stream reader:
+every message index entry must point at a message record of its channel with its log time inside
+the decompressed chunk.
 """
 
 from __future__ import annotations
@@ -20,7 +21,12 @@ import bag_samples as S
 import pytest
 from rosbags.rosbag2 import Reader
 
-from arm_supervisor import bag_cli, bagio
+from arm_supervisor import bag_cli
+from arm_supervisor.bag.errors import BagError
+from arm_supervisor.bag.info import bag_info
+from arm_supervisor.bag.reader import read_messages
+from arm_supervisor.bag.reindex import reindex
+from arm_supervisor.bag.scan import scan_mcap
 
 ROOT = Path(__file__).resolve().parents[3]
 SHIPPED = sorted(p for p in (ROOT / "bags").glob("*/bag") if (p / "metadata.yaml").is_file())
@@ -89,7 +95,7 @@ def damage_index(mcap: Path, how: str, which: int = 4) -> None:
 
 
 def _messages(bag: Path) -> list[tuple[str, int, bytes]]:
-    return [(m.topic, m.log_time, m.data) for m in bagio.read_messages(bag)]
+    return [(m.topic, m.log_time, m.data) for m in read_messages(bag)]
 
 
 HOWS = ("entries", "length-huge", "length-short", "opcode", "garbage64")
@@ -114,25 +120,25 @@ def test_a_bad_message_index_is_read_past_with_a_warning_and_reindex_rebuilds_it
     seen: list[str] = []
     handler = logging.Handler(logging.WARNING)
     handler.emit = lambda r: seen.append(r.getMessage())  # type: ignore[method-assign]
-    logging.getLogger("arm_supervisor.bagio").addHandler(handler)
+    logging.getLogger("arm_supervisor.bag").addHandler(handler)
     try:
         assert _messages(bag) == expected
     finally:
-        logging.getLogger("arm_supervisor.bagio").removeHandler(handler)
+        logging.getLogger("arm_supervisor.bag").removeHandler(handler)
     assert any("reindex" in m and "intact" in m for m in seen), seen
     assert bag_cli.main(["info", str(bag)]) == 0
     io = capsys.readouterr()
     assert "Messages:          700" in io.out and "warning:" in io.err and "reindex" in io.err
-    report = bagio.reindex(bag)
+    report = reindex(bag)
     assert report.repaired and report.messages == 700 and "lost: nothing" in report.summary()
     assert report.backup is not None and report.backup.read_bytes() != mcap.read_bytes()
     assert independent_index_problem(mcap) == ""
-    res = bagio.scan_mcap(mcap)
+    res = scan_mcap(mcap)
     assert res.complete and not res.index_problems
     assert _messages(bag) == expected
     with Reader(bag) as r:  # rosbags too
         assert r.message_count == 700
-    assert not bagio.reindex(bag).repaired
+    assert not reindex(bag).repaired
 
 
 @pytest.mark.parametrize("bag", SHIPPED, ids=[p.parent.name for p in SHIPPED])
@@ -145,7 +151,7 @@ def test_shipped_recorded_bag_with_a_garbage_message_index(tmp_path: Path, bag: 
     damage_index(mcap, "garbage64", which=len(_records(mcap.read_bytes(), 0x07)) // 2)
     assert independent_index_problem(mcap) != ""
     assert _messages(copy) == original
-    report = bagio.reindex(copy)
+    report = reindex(copy)
     assert report.repaired and report.messages == len(original)
     assert independent_index_problem(mcap) == "" and _messages(copy) == original
 
@@ -153,14 +159,14 @@ def test_shipped_recorded_bag_with_a_garbage_message_index(tmp_path: Path, bag: 
 @pytest.mark.parametrize("bag", SHIPPED, ids=[p.parent.name for p in SHIPPED])
 def test_intact_bags_have_no_index_problems(bag: Path) -> None:
     """The index checks invent nothing: the shipped recordings and fresh bags pass them."""
-    res = bagio.scan_mcap(next(bag.glob("*.mcap")))
+    res = scan_mcap(next(bag.glob("*.mcap")))
     assert res.complete and not res.index_problems and len(res.messages) > 1000
 
 
 def test_index_check_of_fresh_bags(tmp_path: Path) -> None:
     for i, size in enumerate((1024, 16 * 1024, 1 << 20)):
         S.write_bag(tmp_path / f"b{i}", TOPICS, chunk_size=size)
-        res = bagio.scan_mcap(tmp_path / f"b{i}" / f"b{i}_0.mcap")
+        res = scan_mcap(tmp_path / f"b{i}" / f"b{i}_0.mcap")
         assert res.complete and not res.index_problems and len(res.messages) == 700
 
 
@@ -179,7 +185,7 @@ def test_truncated_at_any_byte_is_a_clear_error_and_reindex_recovers_a_prefix(tm
     written = S.write_bag(tmp_path / "full", SMALL, chunk_size=4 * 1024)
     expected = sorted(((t, s, d) for t, v in written.items() for s, d in v), key=lambda m: m[1])
     blob = (tmp_path / "full" / "full_0.mcap").read_bytes()
-    full = bagio.scan_mcap(tmp_path / "full" / "full_0.mcap")
+    full = scan_mcap(tmp_path / "full" / "full_0.mcap")
     cuts = sorted(set(range(1, 40, 3)) | set(range(40, len(blob) - 1, len(blob) // 37))
                   | {c.offset + d for c in full.chunks for d in (0, 9, 40)} | {len(blob) - 1, len(blob) - 30})
     recovered = []
@@ -190,14 +196,14 @@ def test_truncated_at_any_byte_is_a_clear_error_and_reindex_recovers_a_prefix(tm
         shutil.copy(tmp_path / "full" / "metadata.yaml", dead / "metadata.yaml")
         meta = (dead / "metadata.yaml").read_text().replace("full_0.mcap", f"cut{i}_0.mcap")
         (dead / "metadata.yaml").write_text(meta)
-        with pytest.raises(bagio.BagError) as exc:
-            bagio.bag_info(dead)
+        with pytest.raises(BagError) as exc:
+            bag_info(dead)
         assert f"cut{i}_0.mcap" in str(exc.value)
-        with pytest.raises(bagio.BagError):
-            list(bagio.read_messages(dead))
+        with pytest.raises(BagError):
+            list(read_messages(dead))
         try:
-            report = bagio.reindex(dead)
-        except bagio.BagError as e:
+            report = reindex(dead)
+        except BagError as e:
             assert "nothing recoverable" in str(e) or "empty" in str(e) or "magic" in str(e), str(e)
             continue
         got = _messages(dead)
@@ -237,14 +243,14 @@ def test_random_byte_damage_never_gives_a_traceback_or_an_invented_message(tmp_p
             got = _messages(d)
             assert got == expected, f"seed {seed}: the reader returned a partial or altered bag"
             kind = "read"
-        except bagio.BagError:
+        except BagError:
             kind = "refused"
-        with contextlib.suppress(bagio.BagError):
-            bagio.bag_info(d)
+        with contextlib.suppress(BagError):
+            bag_info(d)
         try:
-            bagio.reindex(d)
+            reindex(d)
             _no_invention(_messages(d), expected)
-        except bagio.BagError:
+        except BagError:
             kind += "+reindex-refused"
         outcomes[kind] = outcomes.get(kind, 0) + 1
     assert sum(outcomes.values()) == 200, outcomes
@@ -293,13 +299,13 @@ def test_a_damaged_summary_is_read_past_and_rebuilt(
             off = recs[0x0B][0] + 9
             data[off:off + 8] = struct.pack("<Q", 699)
     mcap.write_bytes(bytes(data))
-    res = bagio.scan_mcap(mcap)
+    res = scan_mcap(mcap)
     assert res.index_problems and not res.problem, res.index_problems
-    assert [(m.topic, m.log_time, m.data) for m in bagio.read_messages(bag)] == expected
+    assert [(m.topic, m.log_time, m.data) for m in read_messages(bag)] == expected
     assert bag_cli.main(["info", str(bag)]) == 0 and "warning:" in capsys.readouterr().err
-    report = bagio.reindex(bag)
+    report = reindex(bag)
     assert report.repaired and report.messages == 700 and "indexes rebuilt" in report.summary()
-    assert not bagio.scan_mcap(mcap).index_problems
+    assert not scan_mcap(mcap).index_problems
     with mcap.open("rb") as fh:
         reader = make_reader(fh)
         assert reader.get_summary().statistics.message_count == 700

@@ -28,7 +28,11 @@ import bag_samples as S
 import pytest
 import yaml
 
-from arm_supervisor import bag_cli, bagio
+from arm_supervisor import bag_cli
+from arm_supervisor.bag.errors import BagError, BagFormatError
+from arm_supervisor.bag.info import bag_info
+from arm_supervisor.bag.scan import scan_mcap
+from arm_supervisor.bag.writer import BagWriter
 
 SECRET = "root:x:0:0:SECRET-LINE-do-not-quote:/root:/bin/bash\n"
 
@@ -234,8 +238,8 @@ def test_a_fifo_as_storage_file_is_refused_without_blocking(world: dict[str, Pat
     os.mkfifo(bag / "bag_0.mcap")
     code, text, _rec = run_tool("info", bag, capsys)
     assert code == 2 and "not a regular file" in text, text
-    with pytest.raises(bagio.BagFormatError, match="not a regular file"):
-        bagio.scan_mcap(bag / "bag_0.mcap")
+    with pytest.raises(BagFormatError, match="not a regular file"):
+        scan_mcap(bag / "bag_0.mcap")
 
 
 def test_oversized_claims_are_refused_before_memory_is_taken(
@@ -244,7 +248,7 @@ def test_oversized_claims_are_refused_before_memory_is_taken(
     bag = world["bag"]
     mcap = bag / "bag_0.mcap"
     data = bytearray(mcap.read_bytes())
-    chunk = bagio.scan_mcap(mcap).chunks[0].offset
+    chunk = scan_mcap(mcap).chunks[0].offset
     data[chunk + 9 + 16:chunk + 9 + 24] = struct.pack("<Q", 1 << 34)  # uncompressed_size
     mcap.write_bytes(bytes(data))
     code, text, _rec = run_tool("info", bag, capsys)
@@ -309,7 +313,7 @@ def test_planted_temp_names_are_never_followed(world: dict[str, Path], plant: st
     assert new <= {"bag_0.mcap.orig", "bag_0.mcap.orig1"}, f"left behind: {new}"
     assert entries <= after  # the planted entries are not removed either (they are the user's to judge)
     assert bool(new) == damaged  # a backup only when the file was rewritten
-    n = bagio.bag_info(bag).message_count
+    n = bag_info(bag).message_count
     assert n == 60  # the cut removed only the summary: every chunk is recovered
 
 
@@ -453,6 +457,6 @@ def test_play_does_not_import_a_type_named_by_the_bag(world: dict[str, Path], ms
 def test_writer_refuses_a_dangling_link_as_its_bag_folder(tmp_path: Path) -> None:
     """``bag record -o DIR`` where DIR is a planted link to a folder that does not exist yet."""
     (tmp_path / "run").symlink_to(tmp_path / "elsewhere")
-    with pytest.raises(bagio.BagError, match="exists already"):
-        bagio.BagWriter(tmp_path / "run")
+    with pytest.raises(BagError, match="exists already"):
+        BagWriter(tmp_path / "run")
     assert not (tmp_path / "elsewhere").exists()

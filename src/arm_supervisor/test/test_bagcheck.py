@@ -18,6 +18,7 @@ from bag_samples import DT, SAMPLES, T0, cdr, write_bag
 from rosbags.rosbag2 import Reader
 
 from arm_description.params import load_arm
+from arm_supervisor.bag.writer import BagWriter
 from arm_supervisor.bagcheck import (
     BagCheckError,
     check_run,
@@ -26,7 +27,6 @@ from arm_supervisor.bagcheck import (
     stored_counts,
     stored_problem,
 )
-from arm_supervisor.bagio import BagWriter
 from arm_supervisor.supervisor import MoveRequest, MoveSequencer, plan_move, summarise, write_summary
 
 ARM = load_arm()

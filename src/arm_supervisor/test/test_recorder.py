@@ -193,9 +193,9 @@ def test_drain_takes_the_backlog_before_closing(tmp_path: Path, rclpy_context: A
     from rclpy.qos import QoSProfile
     from sensor_msgs.msg import JointState
 
-    from arm_supervisor.recorder_node import _make_node_class, drain
+    from arm_supervisor.recorder_node import Recorder, drain
 
-    rec = _make_node_class()(output=str(tmp_path / "bag"), topics=["/joint_states"], context=rclpy_context)
+    rec = Recorder(output=str(tmp_path / "bag"), topics=["/joint_states"], context=rclpy_context)
     ex = SingleThreadedExecutor(context=rclpy_context)
     ex.add_node(rec)
     node = rclpy.create_node("drain_test_pub", context=rclpy_context)

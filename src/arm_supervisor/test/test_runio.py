@@ -231,7 +231,7 @@ def test_damaged_message_index_is_detected(good_bag: Path) -> None:
     """Garbage in a MessageIndex record (between chunks, data intact) is reported, not ignored."""
     import struct
 
-    from arm_supervisor.bagio import scan_mcap
+    from arm_supervisor.bag.scan import scan_mcap
 
     f = _mcap(good_bag)
     data = bytearray(f.read_bytes())

@@ -17,7 +17,8 @@ from arm_description import frames
 from arm_description import kinematics as kin
 from arm_description.params import load_arm
 from arm_supervisor import tfbag
-from arm_supervisor.bagio import SEPARATOR, BagWriter, message_definition
+from arm_supervisor.bag.msgdefs import SEPARATOR, message_definition
+from arm_supervisor.bag.writer import BagWriter
 
 ARM = load_arm()
 N = 60
@@ -99,7 +100,7 @@ def test_tf_decodes_from_the_bags_own_schema_alone(bag: Path) -> None:
     """What a Foxglove-style decoder does: types from the MCAP schema only (no tf2_msgs installed)."""
     from mcap.reader import make_reader
 
-    with open(next(bag.glob("*.mcap")), "rb") as f:  # the mcap library's reader, not bagio's
+    with open(next(bag.glob("*.mcap")), "rb") as f:  # the mcap library's reader, not armlab's
         msgs = [(s, c, m) for s, c, m in make_reader(f).iter_messages() if c.topic == "/tf"]
     assert len(msgs) == N
     schema = msgs[0][0]
