@@ -71,6 +71,7 @@ BATCH_TAKE = 100  # messages taken from one subscription per callback when it ha
 DRAIN_LIMIT = 3.0  # s spent at most taking queued messages after SIGINT/SIGTERM
 SPIN_SLICE = 0.1  # s the executor waits at most before the stop flag is looked at again
 
+
 def message_class(msgtype: str) -> Any:
     """Return the Python class of ``pkg/msg/Name`` (raises ``BagError`` with the reason if absent)."""
     parts = msgtype.split("/")

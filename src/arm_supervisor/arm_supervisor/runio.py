@@ -220,7 +220,7 @@ def _reorder(names: Iterable[str], values: Iterable[float], what: str) -> FloatA
 
 
 def _run_scan(f: Path, bag: Path) -> ScanResult:
-    """The run loader's scan policy: a storage file must be complete, every chunk and index intact.
+    """Scan a storage file for the run loader: complete, every record, chunk and index intact.
 
     The indexes too (stricter than ``bag info``, which reads past them with a warning): a run
     whose indexes disagree with its data is not what its recorder wrote. A truncated file, a bad

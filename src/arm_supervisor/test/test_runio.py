@@ -244,3 +244,35 @@ def test_damaged_message_index_is_detected(good_bag: Path) -> None:
     f.write_bytes(bytes(data))
     with pytest.raises(RunError, match=r"good\.mcap: the bag is corrupt \(message index of channel"):
         load_run(good_bag)
+
+
+def test_a_run_is_read_once_by_the_one_bag_reader(good_bag: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """load_run reads each MCAP file in one pass of armlab's scanner: no rosbags or mcap reader runs.
+
+    Before the bag package, a run was read three times (scan_mcap, the mcap library's stream reader
+    for the message indexes, rosbags' AnyReader); any of them now would fail this test.
+    """
+    import mcap.reader
+    import mcap.stream_reader
+    import rosbags.highlevel
+    import rosbags.rosbag2
+
+    from arm_supervisor import runio
+
+    def refuse(*_a: object, **_k: object) -> None:
+        raise AssertionError("a second MCAP reader was used")
+
+    for cls in (rosbags.highlevel.AnyReader, rosbags.rosbag2.Reader, mcap.stream_reader.StreamReader):
+        monkeypatch.setattr(cls, "__init__", refuse)
+    monkeypatch.setattr(mcap.reader, "make_reader", refuse)
+    scanned: list[Path] = []
+    real = runio.scan_mcap
+
+    def counting(path: Path) -> object:
+        scanned.append(Path(path))
+        return real(path)
+
+    monkeypatch.setattr(runio, "scan_mcap", counting)
+    run = load_run(good_bag)
+    assert run.n == 200 and run.topic_counts[JOINT_STATES] == 201
+    assert scanned == [_mcap(good_bag)]

@@ -35,8 +35,9 @@ class TopicInfo:
 
 
 def metadata_dict(*, files: Sequence[str], start: int, duration: int, topics: Sequence[TopicInfo],
-                   file_stats: Sequence[tuple[str, int, int, int]], custom_data: Mapping[str, str] | None,
-                   ros_distro: str) -> dict[str, Any]:
+                  file_stats: Sequence[tuple[str, int, int, int]], custom_data: Mapping[str, str] | None,
+                  ros_distro: str) -> dict[str, Any]:
+    """Return the ``metadata.yaml`` mapping rosbag2 version 9 writes, in its key order."""
     total = sum(t.message_count for t in topics)
     return {"rosbag2_bagfile_information": {
         "version": ROSBAG2_VERSION,
@@ -168,6 +169,7 @@ def load_metadata(bag: str | os.PathLike[str]) -> dict[str, Any]:
 
 
 def storage_files(d: Path, info: Mapping[str, Any]) -> list[Path]:
+    """Return the storage files ``relative_file_paths`` lists, each checked by :func:`bag_member`."""
     return [bag_member(d, f, where=f"relative_file_paths[{i}]")
             for i, f in enumerate(info["relative_file_paths"])]
 

@@ -35,6 +35,7 @@ def share_dirs() -> list[Path]:
 
 
 def interface_file(pkg: str, ns: str, name: str, ext: str) -> Path | None:
+    """Return the installed ``share/<pkg>/<ns>/<name><ext>`` file (first in :func:`share_dirs`), or None."""
     for share in share_dirs():
         cand = share / pkg / ns / f"{name}{ext}"
         if cand.is_file():
@@ -63,6 +64,7 @@ def check_interface_type(msgtype: Any) -> None:
 
 
 def split_type(msgtype: str) -> tuple[str, str, str]:
+    """Split ``pkg/msg/Name`` (or ``pkg/Name``) into (pkg, ns, Name); BagError for anything else."""
     m = _PKG_TYPE.match(msgtype)
     if not m:
         raise BagError(f"message type {msgtype!r} is not of the form pkg/msg/Name")
@@ -70,6 +72,7 @@ def split_type(msgtype: str) -> tuple[str, str, str]:
 
 
 def msg_dependencies(text: str, pkg: str) -> list[str]:
+    """Return the message types a ``.msg`` text of package ``pkg`` uses, as ``pkg/Name``, sorted."""
     deps: set[str] = set()
     for m in _MSG_FIELD_TYPE.finditer(text):
         typ = m.group(1)
@@ -151,6 +154,7 @@ _TYPESTORE: Any = None
 
 
 def jazzy_typestore() -> Any:
+    """Return the process-wide ``rosbags`` type store of ROS 2 Jazzy (created on first use)."""
     global _TYPESTORE
     if _TYPESTORE is None:
         from rosbags.typesys import Stores, get_typestore

@@ -63,7 +63,6 @@ def checked_scan(path: Path, bag: Path) -> ScanResult:
     return res
 
 
-
 #: a scan policy: (storage file, bag directory) -> the scan, or an exception
 ScanPolicy = Callable[[Path, Path], ScanResult]
 
@@ -77,7 +76,7 @@ class LoadedBag:
     scans: tuple[ScanResult, ...]
 
     def messages(self, topics: Iterable[str] | None = None) -> list[RawMessage]:
-        """Return the raw messages (only of ``topics`` if given), in receive-time (log time) order."""
+        """Raw messages of the bag (only of ``topics`` if given), in receive-time (log time) order."""
         want = set(topics) if topics is not None else None
         msgs: list[RawMessage] = []
         for res in self.scans:
@@ -93,7 +92,7 @@ class LoadedBag:
         return msgs
 
     def typestore(self) -> Any:
-        """Return a ``rosbags`` type store (ROS 2 Jazzy) with the bag's ``ros2msg`` schemas registered.
+        """Build the ``rosbags`` type store of this bag: ROS 2 Jazzy plus the bag's ``ros2msg`` schemas.
 
         Raises :class:`BagFormatError` naming the file and the schema when one cannot be parsed.
         """

@@ -174,7 +174,7 @@ def _decompress(kind: str, data: bytes, size: int) -> bytes:
 
 
 def parse_records(res: ScanResult, body: memoryview, base: int, in_chunk: bool,
-                   index: dict[int, list[tuple[int, int]]] | None = None) -> int:
+                  index: dict[int, list[tuple[int, int]]] | None = None) -> int:
     """Parse schema/channel/message records of ``body``; returns the number of messages.
 
     With ``index``, each message's ``(log_time, offset in body)`` is appended under its channel
@@ -212,7 +212,7 @@ def parse_records(res: ScanResult, body: memoryview, base: int, in_chunk: bool,
 
 
 def read_chunk(res: ScanResult, body: memoryview, p: int,
-                index: dict[int, list[tuple[int, int]]] | None) -> ChunkStat:
+               index: dict[int, list[tuple[int, int]]] | None) -> ChunkStat:
     """Parse the Chunk record whose body is ``body`` (at file offset ``p``) into ``res``.
 
     A chunk that does not decompress, fails its CRC or holds a broken record gets ``error`` set

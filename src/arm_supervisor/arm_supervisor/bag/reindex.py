@@ -235,6 +235,6 @@ def _write_metadata_for(d: Path, fname: str, res: ScanResult, topics: Sequence[T
         except (yaml.YAMLError, RecursionError):
             pass
     meta = metadata_dict(files=[fname], start=start, duration=end - start, topics=topics,
-                          file_stats=[(fname, start, end - start, len(res.messages))], custom_data=custom,
-                          ros_distro=distro)
+                         file_stats=[(fname, start, end - start, len(res.messages))], custom_data=custom,
+                         ros_distro=distro)
     write_bag_file(d / "metadata.yaml", dump_metadata(meta))

@@ -171,8 +171,8 @@ class BagWriter:
         start = self._start if self._count else 0
         duration = self._end - self._start if self._count else 0
         return metadata_dict(files=[self.file_name], start=start, duration=duration, topics=self.topics(),
-                              file_stats=[(self.file_name, start, duration, self._count)],
-                              custom_data=self.custom_data, ros_distro=self.ros_distro)
+                             file_stats=[(self.file_name, start, duration, self._count)],
+                             custom_data=self.custom_data, ros_distro=self.ros_distro)
 
     def close(self) -> Path:
         """Finish the MCAP file (summary, footer) and write metadata.yaml; returns the directory."""
