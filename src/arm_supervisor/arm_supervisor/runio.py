@@ -19,7 +19,9 @@ command are stamped with, so predictions and ``applied_u`` compare row by row.
 Bad bags get a :class:`RunError` that names the bag and what is wrong: missing directory or
 metadata, a truncated or corrupt MCAP file (e.g. after the recorder was SIGKILLed: repair it first),
 a message that does not deserialise, a required topic with no messages, a message whose joint names
-do not match. This module never imports rclpy.
+do not match. The bag is read by :func:`arm_supervisor.runbag.read_topics` (armlab's one bag
+reader, once); :func:`arm_supervisor.runwrite.write_run` writes synthetic runs. This module never
+imports rclpy.
 """
 
 from __future__ import annotations
@@ -47,10 +49,7 @@ from arm_description.interfaces import (
     stamp_to_ns,
 )
 
-from .bag.errors import BagError
-from .bag.reader import LoadedBag, load_bag
-from .bag.records import ScanResult
-from .bag.scan import scan_mcap
+from .runbag import RunError, read_topics
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -58,18 +57,11 @@ IntArray = NDArray[np.int64]
 #: Topics a run must contain for :func:`load_run` (others are optional).
 REQUIRED_TOPICS: tuple[str, ...] = (REFERENCE, JOINT_STATES)
 
-#: How to fix a truncated bag (the recorder's repair command).
-REPAIR_HINT = "repair it first with `ros2 bag reindex BAG` (or `ros2 run arm_supervisor bag reindex BAG`)"
-
 #: The convention, stated once for reports.
 APPLIED_U_CONVENTION = (
     "applied u[k] = effort of /joint_states stamped t_(k+1): the input the bridge applied during "
     "[t_k, t_(k+1)) in response to the command stamped t_k"
 )
-
-
-class RunError(ValueError):
-    """A bag cannot be read as a run; the message names the bag and the problem."""
 
 
 @dataclass(frozen=True)
@@ -190,13 +182,7 @@ def move_window(ref_q: FloatArray, planned: Planned | None, tol: float = 1e-9) -
     return slice(int(moving[0]), int(moving[-1]) + 2)
 
 
-# ----------------------------------------------------------------------------- reading
-
-
-def _typestore() -> Any:
-    from rosbags.typesys import Stores, get_typestore
-
-    return get_typestore(Stores.ROS2_JAZZY)
+# ----------------------------------------------------------------------------- joining
 
 
 def _reorder(names: Iterable[str], values: Iterable[float], what: str) -> FloatArray:
@@ -219,87 +205,8 @@ def _reorder(names: Iterable[str], values: Iterable[float], what: str) -> FloatA
     return out
 
 
-def _run_scan(f: Path, bag: Path) -> ScanResult:
-    """Scan a storage file for the run loader: complete, every record, chunk and index intact.
-
-    The indexes too (stricter than ``bag info``, which reads past them with a warning): a run
-    whose indexes disagree with its data is not what its recorder wrote. A truncated file, a bad
-    record, a chunk whose CRC or decompression fails, or a wrong index raises :class:`RunError`
-    naming the file.
-    """
-    try:
-        res = scan_mcap(f)
-    except BagError as exc:
-        raise RunError(f"{f}: the bag is truncated or corrupt ({exc}); {REPAIR_HINT}") from None
-    bad = [c.error for c in res.chunks if c.error]
-    if res.truncated or res.problem or bad:
-        what = res.problem or bad[0]
-        raise RunError(f"{f}: the bag is {'truncated' if res.truncated else 'corrupt'} ({what}); "
-                       f"{REPAIR_HINT}")
-    if res.index_problems:
-        raise RunError(f"{f}: the bag is corrupt ({res.index_problems[0]}); {REPAIR_HINT}")
-    return res
-
-
-def _load(path: Path) -> LoadedBag:
-    """Load the bag through armlab's one bag reader (:func:`arm_supervisor.bag.reader.load_bag`)."""
-    if not path.exists():
-        raise RunError(f"bag not found: {path}")
-    if path.is_dir() and not (path / "metadata.yaml").is_file():
-        raise RunError(
-            f"{path}: not a rosbag2 directory (metadata.yaml missing); if the recorder was killed, "
-            f"{REPAIR_HINT}"
-        )
-    try:
-        return load_bag(path, scan=_run_scan)
-    except BagError as exc:
-        raise RunError(f"{path}: cannot open the bag ({type(exc).__name__}: {exc}); it may be "
-                       f"truncated or corrupt ({REPAIR_HINT})") from None
-
-
 def _stamp(msg: Any) -> int:
     return stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
-
-
-def read_topics(
-    path: str | Path, topics: Iterable[str]
-) -> tuple[dict[str, list[tuple[int, Any]]], dict[str, Any]]:
-    """Deserialise every message of ``topics``: {topic: [(log time ns, msg), ...]}, metadata.
-
-    The bag is read once, by armlab's bag reader (metadata.yaml checked, one pass over each MCAP
-    file with chunk CRCs and indexes checked, :func:`_run_scan`); messages are decoded by the
-    ``rosbags`` type store from the bag's own schemas. Every message of the bag is deserialised
-    (also of topics not asked for), so a corrupt payload anywhere is reported. Raises
-    :class:`RunError` naming the topic and message index.
-    """
-    p = Path(path)
-    wanted = set(topics)
-    loaded = _load(p)
-    out: dict[str, list[tuple[int, Any]]] = {t: [] for t in wanted}
-    counts: dict[str, int] = {}
-    try:
-        msgs = loaded.messages()
-        store = loaded.typestore()
-    except BagError as exc:
-        raise RunError(f"{p}: cannot open the bag ({type(exc).__name__}: {exc}); it may be "
-                       f"truncated or corrupt ({REPAIR_HINT})") from None
-    for raw in msgs:
-        i = counts.get(raw.topic, 0)
-        counts[raw.topic] = i + 1
-        try:
-            msg = store.deserialize_cdr(raw.data, raw.msgtype)
-        except Exception as exc:
-            raise RunError(
-                f"{p}: message {i} on {raw.topic} ({raw.msgtype}, log time {raw.log_time} ns) does "
-                f"not deserialise: {type(exc).__name__}: {exc}"
-            ) from None
-        if raw.topic in wanted:
-            out[raw.topic].append((raw.log_time, msg))
-    metadata = dict(loaded.metadata)
-    metadata["_topics"] = {str(t["topic_metadata"]["name"]): str(t["topic_metadata"]["type"])
-                           for t in loaded.metadata["topics_with_message_count"]}
-    metadata["_counts"] = counts
-    return out, metadata
 
 
 def _joint_stream(items: list[tuple[int, Any]], topic: str, path: Path) -> JointStream:
@@ -533,109 +440,3 @@ def display_path(path: str | Path) -> str:
 def finite_or_none(x: float) -> float | None:
     """JSON-friendly float: None for NaN/inf."""
     return float(x) if math.isfinite(x) else None
-
-
-# ----------------------------------------------------------------------------- writing
-
-
-def write_run(
-    path: str | Path,
-    stamp_ns: IntArray,
-    ref_q: FloatArray,
-    *,
-    ref_qd: FloatArray | None = None,
-    ref_qdd: FloatArray | None = None,
-    measured_q: FloatArray | None = None,
-    applied_u: FloatArray | None = None,
-    command_u: FloatArray | None = None,
-    fem_u: FloatArray | None = None,
-    fem_torque: FloatArray | None = None,
-    dbm_u: FloatArray | None = None,
-    planned: Planned | None = None,
-    status: dict[str, str] | None = None,
-) -> Path:
-    """Write arrays as a run bag (rosbag2 version 9, MCAP) that :func:`load_run` reads back.
-
-    The inverse of :func:`load_run` for synthetic runs with known truth (tests, examples):
-    ``/joint_states`` gets one message per reference stamp plus one more a sample later, with
-    ``effort`` following :data:`APPLIED_U_CONVENTION` (message k+1 carries ``applied_u[k]``, the
-    first carries zeros). Arrays left ``None`` leave their topic out of the bag.
-    """
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys.stores.ros2_jazzy import builtin_interfaces__msg__Duration as Duration
-    from rosbags.typesys.stores.ros2_jazzy import builtin_interfaces__msg__Time as Time
-    from rosbags.typesys.stores.ros2_jazzy import diagnostic_msgs__msg__DiagnosticArray as DiagnosticArray
-    from rosbags.typesys.stores.ros2_jazzy import diagnostic_msgs__msg__DiagnosticStatus as DiagnosticStatus
-    from rosbags.typesys.stores.ros2_jazzy import diagnostic_msgs__msg__KeyValue as KeyValue
-    from rosbags.typesys.stores.ros2_jazzy import sensor_msgs__msg__JointState as JointState
-    from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__Header as Header
-    from rosbags.typesys.stores.ros2_jazzy import trajectory_msgs__msg__JointTrajectory as JointTrajectory
-    from rosbags.typesys.stores.ros2_jazzy import (
-        trajectory_msgs__msg__JointTrajectoryPoint as JointTrajectoryPoint,
-    )
-
-    ts = _typestore()
-    p = Path(path)
-    stamps = np.asarray(stamp_ns, dtype=np.int64)
-    n = stamps.shape[0]
-    names = list(JOINT_NAMES)
-    dt = int(stamps[1] - stamps[0]) if n > 1 else 40_000_000
-
-    def header(ns: int) -> Any:
-        return Header(stamp=Time(sec=int(ns) // 1_000_000_000, nanosec=int(ns) % 1_000_000_000), frame_id="")
-
-    def arr(a: FloatArray | None, k: int) -> NDArray[np.float64]:
-        if a is None:
-            return np.zeros(0, dtype=np.float64)
-        return np.ascontiguousarray(a[k], dtype=np.float64)
-
-    def jstate(ns: int, pos: Any, vel: Any, eff: Any) -> Any:
-        f64 = np.float64
-        return JointState(header=header(ns), name=names, position=np.asarray(pos, dtype=f64),
-                          velocity=np.asarray(vel, dtype=f64), effort=np.asarray(eff, dtype=f64))
-
-    def point(q: Any, qd: Any, qdd: Any, t: float) -> Any:
-        sec = math.floor(t)
-        return JointTrajectoryPoint(
-            positions=np.asarray(q, dtype=np.float64), velocities=np.asarray(qd, dtype=np.float64),
-            accelerations=np.asarray(qdd, dtype=np.float64), effort=np.zeros(0, dtype=np.float64),
-            time_from_start=Duration(sec=int(sec), nanosec=round((t - sec) * 1e9)))
-
-    zeros = np.zeros((n, len(names)))
-    qd_ = ref_qd if ref_qd is not None else zeros
-    qdd_ = ref_qdd if ref_qdd is not None else zeros
-    with Writer(p, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        conns: dict[str, Any] = {}
-        for topic, (msgtype, _) in TOPIC_TYPES.items():
-            conns[topic] = writer.add_connection(topic, msgtype, typestore=ts)
-
-        def put(topic: str, ns: int, msg: Any) -> None:
-            writer.write(conns[topic], int(ns), ts.serialize_cdr(msg, TOPIC_TYPES[topic][0]))
-
-        if planned is not None:
-            traj = JointTrajectory(header=header(planned.stamp_ns), joint_names=names, points=[
-                point(planned.q[i], planned.qd[i], planned.qdd[i], float(planned.t[i]))
-                for i in range(planned.q.shape[0])])
-            put(PLANNED_TRAJECTORY, int(stamps[0]) if n else 0, traj)
-        meas = measured_q if measured_q is not None else ref_q
-        for k in range(n + 1):
-            ns = int(stamps[k]) if k < n else int(stamps[-1]) + dt
-            kk = min(k, n - 1)
-            eff = np.zeros(len(names)) if k == 0 or applied_u is None else applied_u[k - 1]
-            put(JOINT_STATES, ns, jstate(ns, meas[kk], np.zeros(len(names)), eff))
-            if k == n:
-                break
-            put(REFERENCE, ns, JointTrajectory(header=header(ns), joint_names=names,
-                                               points=[point(ref_q[k], qd_[k], qdd_[k], 0.0)]))
-            for topic, a in ((FEM_TORQUE, fem_torque), (FEM_FEEDFORWARD, fem_u), (DBM_FEEDFORWARD, dbm_u),
-                             (COMMAND, command_u)):
-                if a is not None:
-                    pos = ref_q[k] if topic in (FEM_TORQUE, FEM_FEEDFORWARD) else np.zeros(0)
-                    vel = qd_[k] if topic in (FEM_TORQUE, FEM_FEEDFORWARD) else np.zeros(0)
-                    put(topic, ns, jstate(ns, pos, vel, arr(a, k)))
-        if status:
-            kv = [KeyValue(key=str(key), value=str(val)) for key, val in status.items()]
-            msg = DiagnosticArray(header=header(int(stamps[-1]) if n else 0), status=[DiagnosticStatus(
-                level=0, name="daq_bridge", message="", hardware_id="sim", values=kv)])
-            put(STATUS, int(stamps[-1]) if n else 0, msg)
-    return p

@@ -15,7 +15,8 @@ from arm_description.params import load_arm
 from arm_supervisor import compare_cli
 from arm_supervisor.compare import CompareError, compare, input_metrics, recorded_predictions
 from arm_supervisor.report import FIGURES, answer
-from arm_supervisor.runio import Planned, load_run, write_run
+from arm_supervisor.runio import Planned, load_run
+from arm_supervisor.runwrite import write_run
 
 ARM = load_arm()
 T0 = 1_000_000_000_000

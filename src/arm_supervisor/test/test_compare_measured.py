@@ -38,7 +38,8 @@ from arm_supervisor.compare import (
     smooth_path,
 )
 from arm_supervisor.report import top_notices
-from arm_supervisor.runio import Planned, load_run, move_window_problem, write_run
+from arm_supervisor.runio import Planned, load_run, move_window_problem
+from arm_supervisor.runwrite import write_run
 
 ARM = load_arm()
 T0 = 2_000_000_000

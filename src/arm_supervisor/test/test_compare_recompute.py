@@ -21,7 +21,8 @@ from arm_description.params import load_arm
 from arm_description.trajectory import plan_paper_move
 from arm_fem_model.feedforward import FemFeedforward
 from arm_supervisor import compare_cli
-from arm_supervisor.runio import Planned, write_run
+from arm_supervisor.runio import Planned
+from arm_supervisor.runwrite import write_run
 
 T0 = 5_000_000_000
 DT = 40_000_000

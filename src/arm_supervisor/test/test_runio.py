@@ -11,7 +11,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from arm_description.interfaces import JOINT_STATES, REFERENCE, TOPIC_TYPES
-from arm_supervisor.runio import APPLIED_U_CONVENTION, Planned, RunError, load_run, move_window, write_run
+from arm_supervisor.runio import APPLIED_U_CONVENTION, Planned, RunError, load_run, move_window
+from arm_supervisor.runwrite import write_run
 
 T0 = 1_700_000_000_000_000_000
 DT = 40_000_000
@@ -257,7 +258,7 @@ def test_a_run_is_read_once_by_the_one_bag_reader(good_bag: Path, monkeypatch: p
     import rosbags.highlevel
     import rosbags.rosbag2
 
-    from arm_supervisor import runio
+    from arm_supervisor import runbag
 
     def refuse(*_a: object, **_k: object) -> None:
         raise AssertionError("a second MCAP reader was used")
@@ -266,13 +267,13 @@ def test_a_run_is_read_once_by_the_one_bag_reader(good_bag: Path, monkeypatch: p
         monkeypatch.setattr(cls, "__init__", refuse)
     monkeypatch.setattr(mcap.reader, "make_reader", refuse)
     scanned: list[Path] = []
-    real = runio.scan_mcap
+    real = runbag.scan_mcap
 
     def counting(path: Path) -> object:
         scanned.append(Path(path))
         return real(path)
 
-    monkeypatch.setattr(runio, "scan_mcap", counting)
+    monkeypatch.setattr(runbag, "scan_mcap", counting)
     run = load_run(good_bag)
     assert run.n == 200 and run.topic_counts[JOINT_STATES] == 201
     assert scanned == [_mcap(good_bag)]
