@@ -11,7 +11,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from arm_description.interfaces import JOINT_STATES, REFERENCE, TOPIC_TYPES
-from arm_supervisor.runio import APPLIED_U_CONVENTION, Planned, RunError, load_run, move_window, write_run
+from arm_supervisor.runio import APPLIED_U_CONVENTION, Planned, RunError, load_run, move_window
+from arm_supervisor.runwrite import write_run
 
 T0 = 1_700_000_000_000_000_000
 DT = 40_000_000
@@ -231,7 +232,7 @@ def test_damaged_message_index_is_detected(good_bag: Path) -> None:
     """Garbage in a MessageIndex record (between chunks, data intact) is reported, not ignored."""
     import struct
 
-    from arm_supervisor.bagio import scan_mcap
+    from arm_supervisor.bag.scan import scan_mcap
 
     f = _mcap(good_bag)
     data = bytearray(f.read_bytes())
@@ -244,3 +245,35 @@ def test_damaged_message_index_is_detected(good_bag: Path) -> None:
     f.write_bytes(bytes(data))
     with pytest.raises(RunError, match=r"good\.mcap: the bag is corrupt \(message index of channel"):
         load_run(good_bag)
+
+
+def test_a_run_is_read_once_by_the_one_bag_reader(good_bag: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """load_run reads each MCAP file in one pass of armlab's scanner: no rosbags or mcap reader runs.
+
+    Before the bag package, a run was read three times (scan_mcap, the mcap library's stream reader
+    for the message indexes, rosbags' AnyReader); any of them now would fail this test.
+    """
+    import mcap.reader
+    import mcap.stream_reader
+    import rosbags.highlevel
+    import rosbags.rosbag2
+
+    from arm_supervisor import runbag
+
+    def refuse(*_a: object, **_k: object) -> None:
+        raise AssertionError("a second MCAP reader was used")
+
+    for cls in (rosbags.highlevel.AnyReader, rosbags.rosbag2.Reader, mcap.stream_reader.StreamReader):
+        monkeypatch.setattr(cls, "__init__", refuse)
+    monkeypatch.setattr(mcap.reader, "make_reader", refuse)
+    scanned: list[Path] = []
+    real = runbag.scan_mcap
+
+    def counting(path: Path) -> object:
+        scanned.append(Path(path))
+        return real(path)
+
+    monkeypatch.setattr(runbag, "scan_mcap", counting)
+    run = load_run(good_bag)
+    assert run.n == 200 and run.topic_counts[JOINT_STATES] == 201
+    assert scanned == [_mcap(good_bag)]
