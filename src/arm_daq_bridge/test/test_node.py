@@ -378,3 +378,56 @@ def test_a_silent_publisher_of_the_bridge_topics_is_waited_for(
     out, _ = proc.communicate(timeout=10)
     assert proc.returncode == 0, out
     assert "but nothing is published: waiting up to 25 s" in out, out
+
+
+def test_control_parameters_change_between_runs_only(ros2_exe: Any, ros_process: Any,
+                                                     rclpy_context: Any) -> None:
+    """``ros2 param set`` on control/feedforward/kp/ki: taken while inactive, refused while active;
+    every other parameter is fixed at start (the reason says so)."""
+    from rcl_interfaces.msg import Parameter as ParamMsg
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.executors import SingleThreadedExecutor
+
+    servo = Servo(rclpy_context, target_deg=None)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(servo.node)
+    ros_process([ros2_exe("arm_daq_bridge", "daq_bridge"), "--ros-args", "-p", "status_every:=5"])
+    cli = servo.node.create_client(SetParameters, "/daq_bridge/set_parameters")
+
+    def set_params(**values: Any) -> list[Any]:
+        req = SetParameters.Request()
+        for name, v in values.items():
+            if isinstance(v, str):
+                pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=v)
+            elif isinstance(v, list):
+                pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=v)
+            else:
+                pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(v))
+            req.parameters.append(ParamMsg(name=name, value=pv))
+        fut = cli.call_async(req)
+        assert _spin_until(ex, fut.done, 10.0), "set_parameters did not answer"
+        return list(fut.result().results)
+
+    try:
+        assert _spin_until(ex, lambda: len(servo.status) > 0 and cli.service_is_ready(), 20.0)
+        assert _status_values(servo.status[-1])["control"] == "direct"  # the node's default
+        res = set_params(control="servo", feedforward="fem", kp=[100.0, 100.0, 100.0, 100.0])
+        assert all(r.successful for r in res), [r.reason for r in res]
+        assert _spin_until(ex, lambda: _status_values(servo.status[-1])["feedforward"] == "fem", 5.0)
+        assert _status_values(servo.status[-1])["control"] == "servo"
+        ok, bad = set_params(control="open_loop", feedforward="none")  # one at a time, as `ros2 param set`
+        assert ok.successful and not bad.successful and "feedforward must be fem or dbm" in bad.reason
+        assert set_params(control="servo")[0].successful
+        bad = set_params(kp=[1.0, float("nan"), 1.0, 1.0])
+        assert not bad[0].successful and "kp" in bad[0].reason
+        fixed = set_params(rate=100.0)
+        assert not fixed[0].successful and "fixed at start" in fixed[0].reason
+        assert servo.call(ex, "/arm/activate").success
+        busy = set_params(feedforward="dbm")
+        assert not busy[0].successful and "deactivate it first" in busy[0].reason
+        assert servo.call(ex, "/arm/deactivate").success
+        assert set_params(feedforward="dbm")[0].successful
+    finally:
+        ex.remove_node(servo.node)
+        servo.node.destroy_node()

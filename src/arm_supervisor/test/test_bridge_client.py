@@ -1,0 +1,82 @@
+"""BridgeClient (the supervisor's side of the bridge conversation) against real rclpy nodes in-process."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from arm_supervisor.bridge_client import BridgeClient, RunFailure, status_values
+
+pytestmark = pytest.mark.ros
+
+
+def _status(state: str, control: str = "servo") -> Any:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    msg = DiagnosticArray()
+    msg.status = [DiagnosticStatus(values=[KeyValue(key="state", value=state.upper()),
+                                           KeyValue(key="control", value=control)])]
+    return msg
+
+
+def test_status_values_and_the_failure_rule() -> None:
+    assert status_values(_status("Active")) == {"state": "active", "control": "servo"}
+    assert status_values(object()) == {}
+
+
+def test_client_follows_status_calls_services_and_counts_bridges(rclpy_context: Any) -> None:
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
+
+    from arm_description.ros_common import control_qos
+
+    bridge = rclpy.create_node("daq_bridge", context=rclpy_context)
+    calls: list[str] = []
+
+    def serve(name: str) -> Any:
+        def cb(_req: Any, resp: Any) -> Any:
+            calls.append(name)
+            resp.success, resp.message = True, name
+            return resp
+        return cb
+
+    me = rclpy.create_node("supervisor_under_test", context=rclpy_context)
+    states: list[str] = []
+    client = BridgeClient(me, service_timeout=5.0, on_state=states.append)
+    client.executor.add_node(bridge)
+    try:
+        assert len(client.services_missing()) == 2
+        with pytest.raises(RunFailure, match=r"not ready after 0.3 s; missing: the service /arm/activate"):
+            client.wait_ready(client.services_missing, timeout=0.3, settle=0.0)
+        bridge.create_service(Trigger, "/arm/activate", serve("activate"))
+        bridge.create_service(Trigger, "/arm/deactivate", serve("deactivate"))
+        status = bridge.create_publisher(DiagnosticArray, "/arm/status", control_qos())
+        js = bridge.create_publisher(JointState, "/joint_states", control_qos())
+        status.publish(_status("inactive"))
+        client.wait_ready(lambda: client.services_missing() + ([] if client.state else ["status"]),
+                          timeout=10.0, settle=0.1)
+        assert client.activate() == (True, "activate") and client.deactivate() == (True, "deactivate")
+        assert calls == ["activate", "deactivate"] and client.state == "inactive"
+        assert client.control == "servo" and states == ["inactive"]
+        client.update({"state": "watchdog"})
+        assert client.failure == ""  # not watching: no run is on
+        client.watching = True
+        client.update({"state": "estop"})
+        assert client.failure == "the bridge reports 'estop' on /arm/status"
+        assert states == ["inactive", "watchdog", "estop"]
+        assert js is not None and client.extra_bridges() == []
+        other = rclpy.create_node("second_bridge", context=rclpy_context)
+        other.create_publisher(JointState, "/joint_states", control_qos())
+        client.executor.add_node(other)
+        client.spin(0.5)
+        assert any("/joint_states has 2 publishers" in x for x in client.extra_bridges())
+        with pytest.raises(RunFailure, match="more than one bridge"):
+            client.wait_ready(lambda: [], timeout=5.0, settle=0.0)
+        other.destroy_node()
+    finally:
+        client.executor.shutdown(timeout_sec=0)
+        bridge.destroy_node()
+        me.destroy_node()
