@@ -55,9 +55,11 @@ def test_client_follows_status_calls_services_and_counts_bridges(rclpy_context: 
         bridge.create_service(Trigger, "/arm/deactivate", serve("deactivate"))
         status = bridge.create_publisher(DiagnosticArray, "/arm/status", control_qos())
         js = bridge.create_publisher(JointState, "/joint_states", control_qos())
-        status.publish(_status("inactive"))
-        client.wait_ready(lambda: client.services_missing() + ([] if client.state else ["status"]),
-                          timeout=10.0, settle=0.1)
+        def missing() -> list[str]:
+            status.publish(_status("inactive"))  # the bridge publishes its status periodically too
+            return client.services_missing() + ([] if client.state else ["a status"])
+
+        client.wait_ready(missing, timeout=10.0, settle=0.1)
         assert client.activate() == (True, "activate") and client.deactivate() == (True, "deactivate")
         assert calls == ["activate", "deactivate"] and client.state == "inactive"
         assert client.control == "servo" and states == ["inactive"]
