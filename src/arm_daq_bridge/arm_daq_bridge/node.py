@@ -37,6 +37,7 @@ import sys
 import threading
 import time
 from collections import deque
+from dataclasses import fields
 from typing import Any
 
 import numpy as np
@@ -51,6 +52,7 @@ from std_srvs.srv import Trigger
 
 from arm_description import interfaces as ifc
 from arm_description import ros_common as rc
+from arm_description.cli_help import Computed, print_help, wants_help
 from arm_description.ros_common import clock_qos, control_qos, joint_state, ns_to_time, time_to_ns
 
 from .backend import BackendError, BackendUnavailable
@@ -69,6 +71,14 @@ SILENT_PEER_WAIT = 25.0
 #: between 0 and ~3 s after start (its announcement period; 20 trials here: 0.01 to 2.74 s)
 DISCOVERY_WAIT = 3.5
 BRIDGE_TOPICS = (ifc.JOINT_STATES, ifc.STATUS)
+#: the node's parameters and their defaults, for ``daq_bridge --help`` (test/test_help.py checks them
+#: against what :class:`DaqBridgeNode` declares)
+PARAMETERS: dict[str, Any] = {
+    **{f.name: list(v) if isinstance(v := getattr(Settings(), f.name), tuple) else v
+       for f in fields(Settings) if f.name not in ("extra", "command_max_age")},
+    "command_max_age": Computed("1/rate"), "command_deadline": 0.5, "discovery_wait": DISCOVERY_WAIT,
+    "max_samples": 0, "status_every": 25, "start_active": False,
+}
 
 
 def _node_name(info: Any) -> str:
@@ -431,6 +441,8 @@ class DaqBridgeNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``daq_bridge``."""
+    if wants_help(args):  # before rclpy.init: print the usage and the parameters, start nothing
+        return print_help("daq_bridge", __doc__, parameters=PARAMETERS, bounds=BOUNDS)
     # The node handles SIGINT/SIGTERM itself: rclpy's handlers would shut the context down under
     # the running sample loop (publish -> RCLError "context is invalid" -> a spurious e-stop).
     try:

@@ -29,12 +29,17 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from arm_description.cli_help import print_help, wants_help
 from arm_description.interfaces import DBM_FEEDFORWARD, JOINT_NAMES, PLANNED_TRAJECTORY, REFERENCE
 from arm_description.ros_common import ParameterFailure, control_qos, init_ros, latched_qos, parameter_errors
 
 from .feedforward import FeedforwardPlanner
 from .models_io import ModelFileError, default_models_path, load_models
 from .tf import ModelError
+
+
+#: the node's parameters and their defaults (``--help``; test/test_help.py checks them)
+PARAMETERS = {"models_file": "", "model": "linear", "position_tolerance_deg": 0.05}
 
 
 def _dur(d: object) -> float:
@@ -110,6 +115,8 @@ class DbmFeedforwardNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM."""
+    if wants_help(args):  # before rclpy.init: print the usage and the parameters, start nothing
+        return print_help("dbm_feedforward", __doc__, parameters=PARAMETERS)
     try:
         init_ros(args, "dbm_feedforward")
     except ParameterFailure as exc:

@@ -17,6 +17,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from .cli_help import print_help, wants_help
 from .interfaces import ROBOT_DESCRIPTION
 from .ros_common import ParameterFailure, declare, init_ros, latched_qos, parameter_errors
 from .urdf import robot_description
@@ -41,10 +42,9 @@ class DescriptionPublisher(Node):  # type: ignore[misc]
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM; exit status 2 on a bad parameter."""
-    argv = list(sys.argv[1:] if args is None else args)
-    if {"-h", "--help"} & set(argv[:argv.index("--ros-args")] if "--ros-args" in argv else argv):
-        print(__doc__)
-        return 0
+    if wants_help(args):  # before rclpy.init: print the usage and the parameters, start nothing
+        return print_help("description_publisher", __doc__, parameters={"urdf_file": ""},
+                          notes={"urdf_file": "'': the installed URDF"})
     try:
         init_ros(args, "description_publisher")
     except ParameterFailure as exc:

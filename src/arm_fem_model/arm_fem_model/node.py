@@ -37,6 +37,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from arm_description.cli_help import print_help, wants_help
 from arm_description.interfaces import FEM_FEEDFORWARD, FEM_TORQUE, JOINT_NAMES, REFERENCE
 from arm_description.params import ParameterError, load_arm
 from arm_description.ros_common import ParameterFailure, init_ros, parameter_errors, qos_for
@@ -123,8 +124,17 @@ class FemFeedforwardNode(Node):
         return text
 
 
+def help_parameters() -> dict[str, Any]:
+    """Return the node's parameters and their defaults (from the shipped arm file), for ``--help``."""
+    arm = load_arm(None)
+    return {"arm_file": "", "payload_mass": arm.payload_mass, "supply_voltage": arm.supply_voltage,
+            "torque_constant": arm.torque_constant}
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM; exit status 2 on a bad parameter."""
+    if wants_help(args):  # before rclpy.init: print the usage and the parameters, start nothing
+        return print_help("fem_feedforward", __doc__, parameters=help_parameters)
     try:
         init_ros(args, "fem_feedforward")
     except ParameterFailure as exc:

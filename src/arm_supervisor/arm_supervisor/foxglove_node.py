@@ -20,6 +20,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from arm_description.cli_help import print_help, wants_help
 from arm_description.interfaces import DESCRIPTION_TOPIC_TYPES, ROBOT_DESCRIPTION, TOPIC_TYPES
 from arm_description.ros_common import ParameterFailure, declare, init_ros, parameter_errors, qos_for
 
@@ -61,10 +62,9 @@ class FoxgloveBridge(Node):  # type: ignore[misc]
 
 def main(args: list[str] | None = None) -> int:
     """Run the bridge until SIGINT/SIGTERM; exit status 2 on a bad parameter."""
-    argv = list(sys.argv[1:] if args is None else args)
-    if {"-h", "--help"} & set(argv[:argv.index("--ros-args")] if "--ros-args" in argv else argv):
-        print(__doc__)
-        return 0
+    if wants_help(args):  # before rclpy.init: print the usage and the parameters, start nothing
+        return print_help(NODE, __doc__, parameters={"host": DEFAULT_HOST, "port": DEFAULT_PORT},
+                          notes={"host": "loopback addresses only", "port": "0: any free port"})
     try:
         init_ros(args, NODE)
     except ParameterFailure as exc:

@@ -62,6 +62,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from arm_description.cli_help import print_help, wants_help
 from arm_description.interfaces import (
     COMMAND,
     JOINT_NAMES,
@@ -616,6 +617,8 @@ def _interrupt(signum: int, _frame: Any) -> None:
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``identify``."""
+    if wants_help(args):  # before rclpy.init and before OUT exists: the options, exit 0
+        sys.exit(print_help("identify", __doc__, parser=argument_parser()))
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions

@@ -60,6 +60,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from arm_description import kinematics as kin
 from arm_description.bounds import Bound
+from arm_description.cli_help import print_help, wants_help
 from arm_description.interfaces import (
     COMMAND,
     DBM_FEEDFORWARD,
@@ -705,6 +706,8 @@ def _interrupt(signum: int, _frame: Any) -> None:
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``move``."""
+    if wants_help(args):  # before rclpy.init: the options and the ROS parameters, exit 0
+        sys.exit(print_help("move", __doc__, parser=argument_parser(), parameters=PARAMETERS, bounds=BOUNDS))
     # Own SIGINT/SIGTERM handling (not rclpy's): the context must stay alive after an interrupt
     # so that the bridge can still be deactivated.
     try:

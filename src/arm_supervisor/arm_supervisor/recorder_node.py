@@ -53,6 +53,8 @@ from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from arm_description.bounds import Bound
+from arm_description.cli_help import Computed, print_help, wants_help
 from arm_description.interfaces import ROBOT_DESCRIPTION, TOPIC_TYPES
 from arm_description.ros_common import qos_for
 
@@ -64,6 +66,11 @@ from .tfbag import TfSynthesizer
 FLUSH_INTERVAL = (0.01, 5.0)
 MAX_QUEUE_DEPTH = 1_000_000
 IGNORED_BY_ALL = ("/rosout", "/parameter_events")
+#: the node's parameters, their defaults and bounds (``recorder --help``; test/test_help.py checks them)
+PARAMETERS: dict[str, Any] = {"output": "", "topics": Computed("(unset)"), "all": False, "flush_interval": 0.5,
+                              "queue_depth": 1000, "tf": True}
+BOUNDS = {"flush_interval": Bound(*FLUSH_INTERVAL, "s"), "queue_depth": Bound(1, MAX_QUEUE_DEPTH, integer=True)}
+NOTES = {"output": "'': runs/<UTC timestamp>/bag", "topics": "armlab's topics and /robot_description"}
 BATCH_TAKE = 100  # messages taken from one subscription per callback when it has a backlog
 DRAIN_LIMIT = 3.0  # s spent at most taking queued messages after SIGINT/SIGTERM
 SPIN_SLICE = 0.1  # s the executor waits at most before the stop flag is looked at again
@@ -369,6 +376,8 @@ def finalise(node: Recorder, executor: Any | None) -> int:
 
 def main(args: list[str] | None = None) -> int:
     """Run the recorder until SIGINT/SIGTERM, then finalise and verify the bag."""
+    if wants_help(args):  # before rclpy.init and before the bag folder exists: print, start nothing
+        return print_help("recorder", __doc__, parameters=PARAMETERS, bounds=BOUNDS, notes=NOTES)
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
