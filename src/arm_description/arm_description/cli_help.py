@@ -80,7 +80,11 @@ def format_value(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
-        return repr(value)
+        text = repr(value)
+        mantissa, e, exponent = text.partition("e")
+        if e and "." not in mantissa:  # 1e-05 -> 1.0e-05: a float to YAML 1.1 as well as to rcl
+            text = f"{mantissa}.0e{exponent}"
+        return text
     if isinstance(value, str):
         yaml_scalar = value.lower() in _YAML_WORDS or re.fullmatch(r"[-+.\d][-+.\deE_]*", value)
         if value and not yaml_scalar and not re.search(r"[\s,:\[\]{}#&*!|>%@`'\"]", value):

@@ -428,6 +428,8 @@ def main(args: Sequence[str] | None = None) -> int:
     ap = argument_parser()
     ns, unknown = ap.parse_known_args(argv)
     move_args = unknown + move_args
+    if (code := check_move_args(move_args)) is not None:  # a bad option: exit 2 before anything starts
+        return _exit(code, args)
     env = dict(os.environ)
     problem = network_env_problem(env)
     if problem is not None:
@@ -513,6 +515,23 @@ def main(args: Sequence[str] | None = None) -> int:
             pm.say(note)
     pm.say("done" if code == 0 else f"FAILED ({reason or 'see above'}), exit {code}")
     return _exit(code, args)
+
+
+def check_move_args(move_args: Sequence[str]) -> int | None:
+    """Parse the options that go to ``move`` with move's own parser, before anything starts.
+
+    Returns None if move accepts them; else argparse's exit status after its message (2 for an
+    unknown or malformed option, 0 after ``graph -- --help`` printed move's options).
+    """
+    from .move import argument_parser as move_parser
+
+    ap = move_parser()
+    ap.prog = "graph [graph options] [--] [move options]"
+    try:
+        ap.parse_args(list(move_args))
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else 2
+    return None
 
 
 def _exit(code: int, args: Sequence[str] | None) -> int:
