@@ -108,6 +108,18 @@ def test_bad_option_still_exits_2(pkg: str, name: str, ros_process: Callable[...
     assert _tree(ROOT / "runs") == runs_before
 
 
+def test_graph_lists_the_options_it_passes_to_move(
+        ros_process: Callable[..., subprocess.Popen[Any]], ros2_exe: Callable[[str, str], str],
+        tmp_path: Path) -> None:
+    """``graph -- --help``: move's options (checked by move's parser before graph starts anything)."""
+    runs_before = _tree(ROOT / "runs")
+    code, out, cwd = _run(ros_process, ros2_exe("arm_supervisor", "graph"), ["--", "--help"], tmp_path)
+    assert code == 0, out
+    assert out.startswith("usage: graph --") and "--goal-pitch DEG" in out and "--summary FILE" in out, out
+    assert sorted(p.name for p in cwd.iterdir()) == [] and _tree(ROOT / "runs") == runs_before
+    assert not (tmp_path / "ros_log").exists()
+
+
 # --- the parameter tables of the nodes' help against what the nodes declare ------------------------
 
 def _help_table(text: str) -> dict[str, str]:
@@ -131,7 +143,8 @@ def _declared(node: Any, bare: Any) -> dict[str, Any]:
             value = node.get_parameter(n).value
         except ParameterUninitializedException:
             value = None
-        out[n] = list(value) if value is not None and not isinstance(value, (str, bool, int, float)) else value
+        scalar = value is None or isinstance(value, (str, bool, int, float))
+        out[n] = value if scalar else list(value)  # arrays come back as array.array
     return out
 
 
@@ -204,4 +217,5 @@ def test_help_lists_every_declared_parameter_with_its_default(
     for key, value in declared.items():
         if key in overridden or value is None:  # None: an unset array (recorder topics: "(unset)")
             continue
-        assert table[key] == format_value(value), f"{name}: {key} default printed {table[key]!r}, declared {value!r}"
+        assert table[key] == format_value(value), \
+            f"{name}: {key} default printed {table[key]!r}, declared {value!r}"

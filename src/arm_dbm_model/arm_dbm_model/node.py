@@ -37,7 +37,6 @@ from .feedforward import FeedforwardPlanner
 from .models_io import ModelFileError, default_models_path, load_models
 from .tf import ModelError
 
-
 #: the node's parameters and their defaults (``--help``; test/test_help.py checks them)
 PARAMETERS = {"models_file": "", "model": "linear", "position_tolerance_deg": 0.05}
 

@@ -526,7 +526,9 @@ def check_move_args(move_args: Sequence[str]) -> int | None:
     from .move import argument_parser as move_parser
 
     ap = move_parser()
-    ap.prog = "graph [graph options] [--] [move options]"
+    ap.prog = "graph --"
+    ap.description = ("The options graph passes to move (after --, and every option graph itself does not "
+                      "know; graph --help lists graph's own).")
     try:
         ap.parse_args(list(move_args))
     except SystemExit as exc:

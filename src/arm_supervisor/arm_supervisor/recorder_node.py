@@ -67,9 +67,10 @@ FLUSH_INTERVAL = (0.01, 5.0)
 MAX_QUEUE_DEPTH = 1_000_000
 IGNORED_BY_ALL = ("/rosout", "/parameter_events")
 #: the node's parameters, their defaults and bounds (``recorder --help``; test/test_help.py checks them)
-PARAMETERS: dict[str, Any] = {"output": "", "topics": Computed("(unset)"), "all": False, "flush_interval": 0.5,
-                              "queue_depth": 1000, "tf": True}
-BOUNDS = {"flush_interval": Bound(*FLUSH_INTERVAL, "s"), "queue_depth": Bound(1, MAX_QUEUE_DEPTH, integer=True)}
+PARAMETERS: dict[str, Any] = {"output": "", "topics": Computed("(unset)"), "all": False,
+                              "flush_interval": 0.5, "queue_depth": 1000, "tf": True}
+BOUNDS = {"flush_interval": Bound(*FLUSH_INTERVAL, "s"),
+          "queue_depth": Bound(1, MAX_QUEUE_DEPTH, integer=True)}
 NOTES = {"output": "'': runs/<UTC timestamp>/bag", "topics": "armlab's topics and /robot_description"}
 BATCH_TAKE = 100  # messages taken from one subscription per callback when it has a backlog
 DRAIN_LIMIT = 3.0  # s spent at most taking queued messages after SIGINT/SIGTERM
