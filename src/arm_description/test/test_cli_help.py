@@ -48,7 +48,7 @@ def test_user_args_default_to_sys_argv_without_the_program(monkeypatch: pytest.M
 
 @pytest.mark.parametrize("value", [
     "", "sim", "Dev1", "true", "1.5", "-3", "a b", "x:y", "it's", "[a]", "null",
-    0.5, 25.0, 1e-05, 0, 1000, True, False, [0.0, -5.79], [0, 2], ["fem", "dbm"], [""],
+    0.5, 25.0, 1e-05, 1e16, -2.5e-07, 0, 1000, True, False, [0.0, -5.79], [0, 2], ["fem", "dbm"], [""],
 ])
 def test_format_value_reads_back_as_the_same_value_in_yaml(value: object) -> None:
     """What the help prints after a name is what `-p name:=<that>` (YAML) gives the node."""
