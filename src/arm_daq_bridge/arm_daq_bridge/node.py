@@ -44,6 +44,7 @@ import sys
 import threading
 import time
 from collections import deque
+from dataclasses import fields
 from typing import Any
 
 import numpy as np
@@ -62,6 +63,7 @@ from trajectory_msgs.msg import JointTrajectory
 from arm_description import interfaces as ifc
 from arm_description import ros_common as rc
 from arm_description.bounds import BoundError, check
+from arm_description.cli_help import Computed, print_help, wants_help
 from arm_description.messages import MessageError, joint_vector
 from arm_description.ros_common import clock_qos, control_qos, joint_state, ns_to_time, time_to_ns
 
@@ -90,6 +92,14 @@ SILENT_PEER_WAIT = 25.0
 #: another bridge is seen, whenever it is found.
 DISCOVERY_WAIT = 1.5
 BRIDGE_TOPICS = (ifc.JOINT_STATES, ifc.STATUS)
+#: the node's parameters and their defaults, for ``daq_bridge --help`` (test/test_help.py checks them
+#: against what :class:`DaqBridgeNode` declares)
+PARAMETERS: dict[str, Any] = {
+    **{f.name: list(v) if isinstance(v := getattr(Settings(), f.name), tuple) else v
+       for f in fields(Settings) if f.name not in ("extra", "command_max_age")},
+    "command_max_age": Computed("0.5/rate"), "discovery_wait": DISCOVERY_WAIT,
+    "max_samples": 0, "status_every": 25, "start_active": False, "realtime_priority": 50,
+}
 
 
 def _node_name(info: Any) -> str:
@@ -565,6 +575,8 @@ class DaqBridgeNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``daq_bridge``."""
+    if wants_help(args):  # before rclpy.init: print the usage and the parameters, start nothing
+        return print_help("daq_bridge", __doc__, parameters=PARAMETERS, bounds=BOUNDS)
     sys.setswitchinterval(0.0005)  # the sample loop thread waits at most this long for the GIL
     # The node handles SIGINT/SIGTERM itself: rclpy's handlers would shut the context down under
     # the running sample loop (publish -> RCLError "context is invalid" -> a spurious e-stop).

@@ -57,6 +57,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from arm_description import kinematics as kin
+from arm_description.cli_help import print_help, wants_help
 from arm_description.interfaces import JOINT_NAMES, JOINT_STATES, PLANNED_TRAJECTORY, REFERENCE, STATUS
 from arm_description.messages import MessageError, joint_vector
 from arm_description.params import ArmParams, ParameterError, load_arm
@@ -475,6 +476,8 @@ def _interrupt(signum: int, _frame: Any) -> None:
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``move``."""
+    if wants_help(args):  # before rclpy.init: the options and the ROS parameters, exit 0
+        sys.exit(print_help("move", __doc__, parser=argument_parser(), parameters=PARAMETERS, bounds=BOUNDS))
     # Own SIGINT/SIGTERM handling (not rclpy's): the context must stay alive after an interrupt
     # so that the bridge can still be deactivated.
     try:
