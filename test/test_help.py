@@ -211,9 +211,9 @@ def test_help_lists_every_declared_parameter_with_its_default(
         node.destroy_node()
         bare.destroy_node()
     assert sorted(table) == sorted(declared), f"{name} --help lists other parameters than it declares"
-    if name == "daq_bridge":  # the one computed default: one sample period
-        assert table["command_max_age"] == "1/rate"
-        assert declared["command_max_age"] == pytest.approx(1.0 / declared["rate"])
+    if name == "daq_bridge":  # the one computed default: half a sample period
+        assert table["command_max_age"] == "0.5/rate"
+        assert declared["command_max_age"] == pytest.approx(0.5 / declared["rate"])
     for key, value in declared.items():
         if key in overridden or value is None:  # None: an unset array (recorder topics: "(unset)")
             continue

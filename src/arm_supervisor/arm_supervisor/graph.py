@@ -563,7 +563,7 @@ def check_move_args(move_args: Sequence[str]) -> int | None:
     Returns None if move accepts them; else argparse's exit status after its message (2 for an
     unknown or malformed option, 0 after ``graph -- --help`` printed move's options).
     """
-    from .move import argument_parser as move_parser
+    from .move_config import argument_parser as move_parser
 
     ap = move_parser()
     ap.prog = "graph --"

@@ -83,7 +83,7 @@ from .bridge_client import (
     UsageError,
 )
 from .experiment import ExperimentConfig, ExperimentError, PrbsExperiment
-from .identify_config import IdentifyConfig, build_config
+from .identify_config import IdentifyConfig, argument_parser, build_config
 from .identify_fit import FitSettings, fit_experiment
 
 # ----------------------------------------------------------------------------- child processes

@@ -85,7 +85,7 @@ from .bridge_client import (
     RunFailure,
     UsageError,
 )
-from .move_config import MODEL_TOPICS, PARAMETERS, MoveConfig, build_config
+from .move_config import BOUNDS, MODEL_TOPICS, PARAMETERS, MoveConfig, argument_parser, build_config
 from .supervisor import (
     MoveSequencer,
     ReferencePoint,
