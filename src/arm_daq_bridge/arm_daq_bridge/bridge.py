@@ -298,7 +298,8 @@ class Bridge:
             lo, hi = self.window()
             before = sum(b.counts.late for b in self.controller.streams.values())
             step = self.controller.step(lo, hi, self.last.position if self.last is not None else np.zeros(4))
-            self.counters.late_samples += sum(b.counts.late for b in self.controller.streams.values()) - before
+            after = sum(b.counts.late for b in self.controller.streams.values())
+            self.counters.late_samples += after - before
             if step.fresh and not timeout:
                 self.safety.fresh()
                 u = step.u.copy()

@@ -3,7 +3,8 @@
 Starts every node as its own process with its parameters (:mod:`arm_supervisor.procman`), in
 this order: ``recorder`` (first, so it records everything), ``daq_bridge`` (simulated arm,
 lockstep by default; it runs the joint servo in its sample loop), ``fem_feedforward``,
-``dbm_feedforward``, then the supervisor ``move`` (once the domain check below has passed); forwards their output prefixed with the node's name; tears everything down (SIGINT,
+``dbm_feedforward``, then the supervisor ``move`` (once the domain check below has passed);
+forwards their output prefixed with the node's name; tears everything down (SIGINT,
 SIGTERM, SIGKILL) when ``move`` ends, on Ctrl-C, or when any node fails; then prints where the
 bag is and, if the comparison (``arm_supervisor.compare_cli``) is available, writes the report and
 prints where it is.
@@ -48,7 +49,8 @@ input alone, with no feedback (``control: open_loop``: the purest test of a feed
 While the other nodes start, the graph looks for another ``daq_bridge`` (or ``/joint_states``
 publisher) on its ROS domain for 3.5 s; ``move`` starts only after that, and the graph stops with
 exit 2 if there is one (``--domain-check-only`` does only that). Nothing moves before ``move``
-activates the bridge, and the graph's own bridge listens for another one before it publishes. After the run, the bag is checked against the move's summary
+activates the bridge, and the graph's own bridge listens for another one before it publishes.
+After the run, the bag is checked against the move's summary
 (:func:`arm_supervisor.bagcheck.check_run`): every sample the supervisor answered must have its
 ``/arm/reference`` and ``/joint_states`` in the bag, else ``bag incomplete: N of M samples (...)``.
 
@@ -189,7 +191,8 @@ def default_out_dir(now: _dt.datetime | None = None) -> Path:
 def argument_parser() -> argparse.ArgumentParser:
     """Build the parser of the graph's options; anything unknown goes to ``move``."""
     ap = argparse.ArgumentParser(
-        prog="graph", description="Run the whole armlab graph (bridge with its servo, FEM, DBM, recorder, move), "
+        prog="graph", description="Run the whole armlab graph (bridge with its servo, FEM, DBM, recorder, "
+        "move), "
         "each node its own process; unknown options and everything after -- go to move.")
     ap.add_argument("--plant", choices=PLANTS, default="physics", help="simulated plant (default physics)")
     ap.add_argument("--feedforward", choices=FEEDFORWARDS, default="none",
@@ -215,7 +218,8 @@ def argument_parser() -> argparse.ArgumentParser:
     ap.add_argument("--foxglove-port", type=int, default=8765, metavar="PORT",
                     help="port of the live view (default 8765)")
     ap.add_argument("--domain-check-wait", type=float, default=DOMAIN_CHECK_WAIT, metavar="S",
-                    help=f"how long to look for another bridge on the domain (s, default {DOMAIN_CHECK_WAIT:g}; "
+                    help="how long to look for another bridge on the domain "
+                    f"(s, default {DOMAIN_CHECK_WAIT:g}; "
                     "3.5 also finds participants without armlab's discovery profile)")
     ap.add_argument("--domain-check-only", action="store_true",
                     help="only check for a daq_bridge on this ROS domain (exit 0 if none, 2 if one runs)")
