@@ -154,7 +154,8 @@ def test_specs_start_every_node_with_its_parameters(tmp_path: Path) -> None:
     assert params["daq_bridge"]["feedforward"] == "none" and params["daq_bridge"]["control"] == "servo"
     assert "servo" not in graph.NODES  # the servo runs inside the bridge
     assert by["move"][1:3] == ["--duration", "4"]  # move's own arguments come before --ros-args
-    assert params["move"]["lookahead"] == graph.LOCKSTEP_LOOKAHEAD and params["move"]["wait_for_recorder"] is True
+    assert params["move"]["lookahead"] == graph.LOCKSTEP_LOOKAHEAD
+    assert params["move"]["wait_for_recorder"] is True
     assert next(s for s in specs if s.name == "move").gate is None  # main() gates it on the domain check
     assert params["move"]["models"] == ["fem", "dbm"] and params["move"]["wait_timeout"] == 60.0
     assert params["recorder"]["output"] == str((tmp_path / "out" / "bag").resolve())
