@@ -1,6 +1,7 @@
 """``daq_bridge``: the node that owns the arm (thin shell around :mod:`arm_daq_bridge.bridge`).
 
-Publishes /joint_states, /arm/status (diagnostic_msgs/DiagnosticArray) and, in lockstep, /clock;
+Publishes /joint_states, /arm/status (diagnostic_msgs/DiagnosticArray; the same on /diagnostics,
+where ROS tools look) and, in lockstep, /clock;
 subscribes the streams /arm/reference, /arm/fem/feedforward, /arm/dbm/feedforward and /arm/command
 (samples stamped with the time at which they apply, sent ahead: docs/DESIGN.md section 7); services
 /arm/activate, /arm/deactivate, /arm/estop, /arm/reset (std_srvs/Trigger). Parameters: see
@@ -191,6 +192,7 @@ class DaqBridgeNode(Node):
         qos = control_qos()
         self.pub_js = self.create_publisher(JointState, ifc.JOINT_STATES, qos)
         self.pub_status = self.create_publisher(DiagnosticArray, ifc.STATUS, qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, ifc.DIAGNOSTICS, qos)  # the ROS convention
         self.pub_clock = self.create_publisher(Clock, ifc.CLOCK, clock_qos()) if self.lockstep else None
         self._stream_subs: dict[str, Any] = {}
         self._sync_subscriptions()
@@ -545,6 +547,7 @@ class DaqBridgeNode(Node):
         msg.status = [st]
         with contextlib.suppress(Exception):
             self.pub_status.publish(msg)
+            self.pub_diag.publish(msg)
 
     def request_stop(self) -> None:
         """Note the current state and ask the sample loop to stop (it writes nothing more)."""

@@ -431,3 +431,28 @@ def test_control_parameters_change_between_runs_only(ros2_exe: Any, ros_process:
     finally:
         ex.remove_node(servo.node)
         servo.node.destroy_node()
+
+
+def test_status_is_on_diagnostics_too(ros2_exe: Any, ros_process: Any, rclpy_context: Any) -> None:
+    """/diagnostics (the ROS tools' topic) carries the same DiagnosticArray as /arm/status."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+
+    from arm_description.ros_common import control_qos
+
+    servo = Servo(rclpy_context, target_deg=None)
+    diag: list[Any] = []
+    servo.node.create_subscription(DiagnosticArray, "/diagnostics", diag.append, control_qos())
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(servo.node)
+    ros_process([ros2_exe("arm_daq_bridge", "daq_bridge"), "--ros-args", "-p", "status_every:=5"])
+    try:
+        assert _spin_until(ex, lambda: len(diag) >= 3 and len(servo.status) >= 3, 20.0)
+        d = _status_values(diag[-1])
+        assert d["state"] == "inactive" and d["backend"] == "sim/physics"
+        assert diag[-1].status[0].name == "arm_daq_bridge" and diag[-1].status[0].hardware_id
+        stamps = {_stamp(m) for m in servo.status}
+        assert {_stamp(m) for m in diag[:-1]} <= stamps | {_stamp(servo.status[-1])}
+    finally:
+        ex.remove_node(servo.node)
+        servo.node.destroy_node()

@@ -16,6 +16,9 @@ FEM_FEEDFORWARD = "/arm/fem/feedforward"
 DBM_FEEDFORWARD = "/arm/dbm/feedforward"
 COMMAND = "/arm/command"
 STATUS = "/arm/status"
+#: the bridge's status also where ROS tools look for it (rqt_robot_monitor, diagnostic_aggregator);
+#: the same messages as STATUS, so the recorder does not record it twice (not in TOPIC_TYPES)
+DIAGNOSTICS = "/diagnostics"
 CLOCK = "/clock"
 
 # Bridge services (std_srvs/srv/Trigger).
