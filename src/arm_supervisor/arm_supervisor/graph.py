@@ -234,9 +234,14 @@ def _ros_args(node: str, env: dict[str, str], params_file: Path) -> list[str]:
     return [*args, "--params-file", str(params_file)]
 
 
-def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env: dict[str, str]
-                ) -> tuple[list[ProcessSpec], dict[str, Any]]:
-    """Return the process list of the graph and a description of it (for graph.json)."""
+def node_parameters(ns: argparse.Namespace, out: Path, env: dict[str, str]) -> dict[str, Any]:
+    """Return every node's parameters for the options ``ns`` (the graph's and the launch file's).
+
+    The result: ``params`` (node -> its parameters on top of ``config/<node>.yaml``), ``rig`` (the
+    concrete rig of the physics plant or None), ``models``, ``models_note``, ``dbm_kind``. Raises
+    :class:`GraphError` for a bad option or file. ``launch/move.launch.py`` calls it too, so the
+    launched graph has the same parameters as ``graph``'s.
+    """
     models: Path | None
     if ns.models:
         given = Path(ns.models)
@@ -278,6 +283,15 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
     elif rig_name is not None or rig_seed is not None:
         raise GraphError(
             f"--rig/--rig-seed: the rig is simulated by --plant physics only, got --plant {ns.plant}")
+    return {"params": params, "rig": rig, "models": models, "models_note": models_note, "dbm_kind": dbm_kind}
+
+
+def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env: dict[str, str]
+                ) -> tuple[list[ProcessSpec], dict[str, Any]]:
+    """Return the process list of the graph and a description of it (for graph.json)."""
+    chosen = node_parameters(ns, out, env)
+    params, rig, models = chosen["params"], chosen["rig"], chosen["models"]
+    models_note, dbm_kind = chosen["models_note"], chosen["dbm_kind"]
     specs = []
     params_dir = out.resolve() / "params"
     for node, (pkg, exe) in NODES.items():

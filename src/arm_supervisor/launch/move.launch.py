@@ -1,71 +1,83 @@
 """The whole graph of the move on a full ROS 2 install: ``ros2 launch arm_supervisor move.launch.py``.
 
-The same nodes and parameters as ``ros2 run arm_supervisor graph`` (the process manager used where
-launch is not available): recorder, daq_bridge (simulated arm, lockstep), fem_feedforward,
-dbm_feedforward, each with ``config/<node>.yaml`` of this package, then the supervisor
-``move``; when ``move`` exits the launch shuts down (the recorder finalises its bag on SIGINT).
+The same nodes and the same parameters as ``ros2 run arm_supervisor graph`` (the process manager
+used where launch is not available): both come from :data:`arm_supervisor.graph.NODES` and
+:func:`arm_supervisor.graph.node_parameters`, each node with ``config/<node>.yaml`` of this package
+under them; the launch arguments' defaults are ``graph``'s option defaults (a test compares them),
+the discovery profile is the graph's (``config/fastdds_discovery.xml`` unless
+``FASTRTPS_DEFAULT_PROFILES_FILE`` is set), and when ``move`` exits the launch shuts down (the
+recorder finalises its bag on SIGINT).
 
 Arguments: ``plant:=physics|table2``, ``feedforward:=none|fem|dbm``, ``timing:=lockstep|realtime``,
-``out:=DIR`` (the bag is DIR/bag; default runs/launch), ``models_file:=FILE`` (DBM models; default
-Table 2 of the paper; use config/physics_models.yaml of this package for the physics plant).
-The comparison report is written afterwards with ``ros2 run arm_supervisor compare DIR/bag``.
+``out:=DIR`` (the bag is DIR/bag; default: a new ``runs/<UTC timestamp>/``, as ``graph``),
+``models_file:=FILE`` (DBM models; default: ``graph``'s choice for the plant), ``rig:=...``,
+``rig_seed:=N``. The comparison report is written afterwards with
+``ros2 run arm_supervisor compare DIR/bag``.
 """
 
 from __future__ import annotations
 
 import os
+from pathlib import Path
+from typing import Any
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, EmitEvent, RegisterEventHandler
+from launch.actions import (
+    DeclareLaunchArgument,
+    EmitEvent,
+    OpaqueFunction,
+    RegisterEventHandler,
+    SetEnvironmentVariable,
+)
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from arm_supervisor import graph
+
+#: launch argument -> graph option (the defaults are the graph's own)
+ARGUMENTS = {"plant": "plant", "feedforward": "feedforward", "timing": "timing", "out": "out",
+             "models_file": "models", "rig": "rig", "rig_seed": "rig_seed"}
 
 
 def _config(node: str) -> str:
     return os.path.join(get_package_share_directory("arm_supervisor"), "config", f"{node}.yaml")
 
 
-def generate_launch_description() -> LaunchDescription:
-    """Launch recorder, bridge (with its servo), FEM, DBM and move, with the graph's parameters."""
-    plant = LaunchConfiguration("plant")
-    feedforward = LaunchConfiguration("feedforward")
-    timing = LaunchConfiguration("timing")
-    out = LaunchConfiguration("out")
-    models_file = LaunchConfiguration("models_file")
-    table2 = os.path.join(get_package_share_directory("arm_dbm_model"), "config", "table2.yaml")
+def _nodes(context: Any) -> list[Any]:
+    """The graph's nodes with the graph's parameters for the given arguments."""
+    argv = []
+    for arg, option in ARGUMENTS.items():
+        value = LaunchConfiguration(arg).perform(context)
+        if value:
+            argv += [f"--{option.replace('_', '-')}", value]
+    ns = graph.argument_parser().parse_args(argv)
+    out = Path(ns.out) if ns.out else graph.default_out_dir()
+    chosen = graph.node_parameters(ns, out, dict(os.environ))
+    # graph looks for another bridge itself and lets its bridge check only briefly; launched, the
+    # bridge does the whole check (its default discovery_wait)
+    chosen["params"]["daq_bridge"].pop("discovery_wait", None)
+    out.mkdir(parents=True, exist_ok=True)
+    if chosen["rig"] is not None:  # the concrete rig, as graph writes it
+        (out / "rig.yaml").write_text(chosen["rig"].to_yaml(), encoding="utf-8")
+    nodes = {name: Node(package=pkg, executable=exe, name=name, output="screen",
+                        parameters=[_config(name), chosen["params"].get(name, {})])
+             for name, (pkg, exe) in graph.NODES.items()}
+    return [*nodes.values(), RegisterEventHandler(OnProcessExit(
+        target_action=nodes["move"], on_exit=[EmitEvent(event=Shutdown(reason="move finished"))]))]
 
-    recorder = Node(package="arm_supervisor", executable="recorder", name="recorder", output="screen",
-                    parameters=[_config("recorder"), {"output": PathJoinSubstitution([out, "bag"])}])
-    description = Node(package="arm_description", executable="description_publisher",
-                       name="description_publisher", output="screen",
-                       parameters=[_config("description_publisher")])
-    bridge = Node(package="arm_daq_bridge", executable="daq_bridge", name="daq_bridge", output="screen",
-                  parameters=[_config("daq_bridge"), {"backend": "sim", "plant": plant, "timing": timing,
-                                                         "feedforward": feedforward}])
-    fem = Node(package="arm_fem_model", executable="fem_feedforward", name="fem_feedforward", output="screen",
-               parameters=[_config("fem_feedforward")])
-    dbm = Node(package="arm_dbm_model", executable="dbm_feedforward", name="dbm_feedforward", output="screen",
-               parameters=[_config("dbm_feedforward"), {"models_file": models_file}])
-    move = Node(package="arm_supervisor", executable="move", name="move", output="screen",
-                parameters=[_config("move"), {
-                    "summary_file": PathJoinSubstitution([out, "summary.json"]),
-                    "wait_for_recorder": True,
-                    "lookahead": PythonExpression(["60.0 if '", timing, "' == 'lockstep' else 0.5"]),
-                }])
-    return LaunchDescription([
-        DeclareLaunchArgument("plant", default_value="physics", choices=["physics", "table2"],
-                              description="simulated plant"),
-        DeclareLaunchArgument("feedforward", default_value="none", choices=["none", "fem", "dbm"],
-                              description="feedforward the bridge's servo adds to its PI"),
-        DeclareLaunchArgument("timing", default_value="lockstep", choices=["lockstep", "realtime"],
-                              description="bridge timing"),
-        DeclareLaunchArgument("out", default_value=os.path.join("runs", "launch"),
-                              description="output folder (bag in OUT/bag)"),
-        DeclareLaunchArgument("models_file", default_value=table2, description="DBM models file"),
-        recorder, description, bridge, fem, dbm, move,
-        RegisterEventHandler(OnProcessExit(target_action=move, on_exit=[EmitEvent(event=Shutdown(
-            reason="move finished"))])),
-    ])
+
+def generate_launch_description() -> LaunchDescription:
+    """Declare the graph's options as launch arguments, then start its nodes."""
+    defaults = graph.argument_parser()
+    profile = os.path.join(get_package_share_directory("arm_supervisor"), "config", "fastdds_discovery.xml")
+    actions: list[Any] = []
+    if "FASTRTPS_DEFAULT_PROFILES_FILE" not in os.environ:
+        actions.append(SetEnvironmentVariable("FASTRTPS_DEFAULT_PROFILES_FILE", profile))
+    for arg, option in ARGUMENTS.items():
+        default = defaults.get_default(option)
+        actions.append(DeclareLaunchArgument(arg, default_value="" if default is None else str(default),
+                                             description=f"graph --{option.replace('_', '-')}"))
+    return LaunchDescription([*actions, OpaqueFunction(function=_nodes)])

@@ -80,16 +80,39 @@ def test_bridge_config_is_the_lockstep_sim() -> None:
 
 @pytest.mark.parametrize("path", LAUNCH, ids=[p.name for p in LAUNCH])
 def test_launch_files_compile_and_match_the_graph(path: Path, tmp_path: Path) -> None:
+    """The launch file starts graph.NODES with graph.node_parameters, its arguments' defaults are the
+    graph's option defaults, and it sets the graph's discovery profile (launch cannot run here:
+    checked on its source)."""
     py_compile.compile(str(path), cfile=str(tmp_path / "x.pyc"), doraise=True)
-    tree = ast.parse(path.read_text())
-    nodes = {}
-    for call in ast.walk(tree):
-        if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "Node":
-            kw = {k.arg: k.value for k in call.keywords}
-            name, pkg, exe = (ast.literal_eval(kw[key]) for key in ("name", "package", "executable"))
-            nodes[name] = (pkg, exe)
-    assert nodes == graph.NODES
-    assert "generate_launch_description" in path.read_text()
+    text = path.read_text()
+    tree = ast.parse(text)
+    assert "generate_launch_description" in text
+    assigned = {t.id: n.value for n in ast.walk(tree) if isinstance(n, ast.Assign)
+                for t in n.targets if isinstance(t, ast.Name)}
+    arguments = ast.literal_eval(assigned["ARGUMENTS"])
+    dests = {a.dest for a in graph.argument_parser()._actions}
+    assert set(arguments.values()) <= dests, set(arguments.values()) - dests
+    assert {"plant", "feedforward", "timing", "out", "models"} <= set(arguments.values())
+    calls = {ast.unparse(c.func) for c in ast.walk(tree) if isinstance(c, ast.Call)}
+    assert {"graph.node_parameters", "graph.argument_parser", "defaults.get_default", "Node",
+            "SetEnvironmentVariable", "DeclareLaunchArgument", "OpaqueFunction"} <= calls
+    assert "graph.NODES.items()" in text and "FASTRTPS_DEFAULT_PROFILES_FILE" in text
+    assert "fastdds_discovery.xml" in text and "Shutdown" in text
+
+
+def test_launch_parameters_are_the_graphs(tmp_path: Path) -> None:
+    """What the launch file computes (node_parameters) is what graph writes into its params files."""
+    env = fake_prefix(tmp_path)
+    for argv in ([], ["--plant", "table2", "--feedforward", "dbm", "--timing", "realtime"]):
+        ns, unknown = graph.argument_parser().parse_known_args(argv)
+        out = tmp_path / f"out{len(argv)}"
+        specs, _ = graph.build_specs(ns, unknown, out, env)
+        chosen = graph.node_parameters(ns, out, env)["params"]
+        for spec in specs:
+            assert node_params(spec) == chosen[spec.name], spec.name
+    ap = graph.argument_parser()
+    assert (ap.get_default("plant"), ap.get_default("timing"), ap.get_default("wait_timeout")) == \
+        ("physics", "lockstep", 60.0)
 
 
 def test_at_least_the_move_launch_file_exists() -> None:
