@@ -97,6 +97,11 @@ def test_bag_reads_back_completely_with_monotonic_stamps(paper_run: dict[str, An
         assert all(b > a for a, b in itertools.pairwise(stamps)), f"header stamps of {topic} not increasing"
     for _, ref in msgs["/arm/reference"]:
         assert len(ref.points) == 1 and list(ref.joint_names) == JOINTS
+    # lockstep: every node ran on /clock and the recorder's log times are the simulated time (as
+    # `ros2 bag record --use-sim-time`), so `bag play --clock` gives a /clock in the stamps' range
+    js = [(t, stamp(m)) for t, m in msgs["/joint_states"]]
+    assert max(t for t, _ in js) < max(s for _, s in js) + 10**9  # simulated, not wall time (~1.8e18 ns)
+    assert js[-1][0] >= js[0][1]  # and on the stamps' time line (the recorder's clock lags a little)
 
 
 def test_fem_and_dbm_outputs_exist_for_every_reference_sample(paper_run: dict[str, Any]) -> None:
@@ -111,11 +116,10 @@ def test_fem_and_dbm_outputs_exist_for_every_reference_sample(paper_run: dict[st
     # sample has its /joint_states, and the input applied there (the next sample's effort) is within
     # +-100 and not all zero during the move
     js = {stamp(m): (t, m) for t, m in msgs["/joint_states"]}
-    ref_log = {stamp(m): t for t, m in msgs["/arm/reference"]}
-    origin = json.loads((paper_run["out"] / "summary.json").read_text())["origin_stamp_ns"]
+    summary = json.loads((paper_run["out"] / "summary.json").read_text())
+    origin = summary["origin_stamp_ns"]
     run = sorted(s for s in refs if s >= origin)  # earlier ones: the models' probes (inactive bridge)
-    assert all(s in js for s in run)
-    assert sum(ref_log[s] < js[s][0] for s in run) == len(run)
+    assert all(s in js for s in run) and len(run) == summary["references_streamed"] == 141
     period = run[1] - run[0]
     applied = [js[s + period][1].effort for s in run if s + period in js]
     assert len(applied) >= len(run) - 1 and all(abs(v) <= 100.0 for e in applied for v in e)

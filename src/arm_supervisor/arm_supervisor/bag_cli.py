@@ -174,6 +174,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("-a", "--all", action="store_true", help="record every topic in the graph")
     r.add_argument("topics", nargs="*", help="topics (default: armlab's topics of docs/DESIGN.md section 2)")
     r.add_argument("--flush-interval", type=_positive, default=0.5, help="seconds between chunk flushes")
+    r.add_argument("--use-sim-time", action="store_true",
+                   help="log times from /clock (the simulated time of a lockstep run), as rosbag2 does")
     x = sub.add_parser("reindex", help="repair a bag whose recorder died (rewrites MCAP and metadata.yaml)")
     x.add_argument("bag")
     x.add_argument("--no-backup", action="store_true", help="do not keep the damaged original")
@@ -268,6 +270,8 @@ def cmd_record(args: argparse.Namespace) -> int:
         params["topics"] = [str(t) for t in args.topics]
     if args.all:
         params["all"] = True
+    if args.use_sim_time:
+        params["use_sim_time"] = True
     tmp = tempfile.mkdtemp(prefix="armlab-bag-record-")
     try:
         path = f"{tmp}/recorder.yaml"

@@ -76,7 +76,7 @@ import shutil
 import signal
 import sys
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -272,6 +272,10 @@ def node_parameters(ns: argparse.Namespace, out: Path, env: dict[str, str]) -> d
     }
     if ns.seed is not None:
         params["daq_bridge"]["seed"] = int(ns.seed)
+    if ns.timing == "lockstep":  # every node on /clock (the bridge is the clock); the bag's log times too
+        for node in params:
+            if node != "daq_bridge":
+                params[node]["use_sim_time"] = True
     rig, rig_name, rig_seed = None, getattr(ns, "rig", None), getattr(ns, "rig_seed", None)
     if ns.plant == "physics":  # the rig the bridge simulates; graph writes it to OUT/rig.yaml
         from arm_daq_bridge.rig import RigError, rig_for_run
@@ -360,13 +364,30 @@ def check_dbm_models(models: Path, kind: str) -> None:
                          f"choose --dbm-model {'linear' if kind == 'sdp' else 'sdp'} or another --models")
 
 
-def other_bridges(env: dict[str, str], wait: float = DOMAIN_CHECK_WAIT) -> str:
+def endpoint_pid16(gid: bytes) -> int | None:
+    """Return the low 16 bits of the process id in a Fast DDS endpoint GID (None for other vendors).
+
+    Fast DDS builds a participant's GUID prefix as vendor id (0x01 0x0f), host id (2 bytes), the
+    process id's low 16 bits (little endian), then random and counter bytes (measured here: a
+    publisher of pid 16606 = 0x40de had GID 010f7f01de40...).
+    """
+    if len(gid) < 6 or gid[0] != 0x01 or gid[1] != 0x0F:
+        return None
+    return int.from_bytes(gid[4:6], "little")
+
+
+def other_bridges(env: dict[str, str], wait: float = DOMAIN_CHECK_WAIT,
+                  own_pids: Callable[[], set[int]] | None = None) -> str:
     """Describe what already drives an arm on this ROS domain ('' if nothing does).
 
-    A ``daq_bridge`` node or a ``/joint_states`` publisher seen within ``wait`` seconds (a short-lived
-    rclpy node, same discovery profile as the children). Two bridges on one domain would both apply
-    the servo's commands; the graph starts its own. '' also when the check itself cannot run (it
-    then says why on stderr): the bridge refuses a second bridge on its own as well.
+    A ``daq_bridge`` node's endpoint on ``/joint_states`` or ``/arm/status`` (publisher, or the
+    subscription of a bridge still checking for another), or any ``/joint_states`` publisher, seen
+    within ``wait`` seconds (a short-lived rclpy node, same discovery profile as the children).
+    Endpoints of the graph's own children (``own_pids``: they start while the check runs) are
+    recognised by the process id Fast DDS puts in their GID; with another middleware the graph does
+    not start its bridge before the check is over (``main``). Two bridges on one domain would both
+    follow the references. '' also when the check itself cannot run (it then says why on stderr):
+    the bridge refuses a second bridge on its own as well.
     """
     import time
 
@@ -377,25 +398,34 @@ def other_bridges(env: dict[str, str], wait: float = DOMAIN_CHECK_WAIT) -> str:
     except ImportError as exc:
         print(f"graph: cannot check the domain for another bridge ({exc})", file=sys.stderr)
         return ""
-    from arm_description.interfaces import JOINT_STATES
+    from arm_description.interfaces import JOINT_STATES, STATUS
+
+    def foreign(infos: Any, bridge_only: bool) -> list[str]:
+        mine = {p & 0xFFFF for p in (own_pids() if own_pids is not None else set())}
+        out = []
+        for info in infos:
+            if bridge_only and info.node_name != "daq_bridge":
+                continue
+            if endpoint_pid16(bytes(info.endpoint_gid)) in mine:
+                continue
+            out.append(f"{info.node_namespace.rstrip('/')}/{info.node_name}")
+        return out
 
     saved = {k: os.environ.get(k) for k in ("FASTRTPS_DEFAULT_PROFILES_FILE",)}
     os.environ.update({k: env[k] for k in saved if k in env})
     ctx = Context()
+    found: list[str] = []
     try:
         rclpy.init(args=["--ros-args"], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node("graph_domain_check", context=ctx, start_parameter_services=False,
                                  enable_rosout=False)
         try:
             deadline = time.monotonic() + wait
-            while True:
-                bridges = sorted(f"{ns.rstrip('/')}/{n}" for n, ns in node.get_node_names_and_namespaces()
-                                 if n == "daq_bridge")
-                pubs = node.count_publishers(JOINT_STATES)
-                if bridges or time.monotonic() >= deadline:
-                    break
-                if pubs:  # node names arrive a little after the endpoints: give them a moment
-                    deadline = min(deadline, time.monotonic() + 0.5)
+            while not found and time.monotonic() < deadline:
+                found = foreign(node.get_publishers_info_by_topic(JOINT_STATES), False)
+                for topic in (JOINT_STATES, STATUS):
+                    found += foreign(node.get_publishers_info_by_topic(topic), True)
+                    found += foreign(node.get_subscriptions_info_by_topic(topic), True)
                 time.sleep(0.05)
         finally:
             node.destroy_node()
@@ -411,11 +441,10 @@ def other_bridges(env: dict[str, str], wait: float = DOMAIN_CHECK_WAIT) -> str:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
-    if not bridges and not pubs:
+    if not found:
         return ""
-    what = ", ".join([f"node {b}" for b in bridges]
-                     + ([f"{pubs} publisher(s) of {JOINT_STATES}"] if pubs else []))
-    return (f"another arm is already running on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '?')} ({what}); "
+    names = ", ".join(f"node {n}" for n in sorted(set(found)))
+    return (f"another arm is already running on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '?')} ({names}); "
             "stop it first or use another ROS_DOMAIN_ID")
 
 
@@ -514,8 +543,9 @@ def main(args: Sequence[str] | None = None) -> int:
     # starts once it has passed, and a busy domain stops the graph before anything moved.
     checked = threading.Event()
     busy_box: list[str] = []
-    for spec in specs:
-        if spec.name == "move":
+    fast_dds = child_env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp"
+    for spec in specs:  # Fast DDS: own endpoints are told apart by pid (other_bridges), else wait
+        if spec.name == "move" or (spec.name == "daq_bridge" and not fast_dds):
             specs[specs.index(spec)] = replace(spec, gate=checked)
     try:
         if info["rig"] is not None:  # the concrete rig (arm_daq_bridge.rig.load_run_rig reads it back)
@@ -527,8 +557,11 @@ def main(args: Sequence[str] | None = None) -> int:
     pm = ProcessManager(specs, env=child_env, log_dir=out / "logs", drain_time=0.3,
                         task_grace=5.0)
 
+    def own_pids() -> set[int]:
+        return set(pm.pids().values())
+
     def domain_check() -> None:
-        busy_box.append(other_bridges(child_env, ns.domain_check_wait))
+        busy_box.append(other_bridges(child_env, ns.domain_check_wait, own_pids))
         if busy_box[0]:
             pm.request_stop(signal.SIGTERM)
         checked.set()

@@ -43,7 +43,10 @@ class MoveConfig:
     arm_file: str = ""
     progress_every: float = 0.1  # fraction of the run between progress lines
     plan_settle: float = 0.1  # s between publishing the plan and the first reference
-    settle: float = 0.3  # s to wait once the graph looks ready (discovery between the other nodes)
+    #: s to wait once the graph looks ready (discovery between the other nodes: the recorder must have
+    #: matched every model node before a lockstep run is streamed at once; with 0.3 s a bag once
+    #: lacked every /arm/dbm/feedforward message)
+    settle: float = 1.0
     linger: float = 0.3  # s to stay alive after the run so reliable deliveries complete
     lookahead: float = 0.5  # s: each reference is published this long before the sample it applies at
     lead: int = 2  # samples between the newest /joint_states at activation and the run's first sample

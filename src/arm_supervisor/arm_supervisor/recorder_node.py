@@ -172,6 +172,9 @@ class Recorder(Node):  # type: ignore[misc]
             # it bounds what a SIGKILL loses: 1e9 would lose the whole recording
             raise BagError(f"parameter flush_interval={flush}: must be a finite number in "
                            f"[{FLUSH_INTERVAL[0]:g}, {FLUSH_INTERVAL[1]:g}] s")
+        #: log times from /clock (``use_sim_time``, as ``ros2 bag record --use-sim-time``): a lockstep
+        #: run's bag then replays coherently with ``bag play --clock`` (its header stamps are sim time)
+        self.sim_time = bool(self.get_parameter("use_sim_time").value)
         self.depth = int(self.get_parameter("queue_depth").value)
         if not 1 <= self.depth <= MAX_QUEUE_DEPTH:
             raise BagError(f"parameter queue_depth={self.depth}: must be in [1, {MAX_QUEUE_DEPTH}]")
@@ -234,9 +237,11 @@ class Recorder(Node):  # type: ignore[misc]
 
     def _callback(self, topic: str, msgtype: str, holder: list[Any]) -> Callable[[bytes, Any], None]:
         def record(data: bytes, info: Any) -> None:
-            log = int(info.get("received_timestamp") or 0) or time.time_ns()
-            pub = int(info.get("source_timestamp") or 0) or log
-            self.last_receive_ns = log
+            wall = int(info.get("received_timestamp") or 0) or time.time_ns()
+            pub = int(info.get("source_timestamp") or 0) or wall
+            self.last_receive_ns = wall
+            # sim time: the /clock time at receipt (0 before the first /clock, as rosbag2)
+            log = self.get_clock().now().nanoseconds if self.sim_time else wall
             if not self.writer.has_topic(topic):
                 self._add_topic(topic, msgtype)
             self.writer.write(topic, log, data, pub)
