@@ -1,17 +1,19 @@
 """Fault tests: bad and missing parameter files for every node of the graph.
 
-Expected, for each node (``daq_bridge``, ``fem_feedforward``, ``dbm_feedforward``, ``servo``,
-``recorder``, ``move``) and each fault (a ``--params-file`` that does not exist, one that is not
-valid YAML, a value of the wrong type, a value out of its range or a file it points to that is
-missing or broken):
+Expected, for each node (``daq_bridge``, ``fem_feedforward``, ``dbm_feedforward``, ``recorder``,
+``move``; the joint servo runs inside ``daq_bridge``: its choice and gains are the bridge's
+``control``, ``feedforward``, ``kp``, ``ki``) and each fault (a ``--params-file`` that does not
+exist, one that is not valid YAML, a value of the wrong type, a value out of its range or a file it
+points to that is missing or broken):
 
 * the node exits by itself, before it creates a publisher (so the arm never moves: no node
   that could command it is running), with a non-zero status: 2 (usage/data error);
 * stderr says ``error: ...`` and names the parameter or the file; no Python traceback.
 
 All cases run in a module fixture (one process each, ``PARALLEL`` at a time); each case is one
-test. The safety knobs of the bridge, the servo and ``move`` (``BOUNDED``) are each tried with NaN,
-infinity, a negative and a huge value; the message must also state the allowed range.
+test. The safety knobs of the bridge (its servo gains among them) and ``move`` (``BOUNDED``) are
+each tried with NaN, infinity, a negative and a huge value; the message must also state the
+allowed range.
 Cases that currently fail the "exit 2, no traceback" rule are marked ``xfail(strict=True)`` with
 the bug (see docs/RELIABILITY.md): they turn into failures the day the bug is fixed, so the marker
 gets removed then.
@@ -33,7 +35,6 @@ NODES = {
     "daq_bridge": ("arm_daq_bridge", "daq_bridge"),
     "fem_feedforward": ("arm_fem_model", "fem_feedforward"),
     "dbm_feedforward": ("arm_dbm_model", "dbm_feedforward"),
-    "servo": ("arm_supervisor", "servo"),
     "recorder": ("arm_supervisor", "recorder"),
     "move": ("arm_supervisor", "move"),
 }
@@ -99,12 +100,26 @@ CASES.update(
             "dbm_feedforward:\n  ros__parameters:\n    model: 3\n",
             "model",
         ),
-        "servo-feedforward-unknown": (
-            "servo",
-            "servo:\n  ros__parameters:\n    feedforward: bogus\n",
-            "feedforward",
+        "daq_bridge-control-unknown": (
+            "daq_bridge",
+            "daq_bridge:\n  ros__parameters:\n    control: bogus\n",
+            "control: must be one of servo|open_loop|direct",
         ),
-        "servo-kp-wrong-length": ("servo", "servo:\n  ros__parameters:\n    kp: [1.0, 2.0]\n", "kp"),
+        "daq_bridge-feedforward-unknown": (
+            "daq_bridge",
+            "daq_bridge:\n  ros__parameters:\n    control: servo\n    feedforward: bogus\n",
+            "feedforward: must be one of none|fem|dbm",
+        ),
+        "daq_bridge-open-loop-without-feedforward": (
+            "daq_bridge",
+            "daq_bridge:\n  ros__parameters:\n    control: open_loop\n    feedforward: none\n",
+            "feedforward must be fem or dbm",
+        ),
+        "daq_bridge-kp-wrong-length": (
+            "daq_bridge", "daq_bridge:\n  ros__parameters:\n    kp: [1.0, 2.0]\n", "kp: expected 4 values"),
+        "daq_bridge-ki-wrong-length": (
+            "daq_bridge", "daq_bridge:\n  ros__parameters:\n    ki: [1.0, 2.0, 3.0, 4.0, 5.0]\n",
+            "ki: expected 4 values"),
         "recorder-queue-depth-zero": (
             "recorder",
             "recorder:\n  ros__parameters:\n    queue_depth: 0\n",
@@ -132,19 +147,15 @@ BOUNDED: dict[str, dict[str, str]] = {
     "daq_bridge": {
         "rate": "[2, 2000] Hz", "limit_margin_deg": "[0, 20] deg", "lockstep_timeout": "(0, 10] s",
         "physics_dt": "[1e-05, 0.5] s", "command_max_age": "[0, 0.5] s",
-        "command_deadline": "(0, 1) of the sample period", "discovery_wait": "[0.1, 10] s",
+        "start_timeout": "(0, 10] s", "discovery_wait": "[0.1, 10] s",
         "watchdog_samples": "[1, 1000] samples", "overrun_limit": "[1, 1000] samples",
-        "stop_time": "[0, 10] s",
-    },
-    "servo": {
-        "u_limit": "(0, 100]", "sample_time": "[0.0005, 1] s", "joint_state_timeout": "(0, 10] s",
-        "reset_gap": "(0, 60] s", "kp": "[0, 100000] u/rad", "ki": "[0, 100000] u/(rad s)",
+        "stop_time": "[0, 10] s", "kp": "[0, 100000] u/rad", "ki": "[0, 100000] u/(rad s)",
     },
     "move": {
         "duration": "(0, 600] s", "hold_start": "[0, 600] s", "hold_goal": "[0, 600] s",
         "wait_timeout": "(0, 3600] s", "joint_state_timeout": "(0, 10] s", "service_timeout": "(0, 60] s",
         "start_tolerance_deg": "(0, 20] deg", "goal_tolerance_mm": "(0, 1000] mm",
-        "goal_tolerance_deg": "(0, 180] deg", "speed_margin": "(0, 1]", "pace_timeout": "(0, 10] s",
+        "goal_tolerance_deg": "(0, 180] deg", "speed_margin": "(0, 1]", "lookahead": "(0, 600] s",
     },
 }
 INTEGER_KEYS = {"watchdog_samples", "overrun_limit"}
@@ -182,20 +193,27 @@ CASES.update(
         "daq_bridge-physics-dt-over-the-period": (
             "daq_bridge", "daq_bridge:\n  ros__parameters:\n    physics_dt: 0.05\n",
             "physics_dt: must be <= the sample period 0.04 s"),
-        "daq_bridge-command-deadline-one": (
-            "daq_bridge", "daq_bridge:\n  ros__parameters:\n    command_deadline: 1.0\n", "command_deadline"),
-        "servo-u-limit-150": ("servo", "servo:\n  ros__parameters:\n    u_limit: 150.0\n", "u_limit"),
+        "daq_bridge-command-max-age-over-0.5s": (
+            "daq_bridge", "daq_bridge:\n  ros__parameters:\n    command_max_age: 0.6\n", "command_max_age"),
+        "daq_bridge-start-timeout-zero": (
+            "daq_bridge", "daq_bridge:\n  ros__parameters:\n    start_timeout: 0.0\n", "start_timeout"),
+        "daq_bridge-kp-1e6": (
+            "daq_bridge", "daq_bridge:\n  ros__parameters:\n    kp: [300.0, 300.0, 1.0e6, 120.0]\n", "kp"),
     }
 )
 RANGE_TEXT.update({"daq_bridge-limit-margin-minus-1000": "[0, 20] deg",
                    "daq_bridge-rate-0.001": "[2, 2000] Hz", "daq_bridge-physics-dt-zero": "[1e-05, 0.5] s",
-                   "servo-u-limit-150": "(0, 100]", "daq_bridge-command-deadline-one": "(0, 1)"})
+                   "daq_bridge-command-max-age-over-0.5s": "[0, 0.5] s",
+                   "daq_bridge-start-timeout-zero": "(0, 10] s", "daq_bridge-kp-1e6": "[0, 100000] u/rad"})
 # Command-line arguments of ``move`` override its parameters: bounded the same way.
 EXTRA_ARGS: dict[str, list[str]] = {"move-duration-argument-1e9": ["--duration", "1e9"],
-                                    "move-hold-goal-argument-nan": ["--hold-goal", "nan"]}
+                                    "move-hold-goal-argument-nan": ["--hold-goal", "nan"],
+                                    "move-lookahead-argument-nan": ["--lookahead", "nan"]}
 CASES["move-duration-argument-1e9"] = ("move", "", "duration")
 CASES["move-hold-goal-argument-nan"] = ("move", "", "hold_goal")
-RANGE_TEXT.update({"move-duration-argument-1e9": "(0, 600] s", "move-hold-goal-argument-nan": "[0, 600] s"})
+CASES["move-lookahead-argument-nan"] = ("move", "", "lookahead")
+RANGE_TEXT.update({"move-duration-argument-1e9": "(0, 600] s", "move-hold-goal-argument-nan": "[0, 600] s",
+                   "move-lookahead-argument-nan": "(0, 600] s"})
 
 # Fixed (arm_description.ros_common.init_ros / parameter_errors in every main): RCL_INIT_BUG, TYPE_BUG.
 XFAIL: dict[str, str] = {}
