@@ -5,16 +5,19 @@ It makes a second one (host B: ``unshare -n sleep``), joins them with a veth pai
 (10.200.0.1/24 in A, 10.200.0.2/24 in B: addresses that exist only inside these two namespaces),
 and runs
 
-* in B (``nsenter -t <pid of B> -n``): ``daq_bridge`` (simulated physics arm, lockstep);
-* in A: ``recorder``, ``fem_feedforward``, ``dbm_feedforward``, ``servo`` and the supervisor
-  ``move`` (the paper's move), started with the supervisor's own graph specs and process manager
+* in B (``nsenter -t <pid of B> -n``): ``daq_bridge`` (simulated physics arm, lockstep, the joint
+  servo in its sample loop);
+* in A: ``recorder``, ``description_publisher``, ``fem_feedforward``, ``dbm_feedforward`` and the
+  supervisor ``move`` (the paper's move, its references streamed ahead across the link), started
+  with the supervisor's own graph specs and process manager
   (:func:`arm_supervisor.graph.build_specs`, :class:`arm_supervisor.procman.ProcessManager`),
 
 every process with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, ``ROS_STATIC_PEERS`` = the other
 host's address and the same ``ROS_DOMAIN_ID``: discovery is unicast to the listed peer, nothing
 leaves the two namespaces. Expected: the move completes (exit 0, summary completed and within the
 goal tolerance), every node stops cleanly, and the bag (recorded in A, so everything the bridge
-published crossed the veth link) holds >= 81 references and the bridge's /joint_states.
+published crossed the veth link) holds >= 81 references and the bridge's /joint_states, every
+reference stamped with a sample the bridge ran.
 
 Root only (network namespaces); skipped unless ``ARMLAB_IN_NETNS=1`` and uid 0.
 """
@@ -119,7 +122,7 @@ def test_bridge_on_host_b_rest_of_graph_on_host_a_makes_the_move(host_b: int, tm
     env.update({"PYTHONUNBUFFERED": "1", "MPLBACKEND": "Agg", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
     # each host's two-host Fast DDS profile (docs/DEPLOY.md): UDP on loopback and its own address
     # on the link only, with the graph's discovery timing (without that timing the recorder matched
-    # the remote bridge's /joint_states up to 1.3 s after the servo did in 1 of 3 runs)
+    # the remote bridge's /joint_states up to 1.3 s after the servo node of the time did in 1 of 3 runs)
     prof_a, prof_b = host_profiles(tmp_path)
     env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(prof_a)
     out = tmp_path / "run"
@@ -146,7 +149,6 @@ def test_bridge_on_host_b_rest_of_graph_on_host_a_makes_the_move(host_b: int, tm
         "description_publisher",
         "fem_feedforward",
         "dbm_feedforward",
-        "servo",
         "move",
     }
     out.mkdir(parents=True, exist_ok=True)  # build_specs wrote out/params already
@@ -155,16 +157,19 @@ def test_bridge_on_host_b_rest_of_graph_on_host_a_makes_the_move(host_b: int, tm
     result = pm.run(install_signal_handlers=False)
     log = text.getvalue()
     assert result.returncode == 0, log[-6000:]
-    for name in ("recorder", "daq_bridge", "fem_feedforward", "dbm_feedforward", "servo"):
+    for name in ("recorder", "daq_bridge", "fem_feedforward", "dbm_feedforward"):
         assert f"[graph] {name}: exit 0 after SIGINT" in log, log[-4000:]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["completed"] and summary["within_tolerance"] and summary["move_samples"] == 81, summary
     msgs = read_bag(out / "bag")
     assert len(msgs["/arm/reference"]) >= 81
-    # the bridge's own output (published in B) was recorded in A, and every command answered a sample
-    js = {stamp(m) for _, m in msgs["/joint_states"]}
+    # the bridge's own output (published in B) was recorded in A, and every reference (sent from A)
+    # is stamped with a sample the bridge ran; the bridge's servo drove the arm (efforts non-zero)
+    js = {stamp(m): list(m.effort) for _, m in msgs["/joint_states"]}
     assert len(js) >= 81
-    assert {stamp(m) for _, m in msgs["/arm/command"]} <= js
+    refs = {stamp(m) for _, m in msgs["/arm/reference"]}
+    assert refs <= set(js), sorted(refs - set(js))[:5]
+    assert sum(any(e) for e in js.values()) >= 81
     assert msgs.get("/clock"), "no /clock crossed from B"
 
 

@@ -49,14 +49,14 @@ def test_non_mapping_yaml(tmp_path: Path, text: str) -> None:
 def test_value_outside_ros_parameters(tmp_path: Path) -> None:
     """Check rcl's structure rule: values live under <node>: ros__parameters."""
     f = tmp_path / "flat.yaml"
-    f.write_text("servo:\n  kp: [1.0]\n")
+    f.write_text("daq_bridge:\n  kp: [1.0]\n")
     problem = rc.check_params_file(str(f))
-    assert problem is not None and "'servo.kp'" in problem and "ros__parameters" in problem
+    assert problem is not None and "'daq_bridge.kp'" in problem and "ros__parameters" in problem
 
 
-@pytest.mark.parametrize("text", ["", "servo:\n  ros__parameters:\n    kp: [1.0, 2.0]\n",
+@pytest.mark.parametrize("text", ["", "daq_bridge:\n  ros__parameters:\n    kp: [1.0, 2.0]\n",
                                   "/**:\n  ros__parameters:\n    rate: 25.0\n",
-                                  "ns:\n  servo:\n    ros__parameters:\n      x: 1\n"])
+                                  "ns:\n  daq_bridge:\n    ros__parameters:\n      x: 1\n"])
 def test_good_files(tmp_path: Path, text: str) -> None:
     """Files rcl accepts pass the check."""
     f = tmp_path / "good.yaml"
@@ -68,17 +68,17 @@ def test_init_ros_refuses_a_bad_file_before_rclpy_init(tmp_path: Path) -> None:
     """init_ros raises ParameterFailure naming the node and the file; rclpy is not initialised."""
     missing = tmp_path / "missing.yaml"
     with pytest.raises(rc.ParameterFailure) as info:
-        rc.init_ros(["prog", "--ros-args", "--params-file", str(missing)], "servo")
-    assert str(info.value) == f"servo: --params-file {missing}: no such file"
+        rc.init_ros(["prog", "--ros-args", "--params-file", str(missing)], "daq_bridge")
+    assert str(info.value) == f"daq_bridge: --params-file {missing}: no such file"
     assert not rclpy.ok()
 
 
 def test_init_ros_translates_rcl_errors() -> None:
     """An override rcl cannot parse: RCLError becomes a one-line ParameterFailure."""
     with pytest.raises(rc.ParameterFailure) as info:
-        rc.init_ros(["prog", "--ros-args", "-p", "x:=[1,"], "servo")
+        rc.init_ros(["prog", "--ros-args", "-p", "x:=[1,"], "daq_bridge")
     text = str(info.value)
-    assert text.startswith("servo: bad ROS arguments: ") and "x:=[1," in text
+    assert text.startswith("daq_bridge: bad ROS arguments: ") and "x:=[1," in text
     assert "/project/" not in text and "\n" not in text
     assert not rclpy.ok()
 
