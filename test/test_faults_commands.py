@@ -37,6 +37,7 @@ one fault. Expected behaviour per fault:
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import subprocess
@@ -336,7 +337,7 @@ def _check_servo_outputs(c: StreamClient, run: list[tuple[int, list[float], list
     with c.lock:
         refs = dict(c.sent["reference"])
     n = 0
-    for (t_k, theta, _e), (t_next, _p, effort) in zip(run, run[1:]):
+    for (t_k, theta, _e), (t_next, _p, effort) in itertools.pairwise(run):
         if t_next - t_k != PERIOD:
             continue
         r_stamp = (held or {}).get(t_k, t_k)
@@ -382,7 +383,8 @@ def test_bad_command_latches_the_estop_and_outputs_go_neutral(rig: StreamClient,
 
 
 def test_stale_commands_are_ignored_and_the_watchdog_goes_neutral(rig: StreamClient) -> None:
-    """Expected: stale commands ignored, the last fresh one held 1 sample, watchdog at the 2nd, fresh re-arms."""
+    """Expected: stale commands ignored, the last fresh one held 1 sample, watchdog at the 2nd;
+    a fresh command re-arms."""
     _arm(rig)
     rig.wait_states(3)
     with rig.lock:
@@ -443,8 +445,8 @@ def test_references_that_stop_mid_run_are_held_then_neutral_and_watchdog(rig: St
     ("nan", "reference", {"values": [math.nan, 0.0, 0.0, 0.0]}, "non-finite"),
     ("outside-limits", "reference", {"values": [0.0, math.radians(160.0), 0.0, 0.0]},
      "outside the joint limits: shoulder 160.00 deg"),
-    ("misnamed", "reference", {"values": [0.0, 0.0, 0.0, 0.0], "names": ["slew", "shoulder", "elbow", "wirst"]},
-     "['wrist'] missing"),
+    ("misnamed", "reference",
+     {"values": [0.0, 0.0, 0.0, 0.0], "names": ["slew", "shoulder", "elbow", "wirst"]}, "['wrist'] missing"),
     ("two-points", "reference", {"values": [0.0, 0.0, 0.0, 0.0], "points": 2}, "one point per sample, got 2"),
     ("feedforward-out-of-range", "fem", {"values": [0.0, 150.0, 0.0, 0.0]}, "outside [-100, 100]"),
     ("unused-stream", "command", {"values": [math.nan, 0.0, 0.0, 0.0]}, ""),
@@ -475,8 +477,10 @@ def test_bad_reference_or_feedforward_latches_the_estop(rig: StreamClient, fault
     _inactive(rig)
 
 
-@pytest.mark.parametrize("stream,bag_name", [("command", "identify_physics"), ("reference", "paper_move_physics")])
-def test_samples_replayed_from_an_old_bag_are_never_applied(rig: StreamClient, stream: str, bag_name: str) -> None:
+@pytest.mark.parametrize("stream,bag_name",
+                         [("command", "identify_physics"), ("reference", "paper_move_physics")])
+def test_samples_replayed_from_an_old_bag_are_never_applied(rig: StreamClient, stream: str,
+                                                            bag_name: str) -> None:
     """Expected: a freshly activated real-time bridge applies none of a bag's old samples."""
     topic = {"command": "/arm/command", "reference": "/arm/reference"}[stream]
     bag = BAGS / bag_name / "bag"
@@ -490,7 +494,8 @@ def test_samples_replayed_from_an_old_bag_are_never_applied(rig: StreamClient, s
     ok, msg = rig.call("activate")  # nothing but the replay feeds the bridge
     assert ok, msg
     before = rig.wait_state("watchdog", samples=START_SAMPLES + 10)  # activated, nothing streamed
-    assert f"no {stream} sample within {START_SAMPLES} samples of activation" in before.get("reason", ""), before
+    assert f"no {stream} sample within {START_SAMPLES} samples of activation" in before.get("reason", ""), (
+        before)
     with rig.lock:
         first, first_status = len(rig.states), len(rig.status)
     play = subprocess.run(
@@ -553,7 +558,7 @@ def test_run_parameters_change_only_while_inactive_and_are_checked(rig: StreamCl
     assert not ok and "deactivate it first" in why, why
     assert rig.last_status().get("control") == "direct"
     _inactive(rig)
-    for params, want in [
+    refused: list[tuple[dict[str, Any], str]] = [
         ({"kp": [-1.0, 300.0, 600.0, 120.0]}, "kp"),
         ({"ki": [math.nan, 400.0, 1200.0, 200.0]}, "ki"),
         ({"kp": [300.0, 300.0]}, "kp: expected 4 values"),
@@ -562,7 +567,8 @@ def test_run_parameters_change_only_while_inactive_and_are_checked(rig: StreamCl
         ({"control": "open_loop", "feedforward": "none"}, "feedforward must be fem or dbm"),
         ({"rate": 50.0}, "rate: fixed at start"),
         ({"watchdog_samples": 1000}, "watchdog_samples: fixed at start"),
-    ]:
+    ]
+    for params, want in refused:
         ok, why = rig.set_params(**params)
         assert not ok and want in why, (params, why)
     rig.wait_states(2)

@@ -1,4 +1,4 @@
-"""Fault tests: every node of the graph SIGKILLed mid-move, in turn; the supervisor killed beside a bridge alone.
+"""Fault tests: every node of the graph SIGKILLed mid-move, in turn; the supervisor beside a lone bridge.
 
 ``graph --timing realtime --no-compare -- --duration 8`` (the whole graph, physics sim at 25 Hz of
 wall clock; the joint servo runs in the bridge, ``move`` streams the references 0.5 s ahead) and,
@@ -203,7 +203,8 @@ class _Observer:
         def on_status(m: Any) -> None:
             vals = {kv.key: kv.value for kv in m.status[0].values}
             with self.lock:
-                self.status.append((time_to_ns(m.header.stamp), vals.get("state", ""), vals.get("reason", "")))
+                self.status.append((time_to_ns(m.header.stamp), vals.get("state", ""),
+                                    vals.get("reason", "")))
 
         def on_ref(m: Any) -> None:
             with self.lock:
@@ -237,7 +238,7 @@ class _Observer:
                                        pytest.param(60.0, id="whole-run-streamed")])
 def test_supervisor_killed_the_bridge_goes_neutral_by_itself(lookahead: float, ros_process: Any,
                                                              rclpy_context: Any) -> None:
-    """Expected: after the last streamed reference, watchdog + neutral by the bridge alone (never beyond it)."""
+    """Expected: after the last streamed reference, watchdog + neutral by the bridge alone (never later)."""
     obs = _Observer(rclpy_context)
     try:
         ros_process([exe("arm_daq_bridge", "daq_bridge"), "--ros-args", "-p", "timing:=lockstep",
