@@ -298,11 +298,6 @@ def test_supervisor_killed_the_bridge_goes_neutral_by_itself(lookahead: float, r
         assert len(refs) == total, f"{len(refs)} of {total} references streamed"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "bug (graph.py main, commit 60dad0a): the domain check runs beside the children's start-up and "
-    "counts every node named daq_bridge, the graph's own bridge included (it exists on the graph "
-    "during its own start check, before it publishes): once that node appears within "
-    "--domain-check-wait, the graph refuses itself, exit 2 'another arm is already running'"))
 def test_the_graphs_domain_check_does_not_count_its_own_bridge(tmp_path: Path, ros_process: Any) -> None:
     """Expected: a graph alone on its domain runs its move (exit 0), whatever the domain check's wait.
 
@@ -311,7 +306,7 @@ def test_the_graphs_domain_check_does_not_count_its_own_bridge(tmp_path: Path, r
     """
     proc = ros_process(
         [exe("arm_supervisor", "graph"), "--domain-check-wait", "6", "--out", str(tmp_path / "run"),
-         "--no-compare", "--", "--duration", "1", "--hold-goal", "0.2"],
+         "--no-compare"],
         env={"PYTHONUNBUFFERED": "1", "MPLBACKEND": "Agg"},
     )
     out, _ = proc.communicate(timeout=120)

@@ -270,6 +270,6 @@ def flush_publishers(node: Any, timeout: float = 2.0) -> bool:
         left = max(0.0, end - time.monotonic())
         try:
             ok = bool(pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))) and ok
-        except Exception:  # the context is already shut down: nothing more can be delivered
+        except (Exception, KeyboardInterrupt):  # the context is gone, or a signal: stop waiting
             return False
     return ok

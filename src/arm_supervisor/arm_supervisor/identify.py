@@ -464,7 +464,9 @@ def main(args: list[str] | None = None) -> None:
         if node is not None:
             from arm_description.ros_common import flush_publishers
 
-            if not flush_publishers(node, 5.0):  # the recorder may be behind a lockstep run
+            # the recorder may be behind a lockstep run (after a failure the bridge may be dead: a dead
+            # subscriber would hold the wait to its end)
+            if code == EXIT_OK and not flush_publishers(node, 5.0):
                 print("identify: warning: a subscriber had not received every command within 5 s",
                       file=sys.stderr, flush=True)
             node.destroy_node()

@@ -521,7 +521,9 @@ def main(args: list[str] | None = None) -> None:
             code = EXIT_INTERRUPTED
     finally:
         if node is not None:
-            if not flush_publishers(node, 5.0):  # the recorder may be behind a lockstep run
+            # a completed run: the recorder may be behind a lockstep run (a failed one: the bridge may
+            # be dead, and a dead subscriber would hold the wait to its end)
+            if code in (EXIT_OK, EXIT_GOAL) and not flush_publishers(node, 5.0):
                 print("move: warning: a subscriber had not received every reference within 5 s",
                       file=sys.stderr, flush=True)
             node.destroy_node()
