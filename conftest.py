@@ -102,6 +102,20 @@ def rclpy_context() -> Iterator[Any]:
             rclpy.shutdown(context=ctx)
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Deselect ``@pytest.mark.slow`` tests unless a marker expression (``-m``) is given.
+
+    ``make test`` passes ``-m "not slow"``; this makes the same the default of every run, e.g.
+    ``make test ARGS="test/test_doc_commands.py"``; ``-m slow`` runs only the slow ones.
+    """
+    if config.getoption("markexpr", ""):
+        return
+    slow = [item for item in items if item.get_closest_marker("slow") is not None]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if item.get_closest_marker("slow") is None]
+
+
 def pytest_report_header(config: pytest.Config) -> list[str]:
     problem = network_env_problem(dict(os.environ))
     netns = os.environ.get("ARMLAB_IN_NETNS") == "1"

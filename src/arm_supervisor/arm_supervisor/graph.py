@@ -51,7 +51,8 @@ that). After the run, the bag is checked against the move's summary
 Exit status: 0 when the move succeeded, no node failed and the bag holds the whole run; 3 when the
 move completed outside its goal tolerance (the move's own status) and no node failed; 1 when a
 node failed, the move did not succeed otherwise or the bag is incomplete; 2 for usage errors (an
-``--out`` that cannot be created, another bridge on the domain), including an environment that
+``--out`` that cannot be created, another bridge on the domain, a move that ``move`` would refuse:
+:func:`check_move` plans it before anything starts, leaving no output folder behind), including an environment that
 breaks the network rule (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of its
 own are required); 130 on Ctrl-C.
 """
@@ -256,6 +257,7 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
     elif rig_name is not None or rig_seed is not None:
         raise GraphError(
             f"--rig/--rig-seed: the rig is simulated by --plant physics only, got --plant {ns.plant}")
+    check_move(move_args, params["move"], env)
     specs = []
     params_dir = out.resolve() / "params"
     for node, (pkg, exe) in NODES.items():
@@ -287,6 +289,47 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
             "rig": None if rig is None else {"name": rig.name, "seed": rig.seed, "file": "rig.yaml",
                                              "sha256": rig.sha256(), "yaml": rig.to_yaml()}}
     return specs, info
+
+
+def check_move(move_args: Sequence[str], graph_params: dict[str, Any], env: dict[str, str] | None = None
+               ) -> None:
+    """Refuse (GraphError) a move that ``move`` itself would refuse before anything moved.
+
+    ``move`` checks its arguments and plans (reachability, joint limits, motor speeds) only once the
+    graph runs; refused there, it left an output folder with a bag behind that made the same command
+    fail the next time (``OUT/bag already exists``). The same checks run here first, on the
+    parameters ``move`` will get: its defaults, ``config/move.yaml``, the graph's own ones, then the
+    arguments. ``--help`` and ``--from-current`` moves (planned from the measured pose) are left to
+    ``move``.
+    """
+    if "-h" in move_args or "--help" in move_args:
+        return
+    import yaml
+
+    from arm_description import kinematics as kin
+    from arm_description.params import ParameterError, load_arm
+    from arm_description.trajectory import PlanError
+
+    from .move import PARAMETERS, UsageError, build_config
+    from .supervisor import plan_move
+
+    params = dict(PARAMETERS)
+    cfg_file = config_file("move", env)
+    if cfg_file is not None:
+        try:
+            doc = yaml.safe_load(cfg_file.read_text(encoding="utf-8")) or {}
+            params.update(doc.get("move", {}).get("ros__parameters", {}) or {})
+        except (OSError, yaml.YAMLError, AttributeError) as exc:
+            raise GraphError(f"{cfg_file}: cannot read the move's parameters: {exc}") from None
+    params.update(graph_params)
+    try:
+        cfg = build_config(params, list(move_args))
+        if not cfg.from_current:
+            plan_move(cfg.request, load_arm(cfg.arm_file or None))
+    except (UsageError, ParameterError) as exc:
+        raise GraphError(f"move: {exc}") from None
+    except (PlanError, kin.KinematicsError) as exc:
+        raise GraphError(f"move refused before anything started: {exc}") from None
 
 
 def dbm_model_kind(ns: argparse.Namespace, env: dict[str, str] | None = None) -> str:

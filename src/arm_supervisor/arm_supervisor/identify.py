@@ -165,6 +165,8 @@ def build_config(argv: Sequence[str], now: _dt.datetime | None = None) -> tuple[
     try:
         ns = ap.parse_args(list(argv))
     except SystemExit as exc:
+        if exc.code == 0:  # --help: printed, nothing else to do (exit 0)
+            raise
         raise UsageError("bad arguments (see above)") from exc
     arm = load_arm(ns.arm_file or None)
     exp = replace(ExperimentConfig(), n_samples=int(ns.samples), seed=int(ns.seed),
