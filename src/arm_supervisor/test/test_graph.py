@@ -322,3 +322,70 @@ def test_default_out_dir_is_a_utc_timestamp() -> None:
 
     out = graph.default_out_dir(dt.datetime(2026, 1, 2, 3, 4, 5, tzinfo=dt.UTC))
     assert out == Path("runs") / "20260102T030405Z"
+
+
+# The RUNNING.md example as it was: 4 s is too short for the shoulder (60 deg/s limit) on that move.
+TOO_FAST = ["--duration", "4", "--goal", "0.1", "0.6", "0.2", "--goal-pitch", "0"]
+
+
+def test_a_move_that_move_refuses_is_refused_before_anything_starts(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    # Before, move refused it once the graph ran: OUT/bag was left behind and the same command then
+    # failed with "already exists". Now: exit 2, nothing left, and a repeat says the same.
+    for key, value in fake_prefix(tmp_path).items():
+        monkeypatch.setenv(key, value)
+    out = tmp_path / "mine"
+    for _ in range(2):
+        assert graph.main(["--out", str(out), "--", *TOO_FAST]) == 2
+        err = capsys.readouterr().err
+        assert "error: graph: move refused before anything started: joint 'shoulder'" in err, err
+        assert "use a duration of at least 4.144 s" in err and "already exists" not in err
+        assert "Traceback" not in err
+        assert not out.exists()
+    # An output folder that was there before is kept (only what graph made is removed).
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    assert graph.main(["--out", str(out), "--", *TOO_FAST]) == 2
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_the_graph_refuses_exactly_what_the_planner_refuses(tmp_path: Path) -> None:
+    """Independent check: the move planner itself, on the same request (4 s refused, 4.2 s planned)."""
+    import math
+
+    from arm_description.params import load_arm
+    from arm_description.trajectory import PlanError
+    from arm_supervisor.supervisor import MoveRequest, plan_move
+
+    arm = load_arm(None)
+    for duration, refused in ((4.0, True), (4.2, False)):
+        req = MoveRequest(start_xyz=(0.3, 0.02, 0.0), start_pitch=math.radians(-87.5),
+                          goal_xyz=(0.1, 0.6, 0.2), goal_pitch=0.0, duration=duration)
+        if refused:
+            with pytest.raises(PlanError):
+                plan_move(req, arm)
+        else:
+            plan_move(req, arm)
+        argv = ["--", *TOO_FAST]
+        argv[2] = f"{duration:g}"
+        sub = tmp_path / f"d{duration:g}"
+        if refused:
+            with pytest.raises(graph.GraphError, match="at least 4.144 s"):
+                specs_for(sub, argv[1:])
+        else:
+            specs, info = specs_for(sub, argv[1:])
+            assert info["move_args"] == argv[1:]
+
+
+def test_move_arguments_are_checked_before_anything_starts(tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(graph.GraphError, match="move: bad command-line arguments"):
+        specs_for(tmp_path / "a", ["--bogus"])
+    assert "unrecognized arguments: --bogus" in capsys.readouterr().err
+    with pytest.raises(graph.GraphError, match="move: duration: must be > 0"):
+        specs_for(tmp_path / "b", ["--duration", "-1"])
+    # --help is move's to answer; --from-current is planned from the measured pose, by move
+    ns = graph.argument_parser().parse_args([])
+    graph.build_specs(ns, ["--help"], tmp_path / "c" / "out", fake_prefix(tmp_path / "c"))
+    specs_for(tmp_path / "d", ["--from-current", "--duration", "4", "--goal", "0.1", "0.6", "0.2",
+                               "--goal-pitch", "0"])
