@@ -50,6 +50,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", ROOT / "CONTRIBUTING.md", *sorted((ROOT / "docs").glob("*.md"))]
 CLASSES = ("quick", "slow", "synopsis", "skip")
 SHELL_INFO = ("bash", "sh", "shell", "console")
+REPORT_LINE = re.compile(r"^\[graph\] report: \S+report\.md$", re.M)
 MARKER = re.compile(r"^\s*<!--\s*doc-command:\s*(.*?)\s*-->\s*$")
 FENCE = re.compile(r"^(\s*)(```+|~~~+)\s*([^\s`]*)")
 #: first words of a line that make an unlabelled block a shell block
@@ -159,8 +160,8 @@ def parse_marker(text: str) -> Spec:
         elif mo := re.fullmatch(r"timeout\s+(\d+(?:\.\d+)?)", opt):
             spec.timeout = float(mo.group(1))
         else:
-            raise MarkerError(f"unknown option {opt!r} (omit \"TEXT\" (REASON), file NAME=PATH, copy PATH..., "
-                              "timeout S)")
+            raise MarkerError(f"unknown option {opt!r} (omit \"TEXT\" (REASON), file NAME=PATH, "
+                              "copy PATH..., timeout S)")
     return spec
 
 
@@ -342,7 +343,8 @@ def run_block(block: Block, spec: Spec, tmp_path: Path, ros_process: Callable[..
                    f"echo \"::doc-command-rc {i} $?::\""]
     path = tmp_path / "block.sh"
     path.write_text("\n".join(script) + "\n", encoding="utf-8")
-    env = {"MAKEFLAGS": "", "MAKELEVEL": ""}  # a make of its own, as in the reader's shell
+    # a make of its own, as in the reader's shell (make test exports its ARGS to the recipes)
+    env = {"MAKEFLAGS": "", "MAKELEVEL": "", "ARGS": ""}
     proc = ros_process(["bash", str(path)], env=env, cwd=box)
     try:
         out, _ = proc.communicate(timeout=timeout)
@@ -369,7 +371,7 @@ def check_results(block: Block, results: list[Result], out: str) -> None:
         if not ok:
             bad.append(f"  {r.cmd}\n    exit {r.got}, the doc says {r.want}"
                        + (" (make: 2 after 'Error N')" if is_make(r.cmd) and r.want else ""))
-        elif "report written" in r.comment and not re.search(r"^\[graph\] report: \S+report\.md$", r.out, re.M):
+        elif "report written" in r.comment and not REPORT_LINE.search(r.out):
             bad.append(f"  {r.cmd}\n    the doc says the report is written; graph printed no report: line")
     assert not bad, f"{block.where}: documented commands failed:\n" + "\n".join(bad) + "\n" + out[-6000:]
 

@@ -52,9 +52,9 @@ Exit status: 0 when the move succeeded, no node failed and the bag holds the who
 move completed outside its goal tolerance (the move's own status) and no node failed; 1 when a
 node failed, the move did not succeed otherwise or the bag is incomplete; 2 for usage errors (an
 ``--out`` that cannot be created, another bridge on the domain, a move that ``move`` would refuse:
-:func:`check_move` plans it before anything starts, leaving no output folder behind), including an environment that
-breaks the network rule (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of its
-own are required); 130 on Ctrl-C.
+:func:`check_move` plans it before anything starts, leaving no output folder behind), including an
+environment that breaks the network rule (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
+``ROS_DOMAIN_ID`` of its own are required); 130 on Ctrl-C.
 """
 
 from __future__ import annotations

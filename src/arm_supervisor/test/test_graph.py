@@ -370,10 +370,10 @@ def test_the_graph_refuses_exactly_what_the_planner_refuses(tmp_path: Path) -> N
         argv[2] = f"{duration:g}"
         sub = tmp_path / f"d{duration:g}"
         if refused:
-            with pytest.raises(graph.GraphError, match="at least 4.144 s"):
+            with pytest.raises(graph.GraphError, match=r"at least 4\.144 s"):
                 specs_for(sub, argv[1:])
         else:
-            specs, info = specs_for(sub, argv[1:])
+            _, info = specs_for(sub, argv[1:])
             assert info["move_args"] == argv[1:]
 
 
