@@ -184,7 +184,8 @@ def run_graph(
         afile = ["-p", f"arm_file:={arm}"]
         extra = {
             "daq_bridge": ["-p", f"rate:={rate!r}", *afile],
-            "move": afile,
+            # the DBM models are 25 Hz models (Table 2, identified at 0.04 s): only the FEM at other rates
+            "move": [*afile, "-p", "models:=[fem]"],
             "fem_feedforward": afile,
         }
         specs = [replace(s, argv=(*s.argv, *extra.get(s.name, []))) for s in specs]

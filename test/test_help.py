@@ -184,7 +184,7 @@ def _simple(module: str, cls: str) -> Callable[[Any, Path], tuple[Any, Callable[
 
 
 NODES = {  # executable: (package, node factory, parameters not compared by value)
-    "daq_bridge": ("arm_daq_bridge", _make_bridge, {"discovery_wait", "command_max_age"}),
+    "daq_bridge": ("arm_daq_bridge", _make_bridge, {"discovery_wait", "command_max_age", "watchdog_samples"}),
     "fem_feedforward": ("arm_fem_model", _simple("arm_fem_model.node", "FemFeedforwardNode"), set()),
     "dbm_feedforward": ("arm_dbm_model", _simple("arm_dbm_model.node", "DbmFeedforwardNode"), set()),
     "recorder": ("arm_supervisor", _make_recorder, set()),
@@ -214,6 +214,8 @@ def test_help_lists_every_declared_parameter_with_its_default(
     if name == "daq_bridge":  # the one computed default: half a sample period
         assert table["command_max_age"] == "0.5/rate"
         assert declared["command_max_age"] == pytest.approx(0.5 / declared["rate"])
+        assert table["watchdog_samples"] == "max(2, 0.08*rate)"
+        assert declared["watchdog_samples"] == max(2, round(0.08 * declared["rate"]))
     for key, value in declared.items():
         if key in overridden or value is None:  # None: an unset array (recorder topics: "(unset)")
             continue

@@ -39,6 +39,7 @@ write), the outputs go neutral and the backend closes, the node is destroyed, rc
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import signal
 import sys
@@ -92,13 +93,16 @@ SILENT_PEER_WAIT = 25.0
 #: 3 s) 0.01 to 2.74 s: use discovery_wait 3.5 beside such neighbours. Activation is refused while
 #: another bridge is seen, whenever it is found.
 DISCOVERY_WAIT = 1.5
+#: the default watchdog: this long without a sample's values (2 samples at 25 Hz), then neutral
+WATCHDOG_S = 0.08
 BRIDGE_TOPICS = (ifc.JOINT_STATES, ifc.STATUS)
 #: the node's parameters and their defaults, for ``daq_bridge --help`` (test/test_help.py checks them
 #: against what :class:`DaqBridgeNode` declares)
 PARAMETERS: dict[str, Any] = {
     **{f.name: list(v) if isinstance(v := getattr(Settings(), f.name), tuple) else v
        for f in fields(Settings) if f.name not in ("extra", "command_max_age")},
-    "command_max_age": Computed("0.5/rate"), "discovery_wait": DISCOVERY_WAIT,
+    "command_max_age": Computed("0.5/rate"), "watchdog_samples": Computed("max(2, 0.08*rate)"),
+    "discovery_wait": DISCOVERY_WAIT,
     "max_samples": 0, "status_every": 25, "start_active": False, "realtime_priority": 50,
 }
 
@@ -150,7 +154,8 @@ class DaqBridgeNode(Node):
             driver_tau=tuple(p("driver_tau", list(d.driver_tau))),
             input_delay=tuple(p("input_delay", list(d.input_delay))),
             physics_dt=float(p("physics_dt", d.physics_dt)),
-            watchdog_samples=int(p("watchdog_samples", d.watchdog_samples)),
+            # default: 80 ms of samples (2 at the paper's 25 Hz, 20 at 250 Hz)
+            watchdog_samples=int(p("watchdog_samples", max(d.watchdog_samples, round(WATCHDOG_S * rate)))),
             overrun_limit=int(p("overrun_limit", d.overrun_limit)),
             limit_margin_deg=float(p("limit_margin_deg", d.limit_margin_deg)),
             stop_time=tuple(p("stop_time", list(d.stop_time))),
@@ -405,20 +410,26 @@ class DaqBridgeNode(Node):
             _ok, msg = self._activate()
         self.get_logger().info(f"start_active: {msg}")
 
-    def _realtime_thread(self) -> None:
-        """Real time: SCHED_FIFO for the sample loop thread (``realtime_priority``), if permitted."""
-        if self.lockstep or self.realtime_priority <= 0 or not hasattr(os, "sched_setscheduler"):
+    def realtime_thread(self, what: str = "sample loop", below: int = 0) -> None:
+        """Real time: SCHED_FIFO for the calling thread (``realtime_priority`` - ``below``), if permitted.
+
+        The sample loop thread gets it, and the thread that runs the executor one step below: the
+        loop needs the GIL that thread may hold, and a holder preempted by another process held the
+        loop up (20 ms stalls at 250 Hz before).
+        """
+        prio = self.realtime_priority - below
+        if self.lockstep or self.realtime_priority <= 0 or prio <= 0 or not hasattr(os, "sched_setscheduler"):
             return
         try:
-            os.sched_setscheduler(threading.get_native_id(), os.SCHED_FIFO,
-                                  os.sched_param(self.realtime_priority))
-            self.get_logger().info(f"sample loop: SCHED_FIFO priority {self.realtime_priority}")
+            os.sched_setscheduler(threading.get_native_id(), os.SCHED_FIFO, os.sched_param(prio))
+            self.get_logger().info(f"{what}: SCHED_FIFO priority {prio}")
         except (PermissionError, OSError) as exc:
-            self.get_logger().warning(f"sample loop: SCHED_FIFO {self.realtime_priority} not permitted "
-                                      f"({exc}); running at normal priority")
+            self.get_logger().warning(f"{what}: SCHED_FIFO {prio} not permitted ({exc}); running at normal "
+                                      "priority")
 
     def _loop(self) -> None:
-        self._realtime_thread()
+        self.realtime_thread()
+        gc.freeze()  # what start-up allocated is never scanned again: shorter collector pauses
         if self.start_active and not self.open_error:
             self._wait_for_graph()
         t0 = time.monotonic_ns()
@@ -622,6 +633,7 @@ def main(args: list[str] | None = None) -> int:
         executor = SingleThreadedExecutor()
         executors.append(executor)
         executor.add_node(node)
+        node.realtime_thread("executor", below=1)
         while not stop.is_set() and rclpy.ok() and node.thread.is_alive():
             executor.spin_once(timeout_sec=0.1)
         if not stop.is_set() and node.max_samples:

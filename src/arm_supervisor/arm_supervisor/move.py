@@ -98,6 +98,10 @@ from .supervisor import (
 )
 
 
+#: real time: references streamed per /joint_states beyond the one that keeps the window full
+RAMP = 3
+
+
 def reference_message(point: ReferencePoint, stamp_ns: int) -> JointTrajectory:
     """Build the /arm/reference message of one sample: exactly one point, stamped t_k."""
     msg = JointTrajectory()
@@ -234,9 +238,16 @@ class MoveRun:
         return samples * self.seq.period_ns
 
     def stream(self, newest_ns: int) -> None:
-        """Publish every run reference stamped up to ``newest_ns`` + the lookahead."""
+        """Publish every run reference stamped up to ``newest_ns`` + the lookahead.
+
+        In real time at most :data:`RAMP` + 1 per call (per ``/joint_states``): the window fills
+        over the first samples instead of in one burst, which at 250 Hz (125 references, and the
+        model nodes' answers) held the bridge's process up for 3 samples. In lockstep the bridge
+        waits for them: the whole window at once.
+        """
         assert self.seq is not None
-        for stamp, point in self.seq.due(newest_ns + self.lookahead_ns()):
+        limit = None if self.client.values.get("timing") == "lockstep" else RAMP + 1
+        for stamp, point in self.seq.due(newest_ns + self.lookahead_ns(), limit):
             self._publish(point, stamp)
             self.streamed += 1
 
@@ -385,10 +396,10 @@ class MoveRun:
         self.activated = True
         self.client.watching = True
         self.say(f"bridge activated ({message})" if message else "bridge activated")
-        # The run begins `lead` samples after the newest sample seen: its first references are in
+        # The run begins `lead` (0.05 s, >= 2 samples) after the newest sample seen: its first references are in
         # the bridge's buffer before their sample (in lockstep the bridge waits for them).
         newest = self.last_js[0] if self.last_js is not None else stamp0
-        self.seq.origin_ns = newest + cfg.lead * self.seq.period_ns
+        self.seq.origin_ns = newest + max(2, math.ceil(cfg.lead / self.seq.dt)) * self.seq.period_ns
         self.phase = "run"
         self.stream(newest)
         self.say(f"streaming {self.seq.total} references from stamp {self.seq.origin_ns / 1e9:.3f} s, "

@@ -49,7 +49,8 @@ class MoveConfig:
     settle: float = 1.0
     linger: float = 0.3  # s to stay alive after the run so reliable deliveries complete
     lookahead: float = 0.5  # s: each reference is published this long before the sample it applies at
-    lead: int = 2  # samples between the newest /joint_states at activation and the run's first sample
+    #: s between the newest /joint_states at activation and the run's first sample (at least 2 samples)
+    lead: float = 0.05
     probe_interval: float = 0.25  # s between start-reference probes of the model nodes
 
 

@@ -224,14 +224,15 @@ class MoveSequencer:
             raise ValueError("the run's origin is not set")
         return self.origin_ns + index * self.period_ns
 
-    def due(self, until_ns: int) -> list[tuple[int, ReferencePoint]]:
-        """Return (stamp, reference) of every run sample stamped up to ``until_ns`` not yet returned.
+    def due(self, until_ns: int, limit: int | None = None) -> list[tuple[int, ReferencePoint]]:
+        """Return (stamp, reference) of the run samples stamped up to ``until_ns`` not yet returned.
 
         The references are streamed ahead of the bridge (docs/DESIGN.md section 7): each is stamped
-        with the sample at which it applies.
+        with the sample at which it applies. At most ``limit`` (all if None), the earliest first.
         """
-        out = []
-        while self.next_due < self.total and self.stamp_of(self.next_due) <= until_ns:
+        out: list[tuple[int, ReferencePoint]] = []
+        while (self.next_due < self.total and self.stamp_of(self.next_due) <= until_ns
+               and (limit is None or len(out) < limit)):
             out.append((self.stamp_of(self.next_due), self.point(self.next_due)))
             self.next_due += 1
         return out
