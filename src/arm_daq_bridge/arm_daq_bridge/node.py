@@ -418,7 +418,7 @@ class DaqBridgeNode(Node):
         loop up (20 ms stalls at 250 Hz before).
         """
         prio = self.realtime_priority - below
-        if self.lockstep or self.realtime_priority <= 0 or prio <= 0 or not hasattr(os, "sched_setscheduler"):
+        if self.realtime_priority <= 0 or prio <= 0 or not hasattr(os, "sched_setscheduler"):
             return
         try:
             os.sched_setscheduler(threading.get_native_id(), os.SCHED_FIFO, os.sched_param(prio))

@@ -106,6 +106,11 @@ BRIDGE_DISCOVERY_WAIT = 0.5
 #: half the topics' depth in samples), half a second in real time (a stalled supervisor costs nothing)
 LOCKSTEP_LOOKAHEAD = 60.0
 REALTIME_LOOKAHEAD = 0.5
+#: lockstep: the nodes that read their clock get ``use_sim_time`` (the recorder's log times, move's
+#: and the live view's time); the model nodes and the description publisher never read theirs (their
+#: outputs carry the reference's stamp) and stay off /clock: each /clock subscriber is one more
+#: process woken every simulated sample, which halved the lockstep speed (9-14x against 21-27x)
+SIM_TIME_NODES = ("recorder", "move", "foxglove_bridge")
 
 #: node name -> (package, executable); the order is the start order.
 NODES: dict[str, tuple[str, str]] = {
@@ -273,9 +278,9 @@ def node_parameters(ns: argparse.Namespace, out: Path, env: dict[str, str]) -> d
     }
     if ns.seed is not None:
         params["daq_bridge"]["seed"] = int(ns.seed)
-    if ns.timing == "lockstep":  # every node on /clock (the bridge is the clock); the bag's log times too
-        for node in params:
-            if node != "daq_bridge":
+    if ns.timing == "lockstep":  # the nodes that read their clock run on /clock (the bridge is the clock)
+        for node in SIM_TIME_NODES:
+            if node in params:
                 params[node]["use_sim_time"] = True
     rig, rig_name, rig_seed = None, getattr(ns, "rig", None), getattr(ns, "rig_seed", None)
     if ns.plant == "physics":  # the rig the bridge simulates; graph writes it to OUT/rig.yaml

@@ -97,7 +97,6 @@ from .supervisor import (
     write_summary,
 )
 
-
 #: real time: references streamed per /joint_states beyond the one that keeps the window full
 RAMP = 3
 
