@@ -1,0 +1,2 @@
+'description_publisher':
+  'ros__parameters': {}

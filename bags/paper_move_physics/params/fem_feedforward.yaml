@@ -1,0 +1,2 @@
+'fem_feedforward':
+  'ros__parameters': {}
