@@ -28,6 +28,10 @@ models: $(BUILD_STAMP)
 bench: $(BUILD_STAMP)
 	@$(ROSENV) && tools/in_netns.sh $(PY) bench/run_all.py $(ARGS)
 
+# The quality gates alone (ruff, ament_flake8, ament_pep257, mypy); `make test` runs them too.
+lint: $(STAMP)
+	@tools/lint.sh
+
 venv: $(STAMP)
 
 build: $(BUILD_STAMP)

@@ -280,13 +280,15 @@ class Bridge:
         return True
 
     def ready(self) -> bool:
-        """Lockstep: tell whether the current sample may be stepped at once (its values are in, or
-        the streams begin later)."""
+        """Tell whether the current sample may be stepped at once (lockstep: its values are in).
+
+        Also True when the streams begin later (the sample is stepped neutral, waiting).
+        """
         lo, hi = self.window()
         return self.controller.ready(lo, hi) or self.controller.begins_later(hi)
 
     def actuate(self, timeout: bool = False, overrun: bool = False) -> np.ndarray:
-        """Controller, watchdog and limits, then write the outputs for the coming interval; return u.
+        """Run the controller, watchdog and limits, then write the outputs for the interval; return u.
 
         ``timeout`` (lockstep): the sample's values did not arrive within the wall-clock timeout:
         neutral and ``watchdog`` at once.

@@ -272,7 +272,7 @@ def make_bridge(s: Settings) -> Bridge:
 
 
 def control_config(s: Settings) -> ControlConfig:
-    """The controller's choice and gains of the settings (BackendConfigError naming the key)."""
+    """Return the controller's choice and gains of the settings (BackendConfigError naming the key)."""
     try:
         gains = gains_from_parameters({"kp": list(s.kp), "ki": list(s.ki)}, 4)
         return ControlConfig(control=str(s.control), feedforward=str(s.feedforward), gains=gains)

@@ -146,8 +146,8 @@ class PIServo:
             return np.asarray(MOTOR_TRANSMISSION @ e, dtype=float)
         return e
 
-    def step(self, reference: Sequence[float], measured: Sequence[float],
-             feedforward: Sequence[float] | None = None, dt: float | None = None) -> FloatArray:
+    def step(self, reference: Sequence[float] | FloatArray, measured: Sequence[float] | FloatArray,
+             feedforward: Sequence[float] | FloatArray | None = None, dt: float | None = None) -> FloatArray:
         """One sample: the clipped input u for ``reference`` and ``measured`` angles (rad).
 
         ``dt`` overrides the nominal sample time for this sample (the stamp difference); it is

@@ -382,8 +382,10 @@ def test_a_silent_publisher_of_the_bridge_topics_is_waited_for(
 
 def test_control_parameters_change_between_runs_only(ros2_exe: Any, ros_process: Any,
                                                      rclpy_context: Any) -> None:
-    """``ros2 param set`` on control/feedforward/kp/ki: taken while inactive, refused while active;
-    every other parameter is fixed at start (the reason says so)."""
+    """``ros2 param set`` on control/feedforward/kp/ki: taken while inactive, refused while active.
+
+    Every other parameter is fixed at start (the reason says so).
+    """
     from rcl_interfaces.msg import Parameter as ParamMsg
     from rcl_interfaces.msg import ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters

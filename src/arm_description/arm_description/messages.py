@@ -57,4 +57,3 @@ def joint_vector(names: Sequence[str], values: Sequence[float], what: str,
     if bad:
         raise MessageError(f"{what}: non-finite value for joint(s) {bad}")
     return out
-

@@ -28,4 +28,3 @@ def test_joint_vector_reorders_by_name() -> None:
 def test_joint_vector_refusals_name_the_problem(names: list[str], values: list[object], match: str) -> None:
     with pytest.raises(MessageError, match=match):
         joint_vector(names, values, "what")  # type: ignore[arg-type]
-

@@ -297,8 +297,10 @@ class IdentifyRun:
         return self.missing()
 
     def wait_ready(self) -> None:
-        """Block until the graph is ready; RunFailure on timeout, a second command publisher or a bridge
-        that does not take /arm/command."""
+        """Block until the graph is ready; RunFailure on timeout or a wrong graph.
+
+        Wrong: a second command publisher, or a bridge that does not take /arm/command.
+        """
         self.client.wait_ready(self.missing_or_refused, self.cfg.wait_timeout, 0.1)
         if self.client.control != "direct":
             raise RunFailure(f"the bridge applies its {self.client.control} (control {self.client.control}), "

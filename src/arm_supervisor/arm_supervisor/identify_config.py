@@ -28,6 +28,8 @@ GRAVITY_MIN_U = 0.5
 #: point 5: the holding input measured on the arm itself; 8 s at 0.04 s, left out of the fit).
 TRIM_SAMPLES = 200
 PLANTS = ("physics", "table2")
+
+
 @dataclass(frozen=True)
 class IdentifyConfig:
     """Everything ``identify`` needs."""

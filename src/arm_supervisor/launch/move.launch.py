@@ -47,7 +47,7 @@ def _config(node: str) -> str:
 
 
 def _nodes(context: Any) -> list[Any]:
-    """The graph's nodes with the graph's parameters for the given arguments."""
+    """Return the graph's nodes with the graph's parameters for the given arguments."""
     argv = []
     for arg, option in ARGUMENTS.items():
         value = LaunchConfiguration(arg).perform(context)

@@ -55,6 +55,7 @@ def test_client_follows_status_calls_services_and_counts_bridges(rclpy_context: 
         bridge.create_service(Trigger, "/arm/deactivate", serve("deactivate"))
         status = bridge.create_publisher(DiagnosticArray, "/arm/status", control_qos())
         js = bridge.create_publisher(JointState, "/joint_states", control_qos())
+
         def missing() -> list[str]:
             status.publish(_status("inactive"))  # the bridge publishes its status periodically too
             return client.services_missing() + ([] if client.state else ["a status"])

@@ -80,9 +80,11 @@ def test_bridge_config_is_the_lockstep_sim() -> None:
 
 @pytest.mark.parametrize("path", LAUNCH, ids=[p.name for p in LAUNCH])
 def test_launch_files_compile_and_match_the_graph(path: Path, tmp_path: Path) -> None:
-    """The launch file starts graph.NODES with graph.node_parameters, its arguments' defaults are the
-    graph's option defaults, and it sets the graph's discovery profile (launch cannot run here:
-    checked on its source)."""
+    """The launch file starts graph.NODES with graph.node_parameters, as graph does.
+
+    Its arguments' defaults are the graph's option defaults, and it sets the graph's discovery
+    profile (launch cannot run here: checked on its source).
+    """
     py_compile.compile(str(path), cfile=str(tmp_path / "x.pyc"), doraise=True)
     text = path.read_text()
     tree = ast.parse(text)

@@ -77,7 +77,7 @@ def test_identify_passes_the_rig_to_the_bridge_it_starts(tmp_path: Path) -> None
     assert (cfg.rig, cfg.rig_seed) == ("default", R.DEFAULT_RIG_SEED)
     assert cfg.rig_yaml == R.load_rig("default", 1, load_arm()).to_yaml()
     cfg, _ = identify_config.build_config(["--plant", "physics", "--rig", "nominal", "--rig-seed", "3",
-                                    "--out", str(tmp_path / "id")])
+                                           "--out", str(tmp_path / "id")])
     assert (cfg.rig, cfg.rig_seed) == ("nominal", 3)
     cfg, _ = identify_config.build_config(["--plant", "table2", "--out", str(tmp_path / "id")])
     assert cfg.rig == ""
