@@ -93,6 +93,9 @@ SILENT_PEER_WAIT = 25.0
 #: 3 s) 0.01 to 2.74 s: use discovery_wait 3.5 beside such neighbours. Activation is refused while
 #: another bridge is seen, whenever it is found.
 DISCOVERY_WAIT = 1.5
+#: real time: the cyclic garbage collector runs every this many samples, right after a sample (it
+#: is disabled otherwise: a collection inside a sample stalled it by up to 20 ms at 250 Hz)
+GC_EVERY = 50
 #: the default watchdog: this long without a sample's values (2 samples at 25 Hz), then neutral
 WATCHDOG_S = 0.08
 BRIDGE_TOPICS = (ifc.JOINT_STATES, ifc.STATUS)
@@ -203,10 +206,11 @@ class DaqBridgeNode(Node):
         self._sync_subscriptions()
         self.waiting_lockstep = False
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        for name, fn in ((ifc.SRV_ACTIVATE, self._activate),
-                         (ifc.SRV_DEACTIVATE, self.bridge.deactivate),
-                         (ifc.SRV_ESTOP, self.bridge.estop), (ifc.SRV_RESET, self.bridge.reset)):
-            self.create_service(Trigger, name, self._service(fn))
+        for name, fn, locked in ((ifc.SRV_ACTIVATE, self._activate, False),
+                                 (ifc.SRV_DEACTIVATE, self.bridge.deactivate, True),
+                                 (ifc.SRV_ESTOP, self.bridge.estop, True),
+                                 (ifc.SRV_RESET, self.bridge.reset, True)):
+            self.create_service(Trigger, name, self._service(fn, locked))
         self.running = True
         self.stopping = threading.Event()
         self.stop_state: State | None = None  # the state when the stop was requested
@@ -285,15 +289,21 @@ class DaqBridgeNode(Node):
         """Activation, refused while another bridge publishes the bridge's topics."""
         if self.open_error:
             return False, f"backend unavailable: {self.open_error}"
+        # the graph query (milliseconds) runs without the sample loop's lock: at 250 Hz holding it
+        # over the query made the loop overrun three samples in a row (an e-stop)
         others = self._bridge_publishers(own=1)
         if others:
             return False, f"another bridge is on the graph ({'; '.join(others)}): not activating"
-        return self.bridge.activate()
+        with self.lock:
+            return self.bridge.activate()
 
     # ------------------------------------------------------------------ callbacks
-    def _service(self, fn: Any) -> Any:
+    def _service(self, fn: Any, locked: bool = True) -> Any:
         def handle(req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
-            with self.lock:
+            if locked:
+                with self.lock:
+                    ok, msg = fn()
+            else:  # fn takes the lock itself, for as short as it can
                 ok, msg = fn()
             resp.success, resp.message = bool(ok), str(msg)
             self._publish_status()
@@ -406,8 +416,7 @@ class DaqBridgeNode(Node):
             time.sleep(0.02)
         if self.stopping.wait(0.2):  # let the matched endpoints finish their handshake
             return
-        with self.lock:
-            _ok, msg = self._activate()
+        _ok, msg = self._activate()
         self.get_logger().info(f"start_active: {msg}")
 
     def realtime_thread(self, what: str = "sample loop", below: int = 0) -> None:
@@ -430,6 +439,8 @@ class DaqBridgeNode(Node):
     def _loop(self) -> None:
         self.realtime_thread()
         gc.freeze()  # what start-up allocated is never scanned again: shorter collector pauses
+        if not self.lockstep:  # the collector runs between samples (below), never inside one
+            gc.disable()
         if self.start_active and not self.open_error:
             self._wait_for_graph()
         t0 = time.monotonic_ns()
@@ -454,6 +465,8 @@ class DaqBridgeNode(Node):
                 last_start = start
                 self._one_sample(self._stamp(self.k, t0_wall), overrun)
                 self.k += 1
+                if not self.lockstep and self.k % GC_EVERY == 0:
+                    gc.collect(1)  # right after a sample: the young generations, ~0.1 ms
                 if self.max_samples and self.k >= self.max_samples:
                     break
         except Exception as exc:
