@@ -34,7 +34,9 @@ pytestmark = pytest.mark.ros
 
 ARM = load_arm()
 SUBPROTOCOL = "foxglove.sdk.v1"
-WANTED = ("/tf", "/joint_states", "/arm/reference", "/arm/command", "/arm/fem/feedforward",
+#: channels that carry messages during a move (/arm/command is advertised too, but only identify's
+#: direct input publishes it: the move's servo runs in the bridge)
+WANTED = ("/tf", "/joint_states", "/arm/reference", "/arm/fem/feedforward",
           "/arm/dbm/feedforward", "/arm/status", "/robot_description")
 
 

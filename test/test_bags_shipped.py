@@ -71,8 +71,10 @@ def test_move_bag_reads_back(name: str) -> None:
     run = load_run(bag)
     assert run.n >= 81
     assert run.planned is not None and run.planned.q.shape == (81, 4)
-    # FEM and DBM outputs (and the servo's command) exist for every reference sample.
-    for arr in ("fem_u", "fem_torque", "dbm_u", "command_u", "measured_q"):
+    # FEM and DBM outputs exist for every reference sample (the servo runs in the bridge: its input is
+    # the applied one, /joint_states effort; no /arm/command in a move's bag).
+    assert "/arm/command" not in run.topic_counts
+    for arr in ("fem_u", "fem_torque", "dbm_u", "measured_q"):
         assert np.isfinite(getattr(run, arr)).all(), arr
     assert np.isfinite(run.applied_u[:-1]).all()
     plant = MOVES[name]
@@ -126,9 +128,12 @@ def test_offline_recompute_reproduces_the_recorded_predictions(name: str) -> Non
     fem_u, fem_tq, _ = recompute_fem(run, load_arm())
     np.testing.assert_allclose(fem_u, run.fem_u, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fem_tq, run.fem_torque, rtol=0, atol=1e-9)
-    if MOVES[name] == "table2":  # Table 2's models: well-conditioned, exact inverses
-        dbm_u, _ = recompute_dbm(run, default_models_path())
-        np.testing.assert_allclose(dbm_u, run.dbm_u, rtol=0, atol=1e-6)
+    if MOVES[name] == "table2":  # Table 2's models, the kind the run's DBM node inverted (graph.json)
+        kind = json.loads((BAGS / name / "graph.json").read_text()).get("dbm_model", "linear")
+        dbm_u, _ = recompute_dbm(run, default_models_path(), model=kind)
+        # linear: exact inverses; sdp: the bounded inverse is capped in evaluations and the node
+        # inverts the plan, the recompute the reference sequence (0.11 of +-100 here)
+        np.testing.assert_allclose(dbm_u, run.dbm_u, rtol=0, atol=1e-6 if kind == "linear" else 0.5)
 
 
 def test_identification_run_reads_back_and_its_models_refit() -> None:

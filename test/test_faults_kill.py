@@ -311,4 +311,5 @@ def test_the_graphs_domain_check_does_not_count_its_own_bridge(tmp_path: Path, r
     )
     out, _ = proc.communicate(timeout=120)
     assert "another arm is already running" not in out, out[-3000:]
-    assert proc.returncode == 0, out[-3000:]
+    assert proc.returncode in (0, 3), out[-3000:]  # 3: the move ran, outside its goal tolerance (rig)
+    assert "[graph] move: exit" in out

@@ -72,7 +72,9 @@ def test_a_recorder_stalled_mid_move_fails_the_graph_with_what_was_lost(
     N and M are checked against the bag (read with rosbags) and summary.json.
     """
     out = tmp_path / "run"
-    proc, text = stall_recorder_mid_move(ros_process, ros2_exe, out, 2.0, "--", "--duration", "16")
+    # a run longer than the publishers keep samples (1000): lockstep streams it at 30x+, so the stall
+    # must outlast the recorder's share of it
+    proc, text = stall_recorder_mid_move(ros_process, ros2_exe, out, 3.0, "--", "--duration", "60")
     assert proc.returncode == 1, text[-4000:]
     m = re.search(r"\[graph\] bag incomplete: (\d+) of (\d+) samples", text)
     assert m is not None, text[-4000:]
@@ -151,7 +153,9 @@ def test_graph_refuses_to_start_beside_another_bridge(tmp_path: Path, ros_proces
                          timeout=60)
     assert run.returncode == 2, run.stdout + run.stderr
     assert "error: graph: another arm is already running" in run.stderr
-    assert "started" not in run.stdout and not out.exists()
+    # the nodes start beside the domain check, but move (the only one that activates) never does,
+    # and the output folder the graph made is removed
+    assert "started move" not in run.stdout and not out.exists(), run.stdout
     bridge.send_signal(signal.SIGINT)
     bridge.wait(timeout=20)
     deadline = time.monotonic() + 30

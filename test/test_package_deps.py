@@ -29,6 +29,7 @@ ROSDEP = {
     "yaml": "python3-yaml",
     "matplotlib": "python3-matplotlib",
     "numba": "python3-numba",
+    "llvmlite": "python3-numba",  # numba's own compiler back end (the plant kernel loads MuJoCo into it)
     "rosbags": "python3-rosbags-pip",
     "mujoco": "python3-mujoco-pip",
     "pinocchio": "pinocchio",  # a ROS package in jazzy

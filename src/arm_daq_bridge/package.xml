@@ -18,12 +18,14 @@
 
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-mujoco-pip</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <!-- from PyPI (requirements.txt), no rosdep key: LabJackPython (ue9), nidaqmx -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>pinocchio</test_depend>
   <test_depend>arm_fem_model</test_depend>
-  <test_depend>trajectory_msgs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -450,7 +450,11 @@ class DaqBridgeNode(Node):
             while self.running and rclpy.ok(context=self.context):
                 deadline = t0 + self.k * self.period_ns
                 now = time.monotonic_ns()
-                waiting_active = self.lockstep and self.bridge.state == State.ACTIVE
+                # lockstep runs at simulation speed once a stream has begun (or its samples are in);
+                # right after activation, before any, it keeps wall pace and publishes, so a client that
+                # answers /joint_states with samples ahead can begin (bounded by start_timeout)
+                waiting_active = (self.lockstep and self.bridge.state == State.ACTIVE
+                                  and (self.bridge.controller.started or self.bridge.ready()))
                 if not waiting_active and now < deadline:
                     if self.stopping.wait((deadline - now) / 1e9):
                         break  # shutdown requested: no further sample
@@ -491,7 +495,8 @@ class DaqBridgeNode(Node):
         with self.lock:
             self.cmd_event.clear()
             sample = self.bridge.sense(stamp) if not self.open_error else None
-            self.waiting_lockstep = self.lockstep and self.bridge.state == State.ACTIVE
+            self.waiting_lockstep = (self.lockstep and self.bridge.state == State.ACTIVE
+                                     and self.bridge.controller.started)
             ready = self.bridge.ready()
         io = time.perf_counter() - t_io
         timeout = False

@@ -215,11 +215,21 @@ def recompute_dbm(
     if not ok.all():
         raise CompareError(f"{run.path}: {int((~ok).sum())} reference samples are not finite; the DBM "
                            "inversion needs the whole sequence")
+    # The inversion runs on contiguous samples: the references are streamed ahead, so the models'
+    # probe (a past sample, before activation) is separated from the run by a gap; each contiguous
+    # stretch is inverted on its own, as the node inverts the plan independently of what came before.
+    dt = _dt(run)
+    period = round(dt * 1e9)
+    cuts = [0, *(int(i) + 1 for i in np.flatnonzero(np.diff(run.stamp_ns) != period)), run.n]
+    parts, details = [], {}
     try:
-        u, details = feedforward_sequence(np.degrees(run.ref_q), models_file, dt=_dt(run), model=model,
-                                          joints=JOINT_NAMES)
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            u_part, details = feedforward_sequence(np.degrees(run.ref_q[a:b]), models_file, dt=dt,
+                                                   model=model, joints=JOINT_NAMES)
+            parts.append(np.asarray(u_part, dtype=np.float64).reshape(b - a, len(JOINT_NAMES)))
     except KeyError as exc:  # a joint or model kind the file lacks (ModelError/ModelFileError pass as is)
         raise CompareError(f"{display_path(models_file)}: {exc.args[0] if exc.args else exc}") from None
+    u = np.concatenate(parts) if parts else np.zeros((0, len(JOINT_NAMES)))
     out = dict(details)
     out["models_file"] = display_path(models_file)
     return np.asarray(u, dtype=np.float64), out

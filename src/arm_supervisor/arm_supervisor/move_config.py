@@ -51,7 +51,8 @@ class MoveConfig:
     lookahead: float = 0.5  # s: each reference is published this long before the sample it applies at
     #: s between the newest /joint_states at activation and the run's first sample (at least 2 samples)
     lead: float = 0.05
-    probe_interval: float = 0.25  # s between start-reference probes of the model nodes
+    probe_interval: float = 2.0  # s between start-reference probes of the model nodes (one is the rule:
+    # a second probe sample shifts the reference sequence the offline DBM recompute inverts)
 
 
 # ---------------------------------------------------------------------------- parameters + arguments

@@ -148,7 +148,11 @@ def test_shipped_recorded_bag_with_a_garbage_message_index(tmp_path: Path, bag: 
     shutil.copytree(bag, copy)
     mcap = next(copy.glob("*.mcap"))
     original = _messages(bag)
-    damage_index(mcap, "garbage64", which=len(_records(mcap.read_bytes(), 0x07)) // 2)
+    # the middle one of the message indexes the 64 bytes fit in (a topic with one message in the
+    # chunk has a shorter index: the garbage would run into the next record, another fault)
+    indexes = _records(mcap.read_bytes(), 0x07)
+    fits = [i for i, (_pos, length) in enumerate(indexes) if 9 + length >= 64]
+    damage_index(mcap, "garbage64", which=fits[len(fits) // 2])
     assert independent_index_problem(mcap) != ""
     assert _messages(copy) == original
     report = reindex(copy)
