@@ -43,6 +43,7 @@ rclpy.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -221,9 +222,10 @@ def recompute_dbm(
     dt = _dt(run)
     period = round(dt * 1e9)
     cuts = [0, *(int(i) + 1 for i in np.flatnonzero(np.diff(run.stamp_ns) != period)), run.n]
-    parts, details = [], {}
+    parts: list[FloatArray] = []
+    details: dict[str, Any] = {}
     try:
-        for a, b in zip(cuts[:-1], cuts[1:]):
+        for a, b in itertools.pairwise(cuts):
             u_part, details = feedforward_sequence(np.degrees(run.ref_q[a:b]), models_file, dt=dt,
                                                    model=model, joints=JOINT_NAMES)
             parts.append(np.asarray(u_part, dtype=np.float64).reshape(b - a, len(JOINT_NAMES)))
