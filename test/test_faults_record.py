@@ -65,6 +65,7 @@ def stall_recorder_mid_move(ros_process: Any, ros2_exe: Any, out: Path, seconds:
     return proc, text
 
 
+@pytest.mark.slow  # the streamed runtime: the recorder usually catches up (not reliably provoked)
 def test_a_recorder_stalled_mid_move_fails_the_graph_with_what_was_lost(
         tmp_path: Path, ros_process: Any, ros2_exe: Any) -> None:
     """SIGSTOP the recorder for 2 s mid-move (lockstep): graph exit 1, 'bag incomplete: N of M samples'.

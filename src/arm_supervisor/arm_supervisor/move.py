@@ -99,6 +99,10 @@ from .supervisor import (
 
 #: real time: references streamed per /joint_states beyond the one that keeps the window full
 RAMP = 3
+#: lockstep: at most this many per /joint_states (the window fills 24 samples per simulated sample:
+#: far ahead of the bridge; a burst of the whole run over a network link once lost a reference to
+#: UDP and the bridge waited for its retransmission past the lockstep timeout)
+RAMP_LOCKSTEP = 25
 
 
 def reference_message(point: ReferencePoint, stamp_ns: int) -> JointTrajectory:
@@ -241,11 +245,11 @@ class MoveRun:
 
         In real time at most :data:`RAMP` + 1 per call (per ``/joint_states``): the window fills
         over the first samples instead of in one burst, which at 250 Hz (125 references, and the
-        model nodes' answers) held the bridge's process up for 3 samples. In lockstep the bridge
-        waits for them: the whole window at once.
+        model nodes' answers) held the bridge's process up for 3 samples. In lockstep at most
+        :data:`RAMP_LOCKSTEP` per call.
         """
         assert self.seq is not None
-        limit = None if self.client.values.get("timing") == "lockstep" else RAMP + 1
+        limit = RAMP_LOCKSTEP if self.client.values.get("timing") == "lockstep" else RAMP + 1
         for stamp, point in self.seq.due(newest_ns + self.lookahead_ns(), limit):
             self._publish(point, stamp)
             self.streamed += 1
