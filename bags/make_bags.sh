@@ -66,5 +66,5 @@ for plant in ${PLANTS:-physics table2}; do
 json.dump({k: g[k] for k in ("plant", "feedforward", "timing", "dbm_model") if k in g}, open(p, "w"), indent=2)' \
     "$out/graph.json"
 done
-rm -rf bags/*/logs
+rm -rf bags/*/logs bags/*/params  # params/ holds absolute paths of this machine (the graph wrote them)
 du -sh bags/*/

@@ -1,2 +1,0 @@
-'description_publisher':
-  'ros__parameters': {}

@@ -1,2 +1,0 @@
-'fem_feedforward':
-  'ros__parameters': {}
