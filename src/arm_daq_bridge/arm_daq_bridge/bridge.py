@@ -274,7 +274,7 @@ class Bridge:
             if why == "stale":
                 self.counters.stale_commands += 1
             elif why == "late":
-                self.counters.late_samples += 1
+                self.counters.late_samples = sum(b.counts.late for b in self.controller.streams.values())
             return False
         self.counters.commands += 1
         return True
@@ -298,10 +298,9 @@ class Bridge:
         self.reference_applied = None
         if self.safety.state in (State.ACTIVE, State.WATCHDOG):
             lo, hi = self.window()
-            before = sum(b.counts.late for b in self.controller.streams.values())
             step = self.controller.step(lo, hi, self.last.position if self.last is not None else np.zeros(4))
-            after = sum(b.counts.late for b in self.controller.streams.values())
-            self.counters.late_samples += after - before
+            # the buffers count what came late, at arrival or when taken: one place
+            self.counters.late_samples = sum(b.counts.late for b in self.controller.streams.values())
             if step.fresh and not timeout:
                 self.safety.fresh()
                 u = step.u.copy()
