@@ -273,3 +273,145 @@ def flush_publishers(node: Any, timeout: float = 2.0) -> bool:
         except (Exception, KeyboardInterrupt):  # the context is gone, or a signal: stop waiting
             return False
     return ok
+
+
+class StopRequest:
+    """Set by the SIGINT/SIGTERM handler :func:`run_node` installs; spin loops look at it.
+
+    The handler only records the signal (an exception raised from a signal handler lands wherever
+    the main thread happens to be: inside a bag writer finishing a chunk, inside a service call),
+    so a node's loop ends between callbacks and its shutdown runs with the ROS context still
+    valid. ``reason`` is the signal's name ("SIGINT", "SIGTERM") or None; ``bool(stop)`` is
+    whether a stop was requested. :meth:`set` also lets a node end its own spin (e.g. a bridge
+    whose sample loop ended).
+    """
+
+    def __init__(self) -> None:
+        """No stop requested yet."""
+        import threading
+
+        self._event = threading.Event()
+        self.reason: str | None = None
+
+    def __call__(self, signum: int, _frame: Any) -> None:
+        """The signal handler: remember the first signal, request the stop."""
+        import signal
+
+        if self.reason is None:
+            self.reason = signal.Signals(signum).name
+        self._event.set()
+
+    def set(self, reason: str | None = None) -> None:
+        """Request the stop from code (``reason`` recorded unless a signal came first)."""
+        if self.reason is None:
+            self.reason = reason
+        self._event.set()
+
+    def is_set(self) -> bool:
+        """Whether a stop was requested."""
+        return self._event.is_set()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until the stop is requested or ``timeout`` s passed; whether it was requested."""
+        return self._event.wait(timeout)
+
+    def __bool__(self) -> bool:
+        """Same as :meth:`is_set`."""
+        return self._event.is_set()
+
+
+#: How long one executor wait lasts in :func:`spin_until_stopped`: the longest a stop request
+#: waits before the loop sees it.
+SPIN_SLICE = 0.1
+
+
+def spin_until_stopped(node: Any, executor: Any, stop: StopRequest) -> int:
+    """The default spin of :func:`run_node`: callbacks until a stop request or rclpy shuts down."""
+    import rclpy
+
+    while not stop and rclpy.ok():
+        executor.spin_once(timeout_sec=SPIN_SLICE)
+    return 0
+
+
+def run_node(node_name: str, args: Sequence[str] | None, make_node: Any, *,
+             help: Any = None, spin: Any = None, finish: Any = None,
+             errors: Mapping[type[BaseException], int] | None = None,
+             executor_factory: Any = None) -> int:
+    """Every armlab node's ``main()``: help, init, build, spin, clean shutdown; returns the exit status.
+
+    The shape of ros2/demos' executables, once for every node:
+
+    1. ``--help``/``-h`` among ``args`` (default ``sys.argv``): ``help()`` and its status, before
+       ``rclpy.init`` (nothing starts, nothing is written).
+    2. SIGINT and SIGTERM are handled here, one way for every node: the handler sets a
+       :class:`StopRequest` (rclpy's own handlers are off: they would shut the context down under
+       the node's shutdown and lose what it still has to publish or write).
+    3. ``init_ros`` (params files checked first), then ``make_node(stop)`` inside
+       :func:`parameter_errors`: a bad ROS argument or parameter exits with its report (status 2,
+       :class:`ParameterFailure`); an exception whose type is a key of ``errors`` prints
+       ``error: <node_name>: <message>`` and exits with that key's status.
+    4. ``spin(node, executor, stop)`` (default :func:`spin_until_stopped`) in a
+       ``SingleThreadedExecutor`` (or ``executor_factory()``); its return value is the status
+       (None counts as 0). ``KeyboardInterrupt`` and ``ExternalShutdownException`` end it quietly.
+    5. Always, with the context still valid: ``finish(node, executor, stop, status)`` (its return
+       value, if not None, replaces the status), the executor shut down, the node destroyed,
+       ``rclpy.try_shutdown()``, the previous signal handlers restored.
+
+    A stop by signal exits 0 unless ``spin`` or ``finish`` say otherwise (the nodes' exit codes
+    are documented in docs/RUNNING.md).
+    """
+    import signal
+    import threading
+
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.utilities import try_shutdown
+
+    from .cli_help import wants_help
+
+    if help is not None and wants_help(args):
+        return int(help())
+    stop = StopRequest()
+    previous: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    executor = None
+    status = 0
+    try:
+        try:
+            init_ros(args, node_name, signal_handler_options=SignalHandlerOptions.NO)
+        except ParameterFailure as exc:
+            return exc.report()
+        try:
+            with parameter_errors(node_name):
+                node = make_node(stop)
+        except ParameterFailure as exc:
+            return exc.report()
+        except tuple(errors or ()) as exc:
+            code = next(c for t, c in (errors or {}).items() if isinstance(exc, t))
+            print(f"error: {node_name}: {exc}", file=sys.stderr, flush=True)
+            return code
+        executor = executor_factory() if executor_factory is not None else SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            result = (spin or spin_until_stopped)(node, executor, stop)
+            status = 0 if result is None else int(result)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+    finally:
+        try:
+            if node is not None and finish is not None:
+                result = finish(node, executor, stop, status)
+                if result is not None:
+                    status = int(result)
+        finally:
+            if executor is not None:  # before the context goes: its __del__ would raise at exit
+                executor.shutdown(timeout_sec=0)
+            if node is not None:
+                node.destroy_node()
+            try_shutdown()
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+    return status

@@ -30,17 +30,15 @@ import sys
 import time
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from arm_description.cli_help import print_help, wants_help
+from arm_description.cli_help import print_help
 from arm_description.interfaces import FEM_FEEDFORWARD, FEM_TORQUE, JOINT_NAMES, REFERENCE
 from arm_description.params import ParameterError, load_arm
-from arm_description.ros_common import ParameterFailure, init_ros, parameter_errors, qos_for
+from arm_description.ros_common import qos_for, run_node
 
 from .feedforward import FemFeedforward, ReferenceError
 from .reference import parse_reference
@@ -131,37 +129,16 @@ def help_parameters() -> dict[str, Any]:
             "torque_constant": arm.torque_constant}
 
 
+def _finish(node: FemFeedforwardNode, _executor: Any, _stop: Any, _status: int) -> None:
+    """Log how many references were answered and how fast (the context is still valid here)."""
+    node.get_logger().info(f"fem_feedforward: {node.summary()}")
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM; exit status 2 on a bad parameter."""
-    if wants_help(args):  # before rclpy.init: print the usage and the parameters, start nothing
-        return print_help("fem_feedforward", __doc__, parameters=help_parameters)
-    try:
-        init_ros(args, "fem_feedforward")
-    except ParameterFailure as exc:
-        return exc.report()
-    try:
-        with parameter_errors("fem_feedforward"):
-            node = FemFeedforwardNode()
-    except ParameterFailure as exc:
-        rclpy.try_shutdown()
-        return exc.report()
-    except (ParameterError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        summary = f"fem_feedforward: {node.summary()}"
-        if rclpy.ok():
-            node.get_logger().info(summary)
-        else:  # the signal handler already shut the context down; rosout is gone
-            print(f"[INFO] [fem_feedforward]: {summary}", file=sys.stderr, flush=True)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node("fem_feedforward", args, lambda _stop: FemFeedforwardNode(),
+                    help=lambda: print_help("fem_feedforward", __doc__, parameters=help_parameters),
+                    finish=_finish, errors={ParameterError: 2, ValueError: 2})
 
 
 if __name__ == "__main__":
