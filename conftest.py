@@ -31,6 +31,26 @@ sys.path.insert(0, str(ROOT / "src" / "arm_description"))
 from arm_description.rosenv import network_env_problem  # noqa: E402
 
 
+def _worker_domain() -> None:
+    """Give each pytest-xdist worker a ROS domain of its own (before any rclpy context exists).
+
+    ``make test`` runs the suite in two worker processes (``-n 2``); both are in the same network
+    namespace, so with one domain a bridge started by one worker's test would be "another arm" to
+    the other's. The run's domain (tools/run_tests.sh) is spread over 1..101 by worker index; the
+    network rule (a domain of its own, LOCALHOST) still holds for each worker.
+    """
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    base = os.environ.get("ROS_DOMAIN_ID", "")
+    if not (worker.startswith("gw") and worker[2:].isdigit() and base.isdigit()):
+        return
+    count = max(1, int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1") or 1))
+    stride = max(1, 101 // count)
+    os.environ["ROS_DOMAIN_ID"] = str((int(base) - 1 + int(worker[2:]) * stride) % 101 + 1)
+
+
+_worker_domain()
+
+
 def _checked_env() -> dict[str, str]:
     env = dict(os.environ)
     problem = network_env_problem(env)

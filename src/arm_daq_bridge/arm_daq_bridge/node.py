@@ -449,12 +449,13 @@ class DaqBridgeNode(Node):
         try:
             while self.running and rclpy.ok(context=self.context):
                 deadline = t0 + self.k * self.period_ns
-                now = time.monotonic_ns()
                 # lockstep runs at simulation speed once a stream has begun (or its samples are in);
-                # right after activation, before any, it keeps wall pace and publishes, so a client that
-                # answers /joint_states with samples ahead can begin (bounded by start_timeout)
+                # right after activation, before any, it waits for them (a sample stepped at wall pace
+                # meanwhile could be the stream's first one, arriving late on a loaded machine)
+                stalled = self._await_first_values() if self.lockstep else False
+                now = time.monotonic_ns()
                 waiting_active = (self.lockstep and self.bridge.state == State.ACTIVE
-                                  and (self.bridge.controller.started or self.bridge.ready()))
+                                  and (self.bridge.controller.started or self.bridge.ready() or stalled))
                 if not waiting_active and now < deadline:
                     if self.stopping.wait((deadline - now) / 1e9):
                         break  # shutdown requested: no further sample
@@ -467,7 +468,7 @@ class DaqBridgeNode(Node):
                 if last_start is not None:
                     self.periods.append((start - last_start) / 1e6)
                 last_start = start
-                self._one_sample(self._stamp(self.k, t0_wall), overrun)
+                self._one_sample(self._stamp(self.k, t0_wall), overrun, stalled)
                 self.k += 1
                 if not self.lockstep and self.k % GC_EVERY == 0:
                     gc.collect(1)  # right after a sample: the young generations, ~0.1 ms
@@ -488,8 +489,36 @@ class DaqBridgeNode(Node):
                     self.stop_state = self.bridge.state
                 self.bridge.deactivate()
 
-    def _one_sample(self, stamp: int, overrun: bool) -> None:
-        """Read, control, write, then publish the sample (docs/DESIGN.md section 7)."""
+    def _await_first_values(self) -> bool:
+        """Lockstep, active, no stream value yet: wait for the first (wall clock, ``start_timeout``).
+
+        Clients stream from the newest sample they saw as soon as the activation is answered
+        (``move``, ``identify``), so the first values are on their way: the sample the stream
+        begins with is stepped with them, whatever the machine's load. Returns True if none came
+        within ``start_timeout`` s (the sample is then stepped with the watchdog, neutral), False at
+        once when not waiting applies (inactive, stream begun, values in, shutting down).
+        """
+        end = time.monotonic() + self.settings.start_timeout
+        while True:
+            with self.lock:
+                if (self.bridge.state != State.ACTIVE or self.bridge.controller.started
+                        or self.bridge.ready() or self.stopping.is_set()):
+                    self.waiting_lockstep = False
+                    return False
+                left = end - time.monotonic()
+                if left <= 0:
+                    self.waiting_lockstep = False
+                    return True
+                self.waiting_lockstep = True  # the stream callbacks (_wake) set cmd_event
+                self.cmd_event.clear()
+            self.cmd_event.wait(min(left, 0.1))
+
+    def _one_sample(self, stamp: int, overrun: bool, stalled: bool = False) -> None:
+        """Read, control, write, then publish the sample (docs/DESIGN.md section 7).
+
+        ``stalled`` (lockstep): no stream began within ``start_timeout`` after the activation: the
+        sample is written with the watchdog (neutral).
+        """
         before = self.bridge.state
         t_io = time.perf_counter()
         with self.lock:
@@ -513,6 +542,7 @@ class DaqBridgeNode(Node):
                         self.cmd_event.clear()
                     self.cmd_event.wait(left)
                 timeout = not ready
+            timeout = timeout or stalled
             self.waiting_lockstep = False
             t_io = time.perf_counter()
             with self.lock:

@@ -170,7 +170,17 @@ def test_node_warns_about_flagged_models(
     save_models(ModelSet(joints), path)
     proc = ros_process([ros2_exe("arm_dbm_model", "dbm_feedforward"), "--ros-args",
                         "-p", f"models_file:={path}"])
-    time.sleep(4.0)
+    lines = []  # until the warning (or 60 s: a loaded machine starts the node slowly)
+    end = time.monotonic() + 60.0
+    assert proc.stdout is not None
+    while time.monotonic() < end:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if "complex pole" in line:
+            break
     proc.send_signal(signal.SIGINT)
-    out, _ = proc.communicate(timeout=30)
+    rest, _ = proc.communicate(timeout=30)
+    out = "".join(lines) + rest
     assert "model of 'shoulder' flagged by its identification" in out and "complex pole" in out

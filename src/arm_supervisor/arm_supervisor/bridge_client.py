@@ -134,6 +134,29 @@ class BridgeClient:
                 break
             self.executor.spin_once(timeout_sec=min(left, 0.02))
 
+    def catch_up(self, newest: Any, period: float, limit: float = 1.0) -> None:
+        """Process the joint states already queued: until ``newest()`` is unchanged for half a period.
+
+        Call it right after the activation, before the first stamps are chosen from the newest
+        sample seen: on a loaded machine the client may be many samples behind the bridge (its
+        /joint_states queued, not yet taken), and a stream that begins after a stale sample begins
+        in the past (its first values arrive late and never apply). In lockstep the active bridge
+        waits for the stream's first values, so the queue empties and the newest sample is the
+        bridge's last; in real time new samples keep coming every period, and half a period without
+        one means the queue is empty. At most ``limit`` s.
+        """
+        end = time.monotonic() + limit
+        quiet = max(0.002, period / 2)
+        last = newest()
+        still = time.monotonic()
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=quiet / 4)
+            now = newest()
+            if now != last:
+                last, still = now, time.monotonic()
+            elif time.monotonic() - still >= quiet:
+                break
+
     def spin_once(self, timeout: float = 0.02) -> None:
         """Process at most one callback (waiting at most ``timeout`` s)."""
         self.executor.spin_once(timeout_sec=timeout)

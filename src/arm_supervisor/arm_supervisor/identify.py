@@ -208,6 +208,7 @@ class IdentifyRun:
         self.malformed = 0
         self.period_ns = round(arm.sample_time * 1e9)
         self.next_stamp: int | None = None  # the next sample a command is to be sent for
+        self.run_from = 0  # the first sample of the experiment (set at activation)
         self.theta = np.zeros(len(JOINT_NAMES))  # the newest measured angles
 
     @property
@@ -256,7 +257,7 @@ class IdentifyRun:
             stamp = self.next_stamp
             self.next_stamp += self.period_ns
             u = np.zeros(len(JOINT_NAMES))
-            if self.phase == "run" and not self.exp.done and not self.failure:
+            if self.phase == "run" and stamp >= self.run_from and not self.exp.done and not self.failure:
                 try:
                     u = self.exp.step(self.theta)
                 except ExperimentError as exc:
@@ -324,9 +325,16 @@ class IdentifyRun:
         self.client.watching = True
         say(f"bridge activated{': ' + message if message else ''}; {self.exp.n_samples} samples of "
             f"multi-level PRBS on all joints, each command {self.cfg.command_lead} samples ahead")
-        self.phase = "run"
+        self.client.catch_up(lambda: self.last_stamp, self.period_ns / 1e9)
         self.next_stamp = None  # the stream starts after the newest sample (the activation emptied
         if self.last_stamp is not None:  # the bridge's buffer)
+            # The experiment begins `command_lead` samples after the newest sample seen (u = 0 until
+            # then): its first input is in the bridge's buffer before its sample even if that newest
+            # sample was not the bridge's last (one in flight); each input is computed from the
+            # angles `command_lead` samples before its own sample.
+            self.run_from = self.last_stamp + self.cfg.command_lead * self.period_ns
+        self.phase = "run"
+        if self.last_stamp is not None:
             self.stream(self.last_stamp)
         self.last_js_wall = time.monotonic()
         while not self.exp.done and not self.failure:

@@ -401,6 +401,7 @@ class MoveRun:
         self.say(f"bridge activated ({message})" if message else "bridge activated")
         # The run begins `lead` (0.05 s, >= 2 samples) after the newest sample seen: its first
         # references are in the bridge's buffer before their sample (in lockstep it waits for them).
+        self.client.catch_up(lambda: self.last_js[0] if self.last_js is not None else None, dt)
         newest = self.last_js[0] if self.last_js is not None else stamp0
         self.seq.origin_ns = newest + max(2, math.ceil(cfg.lead / self.seq.dt)) * self.seq.period_ns
         self.phase = "run"

@@ -49,7 +49,8 @@ def test_short_identification_run_streams_every_sample(
     assert u.shape == (n, 4)
     # Replay the experiment offline on the recorded angles: the same inputs, sample by sample. Each
     # command is sent `lead` samples before its sample (default 2), computed from the newest angles
-    # then: those of the sample `lead` before (the first ones: of the sample before the stream).
+    # then: those of the sample `lead` before (the experiment begins `lead` samples after the newest
+    # sample identify saw at activation; u = 0 is streamed for the samples between).
     lead, period = 2, 40_000_000
     base = ExperimentConfig(n_samples=n, seed=4)
     exp = PrbsExperiment(replace(base, lookahead=base.lookahead + lead * 0.04), load_arm())
@@ -62,7 +63,7 @@ def test_short_identification_run_streams_every_sample(
     stamps = sorted(theta)
     window = [s for s in stamps if info["first_stamp_ns"] <= s <= info["last_stamp_ns"]]
     assert len(window) == n
-    replay = np.array([exp.step(theta[max(s - lead * period, window[0] - period)]) for s in window])
+    replay = np.array([exp.step(theta[s - lead * period]) for s in window])
     lost = [s for s in window if s not in cmds]
     assert not lost, f"no command recorded for {len(lost)} samples: {lost[:5]}; {len(cmds)} commands"
     recorded = np.array([cmds[s] for s in window])  # a command for every sample, stamped with it
