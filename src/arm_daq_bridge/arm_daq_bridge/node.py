@@ -542,7 +542,7 @@ class DaqBridgeNode(Node):
         per = np.asarray(self.periods) if self.periods else np.zeros(1)
         io = np.asarray(self.io_times) if self.io_times else np.zeros(1)
         st = DiagnosticStatus()
-        st.name = "arm_daq_bridge"
+        st.name = ifc.status_name(self.get_namespace())
         st.hardware_id = b.backend.describe()
         if self.open_error:
             st.level, st.message = DiagnosticStatus.ERROR, f"inactive: {self.open_error}"

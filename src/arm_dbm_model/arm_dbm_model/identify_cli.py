@@ -49,6 +49,8 @@ from typing import Any
 
 import numpy as np
 
+from arm_description.interfaces import JOINT_STATES, InterfaceNameError, bag_namespace, resolve
+
 from .identification import (
     MAX_DELAY,
     MAX_ORDER,
@@ -138,10 +140,14 @@ def read_bag(
     stamps: list[int] = []
     try:
         with AnyReader([path], default_typestore=store) as reader:
-            conns = [c for c in reader.connections if c.topic == "/joint_states"]
+            try:  # the recorded arm's joint_states (/joint_states, or /NS/joint_states)
+                js_topic = resolve(JOINT_STATES, bag_namespace(c.topic for c in reader.connections))
+            except InterfaceNameError as exc:
+                raise UsageError(f"{path}: {exc}") from None
+            conns = [c for c in reader.connections if c.topic == js_topic]
             if not conns:
                 topics = sorted({c.topic for c in reader.connections})
-                raise UsageError(f"{path}: no /joint_states topic in the bag (topics: {topics})")
+                raise UsageError(f"{path}: no {js_topic} topic in the bag (topics: {topics})")
             for conn, _t, raw in reader.messages(connections=conns):
                 msg: Any = reader.deserialize(raw, conn.msgtype)
                 if names is None:

@@ -18,7 +18,7 @@ from builtin_interfaces.msg import Time
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .bounds import Bound, BoundError, check_value
-from .interfaces import TOPIC_TYPES, ns_to_stamp, stamp_to_ns
+from .interfaces import ns_to_stamp, stamp_to_ns, topic_kind
 
 #: History depth of the control topics, in samples. A reliable keep-last writer keeps this many
 #: samples for a reader that has not acknowledged them (a stalled recorder, a model node that fell
@@ -50,8 +50,8 @@ def clock_qos() -> QoSProfile:
 
 
 def qos_for(topic: str) -> QoSProfile:
-    """Return the QoS profile of one of armlab's topics."""
-    kind = TOPIC_TYPES[topic][1]
+    """Return the QoS profile of one of armlab's topics (relative, or resolved in any namespace)."""
+    kind = topic_kind(topic)
     return {"control": control_qos, "latched": latched_qos, "clock": clock_qos}[kind]()
 
 

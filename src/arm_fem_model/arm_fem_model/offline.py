@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from arm_description.interfaces import JOINT_NAMES, REFERENCE
+from arm_description.interfaces import JOINT_NAMES, REFERENCE, InterfaceNameError, bag_namespace, resolve
 from arm_description.params import TORQUE_CONSTANT_CHOICES, ParameterError, load_arm
 from arm_description.trajectory import FILE_FORMAT, TrajectoryFileError, load_trajectory
 
@@ -78,6 +78,10 @@ def read_bag(path: Path, topic: str = REFERENCE) -> tuple[FloatArray, FloatArray
     rows: list[tuple[float, list[float], list[float], list[float]]] = []
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+            try:  # a relative name (the default) is looked up in the recorded arm's namespace
+                topic = resolve(topic, bag_namespace(c.topic for c in reader.connections))
+            except InterfaceNameError as exc:
+                raise InputError(f"{path}: {exc}") from None
             conns = [c for c in reader.connections if c.topic == topic]
             if not conns:
                 topics = sorted({c.topic for c in reader.connections})
@@ -158,7 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--supply-voltage", type=float, default=None, help="V_s, V (default: arm file)")
     p.add_argument("--torque-constant", choices=TORQUE_CONSTANT_CHOICES, default=None,
                    help="K_m of Table 1 as printed or corrected (K_m = K_b); default: arm file")
-    p.add_argument("--topic", default=REFERENCE, help=f"reference topic in a bag (default {REFERENCE})")
+    p.add_argument("--topic", default=REFERENCE, help=f"reference topic in a bag (default {REFERENCE}, in the bag's namespace: /{REFERENCE} "
+                   "or /NS/...)")
     return p
 
 

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from arm_description.interfaces import JOINT_NAMES, REFERENCE
+from arm_description.interfaces import JOINT_NAMES, REFERENCE, resolve
 from arm_description.trajectory import save_trajectory
 from arm_fem_model import offline
 from arm_fem_model.feedforward import FemFeedforward
@@ -23,7 +23,8 @@ def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
     return rows[0], np.array(rows[1:], dtype=float)
 
 
-def write_bag(path: Path, samples: list[tuple[int, list[str], list[Any]]], topic: str = REFERENCE) -> Path:
+def write_bag(path: Path, samples: list[tuple[int, list[str], list[Any]]],
+              topic: str = resolve(REFERENCE)) -> Path:
     """Write a rosbag2 (version 9, MCAP) with JointTrajectory messages: (stamp_ns, names, points)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore

@@ -21,11 +21,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from arm_description.interfaces import JOINT_STATES, REFERENCE, stamp_to_ns
+from arm_description.interfaces import JOINT_STATES, REFERENCE, resolve, stamp_to_ns
 
 
 class BagCheckError(ValueError):
@@ -136,6 +136,7 @@ class RunCheck:
     move_present: int
     missing: tuple[tuple[int, int], ...] = ()  # run indices (inclusive ranges) missing from the bag
     sample_time: float = math.nan
+    namespace: str = "/"  # the recorded arm's namespace (its topics: /NS/arm/reference ...)
 
     @property
     def complete(self) -> bool:
@@ -158,7 +159,8 @@ class RunCheck:
         more = f" and {len(self.missing) - 5} more gaps" if len(self.missing) > 5 else ""
         where = f"; missing run samples {shown}{more}" if self.missing else ""
         return (f"bag incomplete: {self.present} of {self.expected} samples "
-                f"({REFERENCE} {self.reference}, {JOINT_STATES} {self.joint_states} of {self.expected}"
+                f"({resolve(REFERENCE, self.namespace)} {self.reference}, "
+                f"{resolve(JOINT_STATES, self.namespace)} {self.joint_states} of {self.expected}"
                 f"{where}; the planned move's window holds {self.move_present} of its "
                 f"{self.move_expected}): the recorder lost data (stalled or starved?)")
 
@@ -224,9 +226,10 @@ def check_run(bag: str | Path, summary: Mapping[str, Any]) -> RunCheck:
     """
     from .runio import read_topics
 
-    msgs, _ = read_topics(bag, [REFERENCE, JOINT_STATES])
+    msgs, meta = read_topics(bag, [REFERENCE, JOINT_STATES])  # in the bag's namespace (read_topics)
 
     def stamps(topic: str) -> list[int]:
         return [stamp_to_ns(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in msgs.get(topic, [])]
 
-    return check_stamps(stamps(REFERENCE), stamps(JOINT_STATES), summary)
+    return replace(check_stamps(stamps(REFERENCE), stamps(JOINT_STATES), summary),
+                   namespace=str(meta["_namespace"]))

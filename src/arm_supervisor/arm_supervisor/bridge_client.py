@@ -86,7 +86,7 @@ class BridgeClient:
             if self.on_state is not None:
                 self.on_state(state)
         if state in BAD_BRIDGE_STATES and self.watching and not self.failure:
-            self.failure = f"the bridge reports {state!r} on {STATUS}"
+            self.failure = f"the bridge reports {state!r} on {self.node.resolve_topic_name(STATUS)}"
 
     # ------------------------------------------------------------------ graph
     def services_missing(self) -> list[str]:
@@ -101,7 +101,8 @@ class BridgeClient:
             infos = self.node.get_publishers_info_by_topic(topic)
             if len(infos) > 1:
                 names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
-                out.append(f"{topic} has {len(infos)} publishers: {', '.join(names)}")
+                out.append(f"{self.node.resolve_topic_name(topic)} has {len(infos)} publishers: "
+                           f"{', '.join(names)}")
         return out
 
     def wait_ready(self, missing: Callable[[], list[str]], timeout: float, settle: float) -> float:

@@ -612,6 +612,7 @@ def compare(run: Run, arm: ArmParams, pred: Predictions | None = None,
                 "supply_voltage": arm.supply_voltage, "payload_mass": arm.payload_mass},
         "run": {
             "reference_samples": run.n,
+            "namespace": str(run.metadata.get("_namespace", "/")),  # the recorded arm's (runbag)
             "topic_counts": dict(sorted(run.topic_counts.items())),
             "move_window": [int(move.start), int(move.stop)],
             "move_start_stamp_ns": t0,

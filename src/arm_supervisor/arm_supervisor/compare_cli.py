@@ -32,6 +32,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from arm_description.interfaces import DBM_FEEDFORWARD, FEM_FEEDFORWARD, resolve
 from arm_description.params import ParameterError, load_arm
 
 from .compare import (
@@ -105,8 +106,9 @@ def run_compare(args: argparse.Namespace) -> tuple[Path, str]:
             details={"fem": fem_details, "dbm": dbm_details})
     else:
         pred = recorded_predictions(run)
-        missing = [t for t, ok in (("/arm/fem/feedforward", run.has("fem_u")),
-                                   ("/arm/dbm/feedforward", run.has("dbm_u"))) if not ok]
+        ns = str(run.metadata.get("_namespace", "/"))  # the recorded arm's namespace (runbag)
+        missing = [resolve(t, ns) for t, ok in ((FEM_FEEDFORWARD, run.has("fem_u")),
+                                                (DBM_FEEDFORWARD, run.has("dbm_u"))) if not ok]
         if missing:
             raise CompareError(f"{bag}: no messages on {' and '.join(missing)}; run with --recompute to "
                                "compute the predictions offline from the bag's reference")

@@ -38,16 +38,17 @@ class FoxgloveBridge(Node):  # type: ignore[misc]
         host = str(declare(self, "host", DEFAULT_HOST))
         port = int(declare(self, "port", DEFAULT_PORT))
         desc_type = DESCRIPTION_TOPIC_TYPES[ROBOT_DESCRIPTION][0]
-        topics = view_topics(TOPIC_TYPES, [(ROBOT_DESCRIPTION, desc_type)])
+        ns = self.get_namespace()
+        topics = view_topics(TOPIC_TYPES, [(ROBOT_DESCRIPTION, desc_type)], ns)
         try:
-            self.view = LiveView(topics, host=host, port=port)
+            self.view = LiveView(topics, host=host, port=port, namespace=ns)
         except LiveViewError as exc:
             raise ParameterFailure(NODE, str(exc)) from None
         from arm_description.ros_common import latched_qos
 
         self.subs = []
         for topic, msgtype in topics.items():
-            qos = latched_qos() if topic == ROBOT_DESCRIPTION else qos_for(topic)
+            qos = latched_qos() if topic == self.view.description_topic else qos_for(topic)
             self.subs.append(self.create_subscription(message_class(msgtype), topic,
                                                       self._callback(topic), qos, raw=True))
         self.create_timer(0.5, self.view.tick)

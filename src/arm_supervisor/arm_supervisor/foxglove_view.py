@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from arm_description.frames import Transform, static_transforms
-from arm_description.interfaces import JOINT_STATES, ROBOT_DESCRIPTION, TF
+from arm_description.interfaces import JOINT_STATES, ROBOT_DESCRIPTION, TF, resolve
 from arm_description.params import ArmParams, load_arm
 
 from .bag.msgdefs import jazzy_typestore, message_definition
@@ -96,7 +96,7 @@ class LiveView:
     """A Foxglove WebSocket server fed with armlab's raw messages (see the module docstring)."""
 
     def __init__(self, topics: Mapping[str, str], *, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
-                 arm: ArmParams | None = None, name: str = "armlab") -> None:
+                 arm: ArmParams | None = None, name: str = "armlab", namespace: str = "/") -> None:
         try:
             import foxglove
             import foxglove.channels as fc
@@ -111,7 +111,10 @@ class LiveView:
             schema = foxglove.Schema(name=msgtype, encoding=encoding, data=text.encode("utf-8"))
             self.channels[topic] = foxglove.Channel(topic, schema=schema, message_encoding="cdr",
                                                     context=self.ctx)
-        self.tf = fc.FrameTransformsChannel(TF, context=self.ctx)
+        # the arm's own names: /joint_states, or /arm1/joint_states under a namespace
+        self.description_topic = resolve(ROBOT_DESCRIPTION, namespace)
+        self.joint_states_topic = resolve(JOINT_STATES, namespace)
+        self.tf = fc.FrameTransformsChannel(resolve(TF, namespace), context=self.ctx)
         self._static = static_transforms(self.arm)
         self._description: bytes | None = None
         self._last_description = 0.0
@@ -144,10 +147,10 @@ class LiveView:
             ch = self.channels.get(topic)
             if ch is not None:
                 ch.log(bytes(data), log_time=log_time)
-            if topic == ROBOT_DESCRIPTION:
+            if topic == self.description_topic:
                 self._description = bytes(data)
                 self._last_description = time.monotonic()
-            elif topic == JOINT_STATES:
+            elif topic == self.joint_states_topic:
                 self._joint_state(data, log_time)
             self._resend_description(log_time)
 
@@ -168,7 +171,7 @@ class LiveView:
         self.server.broadcast_time(stamp[0] * 1_000_000_000 + stamp[1])
 
     def _resend_description(self, log_time: int) -> None:
-        ch = self.channels.get(ROBOT_DESCRIPTION)
+        ch = self.channels.get(self.description_topic)
         if ch is None or self._description is None:
             return
         now = time.monotonic()
@@ -186,9 +189,12 @@ class LiveView:
         self.server.stop()
 
 
-def view_topics(topic_types: Mapping[str, tuple[str, str]], extra: Sequence[tuple[str, str]] = ()
-                ) -> dict[str, str]:
-    """Topic -> message type of what the live view forwards: all of ``topic_types`` but /clock."""
-    out = {t: ty for t, (ty, kind) in topic_types.items() if kind != "clock"}
-    out.update(dict(extra))
+def view_topics(topic_types: Mapping[str, tuple[str, str]], extra: Sequence[tuple[str, str]] = (),
+                namespace: str = "/") -> dict[str, str]:
+    """Topic -> message type of what the live view forwards: all of ``topic_types`` but /clock.
+
+    Names resolved in ``namespace`` (``/joint_states``, or ``/arm1/joint_states``).
+    """
+    out = {resolve(t, namespace): ty for t, (ty, kind) in topic_types.items() if kind != "clock"}
+    out.update({resolve(t, namespace): ty for t, ty in extra})
     return out

@@ -273,26 +273,27 @@ class IdentifyRun:
         """List what the graph lacks before the experiment may start."""
         out = []
         if self.js_sub.get_publisher_count() < 1:
-            out.append(f"a publisher of {JOINT_STATES} (daq_bridge)")
+            out.append(f"a publisher of {self.js_sub.topic_name} (daq_bridge)")
         elif self.last_stamp is None:
-            out.append(f"a message on {JOINT_STATES}")
+            out.append(f"a message on {self.js_sub.topic_name}")
         if self.node.count_subscribers(COMMAND) < 1:
-            out.append(f"a subscriber of {COMMAND} (daq_bridge in control direct)")
+            out.append(f"a subscriber of {self.cmd_pub.topic_name} (daq_bridge in control direct)")
         if self.client.control is None:
-            out.append(f"an {STATUS} message of the bridge (its control mode)")
+            out.append(f"an {self.node.resolve_topic_name(STATUS)} message of the bridge (its control mode)")
         out += self.client.services_missing()
         if self.expect_recorder:
             if self.cmd_pub.get_subscription_count() < 2:
-                out.append(f"the recorder subscribed to {COMMAND}")
+                out.append(f"the recorder subscribed to {self.cmd_pub.topic_name}")
             if self.node.count_subscribers(JOINT_STATES) < 2:
-                out.append(f"the recorder subscribed to {JOINT_STATES}")
+                out.append(f"the recorder subscribed to {self.js_sub.topic_name}")
         return out
 
     def missing_or_refused(self) -> list[str]:
         """:meth:`missing`, after refusing a second publisher of /arm/command (RunFailure)."""
         others = self.node.count_publishers(COMMAND) - 1
         if others > 0:
-            raise RunFailure(f"{others} other node(s) publish {COMMAND}; the experiment drives the bridge "
+            raise RunFailure(f"{others} other node(s) publish {self.cmd_pub.topic_name}; the experiment "
+                             "drives the bridge "
                              "directly, stop them first")
         return self.missing()
 
@@ -304,7 +305,8 @@ class IdentifyRun:
         self.client.wait_ready(self.missing_or_refused, self.cfg.wait_timeout, 0.1)
         if self.client.control != "direct":
             raise RunFailure(f"the bridge applies its {self.client.control} (control {self.client.control}), "
-                             f"not {COMMAND}: set `ros2 param set /daq_bridge control direct` while it is "
+                             f"not {self.cmd_pub.topic_name}: set "
+                             "`ros2 param set /daq_bridge control direct` while it is "
                              "inactive")
 
     def run(self) -> None:
@@ -319,7 +321,7 @@ class IdentifyRun:
             self.client.spin(self.cfg.settle)
         ok, message = self.client.activate()
         if not ok:
-            raise RunFailure(f"the bridge refused {SRV_ACTIVATE}: {message}")
+            raise RunFailure(f"the bridge refused {self.node.resolve_service_name(SRV_ACTIVATE)}: {message}")
         self.activated = True
         self.client.watching = True
         say(f"bridge activated{': ' + message if message else ''}; {self.exp.n_samples} samples of "
@@ -333,7 +335,8 @@ class IdentifyRun:
             self.client.spin_once()
             silent = time.monotonic() - self.last_js_wall
             if silent > self.cfg.joint_state_timeout:
-                self.failure = (f"the bridge stopped publishing {JOINT_STATES} for {silent:.1f} s at sample "
+                self.failure = (f"the bridge stopped publishing {self.js_sub.topic_name} for {silent:.1f} s "
+                                f"at sample "
                                 f"{self.exp.k}/{self.exp.n_samples}")
         self.phase = "post"
         # Until the bridge has applied (and reported) the last experiment input; u = 0 meanwhile.

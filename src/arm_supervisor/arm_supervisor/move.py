@@ -279,19 +279,20 @@ class MoveRun:
         n = self.node
         out = []
         if self.js_sub.get_publisher_count() < 1:
-            out.append(f"a publisher of {JOINT_STATES} (daq_bridge)")
+            out.append(f"a publisher of {self.js_sub.topic_name} (daq_bridge)")
         elif self.last_js is None:
-            out.append(f"a message on {JOINT_STATES}")
+            out.append(f"a message on {self.js_sub.topic_name}")
         if self.bridge_control is None:
-            out.append(f"an {STATUS} message of the bridge (its control mode)")
+            out.append(f"an {n.resolve_topic_name(STATUS)} message of the bridge (its control mode)")
         out += self.client.services_missing()
         for m in self.cfg.models:
             if n.count_publishers(MODEL_TOPICS[m]) < 1:
-                out.append(f"a publisher of {MODEL_TOPICS[m]} ({m}_feedforward)")
+                out.append(f"a publisher of {n.resolve_topic_name(MODEL_TOPICS[m])} ({m}_feedforward)")
         want = 1 + len(self.cfg.models) + (1 if self.cfg.wait_for_recorder else 0)
         have = self.ref_pub.get_subscription_count()
         if have < want:
-            out.append(f"{want} matched subscribers of {REFERENCE} (daq_bridge, {len(self.cfg.models)} model "
+            out.append(f"{want} matched subscribers of {self.ref_pub.topic_name} "
+                       f"(daq_bridge, {len(self.cfg.models)} model "
                        f"node(s){', recorder' if self.cfg.wait_for_recorder else ''}), have {have}")
         if self.cfg.wait_for_recorder:
             # the recorder's subscriptions to every control topic must be in the graph, so that it
@@ -336,7 +337,8 @@ class MoveRun:
             if time.monotonic() - start > self.cfg.wait_timeout:
                 silent = [m for m in self.cfg.models if self.model_last.get(m, -1) < (self.probe_stamp or 0)]
                 raise RunFailure(f"no answer on {', '.join(MODEL_TOPICS[m] for m in silent)} to "
-                                 f"{REFERENCE} within {self.cfg.wait_timeout:g} s (are the model nodes "
+                                 f"{self.ref_pub.topic_name} within {self.cfg.wait_timeout:g} s "
+                                 "(are the model nodes "
                                  "rejecting the reference? see their log)")
 
     def plan_from_current(self, theta: np.ndarray) -> Trajectory:
@@ -379,7 +381,8 @@ class MoveRun:
         # The DBM node inverts the plan before it can answer references: give the latched message
         # time to arrive (the bridge is still inactive; unanswered samples cost nothing).
         self.spin(cfg.plan_settle)
-        self.say(f"published {PLANNED_TRAJECTORY} ({self.traj.n_samples} samples); run of {self.seq.total} "
+        self.say(f"published {self.plan_pub.topic_name} ({self.traj.n_samples} samples); "
+                 f"run of {self.seq.total} "
                  f"samples: hold start {self.seq.hold_start}, move {self.seq.n_move}, hold goal "
                  f"{self.seq.hold_goal}")
         if cfg.models:
@@ -394,7 +397,8 @@ class MoveRun:
         ok, message = self.client.activate()
         if not ok:
             self.phase = "done"
-            print(f"error: move: the bridge refused {SRV_ACTIVATE}: {message}", file=sys.stderr, flush=True)
+            print(f"error: move: the bridge refused {self.node.resolve_service_name(SRV_ACTIVATE)}: "
+                  f"{message}", file=sys.stderr, flush=True)
             return EXIT_FAILED
         self.activated = True
         self.client.watching = True
@@ -413,7 +417,8 @@ class MoveRun:
             silent = time.monotonic() - self.last_js_wall
             if silent > cfg.joint_state_timeout and self.phase == "run":
                 done = self.seq.last_index + 1
-                self.failure = (f"the bridge stopped publishing {JOINT_STATES} for {silent:.1f} s (timeout "
+                self.failure = (f"the bridge stopped publishing {self.js_sub.topic_name} for {silent:.1f} s "
+                                f"(timeout "
                                 f"{cfg.joint_state_timeout:g} s) at run sample {done}/{self.seq.total}")
         completed = not self.failure and self.seq.done
         self.phase = "done"

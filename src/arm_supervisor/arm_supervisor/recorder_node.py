@@ -148,6 +148,14 @@ def default_output(root: str | Path = "runs") -> Path:
     return Path(root) / time.strftime("%Y%m%dT%H%M%SZ", time.gmtime()) / "bag"
 
 
+def resolved_topic(node: Any, topic: str) -> str:
+    """``topic`` expanded in ``node``'s namespace and remapped (BagError naming an invalid name)."""
+    try:
+        return str(node.resolve_topic_name(topic))
+    except Exception as exc:  # rclpy's InvalidTopicNameException and rcl's errors
+        raise BagError(f"parameter topics: {topic!r} is not a valid topic name ({exc})") from None
+
+
 class Recorder(Node):  # type: ignore[misc]
     """Raw subscriptions -> BagWriter."""
 
@@ -178,21 +186,23 @@ class Recorder(Node):  # type: ignore[misc]
         self.depth = int(self.get_parameter("queue_depth").value)
         if not 1 <= self.depth <= MAX_QUEUE_DEPTH:
             raise BagError(f"parameter queue_depth={self.depth}: must be in [1, {MAX_QUEUE_DEPTH}]")
-        self.wanted: list[str] = list(wanted) if wanted else [*TOPIC_TYPES, ROBOT_DESCRIPTION]
-        for t in self.wanted:
-            if not t.startswith("/"):
-                raise BagError(f"parameter topics: {t!r} is not an absolute topic name")
+        # names resolved in the node's namespace and remapped, as rosbag2 records them: /joint_states,
+        # or /arm1/joint_states and /arm1/clock under `graph --namespace arm1` (which remaps /clock)
+        self.wanted: list[str] = [resolved_topic(self, t) for t in (list(wanted) if wanted else
+                                                                    [*TOPIC_TYPES, ROBOT_DESCRIPTION])]
+        self.types = {resolved_topic(self, t): v for t, v in TOPIC_TYPES.items()}
         self.writer = BagWriter(out, flush_interval=flush)
         self.output = self.writer.path
-        self.tf = TfSynthesizer(self.writer) if bool(self.get_parameter("tf").value) else None
+        self.tf = (TfSynthesizer(self.writer, namespace=self.get_namespace())
+                   if bool(self.get_parameter("tf").value) else None)
         self._qos_for = qos_for
         self.subscribed: dict[str, str] = {}
         self.last_receive_ns = 0
         self.batch_take = True
         self.dropped_types: set[str] = set()
         for topic in self.wanted:
-            if topic in TOPIC_TYPES:
-                self._subscribe(topic, TOPIC_TYPES[topic][0])
+            if topic in self.types:
+                self._subscribe(topic, self.types[topic][0])
         self._discover()
         # The recorder's own timers run on the steady clock: a wall-clock step (or a simulated
         # /clock) must not stall discovery or the periodic flush.

@@ -298,6 +298,7 @@ def write_markdown(metrics: dict[str, Any], out: Path) -> Path:
               f"* arm file: {metrics['arm']['file']}, K_m {metrics['arm']['torque_constant']}, "
               f"V_s {metrics['arm']['supply_voltage']} V, payload {metrics['arm']['payload_mass']} kg",
               f"* applied input: {metrics['applied_u_convention']}",
+              f"* namespace of the arm: {metrics['run'].get('namespace', '/')}",
               "* topic counts: " + ", ".join(f"{k} {v}" for k, v in metrics["run"]["topic_counts"].items()),
               ""]
     if metrics["source_details"]:

@@ -15,6 +15,8 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from arm_description.interfaces import InterfaceNameError, bag_namespace, resolve
+
 from .bag.errors import BagError
 from .bag.reader import LoadedBag, load_bag
 from .bag.records import ScanResult
@@ -71,6 +73,13 @@ def read_topics(
 ) -> tuple[dict[str, list[tuple[int, Any]]], dict[str, Any]]:
     """Deserialise every message of ``topics``: {topic: [(log time ns, msg), ...]}, metadata.
 
+    A relative name of ``topics`` (armlab's own, :mod:`arm_description.interfaces`: ``joint_states``,
+    ``arm/reference``) is the recorded arm's topic: resolved in the bag's namespace, found from its
+    topic names (:func:`arm_description.interfaces.bag_namespace`: ``/joint_states`` in a default
+    graph's bag, ``/arm1/joint_states`` under ``graph --namespace arm1``); the result is keyed by
+    the names as given. Absolute names are taken as they are. ``metadata["_namespace"]`` is that
+    namespace, ``metadata["_topics"]`` and ``["_counts"]`` the bag's own (absolute) names.
+
     The bag is read once, by armlab's bag reader (metadata.yaml checked, one pass over each MCAP
     file with chunk CRCs and indexes checked, :func:`_run_scan`); messages are decoded by the
     ``rosbags`` type store from the bag's own schemas. Every message of the bag is deserialised
@@ -78,9 +87,18 @@ def read_topics(
     :class:`RunError` naming the topic and message index.
     """
     p = Path(path)
-    wanted = set(topics)
     loaded = _load(p)
-    out: dict[str, list[tuple[int, Any]]] = {t: [] for t in wanted}
+    present = {str(t["topic_metadata"]["name"]): str(t["topic_metadata"]["type"])
+               for t in loaded.metadata["topics_with_message_count"]}
+    try:
+        namespace = bag_namespace(present)
+    except InterfaceNameError as exc:
+        raise RunError(f"{p}: {exc}") from None
+    asked = {t: resolve(t, namespace) for t in topics}
+    wanted: dict[str, list[str]] = {}
+    for t, full in asked.items():
+        wanted.setdefault(full, []).append(t)
+    out: dict[str, list[tuple[int, Any]]] = {t: [] for t in asked}
     counts: dict[str, int] = {}
     try:
         msgs = loaded.messages()
@@ -98,10 +116,10 @@ def read_topics(
                 f"{p}: message {i} on {raw.topic} ({raw.msgtype}, log time {raw.log_time} ns) does "
                 f"not deserialise: {type(exc).__name__}: {exc}"
             ) from None
-        if raw.topic in wanted:
-            out[raw.topic].append((raw.log_time, msg))
+        for t in wanted.get(raw.topic, ()):
+            out[t].append((raw.log_time, msg))
     metadata = dict(loaded.metadata)
-    metadata["_topics"] = {str(t["topic_metadata"]["name"]): str(t["topic_metadata"]["type"])
-                           for t in loaded.metadata["topics_with_message_count"]}
+    metadata["_topics"] = present
     metadata["_counts"] = counts
+    metadata["_namespace"] = namespace
     return out, metadata

@@ -46,6 +46,7 @@ from arm_description.interfaces import (
     REFERENCE,
     STATUS,
     TOPIC_TYPES,
+    resolve,
     stamp_to_ns,
 )
 
@@ -274,7 +275,7 @@ def _status(items: list[tuple[int, Any]]) -> dict[str, str]:
     return out
 
 
-def _planned(items: list[tuple[int, Any]], path: Path) -> Planned | None:
+def _planned(items: list[tuple[int, Any]], path: Path, namespace: str = "/") -> Planned | None:
     if not items:
         return None
     msg = items[-1][1]
@@ -282,7 +283,7 @@ def _planned(items: list[tuple[int, Any]], path: Path) -> Planned | None:
     pts = list(msg.points)
     if not pts:
         return None
-    what = f"{path}: {PLANNED_TRAJECTORY}"
+    what = f"{path}: {resolve(PLANNED_TRAJECTORY, namespace)}"
     t = np.array([pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9 for pt in pts])
     q = np.array([_reorder(names, pt.positions, what + " positions") for pt in pts])
     qd = np.array([_reorder(names, pt.velocities, what + " velocities") for pt in pts])
@@ -298,22 +299,29 @@ def load_run(path: str | Path, require: Iterable[str] = REQUIRED_TOPICS) -> Run:
     """
     p = Path(path)
     topics = list(TOPIC_TYPES)
-    msgs, metadata = read_topics(p, topics)
+    require = list(require)
+    msgs, metadata = read_topics(p, [*topics, *require])
     counts: dict[str, int] = dict(metadata.pop("_counts", {}))
     present: dict[str, str] = dict(metadata.pop("_topics", {}))
+    ns = str(metadata.get("_namespace", "/"))  # the recorded arm's namespace (kept in Run.metadata)
+
+    def full(topic: str) -> str:  # the bag's name of one of armlab's topics
+        return resolve(topic, ns)
+
     for topic in require:
         if not msgs.get(topic):
             listed = ", ".join(f"{t} ({counts.get(t, 0)})" for t in sorted(present)) or "none"
-            raise RunError(f"{p}: no messages on {topic} (topics in the bag with message counts: {listed})")
+            raise RunError(f"{p}: no messages on {full(topic)} (topics in the bag with message counts: "
+                           f"{listed})")
     for topic, (msgtype, _) in TOPIC_TYPES.items():
-        if topic in present and present[topic] != msgtype:
-            raise RunError(f"{p}: topic {topic} has type {present[topic]}, expected {msgtype}")
+        if full(topic) in present and present[full(topic)] != msgtype:
+            raise RunError(f"{p}: topic {full(topic)} has type {present[full(topic)]}, expected {msgtype}")
 
     warnings: list[str] = []
     # Reference samples.
     ref_rows: list[tuple[int, FloatArray, FloatArray, FloatArray]] = []
     for i, (_, msg) in enumerate(msgs.get(REFERENCE, [])):
-        what = f"{p}: {REFERENCE} message {i}"
+        what = f"{p}: {full(REFERENCE)} message {i}"
         if len(msg.points) != 1:
             raise RunError(f"{what}: expected exactly one trajectory point, got {len(msg.points)}")
         pt = msg.points[0]
@@ -329,7 +337,7 @@ def load_run(path: str | Path, require: Iterable[str] = REQUIRED_TOPICS) -> Run:
         stamps_all = np.array([r[0] for r in ref_rows], dtype=np.int64)
         keep = np.concatenate(([True], np.diff(stamps_all) != 0))
         if not keep.all():
-            warnings.append(f"{REFERENCE}: {int((~keep).sum())} duplicate stamp(s) dropped")
+            warnings.append(f"{full(REFERENCE)}: {int((~keep).sum())} duplicate stamp(s) dropped")
         ref_rows = [r for r, k in zip(ref_rows, keep) if k]
     n = len(ref_rows)
     shape = (n, len(JOINT_NAMES))
@@ -340,8 +348,8 @@ def load_run(path: str | Path, require: Iterable[str] = REQUIRED_TOPICS) -> Run:
 
     streams: dict[str, JointStream] = {}
     for topic in (JOINT_STATES, COMMAND, FEM_FEEDFORWARD, FEM_TORQUE, DBM_FEEDFORWARD):
-        s = _joint_stream(msgs.get(topic, []), topic, p)
-        warnings += _duplicates(s, topic)
+        s = _joint_stream(msgs.get(topic, []), full(topic), p)
+        warnings += _duplicates(s, full(topic))
         streams[topic] = _dedupe(s)
 
     js = streams[JOINT_STATES]
@@ -349,14 +357,15 @@ def load_run(path: str | Path, require: Iterable[str] = REQUIRED_TOPICS) -> Run:
         joined = np.isin(stamps, js.stamp_ns)
         if not joined.all():
             warnings.append(
-                f"{int((~joined).sum())} of {n} reference samples have no /joint_states with the same stamp"
+                f"{int((~joined).sum())} of {n} reference samples have no {full(JOINT_STATES)} with the same "
+                "stamp"
             )
     for topic, label in ((FEM_FEEDFORWARD, "FEM"), (DBM_FEEDFORWARD, "DBM"), (COMMAND, "command")):
         s = streams[topic]
         if s.stamp_ns.size and n:
             missing = int((~np.isin(stamps, s.stamp_ns)).sum())
             if missing:
-                warnings.append(f"{label}: {missing} of {n} reference samples have no {topic} message")
+                warnings.append(f"{label}: {missing} of {n} reference samples have no {full(topic)} message")
 
     return Run(
         path=p,
@@ -373,7 +382,7 @@ def load_run(path: str | Path, require: Iterable[str] = REQUIRED_TOPICS) -> Run:
         dbm_u=_join(stamps, streams[DBM_FEEDFORWARD], "effort"),
         joint_states=js,
         commands=streams[COMMAND],
-        planned=_planned(msgs.get(PLANNED_TRAJECTORY, []), p),
+        planned=_planned(msgs.get(PLANNED_TRAJECTORY, []), p, ns),
         topic_counts=counts,
         status=_status(msgs.get(STATUS, [])),
         metadata=metadata,
@@ -391,10 +400,11 @@ def load_identification(path: str | Path, start_ns: int | None = None,
     when the bag has no usable samples in the window or a value is not finite.
     """
     p = Path(path)
-    msgs, _ = read_topics(p, [JOINT_STATES])
+    msgs, meta = read_topics(p, [JOINT_STATES])
+    topic = resolve(JOINT_STATES, str(meta["_namespace"]))  # /joint_states or /NS/joint_states
     if not msgs[JOINT_STATES]:
-        raise RunError(f"{p}: no messages on {JOINT_STATES}")
-    js = _dedupe(_joint_stream(msgs[JOINT_STATES], JOINT_STATES, p))
+        raise RunError(f"{p}: no messages on {topic}")
+    js = _dedupe(_joint_stream(msgs[JOINT_STATES], topic, p))
     idx = np.arange(js.stamp_ns.size - 1)  # every sample that has a next one
     sel = np.ones(idx.size, dtype=bool)
     if start_ns is not None:
@@ -403,7 +413,7 @@ def load_identification(path: str | Path, start_ns: int | None = None,
         sel &= js.stamp_ns[idx] <= int(stop_ns)
     idx = idx[sel]
     if idx.size == 0:
-        raise RunError(f"{p}: no {JOINT_STATES} samples (with a following sample) in the window "
+        raise RunError(f"{p}: no {topic} samples (with a following sample) in the window "
                        f"[{start_ns}, {stop_ns}] ns")
     y = np.degrees(js.position[idx])
     u = js.effort[idx + 1]
@@ -411,7 +421,7 @@ def load_identification(path: str | Path, start_ns: int | None = None,
         bad = ~np.isfinite(arr)
         if bad.any():
             k, j = np.argwhere(bad)[0]
-            raise RunError(f"{p}: {JOINT_STATES} {name} of joint {JOINT_NAMES[j]} is not finite at "
+            raise RunError(f"{p}: {topic} {name} of joint {JOINT_NAMES[j]} is not finite at "
                            f"window sample {int(k)} (stamp {int(js.stamp_ns[idx[k]])} ns)")
     return u, y
 

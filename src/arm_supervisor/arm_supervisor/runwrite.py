@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from arm_description.interfaces import (
+    CLOCK,
     COMMAND,
     DBM_FEEDFORWARD,
     FEM_FEEDFORWARD,
@@ -24,6 +25,8 @@ from arm_description.interfaces import (
     REFERENCE,
     STATUS,
     TOPIC_TYPES,
+    clock_topic,
+    resolve,
 )
 
 from .runio import FloatArray, IntArray, Planned
@@ -50,13 +53,16 @@ def write_run(
     dbm_u: FloatArray | None = None,
     planned: Planned | None = None,
     status: dict[str, str] | None = None,
+    namespace: str = "/",
 ) -> Path:
     """Write arrays as a run bag (rosbag2 version 9, MCAP) that :func:`load_run` reads back.
 
     The inverse of :func:`load_run` for synthetic runs with known truth (tests, examples):
     ``/joint_states`` gets one message per reference stamp plus one more a sample later, with
     ``effort`` following :data:`APPLIED_U_CONVENTION` (message k+1 carries ``applied_u[k]``, the
-    first carries zeros). Arrays left ``None`` leave their topic out of the bag.
+    first carries zeros). Arrays left ``None`` leave their topic out of the bag. The topics are
+    armlab's names resolved in ``namespace`` (``/joint_states``, or ``/arm1/joint_states``), as
+    the recorder of a graph in that namespace writes them.
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys.stores.ros2_jazzy import builtin_interfaces__msg__Duration as Duration
@@ -104,7 +110,8 @@ def write_run(
     with Writer(p, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         conns: dict[str, Any] = {}
         for topic, (msgtype, _) in TOPIC_TYPES.items():
-            conns[topic] = writer.add_connection(topic, msgtype, typestore=ts)
+            conns[topic] = writer.add_connection(
+                clock_topic(namespace) if topic == CLOCK else resolve(topic, namespace), msgtype, typestore=ts)
 
         def put(topic: str, ns: int, msg: Any) -> None:
             writer.write(conns[topic], int(ns), ts.serialize_cdr(msg, TOPIC_TYPES[topic][0]))

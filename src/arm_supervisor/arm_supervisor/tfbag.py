@@ -24,7 +24,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from arm_description.frames import Transform, link_transforms, static_transforms
-from arm_description.interfaces import JOINT_STATES, TF, TF_STATIC
+from arm_description.interfaces import JOINT_STATES, TF, TF_STATIC, resolve
 from arm_description.params import ArmParams, load_arm
 
 from .bag.errors import BagError
@@ -111,10 +111,13 @@ class TfSynthesizer:
     the joint state itself is recorded regardless.
     """
 
-    def __init__(self, writer: Any, arm: ArmParams | None = None, source_topic: str = JOINT_STATES) -> None:
+    def __init__(self, writer: Any, arm: ArmParams | None = None, source_topic: str = JOINT_STATES,
+                 namespace: str = "/") -> None:
+        """Write to ``writer``; the topics (``source_topic``, tf, tf_static) resolved in ``namespace``."""
         self.writer = writer
         self.arm = arm if arm is not None else load_arm()
-        self.source_topic = source_topic
+        self.source_topic = resolve(source_topic, namespace)
+        self.tf_topic, self.tf_static_topic = resolve(TF, namespace), resolve(TF_STATIC, namespace)
         self.written = 0
         self.skipped = 0
         self.last_problem = ""
@@ -140,11 +143,11 @@ class TfSynthesizer:
             return False
         stamp = (int(msg.header.stamp.sec), int(msg.header.stamp.nanosec))
         if not self._static_done:
-            self._add(TF_STATIC, TF_STATIC_QOS)
-            self.writer.write(TF_STATIC, log_time, serialize_tfmessage(static_transforms(self.arm), stamp),
-                              publish_time)
-            self._add(TF, TF_QOS)
+            self._add(self.tf_static_topic, TF_STATIC_QOS)
+            self.writer.write(self.tf_static_topic, log_time,
+                              serialize_tfmessage(static_transforms(self.arm), stamp), publish_time)
+            self._add(self.tf_topic, TF_QOS)
             self._static_done = True
-        self.writer.write(TF, log_time, serialize_tfmessage(transforms, stamp), publish_time)
+        self.writer.write(self.tf_topic, log_time, serialize_tfmessage(transforms, stamp), publish_time)
         self.written += 1
         return True

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from arm_description.interfaces import FEM_FEEDFORWARD, JOINT_NAMES
+from arm_description.interfaces import FEM_FEEDFORWARD, JOINT_NAMES, resolve
 from arm_description.kinematics import fk_batch
 from arm_description.params import load_arm
 from arm_supervisor import compare_cli
@@ -168,7 +168,7 @@ def test_cli_errors_exit_2_with_a_message(synth: tuple[Path, dict[str, np.ndarra
                       applied_u=d["applied"], dbm_u=d["dbm"])
     assert compare_cli.main([str(nofem)]) == 2
     err = capsys.readouterr().err
-    assert f"no messages on {FEM_FEEDFORWARD}" in err and "--recompute" in err
+    assert f"no messages on {resolve(FEM_FEEDFORWARD)}" in err and "--recompute" in err
     # A truncated bag.
     (mcap,) = bag.glob("*.mcap")
     mcap.write_bytes(mcap.read_bytes()[:5000])

@@ -13,10 +13,10 @@ import pytest
 from bag_samples import STORE, joint_state
 from foxglove_proto import decode_frame_transforms
 
-from arm_description.interfaces import DESCRIPTION_TOPIC_TYPES, TOPIC_TYPES
+from arm_description.interfaces import DESCRIPTION_TOPIC_TYPES, ROBOT_DESCRIPTION, TOPIC_TYPES
 from arm_supervisor.foxglove_view import LiveView, LiveViewError, check_host, package_asset, view_topics
 
-TOPICS = view_topics(TOPIC_TYPES, [("/robot_description", DESCRIPTION_TOPIC_TYPES["/robot_description"][0])])
+TOPICS = view_topics(TOPIC_TYPES, [(ROBOT_DESCRIPTION, DESCRIPTION_TOPIC_TYPES[ROBOT_DESCRIPTION][0])])
 
 
 def test_topics_are_every_armlab_topic_but_clock_plus_the_description() -> None:

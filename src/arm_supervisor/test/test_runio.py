@@ -10,9 +10,13 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from arm_description.interfaces import JOINT_STATES, REFERENCE, TOPIC_TYPES
+from arm_description.interfaces import JOINT_STATES, REFERENCE, resolve, topic_types
 from arm_supervisor.runio import APPLIED_U_CONVENTION, Planned, RunError, load_run, move_window
 from arm_supervisor.runwrite import write_run
+
+# the names of a default graph's bag (/joint_states, /arm/reference)
+JOINT_STATES, REFERENCE = resolve(JOINT_STATES), resolve(REFERENCE)
+TOPIC_TYPES = topic_types()
 
 T0 = 1_700_000_000_000_000_000
 DT = 40_000_000
