@@ -11,7 +11,8 @@ recorder finalises its bag on SIGINT).
 Arguments: ``plant:=physics|table2``, ``feedforward:=none|fem|dbm``, ``timing:=lockstep|realtime``,
 ``out:=DIR`` (the bag is DIR/bag; default: a new ``runs/<UTC timestamp>/``, as ``graph``),
 ``models_file:=FILE`` (DBM models; default: ``graph``'s choice for the plant), ``rig:=...``,
-``rig_seed:=N``. The comparison report is written afterwards with
+``rig_seed:=N``, ``namespace:=NS`` (every node under ``/NS``, its clock ``/NS/clock``, as
+``graph --namespace``: :mod:`arm_supervisor.namespaces`). The comparison report is written afterwards with
 ``ros2 run arm_supervisor compare DIR/bag``.
 """
 
@@ -35,11 +36,13 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from arm_description.interfaces import clock_topic
 from arm_supervisor import graph
+from arm_supervisor.namespaces import check_namespace, rekeyed_params
 
 #: launch argument -> graph option (the defaults are the graph's own)
 ARGUMENTS = {"plant": "plant", "feedforward": "feedforward", "timing": "timing", "out": "out",
-             "models_file": "models", "rig": "rig", "rig_seed": "rig_seed"}
+             "models_file": "models", "rig": "rig", "rig_seed": "rig_seed", "namespace": "namespace"}
 
 
 def _config(node: str) -> str:
@@ -54,7 +57,8 @@ def _nodes(context: Any) -> list[Any]:
         if value:
             argv += [f"--{option.replace('_', '-')}", value]
     ns = graph.argument_parser().parse_args(argv)
-    out = Path(ns.out) if ns.out else graph.default_out_dir()
+    ns.namespace = check_namespace(ns.namespace)
+    out = Path(ns.out) if ns.out else graph.default_out_dir(namespace=ns.namespace)
     chosen = graph.node_parameters(ns, out, dict(os.environ))
     # graph looks for another bridge itself and lets its bridge check only briefly; launched, the
     # bridge does the whole check (its default discovery_wait)
@@ -62,8 +66,17 @@ def _nodes(context: Any) -> list[Any]:
     out.mkdir(parents=True, exist_ok=True)
     if chosen["rig"] is not None:  # the concrete rig, as graph writes it
         (out / "rig.yaml").write_text(chosen["rig"].to_yaml(), encoding="utf-8")
+    configs = {name: _config(name) for name in graph.NODES}
+    if ns.namespace != "/":  # config/<node>.yaml is keyed `node:`, which /NS/node does not match
+        (out / "params").mkdir(parents=True, exist_ok=True)
+        for name, path in configs.items():
+            copy = out / "params" / f"{name}.config.yaml"
+            copy.write_text(rekeyed_params(Path(path), name, ns.namespace), encoding="utf-8")
+            configs[name] = str(copy)
+    remap = [("/clock", clock_topic(ns.namespace))] if ns.namespace != "/" else []
     nodes = {name: Node(package=pkg, executable=exe, name=name, output="screen",
-                        parameters=[_config(name), chosen["params"].get(name, {})])
+                        namespace=ns.namespace.lstrip("/"), remappings=remap,
+                        parameters=[configs[name], chosen["params"].get(name, {})])
              for name, (pkg, exe) in graph.NODES.items()}
     return [*nodes.values(), RegisterEventHandler(OnProcessExit(
         target_action=nodes["move"], on_exit=[EmitEvent(event=Shutdown(reason="move finished"))]))]
