@@ -14,7 +14,7 @@ Usage::
     graph [--plant physics|table2] [--feedforward none|fem|dbm] [--open-loop] [--timing lockstep|realtime]
           [--rig default|nominal|PATH] [--rig-seed N]
           [--out DIR] [--models FILE] [--dbm-model linear|sdp] [--no-compare] [--domain-check-only]
-          [--foxglove [--foxglove-port 8765]] [-- MOVE ARGS...]
+          [--foxglove [--foxglove-port 8765]] [--namespace NS] [-- MOVE ARGS...]
 
 ``--foxglove`` also starts ``foxglove_bridge`` (the live view, :mod:`arm_supervisor.foxglove_node`):
 open ``ws://localhost:8765`` in the Foxglove app (docs/RUNNING.md).
@@ -27,7 +27,14 @@ Fast DDS discovery timing: unless ``FASTRTPS_DEFAULT_PROFILES_FILE`` is set, the
 ``config/fastdds_discovery.xml`` (announcements every 0.5 s instead of 3 s; the discovery range stays
 LOCALHOST), so that every node matches every other before the move starts.
 
-Output folder (default ``runs/<UTC timestamp>/``): ``bag/`` (the rosbag2 recording),
+``--namespace NS`` runs the whole graph under the ROS namespace ``/NS`` (every child gets
+``--ros-args -r __ns:=/NS -r /clock:=/NS/clock``: :mod:`arm_supervisor.namespaces`), so a second arm
+runs beside the first on one ROS domain: its topics are ``/NS/joint_states``, ``/NS/arm/reference``
+..., its services ``/NS/arm/activate`` ..., its simulated clock ``/NS/clock``; the bag records
+these full names and the bag check and the report read them. The domain check then refuses only
+a bridge in the same namespace (and names the other arms it saw).
+
+Output folder (default ``runs/<UTC timestamp>/``, ``runs/<UTC timestamp>_NS/`` with a namespace): ``bag/`` (the rosbag2 recording),
 ``summary.json`` (the move's summary), ``logs/<node>.log``, ``graph.json`` (what ran, with the DBM
 models file and kind the comparison reuses), ``rig.yaml`` (the concrete simulated rig, physics
 plant), and ``report/`` (the comparison report). The report is written whenever the run recorded
@@ -84,7 +91,15 @@ from typing import Any
 
 from arm_description.rosenv import network_env_problem
 
-from .paramfile import params_yaml
+from .namespaces import (
+    NamespaceError,
+    check_namespace,
+    child_ros_args,
+    namespaced_params_yaml,
+    other_arms,
+    out_dir_name,
+    rekeyed_params,
+)
 from .procman import ProcessManager, ProcessSpec
 
 PACKAGE = "arm_supervisor"
@@ -188,10 +203,10 @@ def dbm_models_file(plant: str, env: dict[str, str] | None = None, rig: str | No
     return table2, f"Table 2 of the paper ({table2})"
 
 
-def default_out_dir(now: _dt.datetime | None = None) -> Path:
-    """``runs/<UTC timestamp>/`` under the current directory."""
+def default_out_dir(now: _dt.datetime | None = None, namespace: str = "/") -> Path:
+    """``runs/<UTC timestamp>/`` under the current directory (``..._NS/`` in a namespace)."""
     now = now or _dt.datetime.now(_dt.UTC)
-    return Path("runs") / now.strftime("%Y%m%dT%H%M%SZ")
+    return Path("runs") / out_dir_name(now.strftime("%Y%m%dT%H%M%SZ"), namespace)
 
 
 def argument_parser() -> argparse.ArgumentParser:
@@ -227,14 +242,25 @@ def argument_parser() -> argparse.ArgumentParser:
                     help="how long to look for another bridge on the domain "
                     f"(s, default {DOMAIN_CHECK_WAIT:g}; "
                     "3.5 also finds participants without armlab's discovery profile)")
+    ap.add_argument("--namespace", metavar="NS", default=None,
+                    help="run the graph under the ROS namespace /NS (a second arm beside the first on "
+                    "one domain; its clock is /NS/clock)")
     ap.add_argument("--domain-check-only", action="store_true",
                     help="only check for a daq_bridge on this ROS domain (exit 0 if none, 2 if one runs)")
     return ap
 
 
-def _ros_args(node: str, env: dict[str, str], params_file: Path) -> list[str]:
-    args = ["--ros-args", "-r", f"__node:={node}"]
+def _ros_args(node: str, env: dict[str, str], params_file: Path, namespace: str = "/") -> list[str]:
+    args = ["--ros-args", "-r", f"__node:={node}", *child_ros_args(namespace)]
     cfg = config_file(node, env)
+    if cfg is not None and namespace != "/":  # its key `node:` would not match /NS/node: rekeyed copy
+        copy = params_file.with_name(f"{node}.config.yaml")
+        try:
+            copy.parent.mkdir(parents=True, exist_ok=True)
+            copy.write_text(rekeyed_params(cfg, node, namespace), encoding="utf-8")
+        except (OSError, NamespaceError) as exc:
+            raise GraphError(f"cannot write the parameter files: {exc}") from None
+        cfg = copy
     if cfg is not None:
         args += ["--params-file", str(cfg)]
     return [*args, "--params-file", str(params_file)]
@@ -305,29 +331,33 @@ def build_specs(ns: argparse.Namespace, move_args: Sequence[str], out: Path, env
     check_move(move_args, params["move"], env)
     specs = []
     params_dir = out.resolve() / "params"
+    namespace = getattr(ns, "namespace", None) or "/"
     for node, (pkg, exe) in NODES.items():
         argv = [find_executable(pkg, exe, env)]
         if node == "move":
             argv += list(move_args)
-        argv += _ros_args(node, env, params_dir / f"{node}.yaml")
+        argv += _ros_args(node, env, params_dir / f"{node}.yaml", namespace)
         specs.append(ProcessSpec(node, tuple(argv), kind="task" if node == "move" else "daemon"))
     try:
         params_dir.mkdir(parents=True, exist_ok=True)
         for node in params:
-            (params_dir / f"{node}.yaml").write_text(params_yaml(node, params[node]), encoding="utf-8")
+            (params_dir / f"{node}.yaml").write_text(namespaced_params_yaml(node, params[node], namespace),
+                                                     encoding="utf-8")
     except OSError as exc:
         raise GraphError(f"--out {out}: cannot write the parameter files: {exc}") from None
     if getattr(ns, "foxglove", False):  # the live view, started before move
         params["foxglove_bridge"] = {"port": int(ns.foxglove_port)}
         try:
             (params_dir / "foxglove_bridge.yaml").write_text(
-                params_yaml("foxglove_bridge", params["foxglove_bridge"]), encoding="utf-8")
+                namespaced_params_yaml("foxglove_bridge", params["foxglove_bridge"], namespace),
+                encoding="utf-8")
         except OSError as exc:
             raise GraphError(f"--out {out}: cannot write the parameter files: {exc}") from None
         specs.insert(len(specs) - 1, ProcessSpec("foxglove_bridge", (
             find_executable(PACKAGE, "foxglove_bridge", env),
-            *_ros_args("foxglove_bridge", env, params_dir / "foxglove_bridge.yaml")), kind="daemon"))
-    info = {"plant": ns.plant, "feedforward": ns.feedforward, "timing": ns.timing,
+            *_ros_args("foxglove_bridge", env, params_dir / "foxglove_bridge.yaml", namespace)),
+            kind="daemon"))
+    info = {"plant": ns.plant, "feedforward": ns.feedforward, "timing": ns.timing, "namespace": namespace,
             "control": params["daq_bridge"]["control"],
             "dbm_models": str(models), "dbm_models_note": models_note, "dbm_model": dbm_kind,
             "move_args": list(move_args),
@@ -426,7 +456,8 @@ def endpoint_pid16(gid: bytes) -> int | None:
 
 
 def other_bridges(env: dict[str, str], wait: float = DOMAIN_CHECK_WAIT,
-                  own_pids: Callable[[], set[int]] | None = None) -> str:
+                  own_pids: Callable[[], set[int]] | None = None, namespace: str = "/",
+                  seen: list[str] | None = None) -> str:
     """Describe what already drives an arm on this ROS domain ('' if nothing does).
 
     A ``daq_bridge`` node's endpoint on ``/joint_states`` or ``/arm/status`` (publisher, or the
@@ -435,7 +466,8 @@ def other_bridges(env: dict[str, str], wait: float = DOMAIN_CHECK_WAIT,
     Endpoints of the graph's own children (``own_pids``: they start while the check runs) are
     recognised by the process id Fast DDS puts in their GID; with another middleware the graph does
     not start its bridge before the check is over (``main``). Two bridges on one domain would both
-    follow the references. '' also when the check itself cannot run (it then says why on stderr):
+    follow the references. The topics are those of ``namespace`` (the check's node runs in it): a
+    bridge of another namespace is another arm, not refused; their namespaces go to ``seen``. '' also when the check itself cannot run (it then says why on stderr):
     the bridge refuses a second bridge on its own as well.
     """
     import time
@@ -467,7 +499,7 @@ def other_bridges(env: dict[str, str], wait: float = DOMAIN_CHECK_WAIT,
     try:
         rclpy.init(args=["--ros-args"], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node("graph_domain_check", context=ctx, start_parameter_services=False,
-                                 enable_rosout=False)
+                                 enable_rosout=False, namespace=namespace)
         try:
             deadline = time.monotonic() + wait
             while not found and time.monotonic() < deadline:
@@ -476,6 +508,8 @@ def other_bridges(env: dict[str, str], wait: float = DOMAIN_CHECK_WAIT,
                     found += foreign(node.get_publishers_info_by_topic(topic), True)
                     found += foreign(node.get_subscriptions_info_by_topic(topic), True)
                 time.sleep(0.05)
+            if seen is not None:  # the other arms on the domain (bridges in other namespaces)
+                seen += other_arms(node.get_node_names_and_namespaces(), namespace)
         finally:
             node.destroy_node()
     except Exception as exc:  # an rmw that cannot start here: the nodes will say more
@@ -493,8 +527,10 @@ def other_bridges(env: dict[str, str], wait: float = DOMAIN_CHECK_WAIT,
     if not found:
         return ""
     names = ", ".join(f"node {n}" for n in sorted(set(found)))
-    return (f"another arm is already running on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '?')} ({names}); "
-            "stop it first or use another ROS_DOMAIN_ID")
+    where = "" if namespace == "/" else f" in namespace {namespace}"
+    return (f"another arm is already running{where} on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '?')} "
+            f"({names}); stop it first or use another ROS_DOMAIN_ID"
+            + ("" if namespace == "/" else " or --namespace"))
 
 
 def check_bag(bag: Path, summary_file: Path) -> tuple[str, str]:
@@ -543,6 +579,11 @@ def main(args: Sequence[str] | None = None) -> int:
     ap = argument_parser()
     ns, unknown = ap.parse_known_args(argv)
     move_args = unknown + move_args
+    try:  # a ROS namespace name, else exit 2 before anything is created
+        ns.namespace = check_namespace(ns.namespace)
+    except NamespaceError as exc:
+        print(f"error: graph: {exc}", file=sys.stderr)
+        return _exit(2, args)
     if (code := check_move_args(move_args)) is not None:  # a bad option: exit 2 before anything starts
         return _exit(code, args)
     env = dict(os.environ)
@@ -560,12 +601,12 @@ def main(args: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return _exit(2, args)
     if ns.domain_check_only:
-        busy = other_bridges(child_env, ns.domain_check_wait)
+        busy = other_bridges(child_env, ns.domain_check_wait, namespace=ns.namespace)
         print(f"error: graph: {busy}" if busy else
               f"graph: no daq_bridge on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID')}",
               file=sys.stderr if busy else sys.stdout)
         return _exit(2 if busy else 0, args)
-    out = Path(ns.out) if ns.out else default_out_dir()
+    out = Path(ns.out) if ns.out else default_out_dir(namespace=ns.namespace)
     if (out / "bag").exists():
         print(f"error: graph: {out / 'bag'} already exists; choose another --out", file=sys.stderr)
         return _exit(2, args)
@@ -592,6 +633,7 @@ def main(args: Sequence[str] | None = None) -> int:
     # starts once it has passed, and a busy domain stops the graph before anything moved.
     checked = threading.Event()
     busy_box: list[str] = []
+    arms_seen: list[str] = []
     fast_dds = child_env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp"
     for spec in specs:  # Fast DDS: own endpoints are told apart by pid (other_bridges), else wait
         if spec.name == "move" or (spec.name == "daq_bridge" and not fast_dds):
@@ -610,13 +652,14 @@ def main(args: Sequence[str] | None = None) -> int:
         return set(pm.pids().values())
 
     def domain_check() -> None:
-        busy_box.append(other_bridges(child_env, ns.domain_check_wait, own_pids))
+        busy_box.append(other_bridges(child_env, ns.domain_check_wait, own_pids, ns.namespace, arms_seen))
         if busy_box[0]:
             pm.request_stop(signal.SIGTERM)
         checked.set()
 
     threading.Thread(target=domain_check, name="graph-domain-check", daemon=True).start()
-    pm.say(f"plant {ns.plant}, timing {ns.timing}, feedforward {ns.feedforward}; output {out}")
+    pm.say(f"plant {ns.plant}, timing {ns.timing}, feedforward {ns.feedforward}; output {out}"
+           + ("" if ns.namespace == "/" else f"; namespace {ns.namespace}"))
     pm.say(f"DBM models: {info['dbm_models_note']}")
     if info["rig"] is not None:
         pm.say(f"rig: {info['rig']['name']}, seed {info['rig']['seed']} ({out / 'rig.yaml'})")
@@ -624,6 +667,8 @@ def main(args: Sequence[str] | None = None) -> int:
     checked.wait(ns.domain_check_wait + 5.0)
     if busy_box and busy_box[0]:  # nothing moved: move never started
         return refuse(busy_box[0])
+    if arms_seen:
+        pm.say(f"other arms on this ROS domain (not ours): namespace {', '.join(arms_seen)}")
     code, reason = result.returncode, result.reason
     bag_problem = ""
     bag = out / "bag"
