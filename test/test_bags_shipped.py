@@ -22,7 +22,7 @@ from arm_dbm_model.integrator import integrate_result, velocity_data
 from arm_dbm_model.models_io import default_models_path, load_models
 from arm_dbm_model.opinput import gravity_regressors
 from arm_dbm_model.sriv import operating_point, sriv
-from arm_description.interfaces import JOINT_NAMES, STATUS, TOPIC_TYPES
+from arm_description.interfaces import JOINT_NAMES, STATUS, resolve, topic_types
 from arm_description.params import load_arm
 from arm_supervisor.compare import compare, recompute_dbm, recompute_fem
 from arm_supervisor.report import FIGURES
@@ -45,7 +45,7 @@ def _stamp(msg: object) -> int:
 
 def _all_messages(bag: Path) -> dict[str, list[tuple[int, object]]]:
     """Every message of the bag, deserialised (read_topics deserialises all, also unlisted topics)."""
-    msgs, meta = read_topics(bag, list(TOPIC_TYPES))
+    msgs, meta = read_topics(bag, list(topic_types()))  # the bag's own (absolute) names
     info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert info["version"] == 9 and info["storage_identifier"] == "mcap"
     assert sum(meta["_counts"].values()) == info["message_count"]
@@ -64,7 +64,7 @@ def test_move_bag_reads_back(name: str) -> None:
         assert logs == sorted(logs), f"{topic}: log times not monotonic"
         if topic not in ("/clock", "/arm/planned_trajectory") and items:
             stamps = [_stamp(m) for _, m in items]
-            if topic == STATUS:  # status goes out on state changes too, with the current sample's stamp
+            if topic == resolve(STATUS):  # status goes out on state changes too, with the current sample's stamp
                 assert stamps == sorted(stamps), f"{topic}: stamps decrease"
             else:
                 assert all(b > a for a, b in itertools.pairwise(stamps)), f"{topic}: stamps not increasing"
@@ -145,7 +145,7 @@ def test_identification_run_reads_back_and_its_models_refit() -> None:
     info = json.loads((run_dir / "identify.json").read_text())
     assert info["plant"] == "physics" and info["samples_done"] == 2000
     assert len(msgs["/arm/command"]) >= 2000 and len(msgs["/joint_states"]) > 2000
-    assert any("physics" in kv.value for _, m in msgs[STATUS] for st in m.status for kv in st.values)
+    assert any("physics" in kv.value for _, m in msgs[resolve(STATUS)] for st in m.status for kv in st.values)
     # The identification data are exactly the bag's samples of the experiment window.
     u, y = load_identification(bag, info["first_stamp_ns"], info["last_stamp_ns"])
     data = np.loadtxt(run_dir / "identification_data.csv", delimiter=",", skiprows=1)

@@ -91,7 +91,7 @@ class BridgeClient:
     # ------------------------------------------------------------------ graph
     def services_missing(self) -> list[str]:
         """Return the bridge's services that do not answer yet."""
-        return [f"the service {name} (daq_bridge)" for name, cli in self.clients.items()
+        return [f"the service {cli.service_name} (daq_bridge)" for cli in self.clients.values()
                 if not cli.service_is_ready()]
 
     def extra_bridges(self) -> list[str]:
@@ -143,14 +143,14 @@ class BridgeClient:
         """Call the bridge's Trigger service ``name``; return (success, message)."""
         client = self.clients[name]
         if not client.service_is_ready():
-            return False, f"{name} is not available"
+            return False, f"{client.service_name} is not available"
         wait = self.service_timeout if timeout is None else timeout
         future = client.call_async(self._trigger.Request())
         end = time.monotonic() + wait
         while not future.done() and time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.02)
         if not future.done():
-            return False, f"{name} did not answer within {wait:g} s"
+            return False, f"{client.service_name} did not answer within {wait:g} s"
         res = future.result()
         return bool(res.success), str(res.message)
 
