@@ -1,0 +1,106 @@
+"""``ros2 topic list`` (and node/service/param list) against the graph's own running nodes, 20 of 20.
+
+The graph's daemons (recorder, description publisher, daq_bridge, FEM and DBM nodes) run with the
+exact command lines ``graph --namespace arm1`` gives them (:func:`arm_supervisor.graph.build_specs`)
+and the graph's discovery profile; the front-end (``tools/ros2``) runs with
+``FASTRTPS_DEFAULT_PROFILES_FILE`` cleared, so it must give the tools the profile itself. Each of
+20 consecutive ``ros2 topic list`` runs must print every topic of the graph, in ros2cli's format
+(one name per line, sorted); the other listing verbs see the namespaced graph too.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from test_ros2_verbs import ros2
+
+from arm_supervisor import graph
+from arm_supervisor.namespaces import check_namespace
+
+pytestmark = pytest.mark.ros
+
+ROOT = Path(__file__).resolve().parents[3]
+
+#: every topic of the running daemons (publishers and subscriptions), as ros2cli lists them
+TOPICS = {"/arm1/joint_states", "/arm1/arm/status", "/arm1/clock", "/arm1/robot_description",
+          "/arm1/arm/reference", "/arm1/arm/planned_trajectory", "/arm1/arm/fem/feedforward",
+          "/arm1/arm/fem/joint_torque", "/arm1/arm/dbm/feedforward", "/diagnostics", "/rosout",
+          "/parameter_events"}
+NODES = {"/arm1/recorder", "/arm1/description_publisher", "/arm1/daq_bridge", "/arm1/fem_feedforward",
+         "/arm1/dbm_feedforward"}
+
+
+@pytest.fixture(scope="module")
+def daemons(tmp_path_factory: pytest.TempPathFactory) -> Iterator[list[subprocess.Popen[str]]]:
+    """The graph's daemons under /arm1 (move left out: the graph just stands there)."""
+    from arm_description.rosenv import network_env_problem
+
+    env = dict(os.environ)
+    problem = network_env_problem(env)
+    if problem is not None:
+        pytest.fail(f"refusing to start a ROS process: {problem}", pytrace=False)
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(ROOT / "src" / "arm_supervisor" / "config" / "fastdds_discovery.xml")
+    env["PYTHONUNBUFFERED"] = "1"
+    ns = graph.argument_parser().parse_args(["--namespace", "arm1"])
+    ns.namespace = check_namespace(ns.namespace)
+    specs, _ = graph.build_specs(ns, [], tmp_path_factory.mktemp("graph") / "out", env)
+    procs = [subprocess.Popen(list(s.argv), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              text=True, start_new_session=True) for s in specs if s.name != "move"]
+    try:
+        yield procs
+    finally:
+        for p in procs:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+
+
+@pytest.fixture(scope="module")
+def up(daemons: list[subprocess.Popen[str]]) -> list[subprocess.Popen[str]]:
+    """Wait until one listing shows the whole graph (the daemons start in ~5-10 s on this machine)."""
+    deadline = time.monotonic() + 90
+    seen: set[str] = set()
+    while time.monotonic() < deadline:
+        assert all(p.poll() is None for p in daemons), [p.args[0] for p in daemons if p.poll() is not None]
+        seen = set(ros2("topic", "list").stdout.split())
+        if TOPICS <= seen:
+            return daemons
+        time.sleep(0.5)
+    pytest.fail(f"the graph did not come up: missing {sorted(TOPICS - seen)}")
+
+
+def test_topic_list_sees_the_whole_namespaced_graph_20_of_20(up: Any) -> None:
+    misses = []
+    for k in range(20):  # consecutive, each a fresh process with its own discovery
+        out = ros2("topic", "list")
+        lines = out.stdout.splitlines()
+        lost = TOPICS - set(lines)
+        if out.returncode or lost:
+            misses.append(f"try {k}: missing {sorted(lost)} (exit {out.returncode})")
+        assert lines == sorted(lines) and all(x.startswith("/") and " " not in x for x in lines), lines
+    assert not misses, misses
+
+
+def test_the_other_listings_see_the_namespaced_graph(up: Any) -> None:
+    typed = ros2("topic", "list", "-t").stdout.splitlines()
+    assert "/arm1/joint_states [sensor_msgs/msg/JointState]" in typed
+    assert "/arm1/clock [rosgraph_msgs/msg/Clock]" in typed
+    assert NODES <= set(ros2("node", "list").stdout.split())
+    services = set(ros2("service", "list").stdout.split())
+    assert {"/arm1/arm/activate", "/arm1/arm/deactivate", "/arm1/arm/estop", "/arm1/arm/reset"} <= services
+    params = ros2("param", "list", "/arm1/daq_bridge")
+    assert params.returncode == 0 and "  timing" in params.stdout.splitlines(), params.stdout + params.stderr
+    got = ros2("param", "get", "/arm1/daq_bridge", "timing")
+    assert got.stdout.strip() == "String value is: lockstep", got.stdout + got.stderr
