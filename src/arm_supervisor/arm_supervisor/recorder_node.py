@@ -12,7 +12,10 @@ Parameters (``--ros-args -p name:=value``):
 * ``output`` (string): the bag directory to create; default ``runs/<UTC timestamp>/bag``. It
   must not exist.
 * ``topics`` (string array): topics to record; default: all of docs/DESIGN.md section 2. Topics not
-  in that table are subscribed once a publisher appears (type and QoS from the graph).
+  in that table are subscribed once a publisher appears (type and QoS from the graph). Names are
+  resolved in the node's namespace and remapped, and recorded under the full name, as rosbag2
+  does: under ``__ns:=/arm1`` (``graph --namespace arm1``) the bag holds ``/arm1/joint_states`` and
+  the remapped ``/arm1/clock``.
 * ``all`` (bool, default false): also record every other topic that appears in the graph
   (except ``/rosout`` and ``/parameter_events``).
 * ``flush_interval`` (double, default 0.5 s): at most this much wall time of messages is lost
