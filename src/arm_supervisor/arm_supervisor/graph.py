@@ -34,7 +34,8 @@ runs beside the first on one ROS domain: its topics are ``/NS/joint_states``, ``
 these full names and the bag check and the report read them. The domain check then refuses only
 a bridge in the same namespace (and names the other arms it saw).
 
-Output folder (default ``runs/<UTC timestamp>/``, ``runs/<UTC timestamp>_NS/`` with a namespace): ``bag/`` (the rosbag2 recording),
+Output folder (default ``runs/<UTC timestamp>/``, ``runs/<UTC timestamp>_NS/`` with a namespace):
+``bag/`` (the rosbag2 recording),
 ``summary.json`` (the move's summary), ``logs/<node>.log``, ``graph.json`` (what ran, with the DBM
 models file and kind the comparison reuses), ``rig.yaml`` (the concrete simulated rig, physics
 plant), and ``report/`` (the comparison report). The report is written whenever the run recorded
@@ -467,7 +468,8 @@ def other_bridges(env: dict[str, str], wait: float = DOMAIN_CHECK_WAIT,
     recognised by the process id Fast DDS puts in their GID; with another middleware the graph does
     not start its bridge before the check is over (``main``). Two bridges on one domain would both
     follow the references. The topics are those of ``namespace`` (the check's node runs in it): a
-    bridge of another namespace is another arm, not refused; their namespaces go to ``seen``. '' also when the check itself cannot run (it then says why on stderr):
+    bridge of another namespace is another arm, not refused; their namespaces go to ``seen``.
+    '' also when the check itself cannot run (it then says why on stderr):
     the bridge refuses a second bridge on its own as well.
     """
     import time
