@@ -64,7 +64,7 @@ def test_move_bag_reads_back(name: str) -> None:
         assert logs == sorted(logs), f"{topic}: log times not monotonic"
         if topic not in ("/clock", "/arm/planned_trajectory") and items:
             stamps = [_stamp(m) for _, m in items]
-            if topic == resolve(STATUS):  # status goes out on state changes too, with the current sample's stamp
+            if topic == resolve(STATUS):  # status goes out on state changes too, with the current stamp
                 assert stamps == sorted(stamps), f"{topic}: stamps decrease"
             else:
                 assert all(b > a for a, b in itertools.pairwise(stamps)), f"{topic}: stamps not increasing"

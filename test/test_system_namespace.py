@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import re
@@ -31,6 +32,10 @@ pytestmark = pytest.mark.ros
 
 #: |tracking RMS (namespaced run) - tracking RMS (solo run)| per joint, deg (measured spread 0.39)
 RMS_TOLERANCE_DEG = 1.0
+#: what a move's bag holds, relative to the arm's namespace
+OWN_TOPICS = ("joint_states", "clock", "arm/reference", "arm/status", "arm/planned_trajectory",
+              "arm/fem/feedforward", "arm/fem/joint_torque", "arm/dbm/feedforward", "tf", "tf_static",
+              "robot_description")
 
 
 def _env() -> dict[str, str]:
@@ -82,15 +87,12 @@ def test_each_bag_holds_only_its_own_arms_topics(runs: dict[str, Any], name: str
     assert code == 0, text[-3000:]
     msgs = read_bag(out / "bag")  # rosbags, not armlab's reader
     topics = set(msgs)
-    expected = {f"/{name}/{t}" for t in ("joint_states", "clock", "arm/reference", "arm/status",
-                                          "arm/planned_trajectory", "arm/fem/feedforward",
-                                          "arm/fem/joint_torque", "arm/dbm/feedforward", "tf",
-                                          "tf_static", "robot_description")}
+    expected = {f"/{name}/{t}" for t in OWN_TOPICS}
     assert topics == expected, sorted(topics ^ expected)
     # its own simulated clock: lockstep /clock is the bridge's sample time, one tick per sample,
     # strictly increasing by the sample time (another bridge's clock mixed in would break it)
     clock = [int(m.clock.sec) * 10**9 + int(m.clock.nanosec) for _, m in msgs[f"/{name}/clock"]]
-    steps = {b - a for a, b in zip(clock, clock[1:], strict=False)}
+    steps = {b - a for a, b in itertools.pairwise(clock)}
     assert steps == {40_000_000}, sorted(steps)[:5]
     js = [stamp(m) for _, m in msgs[f"/{name}/joint_states"]]
     assert set(js) <= set(clock)

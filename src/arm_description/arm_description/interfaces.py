@@ -100,9 +100,9 @@ def normalize_namespace(namespace: str) -> str:
     if namespace in ("", "/"):
         return "/"
     if not _NAMESPACE_RE.fullmatch(namespace) or "__" in namespace:
-        raise InterfaceNameError(f"{namespace!r} is not a ROS namespace: tokens of letters, digits and '_' "
-                         "(not starting with a digit, no '__') separated by single '/', e.g. arm1 or "
-                         "lab/arm1")
+        raise InterfaceNameError(f"{namespace!r} is not a ROS namespace: tokens of letters, digits and "
+                                 "'_' (not starting with a digit, no '__') separated by single '/', "
+                                 "e.g. arm1 or lab/arm1")
     return namespace if namespace.startswith("/") else "/" + namespace
 
 
@@ -119,7 +119,7 @@ def resolve(name: str, namespace: str = "/") -> str:
 
 
 def clock_topic(namespace: str = "/") -> str:
-    """The simulated clock of an arm in ``namespace``: ``/clock``, or ``/NS/clock`` in a namespace."""
+    """Return the simulated clock of an arm in ``namespace``: ``/clock``, or ``/NS/clock`` in a namespace."""
     ns = normalize_namespace(namespace)
     return CLOCK if ns == "/" else ns + CLOCK
 
@@ -131,7 +131,7 @@ def topic_types(namespace: str = "/") -> dict[str, tuple[str, str]]:
 
 
 def topic_kind(topic: str) -> str:
-    """The QoS kind of one of armlab's topics, given relative or resolved in any namespace.
+    """Return the QoS kind of one of armlab's topics, given relative or resolved in any namespace.
 
     ``topic_kind("/arm1/joint_states") == "control"``, ``topic_kind("/arm1/clock") == "clock"``;
     raises ``KeyError`` naming the topic for a name armlab does not publish.
@@ -146,7 +146,7 @@ def topic_kind(topic: str) -> str:
 
 
 def bag_namespace(topics: Iterable[str]) -> str:
-    """The namespace of the arm whose topics a bag holds (``/`` for armlab's classic bags).
+    """Return the namespace of the arm whose topics a bag holds (``/`` for armlab's classic bags).
 
     Found from where ``joint_states`` (else ``arm/reference``, else any other relative name of
     :data:`TOPIC_TYPES`) lies: ``/arm1/joint_states`` -> ``/arm1``. ``/`` when none is there.
@@ -157,14 +157,14 @@ def bag_namespace(topics: Iterable[str]) -> str:
         found = sorted(n[: -len(rel) - 1] or "/" for n in names if n == "/" + rel or n.endswith("/" + rel))
         if len(found) > 1:
             raise InterfaceNameError(f"the bag holds {rel} of several arms ({', '.join(found)}); "
-                             "armlab reads one arm per bag")
+                                     "armlab reads one arm per bag")
         if found:
             return found[0]
     return "/"
 
 
 def status_name(namespace: str = "/") -> str:
-    """The bridge's DiagnosticStatus name: ``arm_daq_bridge``, or ``arm1/arm_daq_bridge`` in ``/arm1``.
+    """Return the bridge's DiagnosticStatus name: ``arm_daq_bridge``, or ``arm1/arm_daq_bridge`` in ``/arm1``.
 
     /diagnostics is global (the aggregator's convention), so the name says which arm a status is of.
     """

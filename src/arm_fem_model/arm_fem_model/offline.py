@@ -162,7 +162,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--supply-voltage", type=float, default=None, help="V_s, V (default: arm file)")
     p.add_argument("--torque-constant", choices=TORQUE_CONSTANT_CHOICES, default=None,
                    help="K_m of Table 1 as printed or corrected (K_m = K_b); default: arm file")
-    p.add_argument("--topic", default=REFERENCE, help=f"reference topic in a bag (default {REFERENCE}, in the bag's namespace: /{REFERENCE} "
+    p.add_argument("--topic", default=REFERENCE,
+                   help=f"reference topic in a bag (default {REFERENCE}, in the bag's namespace: "
+                   f"/{REFERENCE} "
                    "or /NS/...)")
     return p
 

@@ -53,7 +53,7 @@ def child_ros_args(namespace: str) -> list[str]:
 
 
 def node_key(node: str, namespace: str) -> str:
-    """The parameter-file key of ``node`` in ``namespace``: ``move``, or ``/arm1/move``."""
+    """Return the parameter-file key of ``node`` in ``namespace``: ``move``, or ``/arm1/move``."""
     ns = normalize_namespace(namespace)
     return node if ns == DEFAULT else f"{ns}/{node}"
 
@@ -64,7 +64,7 @@ def namespaced_params_yaml(node: str, params: dict[str, Any], namespace: str) ->
 
 
 def rekeyed_params(path: Path, node: str, namespace: str) -> str:
-    """The parameters of ``node`` in the parameter file ``path``, as a file keyed for ``namespace``.
+    """Return the parameters of ``node`` in the parameter file ``path`` as a file keyed for ``namespace``.
 
     ``path`` holds ``node: {ros__parameters: {...}}`` (a package's ``config/<node>.yaml``). Raises
     :class:`NamespaceError` naming the file when it cannot be read or has no section for ``node``.
@@ -81,7 +81,7 @@ def rekeyed_params(path: Path, node: str, namespace: str) -> str:
 
 
 def out_dir_name(stamp: str, namespace: str) -> str:
-    """The default output folder's name: the UTC stamp, with the namespace (``..._arm1``) if any."""
+    """Return the default output folder's name: the UTC stamp, with the namespace (``_arm1``) if any."""
     ns = normalize_namespace(namespace)
     return stamp if ns == DEFAULT else f"{stamp}_{ns[1:].replace('/', '_')}"
 

@@ -110,8 +110,8 @@ def write_run(
     with Writer(p, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         conns: dict[str, Any] = {}
         for topic, (msgtype, _) in TOPIC_TYPES.items():
-            conns[topic] = writer.add_connection(
-                clock_topic(namespace) if topic == CLOCK else resolve(topic, namespace), msgtype, typestore=ts)
+            name = clock_topic(namespace) if topic == CLOCK else resolve(topic, namespace)
+            conns[topic] = writer.add_connection(name, msgtype, typestore=ts)
 
         def put(topic: str, ns: int, msg: Any) -> None:
             writer.write(conns[topic], int(ns), ts.serialize_cdr(msg, TOPIC_TYPES[topic][0]))

@@ -1,4 +1,4 @@
-"""Relative names and ``graph --namespace``: name resolution against rclpy's own, parameter files read by rcl."""
+"""Relative names and ``graph --namespace``: resolution against rclpy's own, parameter files read by rcl."""
 
 from __future__ import annotations
 
@@ -33,7 +33,8 @@ def test_resolve_is_rclpys_expansion(ns: str) -> None:
     from rclpy.expand_topic_name import expand_topic_name
 
     full = "/" + ns.strip("/") if ns != "/" else "/"
-    for name in [*ifc.TOPIC_TYPES, *ifc.DESCRIPTION_TOPIC_TYPES, ifc.DIAGNOSTICS, ifc.SRV_ACTIVATE, ifc.SRV_ESTOP]:
+    names = [*ifc.TOPIC_TYPES, *ifc.DESCRIPTION_TOPIC_TYPES, ifc.DIAGNOSTICS, ifc.SRV_ACTIVATE, ifc.SRV_ESTOP]
+    for name in names:
         assert ifc.resolve(name, ns) == expand_topic_name(name, "node", full), (name, ns)
 
 
@@ -71,10 +72,12 @@ def test_good_namespaces_are_valid_for_rcl(ns: str) -> None:
 
 def test_topic_kind_and_status_name() -> None:
     assert ifc.topic_kind("/arm1/joint_states") == "control" == ifc.topic_kind("arm/reference")
-    assert ifc.topic_kind("/arm1/clock") == "clock" and ifc.topic_kind("/lab/a/arm/planned_trajectory") == "latched"
+    assert ifc.topic_kind("/arm1/clock") == "clock"
+    assert ifc.topic_kind("/lab/a/arm/planned_trajectory") == "latched"
     with pytest.raises(KeyError, match="/nothing"):
         ifc.topic_kind("/nothing")
-    assert ifc.status_name("/") == "arm_daq_bridge" and ifc.status_name("lab/arm1") == "lab/arm1/arm_daq_bridge"
+    assert ifc.status_name("/") == "arm_daq_bridge"
+    assert ifc.status_name("lab/arm1") == "lab/arm1/arm_daq_bridge"
 
 
 def test_bag_namespace() -> None:
@@ -91,8 +94,8 @@ def test_child_arguments_and_folder_names() -> None:
     assert child_ros_args("arm1") == ["-r", "__ns:=/arm1", "-r", "/clock:=/arm1/clock"]
     assert out_dir_name("20261217T000000Z", "/") == "20261217T000000Z"
     assert out_dir_name("20261217T000000Z", "lab/arm1") == "20261217T000000Z_lab_arm1"
-    assert other_arms([("daq_bridge", "/arm1"), ("daq_bridge", "/"), ("move", "/arm3"), ("daq_bridge", "/arm2")],
-                      "/arm2") == ["/", "/arm1"]
+    seen = [("daq_bridge", "/arm1"), ("daq_bridge", "/"), ("move", "/arm3"), ("daq_bridge", "/arm2")]
+    assert other_arms(seen, "/arm2") == ["/", "/arm1"]
 
 
 def test_rekeyed_params_refuse_a_file_without_the_node(tmp_path: Path) -> None:
@@ -103,7 +106,7 @@ def test_rekeyed_params_refuse_a_file_without_the_node(tmp_path: Path) -> None:
 
 
 def _rcl_parameters(argv: list[str], ctx_args: list[str]) -> tuple[str, dict[str, Any]]:
-    """The node's full name and the parameter overrides rcl gives it for a child's ROS arguments."""
+    """Return the node's full name and the parameter overrides rcl gives it for a child's ROS arguments."""
     import rclpy
     from rclpy.context import Context
 
@@ -130,7 +133,7 @@ def _specs(tmp: Path, namespace: str) -> dict[str, list[str]]:
 
 
 def test_rcl_gives_a_namespaced_node_the_same_parameters(tmp_path: Path, ros_env: dict[str, str]) -> None:
-    """rcl's own parameter matching: /arm1/<node> gets exactly what /<node> gets (config + graph's)."""
+    """The parameters rcl itself matches: /arm1/<node> gets exactly what /<node> gets (config + graph's)."""
     plain = _specs(tmp_path / "plain", "")
     spaced = _specs(tmp_path / "spaced", "arm1")
     for node in graph.NODES:
@@ -162,8 +165,8 @@ def test_a_namespaced_bag_reads_as_the_same_run(tmp_path: Path) -> None:
         np.testing.assert_array_equal(getattr(spaced, field), getattr(plain, field))
     assert spaced.metadata["_namespace"] == "/arm1" and plain.metadata["_namespace"] == "/"
     assert "/arm1/joint_states" in spaced.topic_counts and "/joint_states" not in spaced.topic_counts
-    summary = {"origin_stamp_ns": int(d["stamp_ns"][0]), "sample_time_s": 0.04, "sample_ranges": [[0, 19]],
-               "move_range": [0, 19]}
+    summary = {"origin_stamp_ns": int(d["stamp_ns"][0]), "sample_time_s": 0.04,
+               "sample_ranges": [[0, 19]], "move_range": [0, 19]}
     res = check_run(tmp_path / "spaced", summary)
     assert res.complete and res.namespace == "/arm1"
     bad = check_run(tmp_path / "spaced", {**summary, "sample_ranges": [[0, 25]]})
@@ -182,7 +185,8 @@ def test_a_bag_of_two_arms_is_refused_by_name(tmp_path: Path) -> None:
         read_topics(tmp_path / "two", [ifc.JOINT_STATES])
 
 
-def test_graph_refuses_a_bad_namespace_before_anything(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_graph_refuses_a_bad_namespace_before_anything(tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
     assert graph.main(["--namespace", "9x", "--out", str(tmp_path / "o")]) == 2
     assert "--namespace '9x'" in capsys.readouterr().err and not (tmp_path / "o").exists()
 

@@ -40,14 +40,15 @@ NODES = {"/arm1/recorder", "/arm1/description_publisher", "/arm1/daq_bridge", "/
 
 @pytest.fixture(scope="module")
 def daemons(tmp_path_factory: pytest.TempPathFactory) -> Iterator[list[subprocess.Popen[str]]]:
-    """The graph's daemons under /arm1 (move left out: the graph just stands there)."""
+    """Run the graph's daemons under /arm1 (move left out: the graph just stands there)."""
     from arm_description.rosenv import network_env_problem
 
     env = dict(os.environ)
     problem = network_env_problem(env)
     if problem is not None:
         pytest.fail(f"refusing to start a ROS process: {problem}", pytrace=False)
-    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(ROOT / "src" / "arm_supervisor" / "config" / "fastdds_discovery.xml")
+    profile = ROOT / "src" / "arm_supervisor" / "config" / "fastdds_discovery.xml"
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)  # the graph's children get it
     env["PYTHONUNBUFFERED"] = "1"
     ns = graph.argument_parser().parse_args(["--namespace", "arm1"])
     ns.namespace = check_namespace(ns.namespace)
@@ -75,7 +76,7 @@ def up(daemons: list[subprocess.Popen[str]]) -> list[subprocess.Popen[str]]:
     while time.monotonic() < deadline:
         assert all(p.poll() is None for p in daemons), [p.args[0] for p in daemons if p.poll() is not None]
         seen = set(ros2("topic", "list").stdout.split())
-        if TOPICS <= seen:
+        if seen >= TOPICS:
             return daemons
         time.sleep(0.5)
     pytest.fail(f"the graph did not come up: missing {sorted(TOPICS - seen)}")
@@ -97,7 +98,7 @@ def test_the_other_listings_see_the_namespaced_graph(up: Any) -> None:
     typed = ros2("topic", "list", "-t").stdout.splitlines()
     assert "/arm1/joint_states [sensor_msgs/msg/JointState]" in typed
     assert "/arm1/clock [rosgraph_msgs/msg/Clock]" in typed
-    assert NODES <= set(ros2("node", "list").stdout.split())
+    assert set(ros2("node", "list").stdout.split()) >= NODES
     services = set(ros2("service", "list").stdout.split())
     assert {"/arm1/arm/activate", "/arm1/arm/deactivate", "/arm1/arm/estop", "/arm1/arm/reset"} <= services
     params = ros2("param", "list", "/arm1/daq_bridge")
