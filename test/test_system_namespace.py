@@ -8,7 +8,7 @@
   same goal tolerance, and the per-joint tracking RMS within :data:`RMS_TOLERANCE_DEG` of the solo
   run's. Per sample they differ: lockstep keeps wall pace until a stream begins, so each run starts
   at another simulated time (another stretch of the seeded sensor noise). Measured: the RMS of
-  five runs (one solo, four concurrent) spread by at most 0.39 deg (elbow).
+  three runs by hand (one solo, two concurrent) spread by at most 0.39 deg (elbow).
 * A graph in an occupied namespace is refused (exit 2, nothing created), a graph in another
   namespace is not.
 * A bad ``--namespace`` is refused with exit 2 before anything starts.
