@@ -86,12 +86,12 @@ class BridgeClient:
             if self.on_state is not None:
                 self.on_state(state)
         if state in BAD_BRIDGE_STATES and self.watching and not self.failure:
-            self.failure = f"the bridge reports {state!r} on {STATUS}"
+            self.failure = f"the bridge reports {state!r} on {self.node.resolve_topic_name(STATUS)}"
 
     # ------------------------------------------------------------------ graph
     def services_missing(self) -> list[str]:
         """Return the bridge's services that do not answer yet."""
-        return [f"the service {name} (daq_bridge)" for name, cli in self.clients.items()
+        return [f"the service {cli.service_name} (daq_bridge)" for cli in self.clients.values()
                 if not cli.service_is_ready()]
 
     def extra_bridges(self) -> list[str]:
@@ -101,7 +101,8 @@ class BridgeClient:
             infos = self.node.get_publishers_info_by_topic(topic)
             if len(infos) > 1:
                 names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
-                out.append(f"{topic} has {len(infos)} publishers: {', '.join(names)}")
+                out.append(f"{self.node.resolve_topic_name(topic)} has {len(infos)} publishers: "
+                           f"{', '.join(names)}")
         return out
 
     def wait_ready(self, missing: Callable[[], list[str]], timeout: float, settle: float) -> float:
@@ -165,14 +166,14 @@ class BridgeClient:
         """Call the bridge's Trigger service ``name``; return (success, message)."""
         client = self.clients[name]
         if not client.service_is_ready():
-            return False, f"{name} is not available"
+            return False, f"{client.service_name} is not available"
         wait = self.service_timeout if timeout is None else timeout
         future = client.call_async(self._trigger.Request())
         end = time.monotonic() + wait
         while not future.done() and time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.02)
         if not future.done():
-            return False, f"{name} did not answer within {wait:g} s"
+            return False, f"{client.service_name} did not answer within {wait:g} s"
         res = future.result()
         return bool(res.success), str(res.message)
 
