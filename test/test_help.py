@@ -167,7 +167,7 @@ def _make_recorder(ctx: Any, tmp_path: Path) -> tuple[Any, Callable[[], None]]:
 def _make_move(ctx: Any, tmp_path: Path) -> tuple[Any, Callable[[], None]]:
     import rclpy
 
-    from arm_supervisor.move import declare
+    from arm_supervisor.move_node import declare
 
     node = rclpy.create_node("move", context=ctx)
     declare(node)

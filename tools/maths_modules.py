@@ -5,8 +5,9 @@ Used by tools/lint.sh (mypy strictness), the coverage floor (tools/run_tests.sh)
 that imports every maths module with rclpy made unimportable (test/test_maths_without_rclpy.py).
 
 A ROS shell is a node or command-line front end: ``node.py``, ``*_node.py``, ``*_cli.py``,
-``ros_common.py`` and the executables ``move.py``, ``identify.py``, ``graph.py`` of arm_supervisor.
-Every other module of a package is maths/logic and must import without rclpy.
+``ros_common.py`` (the executables ``move``, ``identify`` and ``graph`` of arm_supervisor are
+``move_node.py``, ``identify_node.py``, ``graph_cli.py``). Every other module of a package is
+maths/logic and must import without rclpy; there is no exception list.
 """
 from __future__ import annotations
 
@@ -18,12 +19,12 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("arm_description", "arm_fem_model", "arm_dbm_model", "arm_daq_bridge", "arm_supervisor")
 STRICT_PACKAGES = ("arm_description", "arm_fem_model", "arm_dbm_model")
 SHELL_PATTERNS = ("node.py", "*_node.py", "*_cli.py", "ros_common.py")
-SHELL_MODULES = {"arm_supervisor": ("move.py", "identify.py", "graph.py")}
 
 
 def is_shell(pkg: str, path: Path) -> bool:
-    name = path.name
-    return any(fnmatch.fnmatch(name, p) for p in SHELL_PATTERNS) or name in SHELL_MODULES.get(pkg, ())
+    """Tell whether ``path`` (a module of ``pkg``) is a ROS shell: its name matches a shell pattern."""
+    del pkg  # the rule is the same for every package
+    return any(fnmatch.fnmatch(path.name, p) for p in SHELL_PATTERNS)
 
 
 def modules(pkg: str) -> list[Path]:

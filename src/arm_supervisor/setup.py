@@ -26,8 +26,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'move = arm_supervisor.move:main',
-            'identify = arm_supervisor.identify:main',
+            'move = arm_supervisor.move_node:main',
+            'identify = arm_supervisor.identify_node:main',
             'recorder = arm_supervisor.recorder_node:main',
             'topic = arm_supervisor.topic_cli:main',
             'bag = arm_supervisor.bag_cli:main',
@@ -36,7 +36,7 @@ setup(
             'node = arm_supervisor.node_cli:main',
             'interface = arm_supervisor.interface_cli:main',
             'compare = arm_supervisor.compare_cli:main',
-            'graph = arm_supervisor.graph:main',
+            'graph = arm_supervisor.graph_cli:main',
             'study = arm_supervisor.study_cli:main',
             'foxglove_bridge = arm_supervisor.foxglove_node:main',
             'dds_profile = arm_supervisor.ddsprofile:main',

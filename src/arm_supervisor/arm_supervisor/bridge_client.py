@@ -17,7 +17,8 @@ from typing import Any
 from arm_description.interfaces import JOINT_STATES, SRV_ACTIVATE, SRV_DEACTIVATE, STATUS
 
 __all__ = ["BAD_BRIDGE_STATES", "EXIT_FAILED", "EXIT_GOAL", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_USAGE",
-           "SRV_ACTIVATE", "SRV_DEACTIVATE", "BridgeClient", "RunFailure", "UsageError", "status_values"]
+           "SRV_ACTIVATE", "SRV_DEACTIVATE", "BridgeClient", "Interrupted", "RunFailure", "UsageError",
+           "status_values"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_GOAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 #: bridge states that fail a run in progress
@@ -30,6 +31,15 @@ class UsageError(ValueError):
 
 class RunFailure(RuntimeError):
     """The run failed at runtime (exit 1)."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """A stop was requested (SIGINT/SIGTERM via :class:`arm_description.ros_common.StopRequest`).
+
+    Raised by :meth:`BridgeClient.spin` and :meth:`BridgeClient.spin_once` between callbacks, never
+    from a signal handler; a KeyboardInterrupt, so that ``run_node`` ends the spin quietly and
+    the executable's ``finish`` deactivates the bridge and chooses the exit status (130).
+    """
 
 
 def status_values(msg: Any) -> dict[str, str]:
@@ -45,8 +55,12 @@ class BridgeClient:
     """Status, services and spinning for one supervisor node (see the module docstring)."""
 
     def __init__(self, node: Any, service_timeout: float = 5.0,
-                 on_state: Callable[[str], None] | None = None) -> None:
-        """Subscribe to /arm/status, create the service clients and the executor."""
+                 on_state: Callable[[str], None] | None = None, stop: Any = None) -> None:
+        """Subscribe to /arm/status, create the service clients and the executor.
+
+        ``stop`` (a StopRequest, or anything whose truth says a stop was requested) makes
+        :meth:`spin` and :meth:`spin_once` raise :class:`Interrupted`; the service calls still run.
+        """
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
         from std_srvs.srv import Trigger
@@ -56,6 +70,7 @@ class BridgeClient:
         self.node = node
         self.service_timeout = float(service_timeout)
         self.on_state = on_state
+        self.stop = stop
         self.executor = SingleThreadedExecutor(context=node.context)
         self.executor.add_node(node)
         self._trigger = Trigger
@@ -125,17 +140,24 @@ class BridgeClient:
                 raise RunFailure(f"the graph was not ready after {timeout:g} s; missing: " + "; ".join(left))
 
     # ------------------------------------------------------------------ spinning, services
+    def check_stop(self) -> None:
+        """Raise :class:`Interrupted` if a stop was requested."""
+        if self.stop:
+            raise Interrupted(getattr(self.stop, "reason", None) or "stop requested")
+
     def spin(self, seconds: float) -> None:
-        """Process callbacks for about ``seconds``."""
+        """Process callbacks for about ``seconds`` (:class:`Interrupted` on a stop request)."""
         end = time.monotonic() + seconds
         while True:
+            self.check_stop()
             left = end - time.monotonic()
             if left <= 0:
                 break
             self.executor.spin_once(timeout_sec=min(left, 0.02))
 
     def spin_once(self, timeout: float = 0.02) -> None:
-        """Process at most one callback (waiting at most ``timeout`` s)."""
+        """Process at most one callback (waiting at most ``timeout`` s; :class:`Interrupted` on a stop)."""
+        self.check_stop()
         self.executor.spin_once(timeout_sec=timeout)
 
     def call(self, name: str, timeout: float | None = None) -> tuple[bool, str]:

@@ -18,6 +18,12 @@ manager, which then stops the children in order). The manager
   everything): SIGINT to each, wait ``sigint_timeout``; SIGTERM, wait ``sigterm_timeout``; SIGKILL;
 * returns 0 only when every task exited 0 and no daemon failed before the end.
 
+Without :meth:`ProcessManager.run` (a caller that does its own work beside the children, as
+``identify``): :meth:`ProcessManager.start` starts the children one by one, :meth:`ProcessManager.stop`
+stops them one after another in the order asked (each SIGINT, SIGTERM, SIGKILL), and
+:meth:`ProcessManager.tail` reads the end of a child's log; ``console=False`` keeps the children's
+output in their log files only.
+
 This module knows nothing of ROS.
 """
 
@@ -111,8 +117,13 @@ class ProcessManager:
     def __init__(self, specs: Sequence[ProcessSpec], *, env: Mapping[str, str] | None = None,
                  out: IO[str] | None = None, log_dir: str | Path | None = None,
                  sigint_timeout: float = 8.0, sigterm_timeout: float = 4.0, task_grace: float = 3.0,
-                 poll_interval: float = 0.05, check_network: bool = True, drain_time: float = 0.0) -> None:
-        """Prepare the children; nothing starts before :meth:`run`."""
+                 poll_interval: float = 0.05, check_network: bool = True, drain_time: float = 0.0,
+                 console: bool = True, fresh_logs: bool = False) -> None:
+        """Prepare the children; nothing starts before :meth:`run` (or :meth:`start`).
+
+        ``console``: forward the children's lines (and the manager's) to ``out``; ``fresh_logs``:
+        a child's log file is truncated when it starts (else appended to).
+        """
         names = [s.name for s in specs]
         dup = {n for n in names if names.count(n) > 1}
         if dup:
@@ -127,6 +138,8 @@ class ProcessManager:
         self.poll_interval = poll_interval
         self.check_network = check_network
         self.drain_time = drain_time
+        self.console = console
+        self.fresh_logs = fresh_logs
         self._lock = threading.Lock()
         self._children = [_Child(s) for s in self.specs]
         self._stop_requested = threading.Event()
@@ -139,6 +152,8 @@ class ProcessManager:
         self._emit("graph", text)
 
     def _emit(self, name: str, line: str) -> None:
+        if not self.console:
+            return
         with self._lock:
             try:
                 self.out.write(f"[{name}] {line}\n")
@@ -158,7 +173,7 @@ class ProcessManager:
         path = self.log_dir / f"{name}.log" if self.log_dir is not None else None
         if path is not None:
             try:
-                log = open(path, "ab")  # noqa: SIM115
+                log = open(path, "wb" if self.fresh_logs else "ab")  # noqa: SIM115
             except OSError as exc:
                 self._emit("graph", f"cannot open {path} ({exc}); {name}'s output goes to the console only")
         try:
@@ -253,6 +268,69 @@ class ProcessManager:
             assert c.proc is not None
             if c.proc.poll() is not None:
                 c.result.returncode = c.proc.returncode
+
+    # ------------------------------------------------------------------ without run()
+    def log_path(self, name: str) -> Path | None:
+        """Return the log file of the child ``name`` (None without ``log_dir``)."""
+        return self.log_dir / f"{name}.log" if self.log_dir is not None else None
+
+    def start(self, name: str) -> int:
+        """Start the child ``name`` now (the network rule checked first); return its pid.
+
+        Raises OSError when it cannot start, NetworkPolicyError on a bad environment, KeyError for
+        an unknown name, RuntimeError when it was started already.
+        """
+        child = self._child(name)
+        if child.proc is not None:
+            raise RuntimeError(f"process {name!r} was started already")
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+        self._start(child)
+        assert child.proc is not None
+        return int(child.proc.pid)
+
+    def alive(self, name: str) -> bool:
+        """Tell whether the child ``name`` was started and still runs."""
+        proc = self._child(name).proc
+        return proc is not None and proc.poll() is None
+
+    def stop(self, names: Sequence[str] | None = None) -> dict[str, int | None]:
+        """Stop the started children one after another in the order of ``names`` (default all, reversed).
+
+        Each gets SIGINT (``sigint_timeout``), then SIGTERM (``sigterm_timeout``), then SIGKILL; its
+        output is read to the end. Returns name -> exit status (None: never started).
+        """
+        order = [self._child(n) for n in names] if names is not None else list(reversed(self._children))
+        codes: dict[str, int | None] = {}
+        for child in order:
+            for sig, timeout in ((signal.SIGINT, self.sigint_timeout), (signal.SIGTERM, self.sigterm_timeout),
+                                 (signal.SIGKILL, 5.0)):
+                if child.proc is None or child.proc.poll() is not None:
+                    break
+                self._signal(child, sig)
+                self._wait_all([child], timeout)
+            if child.proc is not None:
+                child.proc.wait()
+                child.result.returncode = child.proc.returncode
+            if child.reader is not None:
+                child.reader.join(timeout=2.0)
+            codes[child.spec.name] = child.result.returncode
+        return codes
+
+    def tail(self, name: str, lines: int = 8) -> str:
+        """Return the last ``lines`` lines of the child's log file ('' without one)."""
+        path = self.log_path(name)
+        try:
+            text = path.read_text(encoding="utf-8", errors="replace") if path is not None else ""
+        except OSError:
+            return ""
+        return "\n".join(text.strip().splitlines()[-lines:])
+
+    def _child(self, name: str) -> _Child:
+        for c in self._children:
+            if c.spec.name == name:
+                return c
+        raise KeyError(name)
 
     # ------------------------------------------------------------------ main loop
     def run(self, install_signal_handlers: bool = True) -> RunResult:

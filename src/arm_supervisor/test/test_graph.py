@@ -14,7 +14,7 @@ import pytest
 import yaml
 
 from arm_daq_bridge.servo import DEFAULT_KI, DEFAULT_KP
-from arm_supervisor import graph
+from arm_supervisor import graph, graph_cli
 from arm_supervisor.move_config import PARAMETERS as MOVE_PARAMETERS
 from arm_supervisor.paramfile import params_yaml
 from arm_supervisor.procman import ProcessSpec
@@ -320,7 +320,7 @@ def test_graph_refuses_to_start_without_the_network_rule(tmp_path: Path, monkeyp
         monkeypatch.setenv(key, value)
     err = io.StringIO()
     with redirect_stderr(err):
-        code = graph.main(["--out", str(tmp_path / "out")])
+        code = graph_cli.main(["--out", str(tmp_path / "out")])
     assert code == 2
     assert "error: graph: refusing to start ROS processes" in err.getvalue()
     assert not (tmp_path / "out").exists()
@@ -332,7 +332,7 @@ def test_existing_bag_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     (tmp_path / "out" / "bag").mkdir(parents=True)
     err = io.StringIO()
     with redirect_stderr(err):
-        assert graph.main(["--out", str(tmp_path / "out")]) == 2
+        assert graph_cli.main(["--out", str(tmp_path / "out")]) == 2
     assert "already exists" in err.getvalue()
 
 
@@ -342,7 +342,7 @@ def test_out_that_cannot_be_created_is_a_usage_error(tmp_path: Path, monkeypatch
     monkeypatch.setenv("ROS_DOMAIN_ID", "42")
     (tmp_path / "file").write_text("")
     for out in ("/proc/x", str(tmp_path / "file" / "run")):
-        assert graph.main(["--out", out]) == 2
+        assert graph_cli.main(["--out", out]) == 2
         err = capsys.readouterr().err
         assert f"error: graph: --out {out}: cannot create the output folder: [Errno" in err
         assert "Traceback" not in err
@@ -367,7 +367,7 @@ def test_a_move_that_move_refuses_is_refused_before_anything_starts(
         monkeypatch.setenv(key, value)
     out = tmp_path / "mine"
     for _ in range(2):
-        assert graph.main(["--out", str(out), "--", *TOO_FAST]) == 2
+        assert graph_cli.main(["--out", str(out), "--", *TOO_FAST]) == 2
         err = capsys.readouterr().err
         assert "error: graph: move refused before anything started: joint 'shoulder'" in err, err
         assert "use a duration of at least 4.144 s" in err and "already exists" not in err
@@ -376,7 +376,7 @@ def test_a_move_that_move_refuses_is_refused_before_anything_starts(
     # An output folder that was there before is kept (only what graph made is removed).
     out.mkdir()
     (out / "notes.txt").write_text("mine")
-    assert graph.main(["--out", str(out), "--", *TOO_FAST]) == 2
+    assert graph_cli.main(["--out", str(out), "--", *TOO_FAST]) == 2
     assert (out / "notes.txt").read_text() == "mine"
 
 

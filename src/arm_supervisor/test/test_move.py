@@ -11,8 +11,8 @@ import pytest
 
 from arm_description.trajectory import plan_paper_move
 from arm_supervisor.bridge_client import UsageError, status_values
-from arm_supervisor.move import planned_message, reference_message
 from arm_supervisor.move_config import PARAMETERS, build_config
+from arm_supervisor.move_node import planned_message, reference_message
 from arm_supervisor.supervisor import MoveSequencer
 
 

@@ -12,7 +12,7 @@ import yaml
 
 from arm_daq_bridge import rig as R
 from arm_description.params import load_arm
-from arm_supervisor import graph, identify_config
+from arm_supervisor import graph, graph_cli, identify_config
 
 BAD_SPEC = "format: armlab-rig/1\ntransmission: {coulomb: {slew: 0.1, shoulder: -3, elbow: 0, wrist: 0}}\n"
 
@@ -66,7 +66,7 @@ def test_graph_bad_rig_exits_2_before_anything_starts(
     bad.write_text(BAD_SPEC)
     argv = [str(bad) if a == "BAD" else a for a in argv]
     out = tmp_path / "run"
-    assert graph.main(["--out", str(out), *argv]) == 2
+    assert graph_cli.main(["--out", str(out), *argv]) == 2
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
     assert not out.exists()  # nothing started, nothing written: the arm never moved
