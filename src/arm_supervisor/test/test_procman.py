@@ -255,3 +255,70 @@ def test_a_log_folder_that_cannot_be_made_is_said_and_skipped(tmp_path: Path) ->
                       log_dir=tmp_path / "file" / "logs")
     assert pm.run(install_signal_handlers=False).returncode == 0
     assert "cannot create" in out.getvalue() and "[task] hello" in out.getvalue()
+
+
+# ------------------------------------------------------------------ without run(): identify's use
+
+ORDERED = textwrap.dedent("""
+    import pathlib, signal, sys, time
+    order, name = pathlib.Path(sys.argv[1]), sys.argv[2]
+    def stop(signum, frame):
+        with order.open("a") as f:
+            f.write(f"{name} {signal.Signals(signum).name}\\n")
+        print(name, "bye", flush=True)
+        sys.exit(int(sys.argv[3]))
+    signal.signal(signal.SIGINT, stop)
+    print(name, "up", flush=True)
+    while True:
+        time.sleep(0.02)
+""")
+
+
+def _wait_for(path: Path, text: str, timeout: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not (path.is_file() and text in path.read_text()):
+        assert time.monotonic() < deadline, f"{text!r} never appeared in {path}"
+        time.sleep(0.02)
+
+
+def test_start_one_by_one_and_stop_in_the_order_asked(tmp_path: Path) -> None:
+    order, logs = tmp_path / "order.txt", tmp_path / "logs"
+    (logs).mkdir()
+    (logs / "a.log").write_text("an old run's log\n")
+    pm, out = manager([ProcessSpec("a", py(ORDERED, str(order), "a", "0")),
+                       ProcessSpec("b", py(ORDERED, str(order), "b", "4")),
+                       ProcessSpec("c", py(STUBBORN))],
+                      log_dir=logs, console=False, fresh_logs=True)
+    pids = [pm.start(n) for n in ("a", "b", "c")]
+    assert len(set(pids)) == 3 and all(pm.alive(n) for n in ("a", "b", "c"))
+    with pytest.raises(RuntimeError, match="started already"):
+        pm.start("a")
+    for n in ("a", "b"):
+        _wait_for(logs / f"{n}.log", f"{n} up")
+    _wait_for(logs / "c.log", "stubborn up")
+    codes = pm.stop(["a", "c", "b"])
+    assert codes == {"a": 0, "c": -signal.SIGKILL, "b": 4}
+    assert order.read_text().split("\n")[:2] == ["a SIGINT", "b SIGINT"]  # a first, then b (after c)
+    assert not any(pm.alive(n) for n in ("a", "b", "c"))
+    assert (logs / "a.log").read_text() == "a up\na bye\n"  # fresh: the old log is gone
+    assert pm.tail("b") == "b up\nb bye" and pm.tail("b", 1) == "b bye"
+    assert out.getvalue() == ""  # console off: nothing forwarded, not even the manager's lines
+
+
+def test_stop_of_nothing_started_and_the_default_order(tmp_path: Path) -> None:
+    order = tmp_path / "order.txt"
+    pm, out = manager([ProcessSpec("x", py(ORDERED, str(order), "x", "0")),
+                       ProcessSpec("y", py(ORDERED, str(order), "y", "0")),
+                       ProcessSpec("z", py(ORDERED, str(order), "z", "0"))])
+    assert pm.stop(["x"]) == {"x": None} and pm.tail("x") == ""
+    pm.start("x")
+    pm.start("y")
+    deadline = time.monotonic() + 10
+    while out.getvalue().count(" up") < 2:
+        assert time.monotonic() < deadline, out.getvalue()
+        time.sleep(0.02)
+    assert pm.stop() == {"z": None, "y": 0, "x": 0}  # reverse start order
+    assert order.read_text().split() == ["y", "SIGINT", "x", "SIGINT"]
+    assert "[x] x up" in out.getvalue() and "[graph] started x" in out.getvalue()
+    with pytest.raises(KeyError):
+        pm.start("w")
