@@ -59,7 +59,7 @@ of u, so it drifts one way). Even so the structure search on the table2 plant re
 structures ([2 1 1] slew, [1 1 4]/[2 2 4] shoulder, [2 1 2] elbow, [2 1 1] wrist) and the SDP fit
 Table 2's coefficients.
 
-This module knows nothing of ROS; :mod:`arm_supervisor.identify` streams it to the bridge.
+This module knows nothing of ROS; :mod:`arm_supervisor.identify_run` streams it to the bridge.
 """
 
 from __future__ import annotations
