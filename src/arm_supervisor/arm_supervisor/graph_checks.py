@@ -65,7 +65,7 @@ def domain_wait_problem(wait: float) -> str:
 
 
 def discovery_profile(env: dict[str, str], profile: Path | None) -> dict[str, str]:
-    """The children's environment: ``env`` plus armlab's Fast DDS discovery profile where it applies.
+    """Return the children's environment: ``env`` plus armlab's Fast DDS discovery profile where it applies.
 
     Only with Fast DDS and when ``FASTRTPS_DEFAULT_PROFILES_FILE`` is not set already.
     """
@@ -106,7 +106,7 @@ def foreign_endpoints(infos: Iterable[Any], own_pids: set[int], bridge_only: boo
 
 
 def busy_message(found: Sequence[str], domain: str | None) -> str:
-    """The refusal for another arm seen on the domain ('' when ``found`` is empty)."""
+    """Return the refusal for another arm seen on the domain ('' when ``found`` is empty)."""
     if not found:
         return ""
     names = ", ".join(f"node {n}" for n in sorted(set(found)))

@@ -36,7 +36,7 @@ def executable(pkg: str, exe: str, env: dict[str, str] | None = None) -> str:
 
 
 def process_specs(cfg: IdentifyConfig, env: dict[str, str] | None = None) -> list[ProcessSpec]:
-    """The children of one identify run in start order: the recorder (unless ``--no-record``), the bridge.
+    """Return the children of one run in start order: the recorder (unless ``--no-record``), the bridge.
 
     The bridge only with ``--plant`` (sim backend, lockstep, direct input, the rig if given).
     """
@@ -54,7 +54,7 @@ def process_specs(cfg: IdentifyConfig, env: dict[str, str] | None = None) -> lis
 
 
 def jsonable_config(exp: ExperimentConfig) -> dict[str, Any]:
-    """The experiment's configuration as JSON values."""
+    """Return the experiment's configuration as JSON values."""
     return asdict(exp)
 
 
@@ -128,7 +128,7 @@ class IdentifySession:
         self.info["wall_time_s"] = round(time.monotonic() - self.t_start, 2)
 
     def interrupted(self) -> None:
-        """An interrupt before the run ended: say it, record it, deactivate the bridge (best effort)."""
+        """Handle an interrupt before the run ended: say, record, deactivate the bridge (best effort)."""
         print("identify: interrupted", file=sys.stderr, flush=True)
         self.info["failure"] = "interrupted"
         if self.runner is not None:

@@ -145,7 +145,7 @@ class MoveNode(Node):
             self.create_subscription(JointState, MODEL_TOPICS[m], self._on_model(m), qos)
 
     def executor_of(self) -> Any:
-        """The executor the run spins (the bridge client's; a plain one after a refused plan)."""
+        """Return the executor the run spins (the bridge client's; a plain one after a refused plan)."""
         if self.runner is None:
             from rclpy.executors import SingleThreadedExecutor
 
@@ -190,7 +190,7 @@ class MoveNode(Node):
         return view
 
     def run_move(self) -> int:
-        """The whole run (run_node's spin); exit status."""
+        """Do the whole run (run_node's spin); return the exit status."""
         if self.runner is None:
             print(f"error: move refused before anything moved: {self.refusal}", file=sys.stderr, flush=True)
             return EXIT_USAGE

@@ -67,7 +67,7 @@ def point_content(q: Any, qd: Any, qdd: Any, t: float) -> PointContent:
 
 
 def reference_content(point: ReferencePoint) -> PointContent:
-    """The single point of one ``/arm/reference`` sample."""
+    """Return the single point of one ``/arm/reference`` sample."""
     return point_content(point.positions, point.velocities, point.accelerations, point.time_from_start)
 
 
@@ -93,7 +93,7 @@ def stream_limit(timing: str | None) -> int:
 
 
 def origin_after(newest_ns: int, lead: float, seq: MoveSequencer) -> int:
-    """The stamp of run sample 0: ``lead`` s (at least 2 samples) after the newest sample seen."""
+    """Return the stamp of run sample 0: ``lead`` s (at least 2 samples) after the newest sample seen."""
     return newest_ns + max(2, math.ceil(lead / seq.dt)) * seq.period_ns
 
 
@@ -140,7 +140,7 @@ def missing(cfg: MoveConfig, view: GraphView, have_sample: bool, control: str | 
 
 
 def recorder_topics(cfg: MoveConfig) -> tuple[str, ...]:
-    """The topics whose recorder subscription :func:`missing` waits for."""
+    """Return the topics whose recorder subscription :func:`missing` waits for."""
     return (JOINT_STATES, *(MODEL_TOPICS[m] for m in cfg.models))
 
 
@@ -462,7 +462,7 @@ class MoveRun:
 
 
 def verdict(summary: Summary, cfg: MoveConfig) -> int:
-    """The exit status of a summarised run (0 within tolerance, 1 failed, 3 outside), said on stderr."""
+    """Return the exit status of a summarised run (0 within tolerance, 1 failed, 3 outside); say it."""
     if not summary.completed:
         error(f"move failed: {summary.failure}")
         return EXIT_FAILED

@@ -191,8 +191,8 @@ def test_missing_names_every_absent_piece(tmp_path: Path) -> None:
     assert "4 matched subscribers of /arm/reference (daq_bridge, 2 model node(s), recorder), have 0" in got
     assert "the recorder's subscription of /arm/dbm/feedforward" in got and "the node 'servo'" in got
     view = GraphView(joint_state_publishers=1, reference_subscribers=4, model_publishers={"fem": 1, "dbm": 1},
-                     subscribers={t: {"recorder"} for t in ("/joint_states", "/arm/fem/feedforward",
-                                                             "/arm/dbm/feedforward")},
+                     subscribers={t: {"recorder"}
+                                  for t in ("/joint_states", "/arm/fem/feedforward", "/arm/dbm/feedforward")},
                      node_names={"servo"})
     assert missing(cfg, view, False, "servo", []) == ["a message on /joint_states"]
     assert missing(cfg, view, True, "servo", []) == []
