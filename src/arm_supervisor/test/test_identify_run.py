@@ -339,3 +339,47 @@ def test_session_records_a_failure_and_an_interrupt(tmp_path: Path, child_env: p
     session.interrupted()
     assert session.info["failure"] == "interrupted"
     assert "identify: interrupted" in capsys.readouterr().err
+
+
+def _experiment_bag(path: Path, bridge: DirectBridge) -> None:
+    """The run's /joint_states as the bridge records them: y_k and the input applied before it."""
+    from bag_samples import CONTROL, STORE
+
+    from arm_supervisor.bag.writer import BagWriter
+
+    ts = STORE.types
+    with BagWriter(path) as w:
+        w.add_topic("/joint_states", "sensor_msgs/msg/JointState", offered_qos_profiles=[CONTROL])
+        for s, theta in sorted(bridge.seen.items()):
+            u = bridge.cmds.get(s - PERIOD, np.zeros(4))  # applied during [t_k-1, t_k)
+            msg = ts["sensor_msgs/msg/JointState"](
+                header=ts["std_msgs/msg/Header"](stamp=ts["builtin_interfaces/msg/Time"](
+                    sec=s // 10**9, nanosec=s % 10**9), frame_id=""),
+                name=list(JOINT_NAMES), position=np.asarray(theta, dtype=float),
+                velocity=np.zeros(0), effort=np.asarray(u, dtype=float))
+            w.write("/joint_states", s, bytes(STORE.serialize_cdr(msg, "sensor_msgs/msg/JointState")))
+
+
+def test_session_fits_the_recorded_experiment(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The fit step on the run's own recording: models of the Table 2 plant, and a short bag refused."""
+    cfg, _arm = build_config(["--plant", "table2", "--samples", "400", "--seed", "4", "--out",
+                              str(tmp_path / "ident"), "--no-record"])
+    cfg = replace(cfg, record=True, fit=True)  # the bag below stands in for the recorder's
+    bridge = DirectBridge()
+    run, _ = _run(cfg, bridge)
+    session = IdentifySession(cfg, ARM)
+    session.started = True
+    cfg.out.mkdir(parents=True)
+    assert session.run(run) == 0
+    _experiment_bag(cfg.out / "bag", bridge)
+    assert session.finish(0) == 0
+    info = json.loads((cfg.out / "identify.json").read_text())
+    assert info["models"] == str(cfg.models_out) and cfg.models_out.is_file()
+    assert (cfg.out / "fig7.png").is_file() and (cfg.out / "report.md").is_file()
+    from arm_dbm_model.models_io import load_models
+
+    for name, jm in load_models(cfg.models_out).joints.items():  # the plant is linear-ish near rest
+        assert jm.linear_stats["rt2"] > 0.8, (name, jm.linear_stats)
+    run.exp.k += 1  # the recording now lacks a sample of the experiment
+    assert session.fit(run) == 1
+    assert "the recording holds 400 of the experiment's 401 samples" in capsys.readouterr().err
