@@ -26,8 +26,6 @@ PLANTS = ("physics", "table2")
 TIMINGS = ("lockstep", "realtime")
 FEEDFORWARDS = ("none", "fem", "dbm")
 DBM_MODELS = ("linear", "sdp")
-#: The move's exit status when it completed outside the goal tolerance (arm_supervisor.move_node).
-EXIT_GOAL = 3
 #: s the graph looks for another bridge on its domain (while its nodes start; move waits for it).
 #: Every armlab process runs with the shipped Fast DDS profile (announcements every 0.5 s): a bridge
 #: started so was seen after 0.06-0.72 s (20 tries, idle and at load 7). A participant with Fast
