@@ -124,9 +124,19 @@ def main(args: list[str] | None = None) -> int:
         return int(print_help("identify", __doc__, parser=argument_parser()))
     from rclpy.utilities import remove_ros_args
 
+    from arm_description.ros_common import ParameterFailure, init_ros
+
     raw = list(sys.argv if args is None else ["identify", *args])
     try:
-        cfg, arm = build_config(remove_ros_args(raw)[1:])
+        own = remove_ros_args(raw)[1:]
+    except Exception:  # rcl cannot parse the ROS arguments (a missing --params-file): say why, exit 2
+        try:
+            init_ros(raw, "identify")
+        except ParameterFailure as exc:
+            return exc.report()
+        raise
+    try:
+        cfg, arm = build_config(own)
     except (UsageError, ParameterError, ExperimentError) as exc:
         print(f"error: identify: {exc}", file=sys.stderr, flush=True)
         return EXIT_USAGE

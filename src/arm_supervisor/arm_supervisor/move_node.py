@@ -220,11 +220,10 @@ def main(args: list[str] | None = None) -> int:
     """Entry point of ``move``: run_node's shape; the exit status (docs/RUNNING.md)."""
     from rclpy.utilities import remove_ros_args
 
-    argv = remove_ros_args(sys.argv if args is None else args)[1:]
     holder: list[MoveNode] = []
 
-    def make(stop: Any) -> MoveNode:
-        holder.append(MoveNode(argv, stop))
+    def make(stop: Any) -> MoveNode:  # after rclpy.init: the ROS arguments are known to parse
+        holder.append(MoveNode(remove_ros_args(sys.argv if args is None else args)[1:], stop))
         return holder[0]
 
     return run_node("move", args, make,

@@ -91,6 +91,16 @@ def test_identify_bad_arguments_exit_2(ros_process: Callable[..., subprocess.Pop
     assert code == 2 and "shoulder: centre 170 deg lies outside" in text
 
 
+def test_identify_with_an_unreadable_params_file_exits_2(
+        ros_process: Callable[..., subprocess.Popen[Any]], ros2_exe: Callable[[str, str], str],
+        tmp_path: Path) -> None:
+    missing = tmp_path / "nonexistent.yaml"
+    code, text = _run(ros_process, ros2_exe("arm_supervisor", "identify"),
+                      ["--out", str(tmp_path / "x"), "--ros-args", "--params-file", str(missing)], timeout=30)
+    assert code == 2 and f"error: identify: --params-file {missing}: no such file" in text, text
+    assert "Traceback" not in text and not (tmp_path / "x").exists()
+
+
 @pytest.mark.slow
 def test_full_identification_on_the_table2_plant_recovers_table2(
         ros_process: Callable[..., subprocess.Popen[Any]], ros2_exe: Callable[[str, str], str],
