@@ -61,12 +61,22 @@ from typing import Any
 
 import numpy as np
 from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
 
 from arm_description.cli_help import print_help, wants_help
 from arm_description.interfaces import COMMAND, JOINT_NAMES, JOINT_STATES
 from arm_description.params import ArmParams, ParameterError
-from arm_description.ros_common import control_qos, flush_publishers, joint_state, run_node, time_to_ns
+from arm_description.ros_common import (
+    ParameterFailure,
+    control_qos,
+    flush_publishers,
+    init_ros,
+    joint_state,
+    run_node,
+    time_to_ns,
+)
+from arm_description.rosenv import network_env_problem
 
 from .bridge_client import (
     EXIT_FAILED,
@@ -122,10 +132,6 @@ def main(args: list[str] | None = None) -> int:
     """Entry point of ``identify``: run_node's shape; the exit status (module docstring)."""
     if wants_help(args):  # before rclpy.init and before OUT exists: the options, exit 0
         return int(print_help("identify", __doc__, parser=argument_parser()))
-    from rclpy.utilities import remove_ros_args
-
-    from arm_description.ros_common import ParameterFailure, init_ros
-
     raw = list(sys.argv if args is None else ["identify", *args])
     try:
         own = remove_ros_args(raw)[1:]
@@ -140,8 +146,6 @@ def main(args: list[str] | None = None) -> int:
     except (UsageError, ParameterError, ExperimentError) as exc:
         print(f"error: identify: {exc}", file=sys.stderr, flush=True)
         return EXIT_USAGE
-    from arm_description.rosenv import network_env_problem
-
     problem = network_env_problem(dict(os.environ))
     if problem is not None:
         print(f"error: identify: refusing to start ROS processes: {problem}", file=sys.stderr, flush=True)

@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 from builtin_interfaces.msg import Duration
 from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -218,8 +219,6 @@ def _finish(node: MoveNode, _executor: Any, stop: Any, status: int) -> int:
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``move``: run_node's shape; the exit status (docs/RUNNING.md)."""
-    from rclpy.utilities import remove_ros_args
-
     holder: list[MoveNode] = []
 
     def make(stop: Any) -> MoveNode:  # after rclpy.init: the ROS arguments are known to parse

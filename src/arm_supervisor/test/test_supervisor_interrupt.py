@@ -43,7 +43,9 @@ def test_move_interrupted_mid_move_deactivates_the_bridge_and_exits_130(
     ros_process([ros2_exe("arm_daq_bridge", "daq_bridge"), "--ros-args", "-p", "timing:=lockstep",
                  "-p", "plant:=physics", "-p", "control:=servo"])
     summary = tmp_path / "summary.json"
-    move = ros_process([ros2_exe("arm_supervisor", "move"), "--duration", "8", "--lookahead", "0.5",
+    # a long run (30 s move, 30 s hold: 1510 samples), so that it is far from over when the signal comes
+    move = ros_process([ros2_exe("arm_supervisor", "move"), "--duration", "30", "--hold-goal", "30",
+                        "--lookahead", "0.5",
                         "--summary", str(summary), "--ros-args", "-p", "models:=['']",
                         "-p", "wait_timeout:=30.0"], env={"PYTHONUNBUFFERED": "1"})
     seen, lines = _read_until(move, r"move: move +sample (\d\d+)/", 90)
