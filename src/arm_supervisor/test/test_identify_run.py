@@ -342,7 +342,7 @@ def test_session_records_a_failure_and_an_interrupt(tmp_path: Path, child_env: p
 
 
 def _experiment_bag(path: Path, bridge: DirectBridge) -> None:
-    """The run's /joint_states as the bridge records them: y_k and the input applied before it."""
+    """Write the run's /joint_states as the bridge records them: y_k and the input applied before it."""
     from bag_samples import CONTROL, STORE
 
     from arm_supervisor.bag.writer import BagWriter
