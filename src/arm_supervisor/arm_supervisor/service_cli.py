@@ -26,7 +26,7 @@ import sys
 import time
 from typing import Any
 
-from . import msgtext
+from .msgtext import fill as msgfill
 from .rosgraph_cli import (
     EXIT_OK,
     CliError,
@@ -136,9 +136,9 @@ def cmd_call(args: argparse.Namespace) -> int:
     text = sys.stdin.read() if args.stdin else args.values
     request = srv.Request()
     try:
-        values = msgtext.parse_yaml_values(text)
-        msgtext.set_message_fields(request, values)
-    except msgtext.MessageValueError as exc:
+        values = msgfill.parse_yaml_values(text)
+        msgfill.set_message_fields(request, values)
+    except msgfill.MessageValueError as exc:
         raise CliError(f"Failed to populate field: {exc}") from None
     name = absolute(args.service)
     rclpy, node = init_node("service_requester")

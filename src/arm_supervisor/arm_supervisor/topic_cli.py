@@ -21,7 +21,7 @@ unless ``--full-length``; ``--no-arr`` prints ``<array type: double[9]>`` /
 waits for a publisher; ``--timeout`` gives up). QoS as ros2cli: the ``sensor_data`` profile with
 reliability and durability adapted to the publishers' offers, unless a ``--qos-*`` option is
 given. ``--filter`` is a Python expression of ``m`` checked against a whitelist
-(``msgtext.compile_filter``), never a plain ``eval``. ``pub`` parses VALUES with
+(``arm_supervisor.msgtext.filter.compile_filter``), never a plain ``eval``. ``pub`` parses VALUES with
 ``yaml.safe_load`` and refuses unknown fields, wrong types and NaN/infinity, naming the field.
 
 ``list`` waits until the graph has not changed for 0.5 s and another node is seen (at most
@@ -39,7 +39,7 @@ import sys
 import time
 from typing import Any
 
-from . import msgtext
+from .msgtext import fill as msgfill, filter as msgfilter, hz as msghz, layout as msglayout
 from .rosgraph_cli import (
     EXIT_OK,
     CliError,
@@ -62,7 +62,7 @@ def message_to_dict(
     msg: Any, truncate: int | None = TRUNCATE, no_arr: bool = False, no_str: bool = False
 ) -> dict[str, Any]:
     """Convert a ROS message to an ordered dict of its fields (nested messages -> dicts)."""
-    return dict(msgtext.message_to_ordereddict(msg, truncate, no_arr, no_str))
+    return dict(msglayout.message_to_ordereddict(msg, truncate, no_arr, no_str))
 
 
 def message_to_yaml(
@@ -73,7 +73,7 @@ def message_to_yaml(
     flow_style: bool = False,
 ) -> str:
     """YAML of a message in ``ros2 topic echo``'s layout."""
-    return msgtext.message_to_yaml(msg, truncate, no_arr, no_str, flow_style)
+    return msglayout.message_to_yaml(msg, truncate, no_arr, no_str, flow_style)
 
 
 def select_field(msg: Any, path: str) -> Any:
@@ -90,7 +90,7 @@ def select_field(msg: Any, path: str) -> Any:
                     f"{', '.join(value.get_fields_and_field_types())})"
                 )
             value = getattr(value, part)
-        elif msgtext._is_seq(value):
+        elif msglayout.is_sequence(value):
             try:
                 value = value[int(part)]
             except (ValueError, IndexError):
@@ -106,10 +106,10 @@ def check_field_path(msg: Any, path: str) -> None:
     """Check the field names of ``path`` on a default message (indexes into sequences are not checked)."""
     value = msg
     for part in [p for p in path.split(".") if p]:
-        if msgtext.is_message(value):
+        if msglayout.is_message(value):
             select_field(value, part)
             value = getattr(value, part)
-        elif msgtext._is_seq(value):
+        elif msglayout.is_sequence(value):
             if not part.lstrip("-").isdigit():
                 raise TopicError(f"--field {path}: {part!r} is not an index of a sequence")
             return  # the items' fields are checked on the first message
@@ -174,8 +174,8 @@ def cmd_echo(args: argparse.Namespace) -> int:
     filter_fn = None
     if args.filter_expr:
         try:
-            filter_fn = msgtext.compile_filter(args.filter_expr)
-        except msgtext.FilterError as exc:
+            filter_fn = msgfilter.compile_filter(args.filter_expr)
+        except msgfilter.FilterError as exc:
             raise TopicError(str(exc)) from None
     cls = interface_class(args.type) if args.type else None
     topic = absolute(args.topic)
@@ -200,13 +200,13 @@ def cmd_echo(args: argparse.Namespace) -> int:
                 try:
                     if filter_fn is not None and not filter_fn(value):
                         return
-                except msgtext.FilterError as exc:
+                except msgfilter.FilterError as exc:
                     failure.append(str(exc))
                     return
                 if args.include_message_info and info is not None:
-                    sys.stdout.write(msgtext.to_yaml(dict(info)) + "---\n")
+                    sys.stdout.write(msglayout.to_yaml(dict(info)) + "---\n")
                 if args.csv:
-                    text = msgtext.value_to_csv(value, None, truncate, args.no_arr, args.no_str)
+                    text = msglayout.value_to_csv(value, None, truncate, args.no_arr, args.no_str)
                     sys.stdout.write(text + "\n")
                 else:
                     sys.stdout.write(
@@ -259,22 +259,22 @@ def cmd_hz(args: argparse.Namespace) -> int:
     filter_fn = None
     if args.filter_expr:
         try:
-            filter_fn = msgtext.compile_filter(args.filter_expr)
-        except msgtext.FilterError as exc:
+            filter_fn = msgfilter.compile_filter(args.filter_expr)
+        except msgfilter.FilterError as exc:
             raise TopicError(str(exc)) from None
     topic = absolute(args.topic)
     rclpy, node = init_node("topic")
     try:
         cls = interface_class(_resolve_type(node, topic, None))
         clock = Clock(clock_type=ClockType.SYSTEM_TIME) if args.use_wtime else node.get_clock()
-        stats = msgtext.HzStats(args.window_size)
+        stats = msghz.HzStats(args.window_size)
         failure: list[str] = []
 
         def on_msg(msg: Any) -> None:
             try:
                 if filter_fn is not None and not filter_fn(msg):
                     return
-            except msgtext.FilterError as exc:
+            except msgfilter.FilterError as exc:
                 failure.append(str(exc))
                 return
             now = clock.now().nanoseconds
@@ -374,12 +374,12 @@ def cmd_pub(args: argparse.Namespace) -> int:
     cls = interface_class(args.type)
     text = sys.stdin.read() if args.stdin else args.values
     try:
-        values = msgtext.parse_yaml_values(text)
+        values = msgfill.parse_yaml_values(text)
         if not isinstance(values, dict):
             raise TopicError("The passed value needs to be a dictionary in YAML format")
         msg = cls()
-        stamps = msgtext.set_message_fields(msg, values)
-    except msgtext.MessageValueError as exc:
+        stamps = msgfill.set_message_fields(msg, values)
+    except msgfill.MessageValueError as exc:
         raise TopicError(f"Failed to populate field: {exc}") from None
     times = 1 if args.once else args.times
     wait_n = (

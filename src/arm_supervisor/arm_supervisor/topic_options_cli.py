@@ -10,11 +10,11 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from . import msgtext
+from .msgtext import layout as msglayout
 from .bag.qos import DURABILITY, HISTORY, RELIABILITY
 from .rosgraph_cli import Parser, int_in, positive, seconds
 
-TRUNCATE = msgtext.DEFAULT_TRUNCATE
+TRUNCATE = msglayout.DEFAULT_TRUNCATE
 MAX_DEPTH = 10000  # --qos-depth (the middleware may reserve memory for every slot)
 MAX_RATE = 10000.0  # Hz, pub -r
 QOS_PROFILES = (
