@@ -252,7 +252,7 @@ def sdp_bench(fig: str | None) -> None:
     from arm_dbm_model.identification import IdentifyOptions, Series, identify, write_figure
     from arm_dbm_model.models_io import load_models
     from arm_dbm_model.prbs import prbs_multilevel
-    from arm_dbm_model.sdp import sdp_fit
+    from arm_dbm_model.sdp_estimation import sdp_fit
 
     true = load_models().joints["slew"].sdp
     assert true is not None

@@ -4,7 +4,7 @@
 (:func:`arm_dbm_model.search.structure_search`, YIC/R_T^2 selection, or a fixed ``[n m d]``),
 optionally in the deviation form with the input operating point u0 and the state-dependent input
 offset u_g(q) (:mod:`arm_dbm_model.opinput`), a pole fixed at z = 1 (:mod:`arm_dbm_model.integrator`)
-and Table 2's SDP layout (:func:`arm_dbm_model.sdp.sdp_fit`); the sanity checks
+and Table 2's SDP layout (:func:`arm_dbm_model.sdp_estimation.sdp_fit`); the sanity checks
 (:func:`arm_dbm_model.opinput.sanity_flags`: a pole outside the unit circle, the step-test speed
 against eq. 19's no-load speed). The result holds the models (the :class:`ModelSet` that
 :func:`arm_dbm_model.models_io.save_models` writes), every joint's fit and statistics
@@ -55,7 +55,8 @@ from .opinput import (
     sanity_flags,
     terms_from_fit,
 )
-from .sdp import SDPResult, SDPTermSpec, sdp_fit
+from .sdp import SDPTermSpec
+from .sdp_estimation import SDPResult, sdp_fit
 from .search import NoAdmissibleError, SearchResult, candidates, structure_search
 from .sriv import DataError, SrivResult, operating_point, sriv
 from .tf import ModelError

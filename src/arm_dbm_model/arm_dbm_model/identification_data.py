@@ -25,7 +25,7 @@ from arm_description.interfaces import JOINT_NAMES
 
 from .models_io import COORDINATES, DEFAULT_COORDINATES, JointModels, ModelSet
 from .opinput import OperatingInput
-from .sdp import SDPResult
+from .sdp_estimation import SDPResult
 from .search import KAPPA, SearchResult
 from .sriv import FORMS, SrivResult
 

@@ -16,6 +16,7 @@ class Block:
             raise ImportError('rclpy blocked')
 sys.meta_path.insert(0, Block())
 import arm_dbm_model.tf, arm_dbm_model.sriv, arm_dbm_model.search, arm_dbm_model.sdp
+import arm_dbm_model.sdp_estimation
 import arm_dbm_model.inversion, arm_dbm_model.prbs, arm_dbm_model.models_io, arm_dbm_model.feedforward
 import arm_dbm_model.identify_cli, arm_dbm_model.synthetic, arm_dbm_model.sriv_reference
 assert 'rclpy' not in sys.modules

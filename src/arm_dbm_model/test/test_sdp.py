@@ -7,7 +7,7 @@ import pytest
 
 from arm_dbm_model.models_io import load_models
 from arm_dbm_model.prbs import prbs_binary, prbs_multilevel
-from arm_dbm_model.sdp import SDPIdentifiabilityError, check_identifiability, sdp_fit
+from arm_dbm_model.sdp_estimation import SDPIdentifiabilityError, check_identifiability, sdp_fit
 
 TRUE = load_models().joints["slew"].sdp
 TERMS_A = ["u[k-1]:0,2", "u[k-1]:0,1"]
