@@ -20,7 +20,8 @@ from .rig import DEFAULT_RIG_SEED, Rig, RigError, load_rig
 from .safety import SafetyConfig
 from .servo import BOUNDS as SERVO_BOUNDS
 from .servo import DEFAULT_KI, DEFAULT_KP, ServoError, gains_from_parameters
-from .sim_physics import PhysicsConfig, PhysicsSim
+from .sim_physics import PhysicsSim
+from .sim_physics_mjcf import PhysicsConfig
 from .simcommon import PotModel
 
 BACKENDS = ("sim", "labjack_ue9", "nidaqmx", "composite")

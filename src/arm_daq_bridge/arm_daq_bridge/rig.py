@@ -48,7 +48,7 @@ DEFAULT_RIG_SEED = 1
 #: rig names that need no file: ``nominal`` (the arm as drawn) and ``default`` (the shipped spec)
 RIG_NAMES = ("nominal", "default")
 
-# The nominal plant knobs (tuned to Table 2, docs/DAQ.md); sim_physics.PhysicsConfig uses these.
+# The nominal plant knobs (tuned to Table 2, docs/DAQ.md); sim_physics_mjcf.PhysicsConfig uses these.
 NOMINAL_COULOMB: tuple[float, ...] = (0.2, 0.3, 0.02, 0.02)
 NOMINAL_DEAD_ZONE: tuple[float, ...] = (1.0, 1.0, 0.3, 0.5)
 NOMINAL_DRIVER_TAU: tuple[float, ...] = (0.15, 0.0, 0.0, 0.05)

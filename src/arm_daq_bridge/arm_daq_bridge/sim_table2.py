@@ -40,7 +40,7 @@ import numpy as np
 from arm_description.params import ArmParams
 
 from .backend import BackendConfigError, Vector
-from .sim_physics import END_STOP_EXTRA_DEG
+from .sim_physics_mjcf import END_STOP_EXTRA_DEG
 from .simcommon import N_JOINTS, PotModel, SimBackend, initial_pose
 
 

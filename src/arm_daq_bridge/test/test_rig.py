@@ -19,7 +19,8 @@ import yaml
 from arm_daq_bridge import rig as R
 from arm_daq_bridge.backend import BackendConfigError
 from arm_daq_bridge.factory import Settings, make_bridge
-from arm_daq_bridge.sim_physics import TRANSMISSION, PhysicsConfig, PhysicsSim, build_mjcf
+from arm_daq_bridge.sim_physics import PhysicsSim
+from arm_daq_bridge.sim_physics_mjcf import TRANSMISSION, PhysicsConfig, build_mjcf
 from arm_daq_bridge.simcommon import PotModel
 from arm_description.params import load_arm
 

@@ -9,7 +9,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from arm_daq_bridge.sim_physics import TRANSMISSION, PhysicsConfig, PhysicsSim
+from arm_daq_bridge.sim_physics import PhysicsSim
+from arm_daq_bridge.sim_physics_mjcf import TRANSMISSION, PhysicsConfig
 from arm_daq_bridge.sim_table2 import TABLE2_LINEAR, Table2Sim, linear_step
 from arm_daq_bridge.simcommon import PotModel
 from arm_daq_bridge.steptest import compare
