@@ -24,7 +24,8 @@ from arm_dbm_model.opinput import gravity_regressors
 from arm_dbm_model.sriv import operating_point, sriv
 from arm_description.interfaces import JOINT_NAMES, STATUS, TOPIC_TYPES
 from arm_description.params import load_arm
-from arm_supervisor.compare import compare, recompute_dbm, recompute_fem
+from arm_supervisor.compare import compare
+from arm_supervisor.compare_predictions import recompute_dbm, recompute_fem
 from arm_supervisor.report import FIGURES
 from arm_supervisor.runio import load_identification, load_run, read_topics
 

@@ -24,7 +24,7 @@ from arm_description.interfaces import JOINT_NAMES
 from arm_description.params import load_arm
 from arm_description.trajectory import plan_paper_move
 from arm_fem_model.feedforward import FemFeedforward
-from arm_supervisor.compare import half_sample, smooth_path
+from arm_supervisor.compare_predictions import half_sample, smooth_path
 
 CASES = [(5, 2), (7, 2), (7, 3), (9, 2), (9, 3), (11, 2), (11, 3), (11, 4), (13, 3), (15, 3), (21, 3)]
 

@@ -34,14 +34,12 @@ from pathlib import Path
 
 from arm_description.params import ParameterError, load_arm
 
-from .compare import (
-    CompareError,
+from .compare import compare
+from .compare_context import dbm_choice, default_models_file, physics_models_file
+from .compare_metrics import CompareError
+from .compare_predictions import (
     Predictions,
-    compare,
-    dbm_choice,
-    default_models_file,
     measured_predictions,
-    physics_models_file,
     recompute_dbm,
     recompute_fem,
     recorded_predictions,

@@ -5,7 +5,8 @@ Figures (file names are stable; docs and tests refer to them):
 * ``fig8_joint_angles.png``: reference vs measured joint angles per joint (the paper's Fig. 8);
 * ``fig9_end_effector.png``: end-effector X, Y, Z from eq. (1), reference vs measured (Fig. 9);
 * ``fig10_inputs_measured.png``: **the paper's method** (the Fig. 10 analogue): applied input and
-  both models' inputs along the measured path (:func:`arm_supervisor.compare.measured_predictions`);
+  both models' inputs along the measured path
+  (:func:`arm_supervisor.compare_predictions.measured_predictions`);
 * ``fig_input_errors_measured.png``: its prediction minus applied input per joint, FEM and DBM;
 * ``fig10_inputs.png``: applied input and the plan-based feedforward the FEM and DBM nodes published
   (each model's input for the *planned* trajectory; not the paper's method);
@@ -31,7 +32,7 @@ from arm_description.interfaces import JOINT_NAMES
 from arm_description.kinematics import fk_batch
 from arm_description.params import ArmParams
 
-from .compare import MeasuredPredictions, Predictions
+from .compare_predictions import MeasuredPredictions, Predictions
 from .runio import Run
 
 FIGURES: tuple[str, ...] = (

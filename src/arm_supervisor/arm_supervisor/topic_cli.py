@@ -39,7 +39,10 @@ import sys
 import time
 from typing import Any
 
-from .msgtext import fill as msgfill, filter as msgfilter, hz as msghz, layout as msglayout
+from .msgtext import fill as msgfill
+from .msgtext import filter as msgfilter
+from .msgtext import hz as msghz
+from .msgtext import layout as msglayout
 from .rosgraph_cli import (
     EXIT_OK,
     CliError,

@@ -10,8 +10,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from .msgtext import layout as msglayout
 from .bag.qos import DURABILITY, HISTORY, RELIABILITY
+from .msgtext import layout as msglayout
 from .rosgraph_cli import Parser, int_in, positive, seconds
 
 TRUNCATE = msglayout.DEFAULT_TRUNCATE

@@ -13,7 +13,9 @@ from arm_description.interfaces import FEM_FEEDFORWARD, JOINT_NAMES
 from arm_description.kinematics import fk_batch
 from arm_description.params import load_arm
 from arm_supervisor import compare_cli
-from arm_supervisor.compare import CompareError, compare, input_metrics, recorded_predictions
+from arm_supervisor.compare import compare
+from arm_supervisor.compare_metrics import CompareError, input_metrics
+from arm_supervisor.compare_predictions import recorded_predictions
 from arm_supervisor.report import FIGURES, answer
 from arm_supervisor.runio import Planned, load_run
 from arm_supervisor.runwrite import write_run
@@ -177,12 +179,12 @@ def test_cli_errors_exit_2_with_a_message(synth: tuple[Path, dict[str, np.ndarra
 
 
 def test_verdict_counts_close_rmses_as_a_tie() -> None:
-    from arm_supervisor.compare import TIE_TOLERANCE, _verdict
+    from arm_supervisor.compare_metrics import TIE_TOLERANCE, verdict
 
     def block(fem: list[float | None], dbm: list[float | None]) -> dict:  # type: ignore[type-arg]
         return {"fem": {j: {"rmse": f} for j, f in zip(JOINT_NAMES, fem)},
                 "dbm": {j: {"rmse": d} for j, d in zip(JOINT_NAMES, dbm)}}
 
     assert TIE_TOLERANCE == 0.05
-    v = _verdict(block([1.0, 1.0, 1.2, None], [1.04, 1.2, 1.0, 3.0]))
+    v = verdict(block([1.0, 1.0, 1.2, None], [1.04, 1.2, 1.0, 3.0]))
     assert v == {"slew": "tie", "shoulder": "fem", "elbow": "dbm", "wrist": None}

@@ -28,15 +28,10 @@ from arm_description.interfaces import JOINT_NAMES
 from arm_description.params import load_arm
 from arm_fem_model.feedforward import FemFeedforward
 from arm_supervisor import compare_cli
-from arm_supervisor.compare import (
-    SG_POLYORDER,
-    SG_WINDOW,
-    CompareError,
-    compare,
-    dbm_choice,
-    measured_predictions,
-    smooth_path,
-)
+from arm_supervisor.compare import compare
+from arm_supervisor.compare_context import dbm_choice
+from arm_supervisor.compare_metrics import CompareError
+from arm_supervisor.compare_predictions import SG_POLYORDER, SG_WINDOW, measured_predictions, smooth_path
 from arm_supervisor.report import top_notices
 from arm_supervisor.runio import Planned, load_run, move_window_problem
 from arm_supervisor.runwrite import write_run

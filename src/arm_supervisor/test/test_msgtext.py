@@ -9,20 +9,22 @@ import numpy as np
 import pytest
 import yaml
 
-from arm_supervisor.msgtext import fill as msgfill, filter as msgfilter, hz as msghz, layout as msglayout
+from arm_supervisor.msgtext import fill, layout
+from arm_supervisor.msgtext import filter as filt
+from arm_supervisor.msgtext.hz import HzStats
 
 
 def test_no_arr_prints_ros2cli_array_and_sequence_forms() -> None:
     from sensor_msgs.msg import Imu, JointState
 
     js = JointState(name=["a", "b"], position=[1.0, 2.0])
-    doc = yaml.safe_load(msglayout.message_to_yaml(js, no_arr=True))
+    doc = yaml.safe_load(layout.message_to_yaml(js, no_arr=True))
     assert doc["name"] == "<sequence type: string, length: 2>"
     assert doc["position"] == "<sequence type: double, length: 2>"
     assert doc["velocity"] == "<sequence type: double, length: 0>"
-    doc = yaml.safe_load(msglayout.message_to_yaml(Imu(), no_arr=True))
+    doc = yaml.safe_load(layout.message_to_yaml(Imu(), no_arr=True))
     assert doc["orientation_covariance"] == "<array type: double[9]>"
-    doc = yaml.safe_load(msglayout.message_to_yaml(js, no_str=True))
+    doc = yaml.safe_load(layout.message_to_yaml(js, no_str=True))
     # as rosidl_runtime_py: --no-str applies to the strings inside sequences too
     assert doc["name"] == ["<string length: <1>>"] * 2 and doc["header"]["frame_id"] == "<string length: <0>>"
 
@@ -31,7 +33,7 @@ def test_bounded_sequence_form() -> None:
     from rosidl_parser.definition import BasicType, BoundedSequence
 
     ft = BoundedSequence(BasicType("int32"), 5)
-    assert msglayout._abbreviate([1, 2], ft) == "<sequence type: int32[5], length: 2>"
+    assert layout._abbreviate([1, 2], ft) == "<sequence type: int32[5], length: 2>"
 
 
 def test_csv_and_flow_style_layouts() -> None:
@@ -41,17 +43,19 @@ def test_csv_and_flow_style_layouts() -> None:
     js = JointState(name=["a", "b"], position=[1.0, 2.5])
     js.header.stamp.sec, js.header.stamp.nanosec = 12, 40000000
     # rosidl_runtime_py.message_to_csv: fields in order, nested messages flattened, empty lists empty
-    assert msglayout.message_to_csv(js) == "12,40000000,,a,b,1.0,2.5,,"
-    assert msglayout.message_to_csv(js, no_arr=True) == (
+    assert layout.message_to_csv(js) == "12,40000000,,a,b,1.0,2.5,,"
+    assert layout.message_to_csv(js, no_arr=True) == (
         "12,40000000,,<sequence type: string, length: 2>,"
         "<sequence type: double, length: 2>,"
         "<sequence type: double, length: 0>,<sequence type: double, length: 0>"
     )
     long = JointState(position=[float(i) for i in range(5)])
-    assert msglayout.message_to_csv(long, truncate=3).split(",")[4:] == ["0.0", "1.0", "2.0", "...", "", ""]
-    assert msglayout.value_to_csv([0.5, 1.0]) == "0.5,1.0" and msglayout.value_to_csv(js) == msglayout.message_to_csv(js)
-    assert msglayout.message_to_yaml(String(data="hi"), flow_style=True) == "{data: hi}\n"
-    assert msglayout.message_to_yaml(js, flow_style=True).startswith("{header: {stamp: {sec: 12, nanosec: 40000000}")
+    assert layout.message_to_csv(long, truncate=3).split(",")[4:] == ["0.0", "1.0", "2.0", "...", "", ""]
+    assert layout.value_to_csv([0.5, 1.0]) == "0.5,1.0"
+    assert layout.value_to_csv(js) == layout.message_to_csv(js)
+    assert layout.message_to_yaml(String(data="hi"), flow_style=True) == "{data: hi}\n"
+    flow = layout.message_to_yaml(js, flow_style=True)
+    assert flow.startswith("{header: {stamp: {sec: 12, nanosec: 40000000}")
 
 
 def test_set_fields_fills_nested_messages_and_lists() -> None:
@@ -59,7 +63,7 @@ def test_set_fields_fills_nested_messages_and_lists() -> None:
     from trajectory_msgs.msg import JointTrajectory
 
     js = JointState()
-    stamps = msgfill.set_message_fields(
+    stamps = fill.set_message_fields(
         js,
         yaml.safe_load(
             "{header: {stamp: {sec: 3, nanosec: 5}, frame_id: base}, name: [a, b], position: [1, 2.5]}"
@@ -69,10 +73,11 @@ def test_set_fields_fills_nested_messages_and_lists() -> None:
     assert (js.header.stamp.sec, js.header.stamp.nanosec, js.header.frame_id) == (3, 5, "base")
     assert list(js.name) == ["a", "b"] and list(js.position) == [1.0, 2.5]
     tr = JointTrajectory()
-    msgfill.set_message_fields(tr, yaml.safe_load("{points: [{positions: [0.1, 0.2], time_from_start: {sec: 2}}]}"))
+    values = yaml.safe_load("{points: [{positions: [0.1, 0.2], time_from_start: {sec: 2}}]}")
+    fill.set_message_fields(tr, values)
     assert list(tr.points[0].positions) == [0.1, 0.2] and tr.points[0].time_from_start.sec == 2
     js2 = JointState()
-    stamps = msgfill.set_message_fields(js2, {"header": "auto"})
+    stamps = fill.set_message_fields(js2, {"header": "auto"})
     assert len(stamps) == 1
     from builtin_interfaces.msg import Time
 
@@ -108,15 +113,15 @@ def test_set_fields_refuses_bad_values(msg: str, values: object, message: str) -
     import std_msgs.msg
 
     cls = getattr(std_msgs.msg, msg, None) or getattr(sensor_msgs.msg, msg)
-    with pytest.raises(msgfill.MessageValueError) as exc:
-        msgfill.set_message_fields(cls(), values)
+    with pytest.raises(fill.MessageValueError) as exc:
+        fill.set_message_fields(cls(), values)
     assert message in str(exc.value)
 
 
 def test_yaml_values_from_text() -> None:
-    assert msgfill.parse_yaml_values("{data: .nan}")["data"] != msgfill.parse_yaml_values("{data: .nan}")["data"]
-    with pytest.raises(msgfill.MessageValueError, match="not valid YAML"):
-        msgfill.parse_yaml_values("{data: [1, 2")
+    assert fill.parse_yaml_values("{data: .nan}")["data"] != fill.parse_yaml_values("{data: .nan}")["data"]
+    with pytest.raises(fill.MessageValueError, match="not valid YAML"):
+        fill.parse_yaml_values("{data: [1, 2")
 
 
 def test_filter_allows_field_logic() -> None:
@@ -124,11 +129,11 @@ def test_filter_allows_field_logic() -> None:
     from std_msgs.msg import String
 
     js = JointState(name=["a", "b"], position=[0.25, -1.0])
-    assert msgfilter.compile_filter("m.position[0] > 0.2 and len(m.name) == 2")(js)
-    assert not msgfilter.compile_filter("m.position[1] >= 0 or m.name[0] != 'a'")(js)
-    assert msgfilter.compile_filter("abs(m.position[1] * 2 - 0.5) == 2.5")(js)
-    assert msgfilter.compile_filter("'ell' in m.data")(String(data="hello"))
-    assert msgfilter.compile_filter("m.data == 'x' if len(m.data) > 3 else True")(String(data="ab"))
+    assert filt.compile_filter("m.position[0] > 0.2 and len(m.name) == 2")(js)
+    assert not filt.compile_filter("m.position[1] >= 0 or m.name[0] != 'a'")(js)
+    assert filt.compile_filter("abs(m.position[1] * 2 - 0.5) == 2.5")(js)
+    assert filt.compile_filter("'ell' in m.data")(String(data="hello"))
+    assert filt.compile_filter("m.data == 'x' if len(m.data) > 3 else True")(String(data="ab"))
 
 
 @pytest.mark.parametrize(
@@ -151,23 +156,23 @@ def test_filter_allows_field_logic() -> None:
     ],
 )
 def test_filter_refuses_everything_else(expr: str, why: str) -> None:
-    with pytest.raises(msgfilter.FilterError) as exc:
-        msgfilter.compile_filter(expr)
+    with pytest.raises(filt.FilterError) as exc:
+        filt.compile_filter(expr)
     assert why in str(exc.value)
 
 
 def test_filter_failing_on_a_message_is_reported() -> None:
     from std_msgs.msg import String
 
-    fn = msgfilter.compile_filter("m.position[0] > 1")
-    with pytest.raises(msgfilter.FilterError, match="failed on a message: AttributeError"):
+    fn = filt.compile_filter("m.position[0] > 1")
+    with pytest.raises(filt.FilterError, match="failed on a message: AttributeError"):
         fn(String(data="x"))
 
 
 def test_hz_statistics_match_an_independent_computation() -> None:
     rng = np.random.default_rng(3)
     t = np.cumsum(0.04e9 + rng.normal(0, 1e6, 200)).astype(np.int64)
-    hz = msghz.HzStats(window=150)
+    hz = HzStats(window=150)
     for x in t:
         hz.add(int(x))
     d = np.diff(t)[-150:]
@@ -182,7 +187,7 @@ def test_hz_statistics_match_an_independent_computation() -> None:
     assert head == f"average rate: {1e9 / d.mean():.3f}" and tail.startswith("\tmin: ")
     assert tail.endswith("window: 150") and "std dev: " in tail
     hz.add(int(t[0]))  # time went backwards: restart
-    assert hz.stats() is None and msghz.HzStats().text() is None
+    assert hz.stats() is None and HzStats().text() is None
     assert math.isclose(rate, 25.0, rel_tol=0.01)
 
 
@@ -192,27 +197,27 @@ def test_set_fields_of_every_basic_kind() -> None:
     from std_msgs.msg import Byte, Char, Float32, UInt8MultiArray
 
     b = Byte()
-    msgfill.set_message_fields(b, {"data": 5})
+    fill.set_message_fields(b, {"data": 5})
     assert b.data == b"\x05"
     with pytest.raises(
-        msgfill.MessageValueError, match=r"data: expected a byte \(an integer in \[0, 255\]\), got 300"
+        fill.MessageValueError, match=r"data: expected a byte \(an integer in \[0, 255\]\), got 300"
     ):
-        msgfill.set_message_fields(Byte(), {"data": 300})
+        fill.set_message_fields(Byte(), {"data": 300})
     c = Char()
-    msgfill.set_message_fields(c, {"data": 65})
+    fill.set_message_fields(c, {"data": 65})
     assert c.data == 65
-    with pytest.raises(msgfill.MessageValueError, match="out of range of float32"):
-        msgfill.set_message_fields(Float32(), {"data": 1e39})
+    with pytest.raises(fill.MessageValueError, match="out of range of float32"):
+        fill.set_message_fields(Float32(), {"data": 1e39})
     u = UInt8MultiArray()
-    msgfill.set_message_fields(u, {"data": [1, 2, 255], "layout": None})
+    fill.set_message_fields(u, {"data": [1, 2, 255], "layout": None})
     assert list(u.data) == [1, 2, 255]
-    with pytest.raises(msgfill.MessageValueError, match=r"data\[1\]: 256 is out of range of uint8 \[0, 255\]"):
-        msgfill.set_message_fields(UInt8MultiArray(), {"data": [1, 256]})
+    with pytest.raises(fill.MessageValueError, match=r"data\[1\]: 256 is out of range of uint8 \[0, 255\]"):
+        fill.set_message_fields(UInt8MultiArray(), {"data": [1, 256]})
     st = DiagnosticStatus()
-    msgfill.set_message_fields(st, {"level": 2, "name": "bridge"})
+    fill.set_message_fields(st, {"level": 2, "name": "bridge"})
     assert st.level == b"\x02" and st.name == "bridge"
     clk = Clock()
-    stamps = msgfill.set_message_fields(clk, {"clock": "now"})
+    stamps = fill.set_message_fields(clk, {"clock": "now"})
     from builtin_interfaces.msg import Time
 
     stamps[0](Time(sec=11))
@@ -222,23 +227,24 @@ def test_set_fields_of_every_basic_kind() -> None:
 def test_text_of_scalars_bytes_and_type_names() -> None:
     from rosidl_parser.definition import NamedType, NamespacedType, UnboundedWString
 
-    assert msglayout.convert_value(b"abcdef", truncate=3) == "abc..." and msglayout.convert_value(b"ab") == "ab"
-    assert msglayout.convert_value("abcdef", truncate=3) == "abc..."
-    v = msglayout.convert_value(np.float64(1.5))
+    assert layout.convert_value(b"abcdef", truncate=3) == "abc..." and layout.convert_value(b"ab") == "ab"
+    assert layout.convert_value("abcdef", truncate=3) == "abc..."
+    v = layout.convert_value(np.float64(1.5))
     assert v == 1.5 and type(v) is float
     assert (
-        msglayout.value_to_csv("abcdef", truncate=3) == "abc..."
-        and msglayout.value_to_csv(b"abcdef", truncate=3) == "b'abc...'"
+        layout.value_to_csv("abcdef", truncate=3) == "abc..."
+        and layout.value_to_csv(b"abcdef", truncate=3) == "b'abc...'"
     )
-    assert msglayout.value_to_csv("abc", no_str=True) == "<string length: <3>>" and msglayout.value_to_csv(np.int32(4)) == "4"
-    assert msglayout._type_name(UnboundedWString()) == "wstring"
-    assert msglayout._type_name(NamespacedType(["geometry_msgs", "msg"], "Point")) == "geometry_msgs/msg/Point"
-    assert msglayout._type_name(NamedType("Thing")) == "Thing" and msglayout._type_name(object()) == "unknown"
-    assert msglayout._abbreviate([], NamedType("Thing")) == "unknown"
+    assert layout.value_to_csv("abc", no_str=True) == "<string length: <3>>"
+    assert layout.value_to_csv(np.int32(4)) == "4"
+    assert layout._type_name(UnboundedWString()) == "wstring"
+    assert layout._type_name(NamespacedType(["geometry_msgs", "msg"], "Point")) == "geometry_msgs/msg/Point"
+    assert layout._type_name(NamedType("Thing")) == "Thing" and layout._type_name(object()) == "unknown"
+    assert layout._abbreviate([], NamedType("Thing")) == "unknown"
 
 
 def test_filter_limits() -> None:
-    with pytest.raises(msgfilter.FilterError, match="longer than 1000"):
-        msgfilter.compile_filter("m.a == 1 and " * 100 + "True")
-    with pytest.raises(msgfilter.FilterError, match="limited to 256 characters"):
-        msgfilter.compile_filter("m.data == '" + "x" * 300 + "'")
+    with pytest.raises(filt.FilterError, match="longer than 1000"):
+        filt.compile_filter("m.a == 1 and " * 100 + "True")
+    with pytest.raises(filt.FilterError, match="limited to 256 characters"):
+        filt.compile_filter("m.data == '" + "x" * 300 + "'")
