@@ -28,6 +28,7 @@ import numpy as np
 
 from . import kinematics as kin
 from . import trajectory as tr
+from . import trajectory_file as tf
 from .params import ArmParams, ParameterError, load_arm
 
 EXIT_OK = 0
@@ -165,7 +166,7 @@ def _plan(args: argparse.Namespace, arm: ArmParams) -> dict[str, Any]:
         out["theta_deg"] = np.degrees(traj.q).tolist()
     if args.out:
         try:
-            path = tr.save_trajectory(traj, args.out)
+            path = tf.save_trajectory(traj, args.out)
         except OSError as exc:
             raise ValueError(f"cannot write the trajectory file {args.out}: {exc}") from None
         out["out"] = str(path)

@@ -1,4 +1,4 @@
-"""Trajectory planning for the arm and the planned-trajectory file.
+"""Trajectory planning for the arm.
 
 The paper's move (section 6, docs/DESIGN.md section 4): the end effector goes from (0.3, 0.02, 0) m
 with pitch Θ = -87.5° to (0, 0.73, 0.35) m with Θ = -4° in 3.2 s, sampled at 25 Hz
@@ -8,8 +8,8 @@ between the elbow-up inverse-kinematics solutions of both poses.
 Planners (all return a :class:`Trajectory` of DH angles θ of eq. (1), rad, rad/s, rad/s²):
 
 * :func:`plan_joint` / :func:`plan_joint_quintic`: θ(t) = θ0 + s(t/T) (θ1 - θ0) with a time
-  law s (:data:`LAWS`: ``cubic``, ``quintic``, ``septic``), zero velocity at both ends (and zero
-  acceleration for quintic/septic).
+  law s (:data:`~arm_description.timelaw.LAWS`: ``cubic``, ``quintic``, ``septic``), zero
+  velocity at both ends (and zero acceleration for quintic/septic).
 * :func:`plan_pose_move`: between two poses (position + pitch), either in joint space
   (``space='joint'``) or along the straight task-space line (``space='task'``), where the
   position and the pitch follow the same time law and every sample (plus
@@ -20,30 +20,18 @@ Joint limits (position and speed, ``ArmParams.limits``) and reachability are che
 sample is produced: a violation raises :class:`PlanError` (a ValueError) naming the joint, the
 time and the amount.
 
-The planned-trajectory file (:func:`save_trajectory` / :func:`load_trajectory`; the FEM offline
-tool reads it) is a CSV text file whose first line names the format (:data:`FILE_FORMAT`)::
-
-    # format: armlab-trajectory/1
-    # units: time s, position rad, velocity rad/s, acceleration rad/s^2 (DH angles of eq. (1))
-    # <key>: <value>            (optional metadata lines, e.g. space, law, elbow)
-    time,slew_position,slew_velocity,slew_acceleration,shoulder_position,...,wrist_acceleration
-    0.0,0.0,0.0,0.0,...
-
-One header row, then one row per sample: 13 numbers (time, then position/velocity/acceleration of
-slew, shoulder, elbow, wrist). Time starts anywhere but increases strictly; every value finite.
+The time laws are :mod:`arm_description.timelaw`; the planned-trajectory file (which the FEM offline
+tool reads) is :mod:`arm_description.trajectory_file`.
 
 This module knows nothing of ROS.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import numbers
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -52,8 +40,8 @@ from numpy.typing import ArrayLike
 from . import kinematics as kin
 from .kinematics import FloatArray, UnreachableError
 from .params import JOINT_NAMES, ArmParams, load_arm
+from .timelaw import LAWS, TimeLaw
 
-FILE_FORMAT = "armlab-trajectory/1"
 #: Number of sub-intervals per sample interval at which a task-space line is checked.
 TASK_SUBSTEPS = 8
 SPACES: tuple[str, ...] = ("joint", "task")
@@ -76,78 +64,6 @@ class PlanError(ValueError):
         self.joint = joint
         self.time = time
         self.amount = amount
-
-
-class TrajectoryFileError(ValueError):
-    """A planned-trajectory file is malformed; the message names the file, line and value."""
-
-
-# ----------------------------------------------------------------------------- time laws
-
-
-@dataclass(frozen=True)
-class TimeLaw:
-    """A normalised point-to-point law s(τ), τ in [0, 1], s(0)=0, s(1)=1, s'(0)=s'(1)=0."""
-
-    name: str
-    s: Callable[[FloatArray], FloatArray]
-    ds: Callable[[FloatArray], FloatArray]
-    dds: Callable[[FloatArray], FloatArray]
-    peak_ds: float  # max of s' over [0, 1], reached at τ = 1/2
-
-
-def _cubic(t: FloatArray) -> FloatArray:
-    out: FloatArray = t * t * (3.0 - 2.0 * t)
-    return out
-
-
-def _cubic_d(t: FloatArray) -> FloatArray:
-    out: FloatArray = 6.0 * t * (1.0 - t)
-    return out
-
-
-def _cubic_dd(t: FloatArray) -> FloatArray:
-    out: FloatArray = 6.0 - 12.0 * t
-    return out
-
-
-def _quintic(t: FloatArray) -> FloatArray:
-    out: FloatArray = t**3 * (10.0 + t * (-15.0 + 6.0 * t))
-    return out
-
-
-def _quintic_d(t: FloatArray) -> FloatArray:
-    out: FloatArray = 30.0 * t**2 * (1.0 - t) ** 2
-    return out
-
-
-def _quintic_dd(t: FloatArray) -> FloatArray:
-    out: FloatArray = 60.0 * t * (1.0 - t) * (1.0 - 2.0 * t)
-    return out
-
-
-def _septic(t: FloatArray) -> FloatArray:
-    out: FloatArray = t**4 * (35.0 + t * (-84.0 + t * (70.0 - 20.0 * t)))
-    return out
-
-
-def _septic_d(t: FloatArray) -> FloatArray:
-    out: FloatArray = 140.0 * t**3 * (1.0 - t) ** 3
-    return out
-
-
-def _septic_dd(t: FloatArray) -> FloatArray:
-    out: FloatArray = 420.0 * t**2 * (1.0 - t) ** 2 * (1.0 - 2.0 * t)
-    return out
-
-
-#: Available time laws: cubic (zero end velocity), quintic (also zero end acceleration),
-#: septic (also zero end jerk).
-LAWS: dict[str, TimeLaw] = {
-    "cubic": TimeLaw("cubic", _cubic, _cubic_d, _cubic_dd, 1.5),
-    "quintic": TimeLaw("quintic", _quintic, _quintic_d, _quintic_dd, 15.0 / 8.0),
-    "septic": TimeLaw("septic", _septic, _septic_d, _septic_dd, 35.0 / 16.0),
-}
 
 
 def _law(name: str) -> TimeLaw:
@@ -533,123 +449,3 @@ def plan_paper_move(arm: ArmParams | None = None, space: str = "joint", law: str
     arm = load_arm() if arm is None else arm
     return plan_pose_move(PAPER_START.xyz, PAPER_START.pitch, PAPER_GOAL.xyz, PAPER_GOAL.pitch,
                           PAPER_DURATION, arm.sample_time, arm, elbow=elbow, law=law, space=space)
-
-
-# ----------------------------------------------------------------------------- the file
-
-
-def column_names(joint_names: Sequence[str] = JOINT_NAMES) -> list[str]:
-    """Header row of the planned-trajectory file."""
-    cols = ["time"]
-    for name in joint_names:
-        cols += [f"{name}_position", f"{name}_velocity", f"{name}_acceleration"]
-    return cols
-
-
-def dumps_trajectory(traj: Trajectory) -> str:
-    """Serialise ``traj`` to the planned-trajectory CSV text (see the module docstring)."""
-    buf = io.StringIO()
-    buf.write(f"# format: {FILE_FORMAT}\n")
-    buf.write("# units: time s, position rad, velocity rad/s, acceleration rad/s^2 "
-              "(DH angles of eq. (1))\n")
-    for key, value in traj.meta.items():
-        text = str(value).replace("\n", " ")
-        buf.write(f"# {key}: {text}\n")
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(column_names(traj.joint_names))
-    for k in range(traj.n_samples):
-        row = [repr(float(traj.t[k]))]
-        for j in range(4):
-            row += [repr(float(traj.q[k, j])), repr(float(traj.qd[k, j])), repr(float(traj.qdd[k, j]))]
-        writer.writerow(row)
-    return buf.getvalue()
-
-
-def save_trajectory(traj: Trajectory, path: str | Path) -> Path:
-    """Write ``traj`` as a planned-trajectory CSV file (exact float round trip); return the path."""
-    p = Path(path)
-    p.write_text(dumps_trajectory(traj), encoding="utf-8")
-    return p
-
-
-def loads_trajectory(text: str, source: str = "<string>") -> Trajectory:
-    """Parse planned-trajectory CSV text; raise :class:`TrajectoryFileError` naming line and value."""
-    meta: dict[str, Any] = {}
-    fmt: str | None = None
-    header: list[str] | None = None
-    rows: list[list[float]] = []
-    expected = column_names(JOINT_NAMES)
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        stripped = line.strip()
-        if not stripped:
-            continue
-        if stripped.startswith("#"):
-            body = stripped[1:].strip()
-            if ":" in body:
-                key, _, value = body.partition(":")
-                key, value = key.strip(), value.strip()
-                if key == "format":
-                    fmt = value
-                elif key != "units":
-                    meta[key] = value
-            continue
-        cells = next(csv.reader([stripped]))
-        cells = [c.strip() for c in cells]
-        if header is None:
-            if fmt != FILE_FORMAT:
-                raise TrajectoryFileError(
-                    f"{source}: line {lineno}: expected a '# format: {FILE_FORMAT}' line before the "
-                    f"header, got format {fmt!r}"
-                )
-            if cells != expected:
-                missing = [c for c in expected if c not in cells]
-                extra = [c for c in cells if c not in expected]
-                raise TrajectoryFileError(
-                    f"{source}: line {lineno}: header must be {','.join(expected)}; "
-                    f"missing {missing}, unexpected {extra}" if (missing or extra) else
-                    f"{source}: line {lineno}: header columns out of order, expected {','.join(expected)}"
-                )
-            header = cells
-            continue
-        if len(cells) != len(expected):
-            raise TrajectoryFileError(
-                f"{source}: line {lineno}: expected {len(expected)} values, got {len(cells)}"
-            )
-        values: list[float] = []
-        for col, cell in zip(expected, cells):
-            try:
-                v = float(cell)
-            except ValueError:
-                raise TrajectoryFileError(
-                    f"{source}: line {lineno}, column {col}: not a number: {cell!r}"
-                ) from None
-            if not math.isfinite(v):
-                raise TrajectoryFileError(
-                    f"{source}: line {lineno}, column {col}: must be finite, got {cell!r}"
-                )
-            values.append(v)
-        if rows and values[0] <= rows[-1][0]:
-            raise TrajectoryFileError(
-                f"{source}: line {lineno}, column time: {values[0]!r} does not increase "
-                f"(previous {rows[-1][0]!r})"
-            )
-        rows.append(values)
-    if header is None:
-        raise TrajectoryFileError(f"{source}: no header row; expected {','.join(expected)}")
-    if not rows:
-        raise TrajectoryFileError(f"{source}: no samples after the header")
-    data = np.array(rows, dtype=np.float64)
-    return Trajectory(t=data[:, 0], q=data[:, 1::3], qd=data[:, 2::3], qdd=data[:, 3::3],
-                      joint_names=JOINT_NAMES, meta=meta)
-
-
-def load_trajectory(path: str | Path) -> Trajectory:
-    """Read a planned-trajectory CSV file; raise :class:`TrajectoryFileError` if it is malformed."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise TrajectoryFileError(f"trajectory file not found: {p}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise TrajectoryFileError(f"trajectory file {p} cannot be read: {exc}") from None
-    return loads_trajectory(text, source=str(p))

@@ -16,6 +16,7 @@ import pytest
 from arm_description import kinematics as kin
 from arm_description import kinematics_cli
 from arm_description import trajectory as tr
+from arm_description import trajectory_file as tf
 from arm_description.params import load_arm
 
 
@@ -56,7 +57,7 @@ def test_plan_default_is_the_papers_move(capsys: pytest.CaptureFixture[str], tmp
     np.testing.assert_allclose(out["start_theta_deg"], (0.0, -5.79, -62.46, -19.25), atol=0.01)
     np.testing.assert_allclose(out["goal_theta_deg"], (-90.0, 76.69, -32.94, -47.74), atol=0.01)
     assert out["out"] == str(out_file)
-    traj = tr.load_trajectory(out_file)
+    traj = tf.load_trajectory(out_file)
     ref = tr.plan_paper_move(load_arm())
     np.testing.assert_array_equal(traj.q, ref.q)
     np.testing.assert_array_equal(traj.qdd, ref.qdd)
@@ -176,7 +177,7 @@ def test_installed_executable(ros2_exe: Callable[[str, str], str], tmp_path: Pat
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary["samples"] == 81 and summary["goal_error_m"] < 1e-9
-    assert tr.load_trajectory(out_file).n_samples == 81
+    assert tf.load_trajectory(out_file).n_samples == 81
     bad = subprocess.run(
         [exe, "ik", "--xyz", "2", "0", "0", "--pitch", "0"],
         capture_output=True,

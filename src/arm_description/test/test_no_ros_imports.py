@@ -19,6 +19,7 @@ class Block:
 
 sys.meta_path.insert(0, Block())
 from arm_description import kinematics, kinematics_cli, params, rosenv, trajectory, urdf, interfaces
+from arm_description import timelaw, trajectory_file
 traj = trajectory.plan_paper_move()
 assert traj.n_samples == 81
 assert kinematics_cli.main(['ik', '--xyz', '0.3', '0.02', '0', '--pitch', '-87.5']) == 0

@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from arm_description import kinematics as kin
+from arm_description import timelaw as tl
 from arm_description import trajectory as tr
+from arm_description import trajectory_file as tf
 from arm_description.params import ArmParams, JointLimit, load_arm
 
 PAPER_POINTS = ((0.3, 0.02, 0.0), (0.0, 0.73, 0.35))
@@ -143,7 +145,7 @@ def no_sampling(monkeypatch: pytest.MonkeyPatch) -> None:
         raise AssertionError("a sample was produced before the limits were checked")
 
     for name, law in list(tr.LAWS.items()):
-        monkeypatch.setitem(tr.LAWS, name, tr.TimeLaw(name, boom, boom, boom, law.peak_ds))
+        monkeypatch.setitem(tr.LAWS, name, tl.TimeLaw(name, boom, boom, boom, law.peak_ds))
 
 
 def test_goal_beyond_a_position_limit_is_refused_before_sampling(arm: ArmParams, no_sampling: None) -> None:
@@ -328,11 +330,11 @@ def test_trajectory_validates_and_freezes() -> None:
 
 
 def test_file_round_trip_is_exact(tmp_path: Path, paper: tr.Trajectory) -> None:
-    path = tr.save_trajectory(paper, tmp_path / "planned.csv")
+    path = tf.save_trajectory(paper, tmp_path / "planned.csv")
     text = path.read_text()
     assert text.startswith("# format: armlab-trajectory/1\n")
     assert "time,slew_position,slew_velocity,slew_acceleration,shoulder_position" in text
-    back = tr.load_trajectory(path)
+    back = tf.load_trajectory(path)
     for name in ("t", "q", "qd", "qdd"):
         np.testing.assert_array_equal(getattr(back, name), getattr(paper, name))
     assert back.meta["space"] == "joint" and back.meta["law"] == "quintic"
@@ -346,7 +348,7 @@ def test_file_round_trip_is_exact(tmp_path: Path, paper: tr.Trajectory) -> None:
 
 
 def _good_text(paper: tr.Trajectory) -> str:
-    return tr.dumps_trajectory(paper)
+    return tf.dumps_trajectory(paper)
 
 
 def _lines(text: str) -> list[str]:
@@ -389,17 +391,17 @@ def test_bad_trajectory_files_are_refused(  # type: ignore[no-untyped-def]
         tmp_path: Path, paper: tr.Trajectory, mutate, match: str) -> None:
     path = tmp_path / "bad.csv"
     path.write_text("\n".join(mutate(_lines(_good_text(paper)))) + "\n")
-    with pytest.raises(tr.TrajectoryFileError, match=match) as info:
-        tr.load_trajectory(path)
+    with pytest.raises(tf.TrajectoryFileError, match=match) as info:
+        tf.load_trajectory(path)
     assert str(path) in str(info.value)
 
 
 def test_unreadable_trajectory_files(tmp_path: Path) -> None:
-    with pytest.raises(tr.TrajectoryFileError, match="trajectory file not found"):
-        tr.load_trajectory(tmp_path / "missing.csv")
-    with pytest.raises(tr.TrajectoryFileError, match="cannot be read"):
-        tr.load_trajectory(tmp_path)
+    with pytest.raises(tf.TrajectoryFileError, match="trajectory file not found"):
+        tf.load_trajectory(tmp_path / "missing.csv")
+    with pytest.raises(tf.TrajectoryFileError, match="cannot be read"):
+        tf.load_trajectory(tmp_path)
     binary = tmp_path / "binary.csv"
     binary.write_bytes(b"\xff\xfe\x00garbage")
-    with pytest.raises(tr.TrajectoryFileError, match="cannot be read"):
-        tr.load_trajectory(binary)
+    with pytest.raises(tf.TrajectoryFileError, match="cannot be read"):
+        tf.load_trajectory(binary)

@@ -6,7 +6,7 @@ INPUT is one of
   message on ``/arm/reference`` (``--topic``) is one sample; ``time`` = its ``header.stamp`` (s).
   Messages the node would reject (NaN, wrong joint names, not exactly one point) are skipped with
   a warning on stderr, exactly as ``fem_feedforward`` publishes nothing for them;
-* a planned-trajectory file of arm_description.trajectory (``# format: armlab-trajectory/1``);
+* a planned-trajectory file of arm_description.trajectory_file (``# format: armlab-trajectory/1``);
   ``time`` = its time column.
 
 The CSV has one header row and one row per sample with the columns ``time``, ``tq_<joint>``
@@ -33,7 +33,7 @@ import numpy as np
 
 from arm_description.interfaces import JOINT_NAMES, REFERENCE
 from arm_description.params import TORQUE_CONSTANT_CHOICES, ParameterError, load_arm
-from arm_description.trajectory import FILE_FORMAT, TrajectoryFileError, load_trajectory
+from arm_description.trajectory_file import FILE_FORMAT, TrajectoryFileError, load_trajectory
 
 from .element import FloatArray
 from .feedforward import FemFeedforward, ReferenceError

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from arm_description.interfaces import JOINT_NAMES, REFERENCE
-from arm_description.trajectory import save_trajectory
+from arm_description.trajectory_file import save_trajectory
 from arm_fem_model import offline
 from arm_fem_model.feedforward import FemFeedforward
 

@@ -37,11 +37,10 @@ from arm_description.trajectory import (
     SPACES,
     PlanError,
     Trajectory,
-    TrajectoryFileError,
     check_trajectory,
-    load_trajectory,
     plan_pose_move,
 )
+from arm_description.trajectory_file import TrajectoryFileError, load_trajectory
 
 FloatArray = NDArray[np.float64]
 
@@ -54,7 +53,7 @@ DEFAULT_SPEED_MARGIN = 0.9
 class MoveRequest:
     """What to move: two poses (m, rad), a duration (s), a time law, elbow branch and path space.
 
-    ``trajectory_file`` (a planned-trajectory CSV of :mod:`arm_description.trajectory`) replaces
+    ``trajectory_file`` (a planned-trajectory CSV of :mod:`arm_description.trajectory_file`) replaces
     the poses when given.
     """
 

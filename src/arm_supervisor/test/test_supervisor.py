@@ -12,7 +12,8 @@ import pytest
 
 from arm_description import kinematics as kin
 from arm_description.params import load_arm
-from arm_description.trajectory import PlanError, plan_paper_move, save_trajectory
+from arm_description.trajectory import PlanError, plan_paper_move
+from arm_description.trajectory_file import save_trajectory
 from arm_supervisor.supervisor import (
     MoveRequest,
     MoveSequencer,
