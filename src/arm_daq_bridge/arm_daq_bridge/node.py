@@ -40,23 +40,19 @@ from __future__ import annotations
 
 import contextlib
 import gc
-import os
-import signal
 import sys
 import threading
 import time
 from collections import deque
-from dataclasses import fields
 from typing import Any
 
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -64,65 +60,31 @@ from trajectory_msgs.msg import JointTrajectory
 
 from arm_description import interfaces as ifc
 from arm_description import ros_common as rc
-from arm_description.bounds import BoundError, check
-from arm_description.cli_help import Computed, print_help, wants_help
+from arm_description.bounds import BoundError
+from arm_description.cli_help import print_help, wants_help
 from arm_description.messages import MessageError, joint_vector
 from arm_description.ros_common import clock_qos, control_qos, joint_state, ns_to_time, time_to_ns
 
 from .backend import BackendConfigError, BackendError, BackendUnavailable
 from .bridge import Bridge
-from .factory import BOUNDS, Settings, control_config, make_bridge
+from .factory import BOUNDS, make_bridge
+from .one_bridge import BRIDGE_TOPICS, OtherBridge, StartInterrupted, describe_publishers, wait_alone
+from .parameters import PARAMETERS, RUN_PARAMETERS, read_settings, run_settings
+from .realtime import sched_fifo
 from .safety import State
+from .status import status_report
 
 #: the stream topics the bridge takes samples from, and the stream each feeds
 STREAM_TOPICS = {ifc.REFERENCE: "reference", ifc.FEM_FEEDFORWARD: "fem", ifc.DBM_FEEDFORWARD: "dbm",
                  ifc.COMMAND: "command"}
-#: parameters that may change between runs (while inactive); every other one is fixed at start
-RUN_PARAMETERS = ("control", "feedforward", "kp", "ki")
 
 EXIT_LOOP_FAILED = 1
 EXIT_BAD_PARAMS = 2
 EXIT_BACKEND_UNAVAILABLE = 3  # also: another bridge owns the arm
 LOCKSTEP_T0_NS = 1_000_000_000  # lockstep time starts at 1 s (0 means "unset" to sim-time clocks)
-#: how long a silent publisher of the bridge's topics may stay on the graph before the bridge refuses
-#: to start (s): a bridge killed a moment ago stays there until its DDS lease (20 s) runs out
-SILENT_PEER_WAIT = 25.0
-#: how long to listen for another bridge before starting (s). With armlab's Fast DDS profile (every
-#: armlab process runs with it: announcements every 0.5 s) an existing bridge was found 0.06 to 0.72 s
-#: after start (20 trials, idle and at load 7); a participant on Fast DDS's default profile (every
-#: 3 s) 0.01 to 2.74 s: use discovery_wait 3.5 beside such neighbours. Activation is refused while
-#: another bridge is seen, whenever it is found.
-DISCOVERY_WAIT = 1.5
 #: real time: the cyclic garbage collector runs every this many samples, right after a sample (it
 #: is disabled otherwise: a collection inside a sample stalled it by up to 20 ms at 250 Hz)
 GC_EVERY = 50
-#: the default watchdog: this long without a sample's values (2 samples at 25 Hz), then neutral
-WATCHDOG_S = 0.08
-BRIDGE_TOPICS = (ifc.JOINT_STATES, ifc.STATUS)
-#: the node's parameters and their defaults, for ``daq_bridge --help`` (test/test_help.py checks them
-#: against what :class:`DaqBridgeNode` declares)
-PARAMETERS: dict[str, Any] = {
-    **{f.name: list(v) if isinstance(v := getattr(Settings(), f.name), tuple) else v
-       for f in fields(Settings) if f.name not in ("extra", "command_max_age")},
-    "command_max_age": Computed("0.5/rate"), "watchdog_samples": Computed("max(2, 0.08*rate)"),
-    "discovery_wait": DISCOVERY_WAIT,
-    "max_samples": 0, "status_every": 25, "start_active": False, "realtime_priority": 50,
-}
-
-
-def _node_name(info: Any) -> str:
-    """``/namespace/name`` of an endpoint's node ("a node not yet named" before discovery has it)."""
-    if "_UNKNOWN_" in info.node_name:
-        return "a node not yet named"
-    return f"{info.node_namespace.rstrip('/')}/{info.node_name}"
-
-
-class OtherBridge(RuntimeError):
-    """Another bridge (a publisher of /joint_states or /arm/status) is on the graph."""
-
-
-class StartInterrupted(RuntimeError):
-    """A signal arrived while the node was still starting."""
 
 
 class DaqBridgeNode(Node):
@@ -136,48 +98,16 @@ class DaqBridgeNode(Node):
         A backend that cannot be opened leaves the node running inactive, reporting the error.
         """
         super().__init__("daq_bridge", **kw)
-        d = Settings()
-
         def p(name: str, default: Any) -> Any:  # every knob with a bound is checked where it is declared
             return rc.declare(self, name, default, bound=BOUNDS.get(name))
 
-        rate = float(p("rate", d.rate))
-        self.settings = Settings(
-            backend=p("backend", d.backend), plant=p("plant", d.plant),
-            table2_model=p("table2_model", d.table2_model), timing=p("timing", d.timing),
-            rate=rate, seed=int(p("seed", d.seed)),
-            arm_file=p("arm_file", d.arm_file), channel_map_file=p("channel_map_file", ""),
-            calibration_file=p("calibration_file", ""),
-            initial_positions=tuple(p("initial_positions", list(d.initial_positions))),
-            torque_constant=p("torque_constant", ""),
-            supply_voltage=float(p("supply_voltage", 0.0)),
-            pot_noise_volts=float(p("pot_noise_volts", d.pot_noise_volts)),
-            coulomb=tuple(p("coulomb", list(d.coulomb))),
-            dead_zone=tuple(p("dead_zone", list(d.dead_zone))),
-            driver_tau=tuple(p("driver_tau", list(d.driver_tau))),
-            input_delay=tuple(p("input_delay", list(d.input_delay))),
-            physics_dt=float(p("physics_dt", d.physics_dt)),
-            # default: 80 ms of samples (2 at the paper's 25 Hz, 20 at 250 Hz)
-            watchdog_samples=int(p("watchdog_samples", max(d.watchdog_samples, round(WATCHDOG_S * rate)))),
-            overrun_limit=int(p("overrun_limit", d.overrun_limit)),
-            limit_margin_deg=float(p("limit_margin_deg", d.limit_margin_deg)),
-            stop_time=tuple(p("stop_time", list(d.stop_time))),
-            lockstep_timeout=float(p("lockstep_timeout", d.lockstep_timeout)),
-            command_max_age=float(p("command_max_age", 0.5 / rate)),  # default: half a sample period
-            control=str(p("control", d.control)), feedforward=str(p("feedforward", d.feedforward)),
-            kp=tuple(float(v) for v in p("kp", list(d.kp))), ki=tuple(float(v) for v in p("ki", list(d.ki))),
-            start_timeout=float(p("start_timeout", d.start_timeout)),
-            labjack_ip=p("labjack_ip", ""), nidaqmx_device=p("nidaqmx_device", d.nidaqmx_device),
-        )
-        self.settings.rig = str(p("rig", d.rig))  # the simulated rig (arm_daq_bridge.rig)
-        self.settings.rig_seed = int(p("rig_seed", d.rig_seed))
-        self.discovery_wait = float(p("discovery_wait", DISCOVERY_WAIT))
-        self.max_samples = int(p("max_samples", 0))
-        self.status_every = int(p("status_every", 25))
-        self.start_active = bool(p("start_active", False))
-        #: real time: the sample loop thread asks for SCHED_FIFO at this priority (0: no; like
-        #: ros2_control's update thread), refused without the privilege (a warning, then normal)
-        self.realtime_priority = int(p("realtime_priority", 50))
+        self.settings, knobs = read_settings(p)
+        self.discovery_wait = float(knobs["discovery_wait"])
+        self.max_samples = int(knobs["max_samples"])
+        self.status_every = int(knobs["status_every"])
+        self.start_active = bool(knobs["start_active"])
+        #: real time: SCHED_FIFO priority of the sample loop thread (0: no; parameters.NODE_DEFAULTS)
+        self.realtime_priority = int(knobs["realtime_priority"])
         self.bridge: Bridge = make_bridge(self.settings)  # raises BackendConfigError on bad params
         rig = getattr(self.bridge.backend, "rig", None)  # recorded in /arm/status (rig.yaml's digest)
         self.rig_status = {} if rig is None else {
@@ -228,22 +158,10 @@ class DaqBridgeNode(Node):
     # ------------------------------------------------------------------ one bridge per graph
     def _bridge_publishers(self, own: int = 0) -> list[str]:
         """Return the nodes publishing the bridge's topics (one line each), ``own`` of ours left out."""
-        out = []
-        for topic in BRIDGE_TOPICS:
-            infos = self.get_publishers_info_by_topic(topic)
-            if len(infos) > own:
-                names = sorted(_node_name(i) for i in infos)
-                out.append(f"{topic} has {len(infos)} publisher(s) ({', '.join(names)})")
-        return out
+        return describe_publishers({t: self.get_publishers_info_by_topic(t) for t in BRIDGE_TOPICS}, own)
 
-    def _check_alone(self, stop: threading.Event | None) -> None:
-        """Refuse to start while another bridge is on the graph (two would both apply commands).
-
-        Listen to /joint_states and /arm/status for ``discovery_wait`` s before publishing anything:
-        a message from anyone is another live bridge (or a replay of one): OtherBridge. Publishers
-        that stay silent are waited for, at most :data:`SILENT_PEER_WAIT` s, to leave the graph (a
-        killed bridge stays in DDS discovery until its lease ends), then OtherBridge too.
-        """
+    def _check_alone(self, stop: Any) -> None:
+        """Refuse to start while another bridge is on the graph (:func:`one_bridge.wait_alone`)."""
         heard: list[str] = []
         qos = control_qos()
         subs = [self.create_subscription(JointState, ifc.JOINT_STATES,
@@ -252,33 +170,9 @@ class DaqBridgeNode(Node):
                                          lambda _m: heard.append(ifc.STATUS), qos)]
         executor = SingleThreadedExecutor(context=self.context)
         executor.add_node(self)
-        start = time.monotonic()
-        said = False
         try:
-            while True:
-                executor.spin_once(timeout_sec=0.02)
-                if stop is not None and stop.is_set():
-                    raise StartInterrupted("interrupted while checking for another bridge")
-                others = self._bridge_publishers()
-                waited = time.monotonic() - start
-                if heard and waited >= self.discovery_wait:  # (by then the graph knows its node's name)
-                    raise OtherBridge(
-                        f"another bridge is running: a message arrived on {heard[0]} ({'; '.join(others)}); "
-                        "refusing to start (two bridges would both apply commands): stop it first")
-                if waited < self.discovery_wait:
-                    continue
-                if not others:
-                    return
-                if waited > self.discovery_wait + SILENT_PEER_WAIT:
-                    raise OtherBridge(
-                        f"another bridge is on the graph: {'; '.join(others)}, silent for {waited:.0f} s; "
-                        "refusing to start (two bridges would both apply commands): stop it first")
-                if not said:
-                    said = True
-                    self.get_logger().warning(
-                        f"{'; '.join(others)} but nothing is published: waiting up to {SILENT_PEER_WAIT:g} s "
-                        "for it to leave the graph (a bridge killed moments ago stays until its DDS "
-                        "lease ends)")
+            wait_alone(lambda: executor.spin_once(timeout_sec=0.02), self._bridge_publishers, heard,
+                       self.discovery_wait, stop, self.get_logger().warning)
         finally:
             executor.remove_node(self)
             executor.shutdown(timeout_sec=0)
@@ -313,22 +207,8 @@ class DaqBridgeNode(Node):
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """``control``, ``feedforward``, ``kp``, ``ki`` while inactive; every other parameter is fixed."""
-        fixed = [p.name for p in params if p.name not in RUN_PARAMETERS]
-        if fixed:
-            return SetParametersResult(successful=False, reason=(
-                f"{', '.join(fixed)}: fixed at start (restart the bridge); between runs only "
-                f"{', '.join(RUN_PARAMETERS)} may change"))
-        new = {p.name: p.value for p in params}
-        s = self.settings
         try:
-            trial = Settings(control=str(new.get("control", s.control)),
-                             feedforward=str(new.get("feedforward", s.feedforward)),
-                             kp=tuple(float(v) for v in new.get("kp", s.kp)),
-                             ki=tuple(float(v) for v in new.get("ki", s.ki)))
-            for key in ("kp", "ki"):
-                for v in getattr(trial, key):
-                    check(key, v, BOUNDS[key])
-            cfg = control_config(trial)
+            trial, cfg = run_settings(self.settings, {p.name: p.value for p in params})
         except (BackendConfigError, BoundError, ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         with self.lock:
@@ -426,15 +306,9 @@ class DaqBridgeNode(Node):
         loop needs the GIL that thread may hold, and a holder preempted by another process held the
         loop up (20 ms stalls at 250 Hz before).
         """
-        prio = self.realtime_priority - below
-        if self.realtime_priority <= 0 or prio <= 0 or not hasattr(os, "sched_setscheduler"):
-            return
-        try:
-            os.sched_setscheduler(threading.get_native_id(), os.SCHED_FIFO, os.sched_param(prio))
-            self.get_logger().info(f"{what}: SCHED_FIFO priority {prio}")
-        except (PermissionError, OSError) as exc:
-            self.get_logger().warning(f"{what}: SCHED_FIFO {prio} not permitted ({exc}); running at normal "
-                                      "priority")
+        ok, text = sched_fifo(self.realtime_priority, below, what)
+        if text:
+            (self.get_logger().info if ok else self.get_logger().warning)(text)
 
     def _loop(self) -> None:
         self.realtime_thread()
@@ -539,37 +413,15 @@ class DaqBridgeNode(Node):
             state = b.state
             c = b.counters
             reason = b.safety.reason
-        per = np.asarray(self.periods) if self.periods else np.zeros(1)
-        io = np.asarray(self.io_times) if self.io_times else np.zeros(1)
+        level, message, values = status_report(b, state, c, reason, self.settings, self.periods,
+                                               self.io_times, self.overruns, self.open_error,
+                                               self.rig_status)
         st = DiagnosticStatus()
         st.name = "arm_daq_bridge"
         st.hardware_id = b.backend.describe()
-        if self.open_error:
-            st.level, st.message = DiagnosticStatus.ERROR, f"inactive: {self.open_error}"
-        elif state == State.ESTOP:
-            st.level, st.message = DiagnosticStatus.ERROR, f"estop: {reason}"
-        elif state == State.WATCHDOG:
-            st.level, st.message = DiagnosticStatus.WARN, f"watchdog: {reason}"
-        else:
-            st.level, st.message = DiagnosticStatus.OK, state.value
-        values = {
-            "state": state.value, "reason": reason, "backend": b.backend.describe(),
-            "timing": self.settings.timing, "rate_hz": f"{self.settings.rate:g}",
-            "torque_constant": b.arm.torque_constant, "supply_voltage": f"{b.arm.supply_voltage:g}",
-            "period_p99_ms": f"{np.percentile(per, 99):.3f}", "period_max_ms": f"{per.max():.3f}",
-            "io_mean_ms": f"{io.mean():.3f}", "io_max_ms": f"{io.max():.3f}",
-            "overruns": str(self.overruns), "samples": str(c.samples), "commands": str(c.commands),
-            "bad_commands": str(c.bad_commands), "ignored_commands": str(c.ignored_commands),
-            "stale_commands": str(c.stale_commands),
-            "watchdog_misses": str(c.watchdog_misses), "late_samples": str(c.late_samples),
-            "waiting_samples": str(c.waiting_samples),
-            "control": b.controller.config.control, "feedforward": b.controller.config.feedforward,
-            "buffered": ",".join(f"{n}:{len(buf)}" for n, buf in b.controller.streams.items()
-                                 if b.controller.uses(n)),
-            "limit_clamps": str(c.limit_clamps),
-            "io_errors": str(c.io_errors), "limits": ",".join(c.last_limits), "error": self.open_error,
-        }
-        values.update(self.rig_status)
+        levels = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN}
+        st.level = levels.get(level, DiagnosticStatus.ERROR)
+        st.message = message
         st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg = DiagnosticArray()
         msg.header.stamp = ns_to_time(b.stamp_ns)
@@ -605,74 +457,47 @@ class DaqBridgeNode(Node):
               f"{[round(float(v), 6) for v in last]}), backend closed (state was {state})", flush=True)
 
 
-def main(args: list[str] | None = None) -> int:
-    """Entry point of ``daq_bridge``."""
-    if wants_help(args):  # before rclpy.init: print the usage and the parameters, start nothing
-        return print_help("daq_bridge", __doc__, parameters=PARAMETERS, bounds=BOUNDS)
-    sys.setswitchinterval(0.0005)  # the sample loop thread waits at most this long for the GIL
-    # The node handles SIGINT/SIGTERM itself: rclpy's handlers would shut the context down under
-    # the running sample loop (publish -> RCLError "context is invalid" -> a spurious e-stop).
-    try:
-        rc.init_ros(args, "daq_bridge", signal_handler_options=SignalHandlerOptions.NO)
-    except rc.ParameterFailure as exc:
-        return exc.report()
-    stop = threading.Event()
-    received: list[str] = []
+def _bad_settings(exc: BaseException) -> int:
+    """A bad setting found while building the bridge: ``error: <message>``, exit 2."""
+    if isinstance(exc, BackendUnavailable):  # not a setting: as before, not caught here
+        raise exc
+    print(f"error: {exc}", file=sys.stderr, flush=True)
+    return EXIT_BAD_PARAMS
 
-    def on_signal(signum: int, _frame: Any) -> None:
-        received.append(signal.Signals(signum).name)
-        stop.set()
 
-    previous: dict[int, Any] = {}
-    if threading.current_thread() is threading.main_thread():
-        previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    status = 0
-    executors: list[SingleThreadedExecutor] = []
-    try:
-        try:
-            with rc.parameter_errors("daq_bridge"):
-                node = DaqBridgeNode(stop=stop)
-        except rc.ParameterFailure as exc:
-            status = exc.report()
-            return status
-        except OtherBridge as exc:
-            print(f"error: daq_bridge: {exc}", file=sys.stderr, flush=True)
-            status = EXIT_BACKEND_UNAVAILABLE
-            return status
-        except StartInterrupted:
-            return status
-        except (BackendError, ValueError, TypeError) as exc:
-            if isinstance(exc, BackendUnavailable):
-                raise
-            print(f"error: {exc}", file=sys.stderr)
-            status = EXIT_BAD_PARAMS
-            return status
-        executor = SingleThreadedExecutor()
-        executors.append(executor)
-        executor.add_node(node)
-        node.realtime_thread("executor", below=1)
-        while not stop.is_set() and rclpy.ok() and node.thread.is_alive():
-            executor.spin_once(timeout_sec=0.1)
-        if not stop.is_set() and node.max_samples:
-            executor.spin_once(timeout_sec=0.2)  # flush the last messages
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        for ex in executors:  # before the context goes: its __del__ would then raise at exit
-            ex.shutdown(timeout_sec=0)
-        if node is not None:
-            node.shutdown(received[0] if received else "shutdown")
-            if node.open_error:
-                status = EXIT_BACKEND_UNAVAILABLE
-            elif node.loop_error:
-                status = EXIT_LOOP_FAILED
-            rc.flush_publishers(node, 2.0)  # a recorder behind a lockstep run still gets every sample
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+def _spin(node: DaqBridgeNode, executor: Any, stop: rc.StopRequest) -> None:
+    """Callbacks until a signal, rclpy's shutdown or the end of the sample loop (``max_samples``)."""
+    node.realtime_thread("executor", below=1)
+    while not stop and rclpy.ok() and node.thread.is_alive():
+        executor.spin_once(timeout_sec=0.1)
+    if not stop and node.max_samples:
+        executor.spin_once(timeout_sec=0.2)  # flush the last messages
+
+
+def _finish(node: DaqBridgeNode, _executor: Any, stop: rc.StopRequest, _status: int) -> int | None:
+    """Loop stopped, outputs neutral, backend closed; every sample acknowledged; the exit status."""
+    node.shutdown(stop.reason or "shutdown")
+    status = None
+    if node.open_error:
+        status = EXIT_BACKEND_UNAVAILABLE
+    elif node.loop_error:
+        status = EXIT_LOOP_FAILED
+    rc.flush_publishers(node, 2.0)  # a recorder behind a lockstep run still gets every sample
     return status
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``daq_bridge`` (:func:`arm_description.ros_common.run_node`)."""
+    if not wants_help(args):
+        sys.setswitchinterval(0.0005)  # the sample loop thread waits at most this long for the GIL
+    # run_node handles SIGINT/SIGTERM itself: rclpy's handlers would shut the context down under
+    # the running sample loop (publish -> RCLError "context is invalid" -> a spurious e-stop).
+    return rc.run_node(
+        "daq_bridge", args, lambda stop: DaqBridgeNode(stop=stop),
+        help=lambda: print_help("daq_bridge", __doc__, parameters=PARAMETERS, bounds=BOUNDS),
+        spin=_spin, finish=_finish,
+        errors={OtherBridge: EXIT_BACKEND_UNAVAILABLE, StartInterrupted: lambda _exc: 0,
+                BackendError: _bad_settings, ValueError: _bad_settings, TypeError: _bad_settings})
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ import contextlib
 import re
 import sys
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -336,7 +336,7 @@ def spin_until_stopped(node: Any, executor: Any, stop: StopRequest) -> int:
 
 def run_node(node_name: str, args: Sequence[str] | None, make_node: Any, *,
              help: Any = None, spin: Any = None, finish: Any = None,
-             errors: Mapping[type[BaseException], int] | None = None,
+             errors: Mapping[type[BaseException], int | Callable[[BaseException], int]] | None = None,
              executor_factory: Any = None) -> int:
     """Every armlab node's ``main()``: help, init, build, spin, clean shutdown; returns the exit status.
 
@@ -349,8 +349,10 @@ def run_node(node_name: str, args: Sequence[str] | None, make_node: Any, *,
        the node's shutdown and lose what it still has to publish or write).
     3. ``init_ros`` (params files checked first), then ``make_node(stop)`` inside
        :func:`parameter_errors`: a bad ROS argument or parameter exits with its report (status 2,
-       :class:`ParameterFailure`); an exception whose type is a key of ``errors`` prints
-       ``error: <node_name>: <message>`` and exits with that key's status.
+       :class:`ParameterFailure`); an exception whose type is a key of ``errors`` (the first key
+       it is an instance of) prints ``error: <node_name>: <message>`` and exits with that key's
+       status, or, when the value is a callable, exits with what ``value(exception)`` returns (it
+       reports the error itself, or says nothing).
     4. ``spin(node, executor, stop)`` (default :func:`spin_until_stopped`) in a
        ``SingleThreadedExecutor`` (or ``executor_factory()``); its return value is the status
        (None counts as 0). ``KeyboardInterrupt`` and ``ExternalShutdownException`` end it quietly.
@@ -391,6 +393,8 @@ def run_node(node_name: str, args: Sequence[str] | None, make_node: Any, *,
             return exc.report()
         except tuple(errors or ()) as exc:
             code = next(c for t, c in (errors or {}).items() if isinstance(exc, t))
+            if callable(code):
+                return int(code(exc))
             print(f"error: {node_name}: {exc}", file=sys.stderr, flush=True)
             return code
         executor = executor_factory() if executor_factory is not None else SingleThreadedExecutor()

@@ -1,0 +1,97 @@
+"""One bridge per graph: the rule that two bridges never both drive the arm (ROS-free logic).
+
+Before it opens the backend or publishes anything, the ``daq_bridge`` node listens for
+``discovery_wait`` s on /joint_states and /arm/status (:data:`BRIDGE_TOPICS`):
+
+* a message from anyone is another live bridge (or a replay of one): :class:`OtherBridge`;
+* a publisher that stays silent is waited for, at most :data:`SILENT_PEER_WAIT` s, to leave the
+  graph (a bridge killed a moment ago stays in DDS discovery until its lease ends), then
+  :class:`OtherBridge` too.
+
+Activation is refused while another publisher of those topics exists, whenever it is found. The
+node supplies the ROS parts (an executor step, the graph query, the subscriptions' arrivals) to
+:func:`wait_alone`; this module never imports rclpy.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
+
+from arm_description import interfaces as ifc
+
+#: the topics only a bridge publishes
+BRIDGE_TOPICS = (ifc.JOINT_STATES, ifc.STATUS)
+#: how long a silent publisher of the bridge's topics may stay on the graph before the bridge refuses
+#: to start (s): a bridge killed a moment ago stays there until its DDS lease (20 s) runs out
+SILENT_PEER_WAIT = 25.0
+#: how long to listen for another bridge before starting (s). With armlab's Fast DDS profile (every
+#: armlab process runs with it: announcements every 0.5 s) an existing bridge was found 0.06 to 0.72 s
+#: after start (20 trials, idle and at load 7); a participant on Fast DDS's default profile (every
+#: 3 s) 0.01 to 2.74 s: use discovery_wait 3.5 beside such neighbours. Activation is refused while
+#: another bridge is seen, whenever it is found.
+DISCOVERY_WAIT = 1.5
+
+
+class OtherBridge(RuntimeError):
+    """Another bridge (a publisher of /joint_states or /arm/status) is on the graph."""
+
+
+class StartInterrupted(RuntimeError):
+    """A signal arrived while the node was still starting."""
+
+
+def node_name(info: Any) -> str:
+    """``/namespace/name`` of an endpoint's node ("a node not yet named" before discovery has it)."""
+    if "_UNKNOWN_" in info.node_name:
+        return "a node not yet named"
+    return f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+
+
+def describe_publishers(infos_by_topic: Mapping[str, Sequence[Any]], own: int = 0) -> list[str]:
+    """One line per topic with more than ``own`` publishers: how many and which nodes."""
+    out = []
+    for topic, infos in infos_by_topic.items():
+        if len(infos) > own:
+            names = sorted(node_name(i) for i in infos)
+            out.append(f"{topic} has {len(infos)} publisher(s) ({', '.join(names)})")
+    return out
+
+
+def wait_alone(spin_once: Callable[[], None], others: Callable[[], list[str]], heard: Iterable[str],
+               discovery_wait: float, stop: Any = None, warn: Callable[[str], None] = print,
+               clock: Callable[[], float] = time.monotonic) -> None:
+    """Return once no other bridge is on the graph; raise :class:`OtherBridge` if one is.
+
+    ``spin_once`` runs the node's callbacks for a moment (its subscriptions append the topic of
+    each arrival to ``heard``); ``others`` lists the other publishers of :data:`BRIDGE_TOPICS`
+    (:func:`describe_publishers`); ``stop`` (anything with ``is_set()``, set by a signal) ends the
+    wait with :class:`StartInterrupted`; ``warn`` is told once when a silent publisher is waited for.
+    """
+    start = clock()
+    said = False
+    while True:
+        spin_once()
+        if stop is not None and stop.is_set():
+            raise StartInterrupted("interrupted while checking for another bridge")
+        seen = others()
+        waited = clock() - start
+        arrivals = list(heard)
+        if arrivals and waited >= discovery_wait:  # (by then the graph knows its node's name)
+            raise OtherBridge(
+                f"another bridge is running: a message arrived on {arrivals[0]} ({'; '.join(seen)}); "
+                "refusing to start (two bridges would both apply commands): stop it first")
+        if waited < discovery_wait:
+            continue
+        if not seen:
+            return
+        if waited > discovery_wait + SILENT_PEER_WAIT:
+            raise OtherBridge(
+                f"another bridge is on the graph: {'; '.join(seen)}, silent for {waited:.0f} s; "
+                "refusing to start (two bridges would both apply commands): stop it first")
+        if not said:
+            said = True
+            warn(f"{'; '.join(seen)} but nothing is published: waiting up to {SILENT_PEER_WAIT:g} s "
+                 "for it to leave the graph (a bridge killed moments ago stays until its DDS "
+                 "lease ends)")
