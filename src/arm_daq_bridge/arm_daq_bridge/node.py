@@ -62,7 +62,7 @@ from arm_description import interfaces as ifc
 from arm_description import ros_common as rc
 from arm_description.bounds import BoundError
 from arm_description.cli_help import print_help, wants_help
-from arm_description.messages import MessageError, joint_vector
+from arm_description.messages import MessageError, joint_vector, reference_sample
 from arm_description.ros_common import clock_qos, control_qos, joint_state, ns_to_time, time_to_ns
 
 from .backend import BackendConfigError, BackendError, BackendUnavailable
@@ -90,24 +90,25 @@ GC_EVERY = 50
 class DaqBridgeNode(Node):
     """ROS shell: parameters, topics, services, the sample loop thread."""
 
-    def __init__(self, stop: threading.Event | None = None, **kw: Any) -> None:
+    def __init__(self, stop: Any = None, **kw: Any) -> None:
         """Declare parameters, build the bridge, check it is alone, open the backend.
 
         Bad parameters raise ParameterFailure or BackendConfigError (exit 2); another bridge on the
-        graph raises :class:`OtherBridge` (exit 3); ``stop`` (set by a signal) ends the check early.
+        graph raises :class:`OtherBridge` (exit 3); ``stop`` (a StopRequest or threading.Event, set
+        by a signal) ends the check early.
         A backend that cannot be opened leaves the node running inactive, reporting the error.
         """
         super().__init__("daq_bridge", **kw)
+
         def p(name: str, default: Any) -> Any:  # every knob with a bound is checked where it is declared
             return rc.declare(self, name, default, bound=BOUNDS.get(name))
 
-        self.settings, knobs = read_settings(p)
-        self.discovery_wait = float(knobs["discovery_wait"])
-        self.max_samples = int(knobs["max_samples"])
-        self.status_every = int(knobs["status_every"])
-        self.start_active = bool(knobs["start_active"])
-        #: real time: SCHED_FIFO priority of the sample loop thread (0: no; parameters.NODE_DEFAULTS)
-        self.realtime_priority = int(knobs["realtime_priority"])
+        self.settings, knobs = read_settings(p)  # every default is in parameters.py
+        self.discovery_wait: float = knobs["discovery_wait"]
+        self.max_samples: int = knobs["max_samples"]
+        self.status_every: int = knobs["status_every"]
+        self.start_active: bool = knobs["start_active"]
+        self.realtime_priority: int = knobs["realtime_priority"]  # SCHED_FIFO of the sample loop (0: no)
         self.bridge: Bridge = make_bridge(self.settings)  # raises BackendConfigError on bad params
         rig = getattr(self.bridge.backend, "rig", None)  # recorded in /arm/status (rig.yaml's digest)
         self.rig_status = {} if rig is None else {
@@ -256,13 +257,11 @@ class DaqBridgeNode(Node):
         stamp = time_to_ns(msg.header.stamp)
         with self.lock:
             try:
-                if len(msg.points) != 1:
-                    raise MessageError(f"{ifc.REFERENCE}: one point per sample, got {len(msg.points)}")
-                values = joint_vector(list(msg.joint_names), list(msg.points[0].positions), ifc.REFERENCE)
+                values = reference_sample(msg.joint_names, msg.points, ifc.REFERENCE, ("positions",))
             except MessageError as exc:
                 self.bridge._bad("reference", exc)
             else:
-                self.bridge.submit_stream("reference", values, stamp)
+                self.bridge.submit_stream("reference", values.positions, stamp)
             self._wake()
 
     def _on_feedforward(self, stream: str) -> Any:
@@ -300,12 +299,7 @@ class DaqBridgeNode(Node):
         self.get_logger().info(f"start_active: {msg}")
 
     def realtime_thread(self, what: str = "sample loop", below: int = 0) -> None:
-        """Real time: SCHED_FIFO for the calling thread (``realtime_priority`` - ``below``), if permitted.
-
-        The sample loop thread gets it, and the thread that runs the executor one step below: the
-        loop needs the GIL that thread may hold, and a holder preempted by another process held the
-        loop up (20 ms stalls at 250 Hz before).
-        """
+        """SCHED_FIFO for this thread at ``realtime_priority`` - ``below``, if permitted (realtime.py)."""
         ok, text = sched_fifo(self.realtime_priority, below, what)
         if text:
             (self.get_logger().info if ok else self.get_logger().warning)(text)

@@ -3,21 +3,45 @@
 * A *joint vector* is a message's values keyed by its joint names; :func:`joint_vector` returns them
   in :data:`~arm_description.interfaces.JOINT_NAMES` order, or raises :class:`MessageError` naming
   what is wrong (missing or repeated joints, length mismatch, NaN/inf).
-* A *stamp* is an integer count of nanoseconds (``sec * 1e9 + nanosec``):
-  :func:`arm_description.interfaces.stamp_to_ns`.
+* A *reference sample* (``/arm/reference``, trajectory_msgs/JointTrajectory) is exactly one
+  trajectory point whose positions, velocities and accelerations (DH angles θ of eq. (1), rad,
+  rad/s, rad/s²) are joint vectors keyed by the message's ``joint_names``:
+  :func:`reference_sample` returns a :class:`ReferenceSample` in joint order, or raises
+  :class:`MessageError` naming the field and the joint. The same rule reads each point of
+  ``/arm/planned_trajectory`` (:func:`trajectory_point`).
+* A *stamp* is an integer count of nanoseconds (``sec * 1e9 + nanosec``): :func:`stamp_ns` of a
+  ``builtin_interfaces/Time`` (:func:`arm_description.interfaces.stamp_to_ns` of the two numbers);
+  a *duration* (``time_from_start``) is seconds, :func:`duration_s`.
 * A stream sample (``/arm/reference``, a feedforward, ``/arm/command``) is stamped with the time
   of the bridge sample at which it applies; the bridge takes sample k's values at t_k
   (:mod:`arm_daq_bridge.stream`).
+* The *applied-input convention* (:data:`APPLIED_U_CONVENTION`): the ``effort`` of the
+  ``/joint_states`` message stamped t_(k+1) is the u the bridge applied during [t_k, t_(k+1)), the
+  input for the sample stamped t_k (:data:`APPLIED_U_SHIFT` samples later). Reports and the
+  identification read recorded runs this way (``arm_supervisor.runio``).
 
-This module knows nothing of ROS: the nodes pass it plain lists.
+:class:`MessageError` is the one error type of all of them. This module knows nothing of ROS: the
+nodes pass it plain lists and message objects (rclpy's or rosbags', read by attribute).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
 
-from .interfaces import JOINT_NAMES
+from .interfaces import JOINT_NAMES, stamp_to_ns
+
+#: the fields of a trajectory point, each a joint vector
+POINT_FIELDS: tuple[str, ...] = ("positions", "velocities", "accelerations")
+#: The applied-input convention, stated once for reports.
+APPLIED_U_CONVENTION = (
+    "applied u[k] = effort of /joint_states stamped t_(k+1): the input the bridge applied during "
+    "[t_k, t_(k+1)) (its servo's output for the reference stamped t_k, or the command stamped t_k)"
+)
+#: the /joint_states message whose effort is the input applied for sample k is this many samples later
+APPLIED_U_SHIFT = 1
 
 
 class MessageError(ValueError):
@@ -57,3 +81,97 @@ def joint_vector(names: Sequence[str], values: Sequence[float], what: str,
     if bad:
         raise MessageError(f"{what}: non-finite value for joint(s) {bad}")
     return out
+
+
+def stamp_ns(stamp: Any) -> int:
+    """Integer nanoseconds of a ``builtin_interfaces/Time`` (anything with ``sec`` and ``nanosec``)."""
+    return stamp_to_ns(stamp.sec, stamp.nanosec)
+
+
+def duration_s(d: Any) -> float:
+    """Seconds of a ``builtin_interfaces/Duration`` (``sec`` + ``nanosec`` 1e-9; missing ones count 0)."""
+    return float(getattr(d, "sec", 0)) + float(getattr(d, "nanosec", 0)) * 1e-9
+
+
+@dataclass(frozen=True)
+class ReferenceSample:
+    """One reference sample in joint order: θ (rad), θ̇ (rad/s), θ̈ (rad/s²), ``time_from_start`` (s).
+
+    A field the message left empty (allowed only where the caller did not require it) is ``()``.
+    """
+
+    positions: tuple[float, ...]
+    velocities: tuple[float, ...]
+    accelerations: tuple[float, ...]
+    time_from_start: float = 0.0
+
+
+def joint_order(names: Sequence[str], what: str,
+                joint_names: Sequence[str] = JOINT_NAMES) -> list[int] | None:
+    """Index in ``names`` of each of ``joint_names``; None when ``names`` is empty or already in order.
+
+    Other names beside the joints are ignored; a joint missing or a name repeated raises
+    :class:`MessageError` (``<what>: joint_names: ...``).
+    """
+    names = [str(n) for n in names]
+    order = list(joint_names)
+    if not names or names == order:
+        return None
+    expected = f"{what}: joint_names: expected the joints {order}, each once"
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise MessageError(f"{expected}: {repeated} repeated (got {names})")
+    missing = [j for j in order if j not in names]
+    if missing:
+        raise MessageError(f"{expected}: joint(s) {missing} missing (got {names})")
+    return [names.index(j) for j in order]
+
+
+def _point_field(point: Any, field: str, size: int, order: list[int] | None, what: str,
+                 required: bool, finite: bool, joint_names: Sequence[str]) -> tuple[float, ...]:
+    try:
+        vals = [float(x) for x in getattr(point, field, ())]
+    except (TypeError, ValueError) as exc:
+        raise MessageError(f"{what}: point.{field}: values must be numbers ({exc})") from None
+    if not vals and not required:
+        return ()
+    if len(vals) != size:
+        raise MessageError(f"{what}: point.{field}: expected {size} values (one per joint name), "
+                           f"got {len(vals)}")
+    out = tuple(vals) if order is None else tuple(vals[i] for i in order)
+    if finite and not all(map(math.isfinite, out)):
+        j, x = next((j, x) for j, x in zip(joint_names, out) if not math.isfinite(x))
+        raise MessageError(f"{what}: point.{field}[{j}]: must be finite, got non-finite {x!r}")
+    return out
+
+
+def trajectory_point(point: Any, order: list[int] | None, size: int, what: str,
+                     required: Sequence[str] = POINT_FIELDS, optional: Sequence[str] = (),
+                     finite: bool = True, joint_names: Sequence[str] = JOINT_NAMES) -> ReferenceSample:
+    """One trajectory point's fields in joint order (``order`` and ``size`` from :func:`joint_order`).
+
+    The fields in ``required`` must hold one value per joint name; those in ``optional`` may be
+    empty and are checked like the others when they are not; the rest are not read (``()``).
+    ``finite``: NaN or infinity is refused (a recorded run is read as it is, with ``finite=False``).
+    """
+    vals = [_point_field(point, f, size, order, what, f in required, finite, joint_names)
+            if f in required or f in optional else () for f in POINT_FIELDS]
+    return ReferenceSample(vals[0], vals[1], vals[2], duration_s(getattr(point, "time_from_start", None)))
+
+
+def reference_sample(joint_names: Sequence[str], points: Sequence[Any], what: str = "reference",
+                     required: Sequence[str] = POINT_FIELDS, optional: Sequence[str] = (),
+                     finite: bool = True, joints: Sequence[str] = JOINT_NAMES) -> ReferenceSample:
+    """A ``/arm/reference`` message's one point (``joint_names``, ``points``) in joint order.
+
+    Raises :class:`MessageError` naming the problem: not exactly one point, a joint missing or
+    repeated, a field in ``required`` (or a non-empty one in ``optional``) of the wrong length, a
+    NaN or infinity (``finite``). Fields in neither are not read.
+    """
+    if len(points) != 1:
+        n = len(points)  # (the wording of both the bridge's and the FEM's refusals before)
+        raise MessageError(f"{what}: expected exactly one trajectory point, got {n} (one point per sample, "
+                           f"got {n})")
+    order = joint_order(joint_names, what, joints)
+    size = len(joint_names) if len(joint_names) else len(joints)
+    return trajectory_point(points[0], order, size, what, required, optional, finite, joints)

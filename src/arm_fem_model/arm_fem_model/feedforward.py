@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from arm_description.interfaces import U_LIMIT
 from arm_description.kinematics import motor_angles, motor_torques
+from arm_description.messages import MessageError
 from arm_description.params import ArmParams, load_arm
 
 from . import dynamics, motor
@@ -30,8 +31,9 @@ from .element import FloatArray
 NDArrayBool = NDArray[np.bool_]
 
 
-class ReferenceError(ValueError):
-    """A reference sample cannot be used; the message says why (NaN, wrong size, ...)."""
+#: A reference sample cannot be used; the message says why (NaN, wrong size, ...): the shared
+#: message error of :mod:`arm_description.messages` (one error type for every message).
+ReferenceError = MessageError
 
 
 class FeedforwardSample(NamedTuple):
