@@ -22,38 +22,34 @@ from __future__ import annotations
 
 import sys
 import time
+from typing import Any
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from arm_description.cli_help import print_help, wants_help
+from arm_description.cli_help import print_help
 from arm_description.interfaces import DBM_FEEDFORWARD, JOINT_NAMES, PLANNED_TRAJECTORY, REFERENCE
-from arm_description.ros_common import ParameterFailure, control_qos, init_ros, latched_qos, parameter_errors
+from arm_description.messages import MessageError, duration_s, reference_sample
+from arm_description.ros_common import control_qos, latched_qos, run_node
 
 from .feedforward import FeedforwardPlanner
 from .models_io import ModelFileError, default_models_path, load_models
 from .tf import ModelError
 
-#: the node's parameters and their defaults (``--help``; test/test_help.py checks them)
-PARAMETERS = {"models_file": "", "model": "linear", "position_tolerance_deg": 0.05}
-
-
-def _dur(d: object) -> float:
-    return float(getattr(d, "sec", 0)) + float(getattr(d, "nanosec", 0)) * 1e-9
+#: the node's parameters and their defaults: declared from here and printed by ``--help``
+#: (test/test_help.py checks them)
+PARAMETERS: dict[str, Any] = {"models_file": "", "model": "linear", "position_tolerance_deg": 0.05}
 
 
 class DbmFeedforwardNode(Node):
     """Publishes the DBM feedforward for each /arm/reference sample."""
 
-    def __init__(self, **kw: object) -> None:
+    def __init__(self, **kw: Any) -> None:
         """Load the models and set up the topics."""
-        super().__init__("dbm_feedforward", **kw)  # type: ignore[arg-type]
-        self.declare_parameter("models_file", "")
-        self.declare_parameter("model", "linear")
-        self.declare_parameter("position_tolerance_deg", 0.05)
+        super().__init__("dbm_feedforward", **kw)
+        for name, default in PARAMETERS.items():
+            self.declare_parameter(name, default)
         path = str(self.get_parameter("models_file").value) or str(default_models_path())
         kind = str(self.get_parameter("model").value)
         tol = float(self.get_parameter("position_tolerance_deg").value)
@@ -72,7 +68,7 @@ class DbmFeedforwardNode(Node):
         """Invert the models over a new plan."""
         t0 = time.perf_counter()
         try:
-            times = [_dur(p.time_from_start) for p in msg.points]
+            times = [duration_s(p.time_from_start) for p in msg.points]
             pos = [list(p.positions) for p in msg.points]
             table = self.planner.set_plan(list(msg.joint_names), times, pos)
         except (ModelError, ValueError) as exc:
@@ -86,24 +82,28 @@ class DbmFeedforwardNode(Node):
         )
 
     def on_reference(self, msg: JointTrajectory) -> None:
-        """One reference sample -> one feedforward message (or a logged rejection)."""
-        if len(msg.points) != 1:
-            self._reject(f"a reference must have exactly one point, got {len(msg.points)}")
+        """One reference sample -> one feedforward message (or a logged rejection).
+
+        Read by the shared rule (:func:`arm_description.messages.reference_sample`): positions
+        required, velocities optional (zero when absent), in joint order.
+        """
+        try:
+            s = reference_sample(msg.joint_names, msg.points, REFERENCE, required=("positions",),
+                                 optional=("velocities",))
+        except MessageError as exc:
+            self._reject(str(exc))
             return
-        pt = msg.points[0]
-        u, reason = self.planner.lookup(
-            list(msg.joint_names), _dur(pt.time_from_start), list(pt.positions), list(pt.velocities)
-        )
+        u, reason = self.planner.lookup(JOINT_NAMES, s.time_from_start, s.positions, s.velocities)
         if u is None:
             self._reject(reason)
             return
         out = JointState()
         out.header.stamp = msg.header.stamp
         out.name = list(self.planner.joints)
-        names = list(msg.joint_names)
-        out.position = [float(pt.positions[names.index(j)]) for j in self.planner.joints]
-        if len(pt.velocities) == len(names):
-            out.velocity = [float(pt.velocities[names.index(j)]) for j in self.planner.joints]
+        index = [JOINT_NAMES.index(j) for j in self.planner.joints]
+        out.position = [s.positions[i] for i in index]
+        if s.velocities:
+            out.velocity = [s.velocities[i] for i in index]
         out.effort = [float(v) for v in u]
         self.pub.publish(out)
 
@@ -113,30 +113,10 @@ class DbmFeedforwardNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the node until SIGINT/SIGTERM."""
-    if wants_help(args):  # before rclpy.init: print the usage and the parameters, start nothing
-        return print_help("dbm_feedforward", __doc__, parameters=PARAMETERS)
-    try:
-        init_ros(args, "dbm_feedforward")
-    except ParameterFailure as exc:
-        return exc.report()
-    node = None
-    try:
-        with parameter_errors("dbm_feedforward"):
-            node = DbmFeedforwardNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterFailure as exc:
-        return exc.report()
-    except (ModelFileError, ModelError) as exc:
-        print(f"error: dbm_feedforward: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    """Run the node until SIGINT/SIGTERM (:func:`arm_description.ros_common.run_node`); 2 on bad models."""
+    return run_node("dbm_feedforward", args, lambda _stop: DbmFeedforwardNode(),
+                    help=lambda: print_help("dbm_feedforward", __doc__, parameters=PARAMETERS),
+                    errors={ModelFileError: 2, ModelError: 2})
 
 
 if __name__ == "__main__":

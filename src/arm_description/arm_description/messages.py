@@ -49,11 +49,12 @@ class MessageError(ValueError):
 
 
 def joint_vector(names: Sequence[str], values: Sequence[float], what: str,
-                 joint_names: Sequence[str] = JOINT_NAMES) -> tuple[float, ...]:
+                 joint_names: Sequence[str] = JOINT_NAMES, finite: bool = True) -> tuple[float, ...]:
     """``values`` (given for ``names``) in ``joint_names`` order; raise :class:`MessageError`.
 
     An empty ``names`` means the values are already in joint order (a trajectory point has no
     names of its own; its message's ``joint_names`` are passed by the caller when present).
+    ``finite=False`` keeps NaN and infinity (a recorded run is read as it was recorded).
     """
     names = list(names)
     values = list(values)
@@ -77,7 +78,7 @@ def joint_vector(names: Sequence[str], values: Sequence[float], what: str,
             out = tuple(float(v) for v in values)
         except (TypeError, ValueError) as exc:
             raise MessageError(f"{what}: values must be numbers ({exc})") from None
-    bad = [j for j, v in zip(joint_names, out) if not math.isfinite(v)]
+    bad = [j for j, v in zip(joint_names, out) if not math.isfinite(v)] if finite else []
     if bad:
         raise MessageError(f"{what}: non-finite value for joint(s) {bad}")
     return out

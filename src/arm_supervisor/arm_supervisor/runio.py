@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from arm_description import messages
 from arm_description.interfaces import (
     COMMAND,
     DBM_FEEDFORWARD,
@@ -46,7 +47,16 @@ from arm_description.interfaces import (
     REFERENCE,
     STATUS,
     TOPIC_TYPES,
-    stamp_to_ns,
+)
+from arm_description.messages import (
+    POINT_FIELDS,
+    MessageError,
+    duration_s,
+    joint_order,
+    joint_vector,
+    reference_sample,
+    stamp_ns,
+    trajectory_point,
 )
 
 from .runbag import RunError, read_topics
@@ -57,11 +67,8 @@ IntArray = NDArray[np.int64]
 #: Topics a run must contain for :func:`load_run` (others are optional).
 REQUIRED_TOPICS: tuple[str, ...] = (REFERENCE, JOINT_STATES)
 
-#: The convention, stated once for reports.
-APPLIED_U_CONVENTION = (
-    "applied u[k] = effort of /joint_states stamped t_(k+1): the input the bridge applied during "
-    "[t_k, t_(k+1)) (its servo's output for the reference stamped t_k, or the command stamped t_k)"
-)
+#: The convention, stated once (in arm_description.messages) for reports.
+APPLIED_U_CONVENTION = messages.APPLIED_U_CONVENTION
 
 
 @dataclass(frozen=True)
@@ -186,27 +193,33 @@ def move_window(ref_q: FloatArray, planned: Planned | None, tol: float = 1e-9) -
 
 
 def _reorder(names: Iterable[str], values: Iterable[float], what: str) -> FloatArray:
-    """Values in JOINT_NAMES order; NaN row if ``values`` is empty; error on unknown names."""
-    names = list(names)
-    vals = np.asarray(list(values), dtype=np.float64)
-    out = np.full(len(JOINT_NAMES), np.nan)
-    if vals.size == 0:
-        return out
-    if len(names) != vals.size:
-        if not names and vals.size == len(JOINT_NAMES):
-            return vals.copy()
-        raise RunError(f"{what}: {len(names)} joint names but {vals.size} values")
-    index = {name: i for i, name in enumerate(names)}
-    missing = [j for j in JOINT_NAMES if j not in index]
-    if missing:
-        raise RunError(f"{what}: joint(s) {missing} missing from names {names}")
-    for j, name in enumerate(JOINT_NAMES):
-        out[j] = vals[index[name]]
-    return out
+    """Values in JOINT_NAMES order (:func:`arm_description.messages.joint_vector`, NaN kept as
+    recorded); a NaN row if ``values`` is empty; RunError on missing joints or a length mismatch."""
+    vals = list(values)
+    if not vals:
+        return np.full(len(JOINT_NAMES), np.nan)
+    try:
+        return np.array(joint_vector(list(names), vals, what, finite=False), dtype=np.float64)
+    except MessageError as exc:
+        raise RunError(str(exc)) from None
+
+
+def _point(names: list[str], pt: Any, what: str) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """A trajectory point's positions, velocities, accelerations in joint order (NaN rows if empty)."""
+    try:
+        order = joint_order(names, what)
+        s = trajectory_point(pt, order, len(names) or len(JOINT_NAMES), what, required=(),
+                             optional=POINT_FIELDS, finite=False)
+    except MessageError as exc:
+        raise RunError(str(exc)) from None
+    nan = np.full(len(JOINT_NAMES), np.nan)
+    p, v, a = (np.array(x, dtype=np.float64) if x else nan.copy()
+               for x in (s.positions, s.velocities, s.accelerations))
+    return p, v, a
 
 
 def _stamp(msg: Any) -> int:
-    return stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
+    return stamp_ns(msg.header.stamp)
 
 
 def _joint_stream(items: list[tuple[int, Any]], topic: str, path: Path) -> JointStream:
@@ -283,10 +296,9 @@ def _planned(items: list[tuple[int, Any]], path: Path) -> Planned | None:
     if not pts:
         return None
     what = f"{path}: {PLANNED_TRAJECTORY}"
-    t = np.array([pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9 for pt in pts])
-    q = np.array([_reorder(names, pt.positions, what + " positions") for pt in pts])
-    qd = np.array([_reorder(names, pt.velocities, what + " velocities") for pt in pts])
-    qdd = np.array([_reorder(names, pt.accelerations, what + " accelerations") for pt in pts])
+    t = np.array([duration_s(pt.time_from_start) for pt in pts])
+    rows = [_point(names, pt, what) for pt in pts]
+    q, qd, qdd = (np.array([r[i] for r in rows]) for i in range(3))
     return Planned(stamp_ns=_stamp(msg), t=t, q=q, qd=qd, qdd=qdd)
 
 
@@ -314,16 +326,12 @@ def load_run(path: str | Path, require: Iterable[str] = REQUIRED_TOPICS) -> Run:
     ref_rows: list[tuple[int, FloatArray, FloatArray, FloatArray]] = []
     for i, (_, msg) in enumerate(msgs.get(REFERENCE, [])):
         what = f"{p}: {REFERENCE} message {i}"
-        if len(msg.points) != 1:
-            raise RunError(f"{what}: expected exactly one trajectory point, got {len(msg.points)}")
-        pt = msg.points[0]
-        names = list(msg.joint_names)
-        ref_rows.append((
-            _stamp(msg),
-            _reorder(names, pt.positions, what + " positions"),
-            _reorder(names, pt.velocities, what + " velocities"),
-            _reorder(names, pt.accelerations, what + " accelerations"),
-        ))
+        if len(msg.points) != 1:  # the shared rule's wording (arm_description.messages.reference_sample)
+            try:
+                reference_sample(msg.joint_names, msg.points, what)
+            except MessageError as exc:
+                raise RunError(str(exc)) from None
+        ref_rows.append((_stamp(msg), *_point(list(msg.joint_names), msg.points[0], what)))
     ref_rows.sort(key=lambda r: r[0])
     if ref_rows:
         stamps_all = np.array([r[0] for r in ref_rows], dtype=np.int64)
@@ -366,7 +374,7 @@ def load_run(path: str | Path, require: Iterable[str] = REQUIRED_TOPICS) -> Run:
         ref_qdd=ref_qdd,
         measured_q=_join(stamps, js, "position"),
         measured_qd=_join(stamps, js, "velocity"),
-        applied_u=_join(stamps, js, "effort", shift=1),
+        applied_u=_join(stamps, js, "effort", shift=messages.APPLIED_U_SHIFT),
         command_u=_join(stamps, streams[COMMAND], "effort"),
         fem_u=_join(stamps, streams[FEM_FEEDFORWARD], "effort"),
         fem_torque=_join(stamps, streams[FEM_TORQUE], "effort"),
