@@ -12,15 +12,17 @@ config/arm.yaml). Exit status 0 after SIGINT/SIGTERM, 2 for a bad parameter (unr
 from __future__ import annotations
 
 import sys
+from typing import Any
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from .cli_help import print_help, wants_help
+from .cli_help import print_help
 from .interfaces import ROBOT_DESCRIPTION
-from .ros_common import ParameterFailure, declare, init_ros, latched_qos, parameter_errors
+from .ros_common import ParameterFailure, declare, latched_qos, run_node
 from .urdf import robot_description
+
+#: the node's parameters and their defaults: declared from here and printed by ``--help``
+PARAMETERS: dict[str, Any] = {"urdf_file": ""}
 
 
 class DescriptionPublisher(Node):  # type: ignore[misc]
@@ -28,7 +30,7 @@ class DescriptionPublisher(Node):  # type: ignore[misc]
 
     def __init__(self) -> None:
         super().__init__("description_publisher")
-        path = str(declare(self, "urdf_file", ""))
+        path = str(declare(self, "urdf_file", PARAMETERS["urdf_file"]))
         try:
             self.text, self.source = robot_description(path or None)
         except ValueError as exc:
@@ -41,28 +43,10 @@ class DescriptionPublisher(Node):  # type: ignore[misc]
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the node until SIGINT/SIGTERM; exit status 2 on a bad parameter."""
-    if wants_help(args):  # before rclpy.init: print the usage and the parameters, start nothing
-        return print_help("description_publisher", __doc__, parameters={"urdf_file": ""},
-                          notes={"urdf_file": "'': the installed URDF"})
-    try:
-        init_ros(args, "description_publisher")
-    except ParameterFailure as exc:
-        return exc.report()
-    try:
-        with parameter_errors("description_publisher"):
-            node = DescriptionPublisher()
-    except ParameterFailure as exc:
-        rclpy.try_shutdown()
-        return exc.report()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    """Run the node until SIGINT/SIGTERM (:func:`.ros_common.run_node`); exit status 2 on a bad parameter."""
+    return run_node("description_publisher", args, lambda _stop: DescriptionPublisher(),
+                    help=lambda: print_help("description_publisher", __doc__, parameters=PARAMETERS,
+                                            notes={"urdf_file": "'': the installed URDF"}))
 
 
 if __name__ == "__main__":

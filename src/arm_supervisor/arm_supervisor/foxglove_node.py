@@ -16,18 +16,18 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from arm_description.cli_help import print_help, wants_help
+from arm_description.cli_help import print_help
 from arm_description.interfaces import DESCRIPTION_TOPIC_TYPES, ROBOT_DESCRIPTION, TOPIC_TYPES
-from arm_description.ros_common import ParameterFailure, declare, init_ros, parameter_errors, qos_for
+from arm_description.ros_common import ParameterFailure, declare, qos_for, run_node
 
 from .foxglove_view import DEFAULT_HOST, DEFAULT_PORT, LiveView, LiveViewError, view_topics
 from .recorder_node import message_class
 
 NODE = "foxglove_bridge"
+#: the node's parameters and their defaults: declared from here and printed by ``--help``
+PARAMETERS: dict[str, Any] = {"host": DEFAULT_HOST, "port": DEFAULT_PORT}
 
 
 class FoxgloveBridge(Node):  # type: ignore[misc]
@@ -35,8 +35,8 @@ class FoxgloveBridge(Node):  # type: ignore[misc]
 
     def __init__(self) -> None:
         super().__init__(NODE)
-        host = str(declare(self, "host", DEFAULT_HOST))
-        port = int(declare(self, "port", DEFAULT_PORT))
+        host = str(declare(self, "host", PARAMETERS["host"]))
+        port = int(declare(self, "port", PARAMETERS["port"]))
         desc_type = DESCRIPTION_TOPIC_TYPES[ROBOT_DESCRIPTION][0]
         topics = view_topics(TOPIC_TYPES, [(ROBOT_DESCRIPTION, desc_type)])
         try:
@@ -60,30 +60,16 @@ class FoxgloveBridge(Node):  # type: ignore[misc]
         return cb
 
 
+def _finish(node: FoxgloveBridge, _executor: Any, _stop: Any, _status: int) -> None:
+    """Close the WebSocket server (the context is still valid here)."""
+    node.view.close()
+
+
 def main(args: list[str] | None = None) -> int:
-    """Run the bridge until SIGINT/SIGTERM; exit status 2 on a bad parameter."""
-    if wants_help(args):  # before rclpy.init: print the usage and the parameters, start nothing
-        return print_help(NODE, __doc__, parameters={"host": DEFAULT_HOST, "port": DEFAULT_PORT},
-                          notes={"host": "loopback addresses only", "port": "0: any free port"})
-    try:
-        init_ros(args, NODE)
-    except ParameterFailure as exc:
-        return exc.report()
-    try:
-        with parameter_errors(NODE):
-            node = FoxgloveBridge()
-    except ParameterFailure as exc:
-        rclpy.try_shutdown()
-        return exc.report()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.view.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    """Run the bridge until SIGINT/SIGTERM (``run_node``); exit status 2 on a bad parameter."""
+    notes = {"host": "loopback addresses only", "port": "0: any free port"}
+    return run_node(NODE, args, lambda _stop: FoxgloveBridge(), finish=_finish,
+                    help=lambda: print_help(NODE, __doc__, parameters=PARAMETERS, notes=notes))
 
 
 if __name__ == "__main__":

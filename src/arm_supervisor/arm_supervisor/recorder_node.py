@@ -24,7 +24,7 @@ Parameters (``--ros-args -p name:=value``):
 
 The bag is finalised (summary, footer, metadata.yaml) on SIGINT and SIGTERM, after taking what
 the middleware still queued for the recorder (:func:`drain`, at most 3 s). The signal handler only
-sets a flag (:class:`StopFlag`); the executor stops between two callbacks, never inside the writer.
+sets a flag (``ros_common.StopRequest``); the executor stops between two callbacks, never inside the writer.
 After closing, the bag is read back: the messages stored in the MCAP file and the counts of
 metadata.yaml must equal what was written, per topic. The recorder's timers (discovery, periodic
 flush) run on the steady clock, so a wall-clock step does not stall them.
@@ -41,7 +41,6 @@ from __future__ import annotations
 import contextlib
 import importlib
 import math
-import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -54,7 +53,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from arm_description.bounds import Bound
-from arm_description.cli_help import Computed, print_help, wants_help
+from arm_description.cli_help import Computed, print_help
 from arm_description.interfaces import ROBOT_DESCRIPTION, TOPIC_TYPES
 from arm_description.ros_common import qos_for
 
@@ -329,37 +328,6 @@ def drain(executor: Any, node: Any, limit: float = DRAIN_LIMIT) -> tuple[int, fl
     return node.writer.message_count - n0, time.monotonic() - t0
 
 
-class StopFlag:
-    """Set by the SIGINT/SIGTERM handler; the spin loop looks at it between callbacks.
-
-    The handler only records the signal: an exception raised from a signal handler lands wherever
-    the main thread happens to be, e.g. inside the MCAP writer while it finishes a chunk, and that
-    chunk would be lost.
-    """
-
-    def __init__(self) -> None:
-        """No signal yet."""
-        self.signum: int | None = None
-
-    def __call__(self, signum: int, frame: Any) -> None:
-        """Record ``signum`` (the signal handler)."""
-        if self.signum is None:
-            self.signum = signum
-
-    def __bool__(self) -> bool:
-        """Tell whether a stop was requested."""
-        return self.signum is not None
-
-
-def spin_until(executor: Any, stop: StopFlag, slice_s: float = SPIN_SLICE) -> None:
-    """Run callbacks until ``stop`` is set; it is looked at between callbacks, at least every ``slice_s``."""
-    from rclpy.executors import ExternalShutdownException
-
-    with contextlib.suppress(ExternalShutdownException):
-        while not stop:
-            executor.spin_once(timeout_sec=slice_s)
-
-
 def finalise(node: Recorder, executor: Any | None) -> int:
     """Drain, close and verify the bag; 0, or 1 when finalising failed or the bag lost messages."""
     if executor is not None:
@@ -373,51 +341,50 @@ def finalise(node: Recorder, executor: Any | None) -> int:
     return 0
 
 
+def _bad_output(exc: BaseException) -> int:
+    """A bag that cannot be created (e.g. the output exists): ``error: <message>``, exit 2."""
+    print(f"error: {exc}", file=sys.stderr)
+    return 2
+
+
+def _failed(exc: BaseException) -> int:
+    """Recording failed (e.g. a full disk): ``error: recording failed: ...``, exit 1."""
+    print(f"error: recording failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+    return 1
+
+
+def _spin(_node: Recorder, executor: Any, stop: Any) -> int:
+    """Record until SIGINT/SIGTERM; 1 when recording failed (e.g. a full disk: the bag is still closed)."""
+    from rclpy.executors import ExternalShutdownException
+
+    try:
+        with contextlib.suppress(ExternalShutdownException):
+            while not stop:
+                executor.spin_once(timeout_sec=SPIN_SLICE)
+    except Exception as exc:
+        return _failed(exc)
+    return 0
+
+
+def _finish(node: Recorder, executor: Any, _stop: Any, status: int) -> int:
+    """Drain, finalise and verify the bag (the context still valid); the worse of both statuses."""
+    return max(status, finalise(node, executor))
+
+
 def main(args: list[str] | None = None) -> int:
-    """Run the recorder until SIGINT/SIGTERM, then finalise and verify the bag."""
-    if wants_help(args):  # before rclpy.init and before the bag folder exists: print, start nothing
-        return print_help("recorder", __doc__, parameters=PARAMETERS, bounds=BOUNDS, notes=NOTES)
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
+    """Run the recorder until SIGINT/SIGTERM, then finalise and verify the bag (``run_node``).
 
-    from arm_description.ros_common import ParameterFailure, init_ros, parameter_errors
+    The signal handler of :func:`arm_description.ros_common.run_node` only sets a
+    :class:`~arm_description.ros_common.StopRequest`: the executor stops between two callbacks,
+    never inside the writer (an exception raised from a signal handler lands wherever the main
+    thread happens to be, e.g. inside the MCAP writer while it finishes a chunk).
+    """
+    from arm_description.ros_common import run_node
 
-    stop = StopFlag()
-    old_int = signal.signal(signal.SIGINT, stop)
-    old_term = signal.signal(signal.SIGTERM, stop)
-    try:
-        init_ros(args, "recorder", signal_handler_options=SignalHandlerOptions.NO)
-    except ParameterFailure as exc:
-        signal.signal(signal.SIGINT, old_int)
-        signal.signal(signal.SIGTERM, old_term)
-        return exc.report()
-    node = None
-    executor = None
-    code = 0
-    try:
-        try:
-            with parameter_errors("recorder"):
-                node = Recorder()
-        except BagError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        except ParameterFailure as exc:  # rclpy parameter type errors
-            return exc.report()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spin_until(executor, stop)
-    except Exception as exc:  # e.g. the disk is full: say so, still try to close the bag
-        print(f"error: recording failed: {type(exc).__name__}: {exc}", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            code = max(code, finalise(node, executor))
-            node.destroy_node()
-        rclpy.try_shutdown()
-        signal.signal(signal.SIGINT, old_int)
-        signal.signal(signal.SIGTERM, old_term)
-    return code
+    return run_node("recorder", args, lambda _stop: Recorder(), spin=_spin, finish=_finish,
+                    errors={BagError: _bad_output, Exception: _failed},
+                    help=lambda: print_help("recorder", __doc__, parameters=PARAMETERS, bounds=BOUNDS,
+                                            notes=NOTES))
 
 
 if __name__ == "__main__":

@@ -53,8 +53,10 @@ def test_config_keys_are_parameters_the_node_declares(node: str) -> None:
     if not source.is_file():
         pytest.skip(f"{source.name} of {node} not written yet")
     text = source.read_text()
-    if node == "daq_bridge":  # the bridge declares through a short alias: p("name", ...)
-        text += (source.parent / "factory.py").read_text()
+    if node == "daq_bridge":  # the bridge declares every parameter of its table (parameters.py)
+        from arm_daq_bridge.parameters import PARAMETERS
+
+        text += "".join(f'"{name}"' for name in PARAMETERS)
     for key in load(node):
         assert f'"{key}"' in text or f"'{key}'" in text, f"{node}.yaml: {key!r} is not a parameter of {node}"
 
