@@ -2,8 +2,9 @@
 
 A tiny node script built on ``run_node`` is started under the network rule; the checks are the
 exit status and what it printed for help, a bad ROS argument, a bad parameter, an error type
-mapped to a status, and SIGINT/SIGTERM (the finish hook runs with the context still valid, so a
-message published there reaches a subscriber, and the status is what finish or spin said).
+mapped to a status or to a handler that reports it itself, and SIGINT/SIGTERM (the finish hook
+runs with the context still valid, so a message published there reaches a subscriber, and the
+status is what finish or spin said).
 """
 from __future__ import annotations
 
@@ -33,6 +34,8 @@ NODE = textwrap.dedent('''
             self.value = self.declare_parameter("value", 1.0).value
             if mode == "boom":
                 raise LookupError("no such device")
+            if mode == "handled":
+                raise KeyError("the handler reports this itself")
             self.pub = self.create_publisher(String, "run_node_demo", 10)
             self.timer = self.create_timer(0.05, self.tick)
             self.ticks = 0
@@ -55,8 +58,12 @@ NODE = textwrap.dedent('''
         node.get_logger().info("finished")
         return 7 if mode == "self-stop" else None
 
+    def handled(exc):
+        print(f"handled {type(exc).__name__}: {exc}", flush=True)
+        return 6
+
     sys.exit(run_node("demo", sys.argv, make, help=lambda: print("usage: demo") or 0,
-                      finish=finish, errors={LookupError: 5}))
+                      finish=finish, errors={KeyError: handled, LookupError: 5}))
 ''')
 
 
@@ -155,3 +162,13 @@ def test_mapped_error_type_gives_its_status(demo: Any) -> None:
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 5, out
     assert "error: demo: no such device" in out and "Traceback" not in out
+
+
+def test_error_type_mapped_to_a_handler_reports_and_exits_with_its_status(demo: Any) -> None:
+    """A handler (the first key the exception is an instance of: KeyError before LookupError) says
+    what it wants and returns the status; run_node prints nothing of its own then."""
+    proc = demo("handled")
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 6, out
+    assert "handled KeyError: 'the handler reports this itself'" in out
+    assert "error: demo:" not in out and "Traceback" not in out
