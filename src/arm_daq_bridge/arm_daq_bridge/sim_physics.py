@@ -368,17 +368,24 @@ class PhysicsSim(SimBackend):
 
 
 def warm_up() -> float:
-    """Compile (or load from the cache) the plant's kernels with the default rig; return the seconds."""
+    """Compile (or load from the cache) the plant's kernels with the default rig; return the seconds.
+
+    The plant the bridge builds for ``rig:=default`` (seed 1, the paper's start pose), stepped once.
+    """
     import time
 
-    from .factory import Settings, make_bridge
+    from arm_description.params import load_arm
+
+    from .rig import DEFAULT_RIG_SEED, load_rig
 
     t0 = time.perf_counter()
-    bridge = make_bridge(Settings(rig="default"))
-    bridge.backend.open()
-    bridge.backend.write(np.full(4, 10.0))
-    bridge.backend.read()
-    bridge.backend.close()
+    rig = load_rig("default", DEFAULT_RIG_SEED, load_arm())
+    sim = PhysicsSim(rig.arm, np.radians([0.0, -5.79, -62.46, -19.25]), cfg=PhysicsConfig.from_rig(rig),
+                     rig=rig)
+    sim.open()
+    sim.write(np.full(N_JOINTS, 10.0))
+    sim.read()
+    sim.close()
     return time.perf_counter() - t0
 
 

@@ -403,7 +403,8 @@ def load_identification(path: str | Path, start_ns: int | None = None,
     if not msgs[JOINT_STATES]:
         raise RunError(f"{p}: no messages on {JOINT_STATES}")
     js = _dedupe(_joint_stream(msgs[JOINT_STATES], JOINT_STATES, p))
-    idx = np.arange(js.stamp_ns.size - 1)  # every sample that has a next one
+    shift = messages.APPLIED_U_SHIFT
+    idx = np.arange(js.stamp_ns.size - shift)  # every sample that has a next one
     sel = np.ones(idx.size, dtype=bool)
     if start_ns is not None:
         sel &= js.stamp_ns[idx] >= int(start_ns)
@@ -414,7 +415,7 @@ def load_identification(path: str | Path, start_ns: int | None = None,
         raise RunError(f"{p}: no {JOINT_STATES} samples (with a following sample) in the window "
                        f"[{start_ns}, {stop_ns}] ns")
     y = np.degrees(js.position[idx])
-    u = js.effort[idx + 1]
+    u = js.effort[idx + shift]
     for name, arr in (("position", y), ("effort", u)):
         bad = ~np.isfinite(arr)
         if bad.any():
