@@ -452,7 +452,7 @@ class DaqBridgeNode(Node):
 
 
 def _bad_settings(exc: BaseException) -> int:
-    """A bad setting found while building the bridge: ``error: <message>``, exit 2."""
+    """Report a bad setting found while building the bridge (``error: <message>``); exit 2."""
     if isinstance(exc, BackendUnavailable):  # not a setting: as before, not caught here
         raise exc
     print(f"error: {exc}", file=sys.stderr, flush=True)

@@ -45,7 +45,7 @@ SETTINGS_FIELDS = tuple(f.name for f in fields(Settings) if f.name != "extra")
 
 
 def _plain(value: Any) -> Any:
-    """A default as a ROS parameter holds it (tuples as lists)."""
+    """Return a default as a ROS parameter holds it (tuples as lists)."""
     return list(value) if isinstance(value, tuple) else value
 
 
@@ -57,7 +57,7 @@ PARAMETERS: dict[str, Any] = {
 
 
 def computed_default(name: str, rate: float) -> Any:
-    """The default of a parameter computed from ``rate`` (:data:`COMPUTED`)."""
+    """Return the default of a parameter computed from ``rate`` (:data:`COMPUTED`)."""
     if name == "command_max_age":
         return 0.5 / rate
     if name == "watchdog_samples":
@@ -112,4 +112,3 @@ def run_settings(current: Settings, new: Mapping[str, Any]) -> tuple[Settings, C
         for v in getattr(trial, key):
             check(key, v, BOUNDS[key])
     return trial, control_config(trial)
-

@@ -163,7 +163,7 @@ def trajectory_point(point: Any, order: list[int] | None, size: int, what: str,
 def reference_sample(joint_names: Sequence[str], points: Sequence[Any], what: str = "reference",
                      required: Sequence[str] = POINT_FIELDS, optional: Sequence[str] = (),
                      finite: bool = True, joints: Sequence[str] = JOINT_NAMES) -> ReferenceSample:
-    """A ``/arm/reference`` message's one point (``joint_names``, ``points``) in joint order.
+    """Return a ``/arm/reference`` message's one point (``joint_names``, ``points``) in joint order.
 
     Raises :class:`MessageError` naming the problem: not exactly one point, a joint missing or
     repeated, a field in ``required`` (or a non-empty one in ``optional``) of the wrong length, a

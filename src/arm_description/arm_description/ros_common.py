@@ -294,7 +294,7 @@ class StopRequest:
         self.reason: str | None = None
 
     def __call__(self, signum: int, _frame: Any) -> None:
-        """The signal handler: remember the first signal, request the stop."""
+        """Handle a signal: remember the first one, request the stop."""
         import signal
 
         if self.reason is None:
@@ -316,7 +316,7 @@ class StopRequest:
         return self._event.wait(timeout)
 
     def __bool__(self) -> bool:
-        """Same as :meth:`is_set`."""
+        """Tell whether a stop was requested (:meth:`is_set`)."""
         return self._event.is_set()
 
 
@@ -326,7 +326,7 @@ SPIN_SLICE = 0.1
 
 
 def spin_until_stopped(node: Any, executor: Any, stop: StopRequest) -> int:
-    """The default spin of :func:`run_node`: callbacks until a stop request or rclpy shuts down."""
+    """Run callbacks until a stop request or rclpy shuts down (the default spin of :func:`run_node`)."""
     import rclpy
 
     while not stop and rclpy.ok():

@@ -165,8 +165,10 @@ def test_mapped_error_type_gives_its_status(demo: Any) -> None:
 
 
 def test_error_type_mapped_to_a_handler_reports_and_exits_with_its_status(demo: Any) -> None:
-    """A handler (the first key the exception is an instance of: KeyError before LookupError) says
-    what it wants and returns the status; run_node prints nothing of its own then."""
+    """A handler reports the error itself and returns the status; run_node prints nothing then.
+
+    The handler of the first key the exception is an instance of runs (KeyError before LookupError).
+    """
     proc = demo("handled")
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 6, out

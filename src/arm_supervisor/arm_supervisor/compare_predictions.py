@@ -255,7 +255,7 @@ def measured_predictions(
 
 
 def sample_time(run: Run) -> float:
-    """The run's sample time (s): the median interval of its reference stamps (0.04 s below two)."""
+    """Return the run's sample time (s): the median interval of its reference stamps (0.04 s below two)."""
     if run.n < 2:
         return 0.04
     return float(np.median(np.diff(run.stamp_ns))) * 1e-9

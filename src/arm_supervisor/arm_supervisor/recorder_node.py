@@ -342,13 +342,13 @@ def finalise(node: Recorder, executor: Any | None) -> int:
 
 
 def _bad_output(exc: BaseException) -> int:
-    """A bag that cannot be created (e.g. the output exists): ``error: <message>``, exit 2."""
+    """Report a bag that cannot be created (e.g. the output exists): ``error: <message>``; exit 2."""
     print(f"error: {exc}", file=sys.stderr)
     return 2
 
 
 def _failed(exc: BaseException) -> int:
-    """Recording failed (e.g. a full disk): ``error: recording failed: ...``, exit 1."""
+    """Report that recording failed (e.g. a full disk): ``error: recording failed: ...``; exit 1."""
     print(f"error: recording failed: {type(exc).__name__}: {exc}", file=sys.stderr)
     return 1
 

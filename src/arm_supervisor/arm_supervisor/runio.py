@@ -193,8 +193,11 @@ def move_window(ref_q: FloatArray, planned: Planned | None, tol: float = 1e-9) -
 
 
 def _reorder(names: Iterable[str], values: Iterable[float], what: str) -> FloatArray:
-    """Values in JOINT_NAMES order (:func:`arm_description.messages.joint_vector`, NaN kept as
-    recorded); a NaN row if ``values`` is empty; RunError on missing joints or a length mismatch."""
+    """Return values in JOINT_NAMES order (:func:`arm_description.messages.joint_vector`).
+
+    NaN is kept as recorded; a NaN row if ``values`` is empty; RunError on missing joints or a
+    length mismatch.
+    """
     vals = list(values)
     if not vals:
         return np.full(len(JOINT_NAMES), np.nan)
@@ -205,7 +208,7 @@ def _reorder(names: Iterable[str], values: Iterable[float], what: str) -> FloatA
 
 
 def _point(names: list[str], pt: Any, what: str) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """A trajectory point's positions, velocities, accelerations in joint order (NaN rows if empty)."""
+    """Return a trajectory point's positions, velocities, accelerations in joint order (NaN if empty)."""
     try:
         order = joint_order(names, what)
         s = trajectory_point(pt, order, len(names) or len(JOINT_NAMES), what, required=(),

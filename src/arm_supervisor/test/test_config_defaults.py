@@ -54,7 +54,7 @@ def _config(node: str) -> dict[str, Any]:
 
 
 def _problems(node: str, config: dict[str, Any]) -> list[str]:
-    """What is wrong with a config section: unknown keys, repeated defaults with another value."""
+    """List what is wrong with a config section: unknown keys, repeated defaults with another value."""
     defaults = _defaults(node)
     deliberate = DELIBERATE.get(node, {})
     out = []
