@@ -15,11 +15,11 @@ plant, i.e. Table 2 for the ``table2`` plant and ``config/physics_models.yaml`` 
 Both models' inputs are also computed along the measured path (the paper's method,
 :func:`arm_supervisor.compare_predictions.measured_predictions`), with the DBM models the run
 used: ``graph.json`` beside the bag names the models file and kind (``graph --models``,
-``--dbm-model``); without it, the plant's default models file and linear models. ``--models`` / ``--dbm-model`` (with ``--recompute``)
-apply to both methods. ``summary.json`` beside the bag gives the move's outcome: a missed goal is
-stated at the top of the report. A move window that is not the whole planned move (the bag ends
-early, samples lost, no plan recorded) is a warning at the top of the report, not an error: the
-metrics then cover the samples that were recorded.
+``--dbm-model``); without it, the plant's default models file and linear models. ``--models`` /
+``--dbm-model`` (with ``--recompute``) apply to both methods. ``summary.json`` beside the bag
+gives the move's outcome: a missed goal is stated at the top of the report. A move window that is
+not the whole planned move (the bag ends early, samples lost, no plan recorded) is a warning at
+the top of the report, not an error: the metrics then cover the samples that were recorded.
 
 Exit status: 0 on success, 2 for a usage or data error (unreadable or truncated bag, missing
 topics, bad parameter or model file), with ``error: ...`` on stderr. No ROS process is needed.
