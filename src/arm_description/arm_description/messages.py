@@ -28,8 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from .interfaces import JOINT_NAMES, stamp_to_ns
 
@@ -94,8 +93,7 @@ def duration_s(d: Any) -> float:
     return float(getattr(d, "sec", 0)) + float(getattr(d, "nanosec", 0)) * 1e-9
 
 
-@dataclass(frozen=True)
-class ReferenceSample:
+class ReferenceSample(NamedTuple):
     """One reference sample in joint order: θ (rad), θ̇ (rad/s), θ̈ (rad/s²), ``time_from_start`` (s).
 
     A field the message left empty (allowed only where the caller did not require it) is ``()``.
@@ -114,10 +112,10 @@ def joint_order(names: Sequence[str], what: str,
     Other names beside the joints are ignored; a joint missing or a name repeated raises
     :class:`MessageError` (``<what>: joint_names: ...``).
     """
-    names = [str(n) for n in names]
     order = list(joint_names)
-    if not names or names == order:
+    if not names or list(names) == order:
         return None
+    names = [str(n) for n in names]
     expected = f"{what}: joint_names: expected the joints {order}, each once"
     repeated = sorted({n for n in names if names.count(n) > 1})
     if repeated:
@@ -155,9 +153,22 @@ def trajectory_point(point: Any, order: list[int] | None, size: int, what: str,
     empty and are checked like the others when they are not; the rest are not read (``()``).
     ``finite``: NaN or infinity is refused (a recorded run is read as it is, with ``finite=False``).
     """
-    vals = [_point_field(point, f, size, order, what, f in required, finite, joint_names)
-            if f in required or f in optional else () for f in POINT_FIELDS]
-    return ReferenceSample(vals[0], vals[1], vals[2], duration_s(getattr(point, "time_from_start", None)))
+    t = duration_s(getattr(point, "time_from_start", None))
+    wanted = [f in required or f in optional for f in POINT_FIELDS]
+    if order is None and finite:  # the common case, quickly: names in joint order, values fine
+        try:
+            fast = [tuple(map(float, getattr(point, f, ()))) if w else ()
+                    for f, w in zip(POINT_FIELDS, wanted)]
+        except (TypeError, ValueError):
+            fast = None
+        if (fast is not None and all(len(v) == size or (not v and f not in required)
+                                     for f, v in zip(POINT_FIELDS, fast))
+                and math.isfinite(sum(map(sum, fast)))):
+            return ReferenceSample(fast[0], fast[1], fast[2], t)
+    # the rest (reordering), or naming what is wrong (a finite sum that overflows passes here)
+    vals = [_point_field(point, f, size, order, what, f in required, finite, joint_names) if w else ()
+            for f, w in zip(POINT_FIELDS, wanted)]
+    return ReferenceSample(vals[0], vals[1], vals[2], t)
 
 
 def reference_sample(joint_names: Sequence[str], points: Sequence[Any], what: str = "reference",
