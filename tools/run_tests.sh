@@ -15,11 +15,18 @@ if [ $# -gt 0 ]; then
 fi
 status=0
 tools/lint.sh || status=1
-# Coverage of the maths/logic modules (tools/maths_modules.py), floor enforced below.
+# Coverage of the maths/logic modules (tools/maths_modules.py), floor enforced below. The suite
+# runs in ARMLAB_TEST_WORKERS pytest-xdist workers (default 2, one per core; each its own ROS
+# domain, conftest.py), a test file per worker at a time (module fixtures run once).
 omit=$("$py" tools/maths_modules.py --coverage-omit)
-rm -f .coverage
-"$py" -m coverage run --branch --source=src --omit="*/test/*,*/setup.py,$omit" -m pytest -m "not slow" || status=1
+rc=$(mktemp)
+trap 'rm -f "$rc"' EXIT
+printf '[run]\nbranch = True\nsource = src\nomit = */test/*,*/setup.py,%s\n' "$omit" > "$rc"
+rm -f .coverage .coverage.*
+workers=${ARMLAB_TEST_WORKERS:-2}
+"$py" -m pytest -m "not slow" -n "$workers" --dist loadfile --cov --cov-config="$rc" --cov-report= \
+  || status=1
 floor=$(sed -n 's/^fail_under *= *//p' pyproject.toml | head -n 1)
 echo "coverage of the maths modules (floor ${floor}%):"
-"$py" -m coverage report --skip-covered --fail-under="$floor" | tail -n 25 || status=1
+"$py" -m coverage report --rcfile="$rc" --skip-covered --fail-under="$floor" | tail -n 25 || status=1
 exit $status

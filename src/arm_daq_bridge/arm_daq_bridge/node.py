@@ -68,6 +68,7 @@ from arm_description.ros_common import clock_qos, control_qos, joint_state, ns_t
 from .backend import BackendConfigError, BackendError, BackendUnavailable
 from .bridge import Bridge
 from .factory import BOUNDS, make_bridge
+from .lockstep import LockstepWaits
 from .one_bridge import BRIDGE_TOPICS, OtherBridge, StartInterrupted, describe_publishers, wait_alone
 from .parameters import PARAMETERS, RUN_PARAMETERS, read_settings, run_settings
 from .realtime import sched_fifo
@@ -123,7 +124,8 @@ class DaqBridgeNode(Node):
             self.open_error = str(exc)
             self.get_logger().error(f"backend {self.settings.backend!r} unavailable, staying inactive: {exc}")
         self.lock = threading.RLock()
-        self.cmd_event = threading.Event()
+        self.stopping = threading.Event()
+        self.waits = LockstepWaits(self.lock, self.bridge, self.stopping)
         self.periods: deque[float] = deque(maxlen=1000)
         self.io_times: deque[float] = deque(maxlen=1000)
         self.overruns = 0
@@ -135,7 +137,6 @@ class DaqBridgeNode(Node):
         self.pub_clock = self.create_publisher(Clock, ifc.CLOCK, clock_qos()) if self.lockstep else None
         self._stream_subs: dict[str, Any] = {}
         self._sync_subscriptions()
-        self.waiting_lockstep = False
         self.add_on_set_parameters_callback(self._on_set_parameters)
         for name, fn, locked in ((ifc.SRV_ACTIVATE, self._activate, False),
                                  (ifc.SRV_DEACTIVATE, self.bridge.deactivate, True),
@@ -143,7 +144,6 @@ class DaqBridgeNode(Node):
                                  (ifc.SRV_RESET, self.bridge.reset, True)):
             self.create_service(Trigger, name, self._service(fn, locked))
         self.running = True
-        self.stopping = threading.Event()
         self.stop_state: State | None = None  # the state when the stop was requested
         self.loop_error = ""
         self.thread = threading.Thread(target=self._loop, name="daq_bridge_loop", daemon=True)
@@ -202,7 +202,7 @@ class DaqBridgeNode(Node):
                 ok, msg = fn()
             resp.success, resp.message = bool(ok), str(msg)
             self._publish_status()
-            self.cmd_event.set()  # wake a waiting lockstep loop so the state change takes effect
+            self.waits.wake(force=True)  # a waiting lockstep loop: the state change takes effect
             return resp
         return handle
 
@@ -240,8 +240,7 @@ class DaqBridgeNode(Node):
 
     def _wake(self) -> None:
         """Wake a lockstep loop waiting for the current sample's values once they are in."""
-        if self.waiting_lockstep and (self.bridge.ready() or self.bridge.state != State.ACTIVE):
-            self.cmd_event.set()
+        self.waits.wake()
 
     def _on_command(self, msg: JointState) -> None:
         if not self.bridge.controller.uses("command"):
@@ -320,7 +319,7 @@ class DaqBridgeNode(Node):
                 # lockstep runs at simulation speed once a stream has begun (or its samples are in);
                 # right after activation, before any, it waits for them (a sample stepped at wall pace
                 # meanwhile could be the stream's first one, arriving late on a loaded machine)
-                stalled = self._await_first_values() if self.lockstep else False
+                stalled = self.waits.first_values(self.settings.start_timeout) if self.lockstep else False
                 now = time.monotonic_ns()
                 waiting_active = (self.lockstep and self.bridge.state == State.ACTIVE
                                   and (self.bridge.controller.started or self.bridge.ready() or stalled))
@@ -357,30 +356,6 @@ class DaqBridgeNode(Node):
                     self.stop_state = self.bridge.state
                 self.bridge.deactivate()
 
-    def _await_first_values(self) -> bool:
-        """Lockstep, active, no stream value yet: wait for the first (wall clock, ``start_timeout``).
-
-        Clients stream from the newest sample they saw as soon as the activation is answered
-        (``move``, ``identify``), so the first values are on their way: the sample the stream
-        begins with is stepped with them, whatever the machine's load. Returns True if none came
-        within ``start_timeout`` s (the sample is then stepped with the watchdog, neutral), False at
-        once when not waiting applies (inactive, stream begun, values in, shutting down).
-        """
-        end = time.monotonic() + self.settings.start_timeout
-        while True:
-            with self.lock:
-                if (self.bridge.state != State.ACTIVE or self.bridge.controller.started
-                        or self.bridge.ready() or self.stopping.is_set()):
-                    self.waiting_lockstep = False
-                    return False
-                left = end - time.monotonic()
-                if left <= 0:
-                    self.waiting_lockstep = False
-                    return True
-                self.waiting_lockstep = True  # the stream callbacks (_wake) set cmd_event
-                self.cmd_event.clear()
-            self.cmd_event.wait(min(left, 0.1))
-
     def _one_sample(self, stamp: int, overrun: bool, stalled: bool = False) -> None:
         """Read, control, write, then publish the sample (docs/DESIGN.md section 7).
 
@@ -390,28 +365,18 @@ class DaqBridgeNode(Node):
         before = self.bridge.state
         t_io = time.perf_counter()
         with self.lock:
-            self.cmd_event.clear()
+            self.waits.event.clear()
             sample = self.bridge.sense(stamp) if not self.open_error else None
-            self.waiting_lockstep = (self.lockstep and self.bridge.state == State.ACTIVE
-                                     and self.bridge.controller.started)
+            streaming = (self.lockstep and self.bridge.state == State.ACTIVE
+                         and self.bridge.controller.started)
             ready = self.bridge.ready()
         io = time.perf_counter() - t_io
         timeout = False
         if not self.open_error:
-            if self.waiting_lockstep and not ready:
+            if streaming and not ready:
                 # lockstep: step as soon as this sample's values are in (they are streamed ahead)
-                end = time.monotonic() + self.settings.lockstep_timeout
-                while True:
-                    left = end - time.monotonic()
-                    with self.lock:
-                        ready = self.bridge.ready() or self.bridge.state != State.ACTIVE
-                        if ready or left <= 0 or self.stopping.is_set():
-                            break
-                        self.cmd_event.clear()
-                    self.cmd_event.wait(left)
-                timeout = not ready
+                timeout = self.waits.sample_values(self.settings.lockstep_timeout)
             timeout = timeout or stalled
-            self.waiting_lockstep = False
             t_io = time.perf_counter()
             with self.lock:
                 if self.stopping.is_set():
@@ -461,7 +426,7 @@ class DaqBridgeNode(Node):
                 self.stop_state = self.bridge.state
             self.running = False
             self.stopping.set()
-        self.cmd_event.set()
+            self.waits.wake(force=True)
 
     def shutdown(self, reason: str = "shutdown") -> None:
         """Stop the sample loop first, then set the outputs neutral and close the backend; log it."""

@@ -83,3 +83,47 @@ def test_client_follows_status_calls_services_and_counts_bridges(rclpy_context: 
         client.executor.shutdown(timeout_sec=0)
         bridge.destroy_node()
         me.destroy_node()
+
+
+def test_catch_up_takes_the_queued_joint_states_first(rclpy_context: Any) -> None:
+    """Before the first stamps are chosen, every joint state already published has been taken.
+
+    A burst of 200 samples is published with nobody spinning (a client behind a loaded bridge);
+    after catch_up the newest sample seen is the last one published, and it returns half a period
+    after the queue ran dry, well before its limit.
+    """
+    import time
+
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from arm_description.ros_common import control_qos, joint_state
+
+    bridge = rclpy.create_node("daq_bridge", context=rclpy_context)
+    me = rclpy.create_node("client_catching_up", context=rclpy_context)
+    client = BridgeClient(me, service_timeout=5.0)
+    seen: list[int] = []
+    me.create_subscription(JointState, "/joint_states",
+                           lambda m: seen.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec),
+                           control_qos())
+    pub = bridge.create_publisher(JointState, "/joint_states", control_qos())
+    try:
+        end = time.monotonic() + 10
+        while pub.get_subscription_count() < 1 and time.monotonic() < end:
+            client.spin(0.05)
+        for k in range(1, 201):
+            pub.publish(joint_state(["slew", "shoulder", "elbow", "wrist"], k * 40_000_000, [0.0] * 4))
+        time.sleep(0.2)  # delivered to the reader's queue, not taken yet
+        assert len(seen) < 200
+        t0 = time.monotonic()
+        client.catch_up(lambda: seen[-1] if seen else None, period=0.04, limit=5.0)
+        took = time.monotonic() - t0
+        assert seen and seen[-1] == 200 * 40_000_000, (len(seen), seen[-1:] )
+        assert took < 2.0, took
+        t0 = time.monotonic()
+        client.catch_up(lambda: seen[-1], period=0.04, limit=5.0)  # nothing queued: half a period
+        assert time.monotonic() - t0 < 0.5
+    finally:
+        client.executor.shutdown(timeout_sec=0)
+        bridge.destroy_node()
+        me.destroy_node()
