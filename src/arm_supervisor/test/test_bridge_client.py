@@ -118,7 +118,7 @@ def test_catch_up_takes_the_queued_joint_states_first(rclpy_context: Any) -> Non
         t0 = time.monotonic()
         client.catch_up(lambda: seen[-1] if seen else None, period=0.04, limit=5.0)
         took = time.monotonic() - t0
-        assert seen and seen[-1] == 200 * 40_000_000, (len(seen), seen[-1:] )
+        assert seen and seen[-1] == 200 * 40_000_000, (len(seen), seen[-1:])
         assert took < 2.0, took
         t0 = time.monotonic()
         client.catch_up(lambda: seen[-1], period=0.04, limit=5.0)  # nothing queued: half a period
