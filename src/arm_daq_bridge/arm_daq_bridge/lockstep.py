@@ -63,7 +63,7 @@ class LockstepWaits:
             self.event.wait(min(left, 0.1))
 
     def sample_values(self, timeout: float) -> bool:
-        """Wait for this sample's values (the stream has begun); True if they did not come in ``timeout`` s."""
+        """Wait for this sample's values (the stream has begun); True if none came in ``timeout`` s."""
         end = time.monotonic() + timeout
         try:
             while True:
