@@ -35,6 +35,12 @@ STATUS = "arm/status"
 DIAGNOSTICS = "/diagnostics"
 #: global: in a namespace the graph remaps it to /NS/clock (:func:`clock_topic`)
 CLOCK = "/clock"
+#: the recorder's report of its subscriptions (diagnostic_msgs/DiagnosticArray, latched): one key per
+#: topic it records, the value the number of publishers its subscription has matched. ``move`` and
+#: ``identify`` wait until the recorder has matched every publisher they depend on (discovery is
+#: pairwise: that they see the recorder's subscription does not mean the recorder sees the
+#: publisher, and a lockstep run is over in a second). Not recorded itself (not in TOPIC_TYPES).
+RECORDER_STATUS = "recorder/status"
 
 # Bridge services (std_srvs/srv/Trigger).
 SRV_ACTIVATE = "arm/activate"

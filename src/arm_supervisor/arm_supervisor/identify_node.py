@@ -65,7 +65,7 @@ from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
 
 from arm_description.cli_help import print_help, wants_help
-from arm_description.interfaces import COMMAND, JOINT_NAMES, JOINT_STATES
+from arm_description.interfaces import COMMAND, JOINT_NAMES, JOINT_STATES, RECORDER_STATUS
 from arm_description.params import ArmParams, ParameterError
 from arm_description.ros_common import (
     ParameterFailure,
@@ -103,8 +103,20 @@ class IdentifyNode(Node):
         qos = control_qos()
         self.cmd_pub = self.create_publisher(JointState, COMMAND, qos)
         self.js_sub = self.create_subscription(JointState, JOINT_STATES, self.on_joint_states, qos)
+        self.recorder_matched: dict[str, int] | None = None  # the recorder's report (None: none yet)
+        if expect_recorder:
+            from diagnostic_msgs.msg import DiagnosticArray
+
+            from arm_description.ros_common import latched_qos
+
+            self.create_subscription(DiagnosticArray, RECORDER_STATUS, self._on_recorder_status,
+                                     latched_qos())
         self.runner = IdentifyRun(cfg, arm, expect_recorder, self.client, publish=self._command,
                                   graph=self.graph, namespace=self.get_namespace())
+
+    def _on_recorder_status(self, msg: Any) -> None:
+        self.recorder_matched = {kv.key: int(kv.value) for st in msg.status for kv in st.values
+                                 if kv.value.isdigit()}
 
     def _command(self, stamp: int, u: np.ndarray) -> None:
         self.cmd_pub.publish(joint_state(JOINT_NAMES, stamp, effort=[float(v) for v in u]))
@@ -126,7 +138,7 @@ class IdentifyNode(Node):
                             command_matched=self.cmd_pub.get_subscription_count(),
                             joint_state_subscribers=self.count_subscribers(JOINT_STATES),
                             command_publishers=self.count_publishers(COMMAND),
-                            namespace=self.get_namespace())
+                            namespace=self.get_namespace(), recorder_matched=self.recorder_matched)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -82,6 +82,8 @@ class CommandGraph:
     joint_state_subscribers: int = 0
     command_publishers: int = 1  # ours included
     namespace: str = "/"  # the node's: the names in the messages are resolved in it
+    #: the recorder's report (resolved topic -> publishers its subscription matched); None: none yet
+    recorder_matched: dict[str, int] | None = None
 
 
 def missing(graph: CommandGraph, have_sample: bool, control: str | None, services_missing: list[str],
@@ -105,6 +107,13 @@ def missing(graph: CommandGraph, have_sample: bool, control: str | None, service
             out.append(f"the recorder subscribed to {r(COMMAND)}")
         if graph.joint_state_subscribers < 2:
             out.append(f"the recorder subscribed to {r(JOINT_STATES)}")
+        # and matched to the bridge's and our publishers itself (pairwise discovery)
+        if graph.recorder_matched is None:
+            out.append("the recorder's report on its subscriptions")
+        else:
+            for topic in (JOINT_STATES, COMMAND):
+                if graph.recorder_matched.get(r(topic), 0) < 1:
+                    out.append(f"the recorder matched to the publisher of {r(topic)}")
     return out
 
 

@@ -56,7 +56,13 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from arm_description import kinematics as kin
 from arm_description.cli_help import print_help
-from arm_description.interfaces import JOINT_NAMES, JOINT_STATES, PLANNED_TRAJECTORY, REFERENCE
+from arm_description.interfaces import (
+    JOINT_NAMES,
+    JOINT_STATES,
+    PLANNED_TRAJECTORY,
+    RECORDER_STATUS,
+    REFERENCE,
+)
 from arm_description.messages import MessageError, joint_vector
 from arm_description.params import ParameterError, load_arm
 from arm_description.ros_common import (
@@ -72,7 +78,8 @@ from arm_description.trajectory import PlanError, Trajectory
 
 from .bridge_client import EXIT_GOAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, BridgeClient, UsageError
 from .move_config import BOUNDS, MODEL_TOPICS, PARAMETERS, argument_parser, build_config
-from .move_run import GraphView, MoveRun, PointContent, planned_content, recorder_topics, reference_content
+from .move_ready import GraphView, recorder_topics
+from .move_run import MoveRun, PointContent, planned_content, reference_content
 from .supervisor import ReferencePoint, plan_move
 
 
@@ -145,6 +152,22 @@ class MoveNode(Node):
                               namespace=self.get_namespace())
         for m in cfg.models:
             self.create_subscription(JointState, MODEL_TOPICS[m], self._on_model(m), qos)
+        self.recorder_matched: dict[str, int] | None = None  # the recorder's report (None: none yet)
+        if cfg.wait_for_recorder:
+            from diagnostic_msgs.msg import DiagnosticArray
+
+            self.create_subscription(DiagnosticArray, RECORDER_STATUS, self._on_recorder_status,
+                                     latched_qos())
+
+    def _on_recorder_status(self, msg: Any) -> None:
+        matched: dict[str, int] = {}
+        for st in msg.status:
+            for kv in st.values:
+                try:
+                    matched[kv.key] = int(kv.value)
+                except ValueError:
+                    continue
+        self.recorder_matched = matched
 
     def executor_of(self) -> Any:
         """Return the executor the run spins (the bridge client's; a plain one after a refused plan)."""
@@ -179,7 +202,7 @@ class MoveNode(Node):
         self.plan_pub.publish(planned_message(traj, stamp))
 
     def graph_view(self) -> GraphView:
-        """Read the counts and names :func:`arm_supervisor.move_run.missing` needs off the graph."""
+        """Read the counts and names :func:`arm_supervisor.move_ready.missing` needs off the graph."""
         cfg = self.cfg
         view = GraphView(joint_state_publishers=self.js_sub.get_publisher_count(),
                          reference_subscribers=self.ref_pub.get_subscription_count(),
@@ -188,6 +211,8 @@ class MoveNode(Node):
         if cfg.wait_for_recorder:
             view.subscribers = {t: {i.node_name for i in self.get_subscriptions_info_by_topic(t)}
                                 for t in recorder_topics(cfg)}
+            view.publishers = {t: self.count_publishers(t) for t in recorder_topics(cfg)}
+            view.recorder_matched = self.recorder_matched
         if cfg.wait_for_nodes:
             view.node_names = set(self.get_node_names())
         return view

@@ -19,8 +19,8 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -31,7 +31,6 @@ from arm_description.interfaces import (
     JOINT_STATES,
     PLANNED_TRAJECTORY,
     REFERENCE,
-    STATUS,
     resolve,
 )
 from arm_description.params import ArmParams
@@ -39,6 +38,7 @@ from arm_description.trajectory import PlanError, Trajectory, plan_joint
 
 from .bridge_client import EXIT_FAILED, EXIT_GOAL, EXIT_OK, EXIT_USAGE, SRV_ACTIVATE, RunFailure
 from .move_config import MODEL_TOPICS, MoveConfig
+from .move_ready import GraphView, missing
 from .supervisor import (
     MoveSequencer,
     ReferencePoint,
@@ -102,57 +102,6 @@ def stream_limit(timing: str | None) -> int:
 def origin_after(newest_ns: int, lead: float, seq: MoveSequencer) -> int:
     """Return the stamp of run sample 0: ``lead`` s (at least 2 samples) after the newest sample seen."""
     return newest_ns + max(2, math.ceil(lead / seq.dt)) * seq.period_ns
-
-
-@dataclass
-class GraphView:
-    """What the shell reads off the graph for :func:`missing` (counts and names only)."""
-
-    joint_state_publishers: int = 0
-    reference_subscribers: int = 0
-    model_publishers: dict[str, int] = field(default_factory=dict)
-    #: topic -> node names subscribed to it (only asked for with ``wait_for_recorder``)
-    subscribers: dict[str, set[str]] = field(default_factory=dict)
-    node_names: set[str] = field(default_factory=set)
-    namespace: str = "/"  # the node's: the names in the messages are resolved in it
-
-
-def missing(cfg: MoveConfig, view: GraphView, have_sample: bool, control: str | None,
-            services_missing: Sequence[str]) -> list[str]:
-    """List what the graph still lacks before the move may start (empty when ready)."""
-    def r(name: str) -> str:
-        return resolve(name, view.namespace)
-
-    out = []
-    if view.joint_state_publishers < 1:
-        out.append(f"a publisher of {r(JOINT_STATES)} (daq_bridge)")
-    elif not have_sample:
-        out.append(f"a message on {r(JOINT_STATES)}")
-    if control is None:
-        out.append(f"an {r(STATUS)} message of the bridge (its control mode)")
-    out += list(services_missing)
-    for m in cfg.models:
-        if view.model_publishers.get(m, 0) < 1:
-            out.append(f"a publisher of {r(MODEL_TOPICS[m])} ({m}_feedforward)")
-    want = 1 + len(cfg.models) + (1 if cfg.wait_for_recorder else 0)
-    have = view.reference_subscribers
-    if have < want:
-        out.append(f"{want} matched subscribers of {r(REFERENCE)} (daq_bridge, {len(cfg.models)} model "
-                   f"node(s){', recorder' if cfg.wait_for_recorder else ''}), have {have}")
-    if cfg.wait_for_recorder:
-        # the recorder's subscriptions to every control topic must be in the graph, so that it
-        # has had the same chance as we did to match the model nodes' publishers
-        for topic in recorder_topics(cfg):
-            if "recorder" not in view.subscribers.get(topic, set()):
-                out.append(f"the recorder's subscription of {r(topic)}")
-    if cfg.wait_for_nodes:
-        out += [f"the node {name!r}" for name in cfg.wait_for_nodes if name not in view.node_names]
-    return out
-
-
-def recorder_topics(cfg: MoveConfig) -> tuple[str, ...]:
-    """Return the topics whose recorder subscription :func:`missing` waits for."""
-    return (JOINT_STATES, *(MODEL_TOPICS[m] for m in cfg.models))
 
 
 def say(text: str) -> None:

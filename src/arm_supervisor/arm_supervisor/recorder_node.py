@@ -57,8 +57,8 @@ from rclpy.parameter import Parameter
 
 from arm_description.bounds import Bound
 from arm_description.cli_help import Computed, print_help
-from arm_description.interfaces import ROBOT_DESCRIPTION, TOPIC_TYPES
-from arm_description.ros_common import qos_for
+from arm_description.interfaces import RECORDER_STATUS, ROBOT_DESCRIPTION, TOPIC_TYPES
+from arm_description.ros_common import latched_qos, qos_for
 
 from .bag.errors import BagError
 from .bag.msgdefs import message_definition
@@ -158,6 +158,10 @@ def resolved_topic(node: Any, topic: str) -> str:
         raise BagError(f"parameter topics: {topic!r} is not a valid topic name ({exc})") from None
 
 
+#: s between two looks at the subscriptions' matched publishers (RECORDER_STATUS, on change only)
+MATCH_REPORT_PERIOD = 0.05
+
+
 class Recorder(Node):  # type: ignore[misc]
     """Raw subscriptions -> BagWriter."""
 
@@ -199,6 +203,11 @@ class Recorder(Node):  # type: ignore[misc]
                    if bool(self.get_parameter("tf").value) else None)
         self._qos_for = qos_for
         self.subscribed: dict[str, str] = {}
+        self.subscriptions_by_topic: dict[str, Any] = {}
+        self.matched: dict[str, int] | None = None  # as last reported on RECORDER_STATUS
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.pub_status = self.create_publisher(DiagnosticArray, RECORDER_STATUS, latched_qos())
         self.last_receive_ns = 0
         self.batch_take = True
         self.dropped_types: set[str] = set()
@@ -210,6 +219,7 @@ class Recorder(Node):  # type: ignore[misc]
         # /clock) must not stall discovery or the periodic flush.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.5, self._discover, clock=steady)
+        self.create_timer(MATCH_REPORT_PERIOD, self._report_matches, clock=steady)
         self.create_timer(max(0.05, flush / 2.0), self.writer.maybe_flush, clock=steady)
         print(f"recording to {self.output}", flush=True)
         self.get_logger().info(f"recording {len(self.wanted)} topics"
@@ -230,6 +240,21 @@ class Recorder(Node):  # type: ignore[misc]
         callback: Any = self._callback(topic, msgtype, holder)  # (bytes, MessageInfo) callback
         holder.append(self.create_subscription(cls, topic, callback, qos, raw=True))
         self.subscribed[topic] = msgtype
+        self.subscriptions_by_topic[topic] = holder[0]
+
+    def _report_matches(self) -> None:
+        """Publish on RECORDER_STATUS how many publishers each subscription has matched (on change)."""
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+        matched = {t: int(sub.get_publisher_count()) for t, sub in self.subscriptions_by_topic.items()}
+        if matched == self.matched:
+            return
+        self.matched = matched
+        st = DiagnosticStatus(name=f"{self.get_namespace().rstrip('/')}/recorder", message="recording",
+                              values=[KeyValue(key=t, value=str(n)) for t, n in sorted(matched.items())])
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_status.publish(msg)
 
     def _discover(self) -> None:
         """Subscribe to wanted (or, with all:=true, any) topics that have appeared."""

@@ -165,10 +165,19 @@ def test_missing_lists_what_the_graph_lacks() -> None:
                    "a subscriber of /arm/command (daq_bridge in control direct)",
                    "an /arm/status message of the bridge (its control mode)",
                    "the service /arm/activate (daq_bridge)",
-                   "the recorder subscribed to /arm/command", "the recorder subscribed to /joint_states"]
+                   "the recorder subscribed to /arm/command", "the recorder subscribed to /joint_states",
+                   "the recorder's report on its subscriptions"]
     assert missing(READY, False, "direct", [], False) == ["a message on /joint_states"]
     recorded = replace(READY, command_matched=2, joint_state_subscribers=2)
-    assert missing(recorded, True, "direct", [], True) == []
+    assert missing(recorded, True, "direct", [], True) == ["the recorder's report on its subscriptions"]
+    half = replace(recorded, recorder_matched={"/joint_states": 1, "/arm/command": 0})
+    assert missing(half, True, "direct", [], True) == [
+        "the recorder matched to the publisher of /arm/command"]
+    both = replace(recorded, recorder_matched={"/joint_states": 1, "/arm/command": 1})
+    assert missing(both, True, "direct", [], True) == []
+    assert missing(replace(both, namespace="/arm1"), True, "direct", [], True) == [  # keys are full names
+        "the recorder matched to the publisher of /arm1/joint_states",
+        "the recorder matched to the publisher of /arm1/arm/command"]
 
 
 def test_a_second_command_publisher_is_refused(tmp_path: Path) -> None:

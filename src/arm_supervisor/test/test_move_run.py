@@ -22,13 +22,12 @@ from arm_description.params import load_arm
 from arm_description.trajectory import Trajectory, plan_paper_move
 from arm_supervisor.bridge_client import RunFailure
 from arm_supervisor.move_config import PARAMETERS, MoveConfig, build_config
+from arm_supervisor.move_ready import GraphView, missing
 from arm_supervisor.move_run import (
     RAMP,
     RAMP_LOCKSTEP,
-    GraphView,
     MoveRun,
     lookahead_samples,
-    missing,
     origin_after,
     planned_content,
     point_content,
@@ -195,9 +194,16 @@ def test_missing_names_every_absent_piece(tmp_path: Path) -> None:
     assert "the recorder's subscription of /arm/dbm/feedforward" in got and "the node 'servo'" in got
     view = GraphView(joint_state_publishers=1, reference_subscribers=4, model_publishers={"fem": 1, "dbm": 1},
                      subscribers={t: {"recorder"}
-                                  for t in ("/joint_states", "/arm/fem/feedforward", "/arm/dbm/feedforward")},
+                                  for t in ("joint_states", "arm/fem/feedforward", "arm/dbm/feedforward")},
                      node_names={"servo"})
-    assert missing(cfg, view, False, "servo", []) == ["a message on /joint_states"]
+    assert missing(cfg, view, False, "servo", []) == ["a message on /joint_states",
+                                                      "the recorder's report on its subscriptions"]
+    # the recorder's own report: it has matched every publisher move depends on
+    view.publishers = {"joint_states": 1, "arm/fem/feedforward": 1, "arm/dbm/feedforward": 1}
+    view.recorder_matched = {"/joint_states": 1, "/arm/fem/feedforward": 1, "/arm/dbm/feedforward": 0}
+    assert missing(cfg, view, True, "servo", []) == [
+        "the recorder matched to the publishers of /arm/dbm/feedforward (0 of 1)"]
+    view.recorder_matched["/arm/dbm/feedforward"] = 1
     assert missing(cfg, view, True, "servo", []) == []
 
 

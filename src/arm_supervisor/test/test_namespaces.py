@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from arm_description import interfaces as ifc
-from arm_supervisor import graph
+from arm_supervisor import graph, graph_cli
 from arm_supervisor.bagcheck import check_run
 from arm_supervisor.namespaces import (
     NamespaceError,
@@ -187,7 +187,7 @@ def test_a_bag_of_two_arms_is_refused_by_name(tmp_path: Path) -> None:
 
 def test_graph_refuses_a_bad_namespace_before_anything(tmp_path: Path,
                                                        capsys: pytest.CaptureFixture[str]) -> None:
-    assert graph.main(["--namespace", "9x", "--out", str(tmp_path / "o")]) == 2
+    assert graph_cli.main(["--namespace", "9x", "--out", str(tmp_path / "o")]) == 2
     assert "--namespace '9x'" in capsys.readouterr().err and not (tmp_path / "o").exists()
 
 
