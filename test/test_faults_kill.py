@@ -278,8 +278,10 @@ def test_supervisor_killed_the_bridge_goes_neutral_by_itself(lookahead: float, r
     assert trips, f"the bridge never went to watchdog: {status[-3:]}"
     t_w, why = trips[0]
     assert "lockstep timeout: no reference for the sample" in why, why
-    # the first sample without a reference trips it; every sample before had its own
-    assert t_w == last_ref + PERIOD, (t_w, last_ref)
+    # the first sample without a reference trips it; every sample before had its own. The SIGKILL
+    # can land between the deliveries of the last reference: the observer has it, the bridge not
+    # (then it trips at that sample; never later)
+    assert last_ref <= t_w <= last_ref + PERIOD, (t_w, last_ref)
     effort = {s: e for s, e, _ in js}
     driven = [effort[s + PERIOD] for s in refs if s + PERIOD in effort]
     assert sum(any(e) for e in driven) >= 0.9 * len(driven), "the servo did not drive the arm"

@@ -33,7 +33,6 @@ from arm_description.interfaces import DBM_FEEDFORWARD, JOINT_NAMES, PLANNED_TRA
 from arm_description.messages import MessageError, duration_s, reference_sample
 from arm_description.ros_common import control_qos, latched_qos, run_node
 
-from .feedforward import FeedforwardPlanner
 from .models_io import ModelFileError, default_models_path, load_models
 from .tf import ModelError
 
@@ -54,6 +53,9 @@ class DbmFeedforwardNode(Node):
         kind = str(self.get_parameter("model").value)
         tol = float(self.get_parameter("position_tolerance_deg").value)
         models = load_models(path, require_joints=JOINT_NAMES)  # the feedforward drives all four
+        # imported here, at start and not for --help: scipy's import takes ~1.7 s (2.4 s for --help)
+        from .feedforward import FeedforwardPlanner
+
         self.planner = FeedforwardPlanner(models, kind, position_tol_deg=tol)
         self.get_logger().info(f"models {path} ({kind}), joints {list(self.planner.joints)}")
         for j in self.planner.joints:  # the identification's sanity flags: never used silently
