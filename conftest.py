@@ -107,6 +107,26 @@ def ros_process(ros_env: dict[str, str]) -> Iterator[Callable[..., subprocess.Po
 
 
 @pytest.fixture
+def netns_lock(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """Hold the run's network-namespace lock: tests that add interfaces to it take turns.
+
+    The xdist workers share one private network namespace; a test that adds a veth pair first
+    checks that only loopback is there (a guard against touching a real host's network), and a
+    second such test running at the same time in another worker would see the first one's pair.
+    """
+    import fcntl
+
+    base = tmp_path_factory.getbasetemp()
+    lock = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "armlab-netns.lock"
+    with open(lock, "a+") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+@pytest.fixture
 def rclpy_context() -> Iterator[Any]:
     """An rclpy context for in-process nodes (network rule checked first)."""
     _checked_env()

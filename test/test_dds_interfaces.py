@@ -105,7 +105,7 @@ def _run(cmd: list[str]) -> None:
 
 
 @pytest.fixture
-def host_c() -> Iterator[int]:
+def host_c(netns_lock: None) -> Iterator[int]:
     """A second network namespace joined to this one by a veth pair; yields the pid holding it."""
     reason = _skip_reason()
     if reason:

@@ -76,7 +76,7 @@ def host_profiles(tmp_path: Path) -> tuple[Path, Path]:
 
 
 @pytest.fixture
-def host_b() -> Any:
+def host_b(netns_lock: None) -> Any:
     """A second network namespace joined to this one by a veth pair; yields the pid holding it."""
     reason = _skip_reason()
     if reason:

@@ -17,15 +17,15 @@ status=0
 tools/lint.sh || status=1
 # Coverage of the maths/logic modules (tools/maths_modules.py), floor enforced below. The suite
 # runs in ARMLAB_TEST_WORKERS pytest-xdist workers (each its own ROS domain, conftest.py), a test
-# file per worker at a time (module fixtures run once). Default 3 on this 2-core machine: much of a
-# system test is waiting for ROS processes (2 workers kept 1.25 cores busy: 11.5 min; 3 workers
-# 1.7 cores: 10.3 min, 2026-12-17).
+# file per worker at a time (module fixtures run once). Default 2 on this 2-core machine (one run
+# each, 2026-12-17: 2 workers 11.5 min, 1.25 cores busy; 3 workers 10.3 min, but real-time system
+# tests then e-stopped on overruns of their bridge: a loaded machine, not a defect).
 omit=$("$py" tools/maths_modules.py --coverage-omit)
 rc=$(mktemp)
 trap 'rm -f "$rc"' EXIT
 printf '[run]\nbranch = True\nsource = src\nomit = */test/*,*/setup.py,%s\n' "$omit" > "$rc"
 rm -f .coverage .coverage.*
-workers=${ARMLAB_TEST_WORKERS:-3}
+workers=${ARMLAB_TEST_WORKERS:-2}
 "$py" -m pytest -m "not slow" -n "$workers" --dist loadfile --cov --cov-config="$rc" --cov-report= \
   || status=1
 floor=$(sed -n 's/^fail_under *= *//p' pyproject.toml | head -n 1)

@@ -66,6 +66,7 @@ from sensor_msgs.msg import JointState
 
 from arm_description.cli_help import print_help, wants_help
 from arm_description.interfaces import COMMAND, JOINT_NAMES, JOINT_STATES, RECORDER_STATUS
+from arm_description.messages import MessageError, joint_vector
 from arm_description.params import ArmParams, ParameterError
 from arm_description.ros_common import (
     ParameterFailure,
@@ -123,11 +124,10 @@ class IdentifyNode(Node):
 
     def on_joint_states(self, msg: JointState) -> None:
         """Hand one sample (stamp, angles; None if malformed) to the run."""
-        names = list(msg.name)
-        try:
-            theta: np.ndarray | None = np.array([msg.position[names.index(j)] for j in JOINT_NAMES],
-                                                dtype=float)
-        except (ValueError, IndexError):
+        try:  # NaN kept: the experiment refuses it as a bad measurement and fails the run
+            theta: np.ndarray | None = np.array(joint_vector(list(msg.name), list(msg.position),
+                                                             JOINT_STATES, finite=False))
+        except MessageError:
             theta = None
         self.runner.on_joint_state(time_to_ns(msg.header.stamp), theta)
 

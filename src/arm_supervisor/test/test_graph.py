@@ -422,3 +422,16 @@ def test_move_arguments_are_checked_before_anything_starts(tmp_path: Path,
     graph.build_specs(ns, ["--help"], tmp_path / "c" / "out", fake_prefix(tmp_path / "c"))
     specs_for(tmp_path / "d", ["--from-current", "--duration", "4", "--goal", "0.1", "0.6", "0.2",
                                "--goal-pitch", "0"])
+
+
+def test_in_lockstep_every_node_but_the_bridge_runs_on_the_clock(tmp_path: Path) -> None:
+    """Lockstep: use_sim_time for every node of the graph but the bridge (the clock's source); real time: none."""
+    env = fake_prefix(tmp_path)
+    for timing in ("lockstep", "realtime"):
+        ns, _ = graph.argument_parser().parse_known_args(["--timing", timing])
+        params = graph.node_parameters(ns, tmp_path / timing, env)["params"]
+        on_clock = {n for n, p in params.items() if p.get("use_sim_time")}
+        if timing == "lockstep":
+            assert on_clock == set(graph.NODES) - {"daq_bridge"}, on_clock
+        else:
+            assert on_clock == set()
