@@ -425,7 +425,7 @@ def test_move_arguments_are_checked_before_anything_starts(tmp_path: Path,
 
 
 def test_in_lockstep_every_node_but_the_bridge_runs_on_the_clock(tmp_path: Path) -> None:
-    """Lockstep: use_sim_time for every node of the graph but the bridge (the clock's source); real time: none."""
+    """Lockstep: use_sim_time for every node but the bridge (the clock's source); real time: none."""
     env = fake_prefix(tmp_path)
     for timing in ("lockstep", "realtime"):
         ns, _ = graph.argument_parser().parse_known_args(["--timing", timing])
