@@ -31,7 +31,7 @@ from trajectory_msgs.msg import JointTrajectory
 from arm_description.cli_help import print_help
 from arm_description.interfaces import DBM_FEEDFORWARD, JOINT_NAMES, PLANNED_TRAJECTORY, REFERENCE
 from arm_description.messages import MessageError, duration_s, reference_sample
-from arm_description.ros_common import control_qos, latched_qos, run_node
+from arm_description.ros_common import control_qos, flush_publishers, latched_qos, run_node
 
 from .models_io import ModelFileError, default_models_path, load_models
 from .tf import ModelError
@@ -118,7 +118,10 @@ def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM (:func:`arm_description.ros_common.run_node`); 2 on bad models."""
     return run_node("dbm_feedforward", args, lambda _stop: DbmFeedforwardNode(),
                     help=lambda: print_help("dbm_feedforward", __doc__, parameters=PARAMETERS),
-                    errors={ModelFileError: 2, ModelError: 2})
+                    errors={ModelFileError: 2, ModelError: 2},
+                    # a recorder a few samples behind still gets the last outputs (a destroyed
+                    # reliable writer takes its unacknowledged samples along)
+                    finish=lambda node, _ex, _stop, _status: flush_publishers(node, 2.0) and None)
 
 
 if __name__ == "__main__":

@@ -38,7 +38,7 @@ from trajectory_msgs.msg import JointTrajectory
 from arm_description.cli_help import print_help
 from arm_description.interfaces import FEM_FEEDFORWARD, FEM_TORQUE, JOINT_NAMES, REFERENCE
 from arm_description.params import ParameterError, load_arm
-from arm_description.ros_common import qos_for, run_node
+from arm_description.ros_common import flush_publishers, qos_for, run_node
 
 from .feedforward import FemFeedforward, ReferenceError
 from .reference import parse_reference
@@ -130,8 +130,13 @@ def help_parameters() -> dict[str, Any]:
 
 
 def _finish(node: FemFeedforwardNode, _executor: Any, _stop: Any, _status: int) -> None:
-    """Log how many references were answered and how fast (the context is still valid here)."""
+    """Log how many references were answered and how fast; let the subscribers take the last outputs.
+
+    The context is still valid here. A reliable writer that is destroyed takes its unacknowledged
+    samples along: a recorder a few samples behind would lose the run's last outputs.
+    """
     node.get_logger().info(f"fem_feedforward: {node.summary()}")
+    flush_publishers(node, 2.0)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -38,14 +38,15 @@ BRIDGE_DISCOVERY_WAIT = 0.5
 #: half the topics' depth in samples), half a second in real time (a stalled supervisor costs nothing)
 LOCKSTEP_LOOKAHEAD = 60.0
 REALTIME_LOOKAHEAD = 0.5
-#: lockstep: every node but the bridge (the clock's source) runs on /clock (``use_sim_time``): the
-#: recorder's log times, move's and the live view's time, the model nodes' and the description
-#: publisher's log times. Measured on the idle 2-core machine (paper move, graph defaults, three
-#: runs each, 2026-12-17): 29.8 / 36.2 / 22.7x real time with only the recorder, move and the live
-#: view on /clock, 38.3 / 18.9 / 34.6x with every node but the bridge: no cost beyond the noise
-#: (an earlier halving, 9-14x against 21-27x, was measured with the bridge on its own /clock too).
-SIM_TIME_NODES = ("recorder", "move", "foxglove_bridge", "fem_feedforward", "dbm_feedforward",
-                  "description_publisher")
+#: lockstep: the nodes that read their clock get ``use_sim_time`` (the recorder's log times, move's
+#: and the live view's time); the model nodes and the description publisher never read theirs (their
+#: outputs carry the reference's stamp) and stay off /clock. With them on /clock too (every node but
+#: the bridge, the clock's source) the speed of an idle run did not change measurably (22.7-38.3x
+#: either way, three runs each, 2026-12-17), but in the loaded clean-clone test run the FEM node,
+#: woken by every /clock sample as well, fell 31 samples behind the streamed references and lost
+#: them at teardown, and the recorder missed /clock samples (a 320 ms gap): each /clock subscriber
+#: is one more process woken every simulated sample.
+SIM_TIME_NODES = ("recorder", "move", "foxglove_bridge")
 
 #: node name -> (package, executable); the order is the start order.
 NODES: dict[str, tuple[str, str]] = {
