@@ -106,6 +106,32 @@ def ros_process(ros_env: dict[str, str]) -> Iterator[Callable[..., subprocess.Po
             proc.wait(timeout=5)
 
 
+@pytest.fixture(autouse=True)
+def _machine_share(request: pytest.FixtureRequest,
+                   tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """Under xdist, a test marked ``quiet_machine`` runs alone; the others share the machine.
+
+    A real-time bridge (25 Hz, sample deadlines of T/2) e-stops after three consecutive overruns, as
+    it must on a real arm; beside another worker's lockstep graph (six busy processes on two cores)
+    that happened to a real-time fault test in one full run of three. Every test holds a shared
+    lock, a ``quiet_machine`` test the exclusive one, so it waits for the other workers' current
+    tests and they wait for it (its module fixtures, started before, are idle processes).
+    """
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        yield
+        return
+    import fcntl
+
+    lock = tmp_path_factory.getbasetemp().parent / "armlab-machine.lock"
+    exclusive = request.node.get_closest_marker("quiet_machine") is not None
+    with open(lock, "a+") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
 @pytest.fixture
 def netns_lock(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
     """Hold the run's network-namespace lock: tests that add interfaces to it take turns.

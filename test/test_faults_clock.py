@@ -98,6 +98,7 @@ def _run_bridge(
     return got
 
 
+@pytest.mark.quiet_machine  # a real-time bridge (conftest._machine_share)
 def test_realtime_bridge_keeps_its_period_across_wall_clock_jumps(
     rclpy_context: Any, monkeypatch: pytest.MonkeyPatch
 ) -> None:

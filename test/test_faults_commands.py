@@ -50,7 +50,8 @@ import numpy as np
 import pytest
 from systest import exe, read_bag, stamp
 
-pytestmark = pytest.mark.ros
+# the rig is a real-time bridge: its tests have the machine to themselves (conftest._machine_share)
+pytestmark = [pytest.mark.ros, pytest.mark.quiet_machine]
 
 JOINTS = ["slew", "shoulder", "elbow", "wrist"]
 GOOD = [0.0, 5.0, 0.0, 0.0]

@@ -71,6 +71,7 @@ def _params() -> list[Any]:
     return [pytest.param(n, id=n, marks=[] if n == "move" else [pytest.mark.slow]) for n in NODES]
 
 
+@pytest.mark.quiet_machine  # a real-time bridge (conftest._machine_share)
 @pytest.mark.parametrize("victim", _params())
 def test_node_killed_mid_move(victim: str, tmp_path: Path, ros_process: Any) -> None:
     """Expected: run fails naming the node, outputs neutral, recording kept within the bound."""

@@ -93,6 +93,7 @@ def test_a_recorder_stalled_mid_move_fails_the_graph_with_what_was_lost(
     print(f"stall of 2 s: the bag holds {n} of {total} samples")
 
 
+@pytest.mark.quiet_machine  # a real-time bridge (conftest._machine_share)
 @pytest.mark.slow
 def test_a_2s_stall_in_real_time_loses_nothing(tmp_path: Path, ros_process: Any, ros2_exe: Any) -> None:
     """At 25 Hz the publishers keep 100 samples (4 s) for the stalled recorder: the bag is whole."""

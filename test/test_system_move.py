@@ -146,6 +146,7 @@ def test_end_effector_ends_within_5mm_and_half_a_degree_of_the_goal(paper_run: d
     assert abs(err_deg) < 0.5, f"pitch {err_deg:+.3f} deg off the goal"
 
 
+@pytest.mark.quiet_machine  # a real-time bridge (conftest._machine_share)
 def test_killing_the_bridge_mid_move_fails_the_run_and_the_bag_is_finalised(
         tmp_path: Path, ros_process: Any, ros2_exe: Any) -> None:
     out = tmp_path / "run"
@@ -191,6 +192,7 @@ def test_killing_the_bridge_mid_move_fails_the_run_and_the_bag_is_finalised(
     assert max(t for t, _ in js) < killed_at_ns + 200_000_000
 
 
+@pytest.mark.quiet_machine  # a real-time bridge (conftest._machine_share)
 def test_estop_mid_move_fails_the_run(tmp_path: Path, ros_process: Any, ros2_exe: Any,
                                       rclpy_context: Any) -> None:
     """/arm/estop during the move: the bridge reports it and the supervisor exits non-zero."""
