@@ -15,19 +15,21 @@ if [ $# -gt 0 ]; then
 fi
 status=0
 tools/lint.sh || status=1
-# Coverage of the maths/logic modules (tools/maths_modules.py), floor enforced below. The suite
-# runs in ARMLAB_TEST_WORKERS pytest-xdist workers (each its own ROS domain, conftest.py), a test
-# file per worker at a time (module fixtures run once). Default 2 on this 2-core machine (one run
-# each, 2026-12-17: 2 workers 11.5 min, 1.25 cores busy; 3 workers 10.3 min, but real-time system
-# tests then e-stopped on overruns of their bridge: a loaded machine, not a defect).
+# Coverage of the maths/logic modules (tools/maths_modules.py), floor enforced below.
+# ARMLAB_TEST_WORKERS=N (N > 1) runs the suite in N pytest-xdist workers (each its own ROS domain,
+# conftest.py; a test file per worker at a time; real-time tests take the machine to themselves):
+# 2 workers took ~10 min against ~15 serial here (2026-12-17), but in 2 of 4 such full runs a
+# real-time fault test's bridge e-stopped on "3 consecutive overruns" (a module fixture of the other
+# worker, e.g. a whole graph, is not covered by the lock). Serial, the default, has not shown it.
 omit=$("$py" tools/maths_modules.py --coverage-omit)
 rc=$(mktemp)
 trap 'rm -f "$rc"' EXIT
 printf '[run]\nbranch = True\nsource = src\nomit = */test/*,*/setup.py,%s\n' "$omit" > "$rc"
 rm -f .coverage .coverage.*
-workers=${ARMLAB_TEST_WORKERS:-2}
-"$py" -m pytest -m "not slow" -n "$workers" --dist loadfile --cov --cov-config="$rc" --cov-report= \
-  || status=1
+workers=${ARMLAB_TEST_WORKERS:-1}
+parallel=()
+if [ "$workers" -gt 1 ]; then parallel=(-n "$workers" --dist loadfile); fi
+"$py" -m pytest -m "not slow" "${parallel[@]}" --cov --cov-config="$rc" --cov-report= || status=1
 floor=$(sed -n 's/^fail_under *= *//p' pyproject.toml | head -n 1)
 echo "coverage of the maths modules (floor ${floor}%):"
 "$py" -m coverage report --rcfile="$rc" --skip-covered --fail-under="$floor" | tail -n 25 || status=1
