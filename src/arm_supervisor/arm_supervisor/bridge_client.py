@@ -168,7 +168,9 @@ class BridgeClient:
         one means the queue is empty. At most ``limit`` s.
         """
         end = time.monotonic() + limit
-        quiet = max(0.002, period / 2)
+        # lockstep: the active bridge waits for our first values, so a longer quiet costs only that
+        # time (a client still taking a backlog under load can pause longer than half a period)
+        quiet = 0.15 if self.values.get("timing") == "lockstep" else max(0.002, period / 2)
         last = newest()
         still = time.monotonic()
         while time.monotonic() < end:
