@@ -3,8 +3,8 @@
 The graph is read from the source with ``ast`` (modules of subpackages such as
 ``arm_supervisor.bag`` and ``arm_supervisor.msgtext`` included): absolute imports of the package
 and relative ones, at module level or inside functions. A cycle names its modules in order.
-``src/arm_dbm_model/test/test_import_graph.py`` does the same for one package with known cycles
-as its test cases.
+(arm_dbm_model's sriv and sriv_reference once imported each other, one of the two lazily: the
+import forms of that cycle are this test's negative controls.)
 """
 
 from __future__ import annotations
@@ -96,3 +96,37 @@ def test_a_lazy_cycle_through_a_subpackage_is_found(tmp_path: Path) -> None:
     assert graph["demo.a"] == {"demo.sub.b"} and graph["demo.sub.b"] == {"demo.a"}
     assert graph["demo.c"] == {"demo.a"}
     assert find_cycle(graph) == ["demo.a", "demo.sub.b", "demo.a"]
+
+
+def test_the_graph_sees_arm_dbm_models_lazy_and_package_imports() -> None:
+    """The parser sees the imports that mattered (else an empty graph would pass)."""
+    graph = import_graph(SRC / "arm_dbm_model" / "arm_dbm_model")
+
+    def deps(mod: str) -> set[str]:
+        return {d.removeprefix("arm_dbm_model.") for d in graph[f"arm_dbm_model.{mod}"]}
+
+    assert {"sriv_common", "tf"} <= deps("sriv") and "sriv_reference" in deps("sriv")  # the lazy fallback
+    assert deps("sriv_reference") == {"sriv_common", "tf"}
+    assert {"identification_data", "sriv", "models_io"} <= deps("identification")
+    assert "sriv_kernel" in deps("sriv_common")  # ``from . import sriv_kernel`` inside a function
+
+
+def test_the_check_finds_cycles_of_every_import_form(tmp_path: Path) -> None:
+    pkg = tmp_path / "arm_dbm_model"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "tf.py").write_text("import numpy as np\n")
+    a, b, c = "arm_dbm_model.a", "arm_dbm_model.b", "arm_dbm_model.c"
+    # the shape sriv <-> sriv_reference had: a top-level import one way, a lazy one back
+    (pkg / "a.py").write_text("from .b import thing\nfrom .tf import x\n")
+    (pkg / "b.py").write_text("def f():\n    from .a import other\n    return other\n")
+    assert find_cycle(import_graph(pkg)) == [a, b, a]
+    (pkg / "b.py").write_text("def f():\n    return 1\n")
+    assert find_cycle(import_graph(pkg)) is None
+    (pkg / "b.py").write_text("from .c import z\n")
+    for back in ("from arm_dbm_model.a import y\n", "from arm_dbm_model import a\n",
+                 "import arm_dbm_model.a\n", "from . import a\n", "def g():\n    from .a import y\n"):
+        (pkg / "c.py").write_text(back)
+        assert find_cycle(import_graph(pkg)) == [a, b, c, a], back
+    (pkg / "c.py").write_text("import numpy\nfrom .tf import x\n")
+    assert find_cycle(import_graph(pkg)) is None
