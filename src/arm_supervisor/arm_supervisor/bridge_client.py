@@ -51,6 +51,12 @@ def status_values(msg: Any) -> dict[str, str]:
     return out
 
 
+def matched_counts(msg: Any) -> dict[str, int]:
+    """Return the recorder's report (``recorder/status``): topic -> publishers it matched (ints only)."""
+    return {str(kv.key): int(kv.value) for status in getattr(msg, "status", [])
+            for kv in getattr(status, "values", []) if str(kv.value).isdigit()}
+
+
 class BridgeClient:
     """Status, services and spinning for one supervisor node (see the module docstring)."""
 

@@ -87,6 +87,7 @@ from .bridge_client import (
     BridgeClient,
     RunFailure,
     UsageError,
+    matched_counts,
 )
 from .experiment import ExperimentError
 from .identify_config import IdentifyConfig, argument_parser, build_config
@@ -116,8 +117,7 @@ class IdentifyNode(Node):
                                   graph=self.graph, namespace=self.get_namespace())
 
     def _on_recorder_status(self, msg: Any) -> None:
-        self.recorder_matched = {kv.key: int(kv.value) for st in msg.status for kv in st.values
-                                 if kv.value.isdigit()}
+        self.recorder_matched = matched_counts(msg)
 
     def _command(self, stamp: int, u: np.ndarray) -> None:
         self.cmd_pub.publish(joint_state(JOINT_NAMES, stamp, effort=[float(v) for v in u]))

@@ -76,7 +76,15 @@ from arm_description.ros_common import (
 )
 from arm_description.trajectory import PlanError, Trajectory
 
-from .bridge_client import EXIT_GOAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, BridgeClient, UsageError
+from .bridge_client import (
+    EXIT_GOAL,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_USAGE,
+    BridgeClient,
+    UsageError,
+    matched_counts,
+)
 from .move_config import BOUNDS, MODEL_TOPICS, PARAMETERS, argument_parser, build_config
 from .move_ready import GraphView, recorder_topics
 from .move_run import MoveRun, PointContent, planned_content, reference_content
@@ -160,14 +168,7 @@ class MoveNode(Node):
                                      latched_qos())
 
     def _on_recorder_status(self, msg: Any) -> None:
-        matched: dict[str, int] = {}
-        for st in msg.status:
-            for kv in st.values:
-                try:
-                    matched[kv.key] = int(kv.value)
-                except ValueError:
-                    continue
-        self.recorder_matched = matched
+        self.recorder_matched = matched_counts(msg)
 
     def executor_of(self) -> Any:
         """Return the executor the run spins (the bridge client's; a plain one after a refused plan)."""

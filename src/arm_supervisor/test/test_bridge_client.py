@@ -6,7 +6,7 @@ from typing import Any
 
 import pytest
 
-from arm_supervisor.bridge_client import BridgeClient, RunFailure, status_values
+from arm_supervisor.bridge_client import BridgeClient, RunFailure, matched_counts, status_values
 
 pytestmark = pytest.mark.ros
 
@@ -23,6 +23,16 @@ def _status(state: str, control: str = "servo") -> Any:
 def test_status_values_and_the_failure_rule() -> None:
     assert status_values(_status("Active")) == {"state": "active", "control": "servo"}
     assert status_values(object()) == {}
+
+
+def test_matched_counts_reads_the_recorders_report() -> None:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    msg = DiagnosticArray(status=[DiagnosticStatus(values=[
+        KeyValue(key="/joint_states", value="1"), KeyValue(key="/arm/dbm/feedforward", value="0"),
+        KeyValue(key="/odd", value="n/a")])])
+    assert matched_counts(msg) == {"/joint_states": 1, "/arm/dbm/feedforward": 0}
+    assert matched_counts(object()) == {}
 
 
 def test_client_follows_status_calls_services_and_counts_bridges(rclpy_context: Any) -> None:
