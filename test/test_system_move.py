@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import yaml
 from systest import exe, read_bag, stamp
 
 pytestmark = pytest.mark.ros
@@ -102,6 +103,14 @@ def test_bag_reads_back_completely_with_monotonic_stamps(paper_run: dict[str, An
     js = [(t, stamp(m)) for t, m in msgs["/joint_states"]]
     assert max(t for t, _ in js) < max(s for _, s in js) + 10**9  # simulated, not wall time (~1.8e18 ns)
     assert js[-1][0] >= js[0][1]  # and on the stamps' time line (the recorder's clock lags a little)
+    # the bridge publishes /clock once per sample it steps: the bag holds every tick, none lost
+    ticks = [m.clock.sec * 10**9 + m.clock.nanosec for _, m in msgs["/clock"]]
+    assert {b - a for a, b in itertools.pairwise(ticks)} == {40_000_000}, "the bag lost /clock ticks"
+    params = {f.stem: yaml.safe_load(f.read_text()) for f in (paper_run["out"] / "params").glob("*.yaml")}
+    assert set(params) >= {"recorder", "description_publisher", "daq_bridge", "fem_feedforward",
+                           "dbm_feedforward", "move"}
+    for node, doc in params.items():  # every node of the graph was started on /clock
+        assert next(iter(doc.values()))["ros__parameters"]["use_sim_time"] is True, node
 
 
 def test_fem_and_dbm_outputs_exist_for_every_reference_sample(paper_run: dict[str, Any]) -> None:

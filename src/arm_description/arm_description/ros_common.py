@@ -44,8 +44,13 @@ def latched_qos() -> QoSProfile:
 
 
 def clock_qos() -> QoSProfile:
-    """/clock as rosgraph publishes it: best effort would drop lockstep ticks, so reliable."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+    """/clock in lockstep: reliable, keep_last :data:`CONTROL_DEPTH`, volatile.
+
+    Best effort would drop lockstep ticks; a depth of 10 lost 8 samples (a 320 ms gap) to a
+    recorder delayed on a loaded machine, so /clock keeps as many samples as the control topics.
+    The nodes' own clocks subscribe depth 1, best effort (rclpy's TimeSource), which matches it.
+    """
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=CONTROL_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 

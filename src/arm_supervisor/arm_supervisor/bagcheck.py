@@ -14,7 +14,11 @@ Two checks, one for each side of a recording:
   message with the stamp of each of them (the protocol of docs/DESIGN.md section 2: the supervisor
   answers ``/joint_states`` t_k with ``/arm/reference`` t_k). A recorder that stalled longer than
   the publishers' history (``control_qos`` depth) loses samples; this says how many and where:
-  ``bag incomplete: N of M samples (...)``.
+  ``bag incomplete: N of M samples (...)``. A summary that names the model nodes the run depended
+  on (``models``: ``fem``, ``dbm``) also needs each of their outputs (``/arm/fem/feedforward``,
+  ``/arm/dbm/feedforward``, stamped with the reference they answer) for every one of those samples:
+  a model node that fell behind and was stopped, or a recorder that lost its topic, leaves the
+  comparison without them, and that is said the same way.
 """
 
 from __future__ import annotations
@@ -25,7 +29,12 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from arm_description.interfaces import JOINT_STATES, REFERENCE, resolve, stamp_to_ns
+from arm_description.interfaces import (
+    DBM_FEEDFORWARD, FEM_FEEDFORWARD, JOINT_STATES, REFERENCE, resolve, stamp_to_ns,
+)
+
+#: the model nodes a summary's ``models`` may name, and the topic each answers on
+MODEL_TOPICS = {"fem": FEM_FEEDFORWARD, "dbm": DBM_FEEDFORWARD}
 
 
 class BagCheckError(ValueError):
@@ -137,16 +146,29 @@ class RunCheck:
     missing: tuple[tuple[int, int], ...] = ()  # run indices (inclusive ranges) missing from the bag
     sample_time: float = math.nan
     namespace: str = "/"  # the recorded arm's namespace (its topics: /NS/arm/reference ...)
+    #: (model topic, answered samples, missing ranges) for each model the summary names
+    models: tuple[tuple[str, int, tuple[tuple[int, int], ...]], ...] = ()
 
     @property
     def complete(self) -> bool:
-        """Tell whether every answered sample is in the bag."""
-        return self.present == self.expected
+        """Tell whether every answered sample is in the bag (with every named model's output)."""
+        return self.present == self.expected and all(n == self.expected for _, n, _ in self.models)
 
     def problem(self) -> str:
         """``bag incomplete: N of M samples (...)``, or '' when complete."""
         if self.complete:
             return ""
+        parts = []
+        if self.present != self.expected:
+            parts.append(self._samples_problem())
+        for topic, n, missing in self.models:
+            if n != self.expected:
+                parts.append(f"bag incomplete: {resolve(topic, self.namespace)} answers {n} of "
+                             f"{self.expected} samples; missing run samples {self._spans(missing)}: "
+                             "the model node fell behind (or the recorder lost its topic)")
+        return "; ".join(parts)
+
+    def _spans(self, missing: Sequence[tuple[int, int]]) -> str:
         t = self.sample_time
 
         def span(a: int, b: int) -> str:
@@ -155,9 +177,11 @@ class RunCheck:
                 return idx
             return f"{idx} (t = {a * t:.2f} s)" if a == b else f"{idx} (t = {a * t:.2f}-{b * t:.2f} s)"
 
-        shown = ", ".join(span(a, b) for a, b in self.missing[:5])
-        more = f" and {len(self.missing) - 5} more gaps" if len(self.missing) > 5 else ""
-        where = f"; missing run samples {shown}{more}" if self.missing else ""
+        shown = ", ".join(span(a, b) for a, b in missing[:5])
+        return shown + (f" and {len(missing) - 5} more gaps" if len(missing) > 5 else "")
+
+    def _samples_problem(self) -> str:
+        where = f"; missing run samples {self._spans(self.missing)}" if self.missing else ""
         return (f"bag incomplete: {self.present} of {self.expected} samples "
                 f"({resolve(REFERENCE, self.namespace)} {self.reference}, "
                 f"{resolve(JOINT_STATES, self.namespace)} {self.joint_states} of {self.expected}"
@@ -186,14 +210,15 @@ def _ranges(summary: Mapping[str, Any], key: str) -> list[tuple[int, int]]:
 
 
 def check_stamps(reference_ns: Iterable[int], joint_states_ns: Iterable[int],
-                 summary: Mapping[str, Any]) -> RunCheck:
+                 summary: Mapping[str, Any], models: Mapping[str, Iterable[int]] | None = None) -> RunCheck:
     """Check the header stamps of a bag's ``/arm/reference`` and ``/joint_states`` against a summary.
 
     ``summary`` is the move's summary (``summary.json``): ``origin_stamp_ns`` (t_0),
     ``sample_time_s`` (T), ``sample_ranges`` (inclusive ranges of the run indices k the supervisor
     answered; t_k = t_0 + k T, mapped back as round((t - t_0) / T) like the supervisor's sequencer)
-    and ``move_range`` (the indices of the planned move). Raises :class:`BagCheckError` when a key is
-    missing or malformed.
+    and ``move_range`` (the indices of the planned move). ``models``: the stamps of each model
+    topic the run depended on (every answered sample needs one). Raises :class:`BagCheckError`
+    when a key is missing or malformed.
     """
     expected = _expand(_ranges(summary, "sample_ranges"))
     move = summary.get("move_range")
@@ -213,23 +238,36 @@ def check_stamps(reference_ns: Iterable[int], joint_states_ns: Iterable[int],
     ref = indices(reference_ns)
     js = indices(joint_states_ns)
     both = ref & js
+    answered = []
+    for topic, stamps in (models or {}).items():
+        got = indices(stamps)
+        answered.append((topic, len(got), tuple(index_ranges(expected - got))))
     return RunCheck(expected=len(expected), present=len(both), reference=len(ref), joint_states=len(js),
                     move_expected=len(in_move), move_present=len(both & in_move),
-                    missing=tuple(index_ranges(expected - both)), sample_time=float(dt))
+                    missing=tuple(index_ranges(expected - both)), sample_time=float(dt),
+                    models=tuple(answered))
 
 
 def check_run(bag: str | Path, summary: Mapping[str, Any]) -> RunCheck:
     """Read the bag's ``/arm/reference`` and ``/joint_states`` stamps and :func:`check_stamps` them.
 
+    With the model outputs of the models the summary names (``models``, as ``move`` writes it).
     Raises :class:`arm_supervisor.runio.RunError` for a bag that cannot be read and
     :class:`BagCheckError` for an unusable summary.
     """
     from .runio import read_topics
 
-    msgs, meta = read_topics(bag, [REFERENCE, JOINT_STATES])  # in the bag's namespace (read_topics)
+    models = summary.get("models", [])
+    if not isinstance(models, list) or any(m not in MODEL_TOPICS for m in models):
+        raise BagCheckError(f"summary key 'models': expected a list of {sorted(MODEL_TOPICS)}, "
+                            f"got {models!r}")
+    model_topics = [MODEL_TOPICS[m] for m in models]
+    # in the bag's namespace (read_topics)
+    msgs, meta = read_topics(bag, [REFERENCE, JOINT_STATES, *model_topics])
 
     def stamps(topic: str) -> list[int]:
         return [stamp_to_ns(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in msgs.get(topic, [])]
 
-    return replace(check_stamps(stamps(REFERENCE), stamps(JOINT_STATES), summary),
+    return replace(check_stamps(stamps(REFERENCE), stamps(JOINT_STATES), summary,
+                                {t: stamps(t) for t in model_topics}),
                    namespace=str(meta["_namespace"]))

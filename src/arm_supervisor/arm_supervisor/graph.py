@@ -38,15 +38,14 @@ BRIDGE_DISCOVERY_WAIT = 0.5
 #: half the topics' depth in samples), half a second in real time (a stalled supervisor costs nothing)
 LOCKSTEP_LOOKAHEAD = 60.0
 REALTIME_LOOKAHEAD = 0.5
-#: lockstep: the nodes that read their clock get ``use_sim_time`` (the recorder's log times, move's
-#: and the live view's time); the model nodes and the description publisher never read theirs (their
-#: outputs carry the reference's stamp) and stay off /clock. With them on /clock too (every node but
-#: the bridge, the clock's source) the speed of an idle run did not change measurably (22.7-38.3x
-#: either way, three runs each, 2026-12-17), but in the loaded clean-clone test run the FEM node,
-#: woken by every /clock sample as well, fell 31 samples behind the streamed references and lost
-#: them at teardown, and the recorder missed /clock samples (a 320 ms gap): each /clock subscriber
-#: is one more process woken every simulated sample.
-SIM_TIME_NODES = ("recorder", "move", "foxglove_bridge")
+#: lockstep: every node runs on /clock (``use_sim_time``), the bridge included (it publishes /clock,
+#: the simulated time of the sample it steps, and reads it back like every other node: its clock then
+#: says the time of the arm it simulates). The recorder's log times come from it, move's and the live
+#: view's times too. A node woken by /clock as well falls behind a lockstep run on a loaded machine
+#: (the FEM node once by 31 references): ``move`` waits for the model nodes' last answers before it
+#: leaves and the graph stops them (MoveRun.wait_models), and the bag check wants every model output.
+SIM_TIME_NODES = ("recorder", "description_publisher", "daq_bridge", "fem_feedforward", "dbm_feedforward",
+                  "move", "foxglove_bridge")
 
 #: node name -> (package, executable); the order is the start order.
 NODES: dict[str, tuple[str, str]] = {
@@ -225,7 +224,7 @@ def node_parameters(ns: argparse.Namespace, out: Path, env: dict[str, str]) -> d
     }
     if ns.seed is not None:
         params["daq_bridge"]["seed"] = int(ns.seed)
-    if ns.timing == "lockstep":  # the nodes that read their clock run on /clock (the bridge is the clock)
+    if ns.timing == "lockstep":  # every node on /clock (the bridge publishes it)
         for node in SIM_TIME_NODES:
             if node in params:
                 params[node]["use_sim_time"] = True

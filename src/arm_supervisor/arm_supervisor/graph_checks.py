@@ -19,6 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from arm_description.interfaces import JOINT_STATES, REFERENCE, resolve
+
 from .bridge_client import EXIT_GOAL
 
 PACKAGE = "arm_supervisor"
@@ -132,8 +134,10 @@ def check_bag(bag: Path, summary_file: Path) -> tuple[str, str]:
         return "", f"cannot check the bag against {summary_file}: {exc}"
     if not res.complete:
         return "", res.problem()
+    topics = [resolve(t, res.namespace) for t in (REFERENCE, JOINT_STATES, *(t for t, _, _ in res.models))]
+    listed = ", ".join(topics[:-1]) + " and " + topics[-1]
     return (f"bag complete: all {res.expected} samples of the run ({res.move_expected} of the planned "
-            "move) have their /arm/reference and /joint_states"), ""
+            f"move) have their {listed}"), ""
 
 
 def run_compare(bag: Path, report: Path) -> tuple[Path | None, str]:

@@ -48,6 +48,7 @@ class MoveConfig:
     #: lacked every /arm/dbm/feedforward message)
     settle: float = 1.0
     linger: float = 0.3  # s to stay alive after the run so reliable deliveries complete
+    model_timeout: float = 10.0  # s after the run to wait for the model nodes' last answers
     lookahead: float = 0.5  # s: each reference is published this long before the sample it applies at
     #: s between the newest /joint_states at activation and the run's first sample (at least 2 samples)
     lead: float = 0.05

@@ -395,10 +395,36 @@ class MoveRun:
         summary = summarise(self.seq, self.arm, completed, self.failure)
         self.code = self.finish(summary)
         if completed:
+            self.wait_models()
             # Stay on the graph a moment: the last references may still be in flight to slow
             # subscribers (a reliable writer that disappears takes its unacknowledged samples along).
             self.client.spin(cfg.linger)
         return self.code
+
+    def behind(self) -> list[str]:
+        """The model nodes that have not yet answered the run's last reference."""
+        last = self.last_ref_stamp if self.last_ref_stamp is not None else -1
+        return [m for m in self.cfg.models if self.model_last.get(m, -1) < last]
+
+    def wait_models(self) -> None:
+        """Stay until every model node has answered the run's last reference (``model_timeout`` s).
+
+        A lockstep run is streamed at once and stepped faster than a loaded model node computes: the
+        graph stops the model nodes when ``move`` leaves, so leaving first would lose their last
+        outputs (a loaded run once lost the FEM node's last 31). Not answered within the timeout: said,
+        and the comparison lacks those samples (the exit status is the arm's, not the models').
+        """
+        start = self.clock()
+        while self.behind() and self.clock() - start < self.cfg.model_timeout:
+            self.client.spin_once()
+        late = self.behind()
+        waited = self.clock() - start
+        if late:
+            error(f"move: WARNING: {', '.join(self._name(MODEL_TOPICS[m]) for m in late)} had not "
+                  f"answered the last reference after {self.cfg.model_timeout:g} s: the comparison "
+                  "will lack their last samples")
+        elif waited > 0.05:
+            say(f"model nodes answered the last reference {waited:.2f} s after the run")
 
     def finish(self, summary: Summary) -> int:
         """Print and write the summary; the exit status."""
@@ -412,6 +438,8 @@ class MoveRun:
                     "goal_tolerance_deg": cfg.goal_tolerance_deg, "within_tolerance": within,
                     "malformed_joint_states": self.bad_js, "references_streamed": self.streamed,
                     "lookahead_s": self.lookahead_ns() / 1e9, "bridge_control": self.bridge_control,
+                    # the model nodes the run depended on: the bag check wants their outputs too
+                    "models": list(cfg.models),
                 })
             except OSError as exc:
                 error(f"move: cannot write the summary to {cfg.summary_file}: {exc}")

@@ -69,6 +69,8 @@ SAMPLES = {
     "/arm/status": ("diagnostic_msgs/msg/DiagnosticArray", diagnostics, GRAPH),
     "/clock": ("rosgraph_msgs/msg/Clock", clock, CONTROL),
     "/arm/planned_trajectory": ("trajectory_msgs/msg/JointTrajectory", trajectory, LATCHED),
+    "/arm/fem/feedforward": ("sensor_msgs/msg/JointState", joint_state, CONTROL),
+    "/arm/dbm/feedforward": ("sensor_msgs/msg/JointState", joint_state, CONTROL),
 }
 
 

@@ -130,13 +130,15 @@ def paper_summary(seen: Iterable[int] | None = None) -> dict[str, Any]:
     return summarise(seq, ARM, completed=seq.done).as_dict()
 
 
-def run_bag(path: Path, reference: Iterable[int], joint_states: Iterable[int]) -> Path:
+def run_bag(path: Path, reference: Iterable[int], joint_states: Iterable[int],
+            models: dict[str, Iterable[int]] | None = None) -> Path:
     """Write a run bag with the recorder's writer: the given samples of each topic, stamps T0 + k DT."""
     with BagWriter(path) as w:
-        w.add_topic("/joint_states", SAMPLES["/joint_states"][0])
-        w.add_topic("/arm/reference", SAMPLES["/arm/reference"][0])
-        _write(w, "/joint_states", joint_states)
-        _write(w, "/arm/reference", reference)
+        topics = {"/joint_states": joint_states, "/arm/reference": reference,
+                  **{f"/arm/{m}/feedforward": ks for m, ks in (models or {}).items()}}
+        for topic, ks in topics.items():
+            w.add_topic(topic, SAMPLES[topic][0])
+            _write(w, topic, ks)
     return path
 
 
@@ -185,6 +187,27 @@ def test_samples_the_supervisor_skipped_are_not_expected(tmp_path: Path) -> None
     bag = run_bag(tmp_path / "bag", seen, range(141))
     res = check_run(bag, paper_summary(seen))
     assert res.complete and res.expected == 139
+
+
+def test_the_model_outputs_of_the_models_the_summary_names_are_checked(tmp_path: Path) -> None:
+    """A model node stopped with a backlog (or a topic the recorder lost) leaves the comparison short."""
+    whole = range(-3, 141)
+    good = run_bag(tmp_path / "good", whole, whole, {"fem": whole, "dbm": whole})
+    summary = {**paper_summary(), "models": ["fem", "dbm"]}
+    res = check_run(good, summary)
+    assert res.complete and [(t, n) for t, n, _ in res.models] == [("arm/fem/feedforward", 141),
+                                                                  ("arm/dbm/feedforward", 141)]
+    short = run_bag(tmp_path / "short", whole, whole, {"fem": range(110), "dbm": []})
+    res = check_run(short, summary)
+    assert not res.complete and res.present == 141  # the samples themselves are all there
+    text = res.problem()
+    assert "/arm/fem/feedforward answers 110 of 141 samples; missing run samples 110-140" in text
+    assert "/arm/dbm/feedforward answers 0 of 141 samples; missing run samples 0-140" in text
+    assert "the recorder lost data" not in text
+    assert check_run(short, {**summary, "models": ["fem"]}).problem().count("bag incomplete") == 1
+    assert check_run(short, paper_summary()).complete  # a summary naming no models: not checked
+    with pytest.raises(BagCheckError, match="'models'"):
+        check_run(good, {**summary, "models": ["servo"]})
 
 
 def test_stamps_between_samples_map_like_the_sequencer() -> None:

@@ -424,14 +424,14 @@ def test_move_arguments_are_checked_before_anything_starts(tmp_path: Path,
                                "--goal-pitch", "0"])
 
 
-def test_in_lockstep_the_clock_readers_run_on_the_clock(tmp_path: Path) -> None:
-    """Lockstep: use_sim_time for the nodes that read their clock (graph.SIM_TIME_NODES); real time: none."""
+def test_in_lockstep_every_node_runs_on_the_clock(tmp_path: Path) -> None:
+    """Lockstep: use_sim_time for every node of the graph (graph.SIM_TIME_NODES); real time: none."""
     env = fake_prefix(tmp_path)
     for timing in ("lockstep", "realtime"):
         ns, _ = graph.argument_parser().parse_known_args(["--timing", timing])
         params = graph.node_parameters(ns, tmp_path / timing, env)["params"]
         on_clock = {n for n, p in params.items() if p.get("use_sim_time")}
         if timing == "lockstep":
-            assert on_clock == {"recorder", "move"}, on_clock  # foxglove_bridge only with --foxglove
+            assert on_clock == set(params) == set(graph.NODES), on_clock  # foxglove_bridge: --foxglove
         else:
             assert on_clock == set()

@@ -93,13 +93,20 @@ def test_foreign_endpoints_leave_out_the_graphs_own_children() -> None:
 # ------------------------------------------------------------------ the outcome
 
 
-def _run_folder(tmp_path: Path, js: range, finalise: bool = True) -> Path:
+def _run_folder(tmp_path: Path, js: range | list[int], finalise: bool = True,
+                models: dict[str, range] | None = None) -> Path:
     out = tmp_path / "out"
     seq = MoveSequencer(plan_move(MoveRequest(), ARM), ARM.sample_time, 10, 50)
     for k in range(seq.total):
         seq.on_sample(T0 + k * DT, seq.point(k).positions)
-    write_summary(summarise(seq, ARM, completed=True), out / "summary.json")
+    write_summary(summarise(seq, ARM, completed=True), out / "summary.json",
+                  {"models": list(models)} if models is not None else None)
     w = BagWriter(out / "bag")
+    for m, ks in (models or {}).items():
+        topic = f"/arm/{m}/feedforward"
+        w.add_topic(topic, SAMPLES[topic][0])
+        for k in ks:
+            w.write(topic, T0 + k * DT, cdr(topic, k))
     w.add_topic("/joint_states", SAMPLES["/joint_states"][0])
     w.add_topic("/arm/reference", SAMPLES["/arm/reference"][0])
     for k in js:
@@ -121,6 +128,19 @@ def test_a_complete_bag_keeps_exit_0(tmp_path: Path) -> None:
     assert said[0] == f"bag: {out / 'bag'}" and said[1] == f"summary: {out / 'summary.json'}"
     assert said[2].startswith("bag complete: all 141 samples of the run (81 of the planned move)")
     assert said[-1] == "done"
+
+
+def test_model_outputs_cut_short_fail_the_run(tmp_path: Path) -> None:
+    whole = _run_folder(tmp_path / "a", range(141), models={"fem": range(141), "dbm": range(141)})
+    said: list[str] = []
+    assert outcome(0, "", MOVE_OK, whole, False, said.append) == 0
+    assert said[2].endswith("have their /arm/reference, /joint_states, /arm/fem/feedforward and "
+                            "/arm/dbm/feedforward")
+    short = _run_folder(tmp_path / "b", range(141), models={"fem": range(141), "dbm": range(100)})
+    said = []
+    assert outcome(0, "", MOVE_OK, short, False, said.append) == 1
+    assert said[2].startswith("bag incomplete: /arm/dbm/feedforward answers 100 of 141 samples")
+    assert said[-1].startswith("FAILED (bag incomplete: /arm/dbm/feedforward answers 100 of 141 samples")
 
 
 def test_an_incomplete_bag_fails_the_run(tmp_path: Path) -> None:

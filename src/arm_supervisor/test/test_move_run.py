@@ -46,8 +46,13 @@ class LockstepBridge:
 
     def __init__(self, theta0: np.ndarray, timing: str = "lockstep", offset_deg: float = 0.0,
                  models: tuple[str, ...] = (), stop_after: int | None = None, activate_ok: bool = True,
-                 control: str = "servo") -> None:
+                 control: str = "servo", slow_models: int = 0, mute_models_at: int | None = None) -> None:
         self.run: MoveRun | None = None
+        #: slow model nodes answer one queued reference per ``slow_models`` spin_once (a loaded node);
+        #: mute ones stop answering the references from this many run samples on
+        self.slow_models = slow_models
+        self.mute_models_at = mute_models_at
+        self.model_queue: list[int] = []
         self.values = {"timing": timing}
         self.control: str | None = control
         self.failure = ""
@@ -72,8 +77,18 @@ class LockstepBridge:
         assert stamp not in self.refs or not self.active, f"reference {stamp} published twice"
         self.refs[stamp] = point
         self.published.append((stamp, self.stamp))
+        if self.slow_models:
+            self.model_queue.append(stamp)
+            return
+        self._answer(stamp)
+
+    def _answer(self, stamp: int) -> None:
+        assert self.run is not None
+        seq = self.run.seq
+        if self.mute_models_at is not None and seq is not None and seq.origin_ns is not None \
+                and stamp >= seq.origin_ns + self.mute_models_at * PERIOD:
+            return
         for m in self.models:  # the model nodes answer every reference with its stamp
-            assert self.run is not None
             self.run.on_model(m, stamp)
 
     def publish_plan(self, traj: Trajectory, stamp: int) -> None:
@@ -108,6 +123,9 @@ class LockstepBridge:
 
     def spin_once(self, timeout: float = 0.02) -> None:
         self.now += 0.04
+        self.spins = getattr(self, "spins", 0) + 1
+        if self.model_queue and self.spins % self.slow_models == 0:
+            self._answer(self.model_queue.pop(0))
         if self.stop_after is not None and self.samples >= self.stop_after:
             return  # the bridge died: no more samples
         nxt = self.stamp + PERIOD
@@ -345,3 +363,37 @@ def test_unwritable_summary_is_a_failure(tmp_path: Path, capsys: pytest.CaptureF
     (tmp_path / "file").write_text("x")
     code, _, _ = _run(tmp_path, summary_file=str(tmp_path / "file" / "summary.json"))
     assert code == 1 and "cannot write the summary" in capsys.readouterr().err
+
+
+def test_move_stays_until_lagging_model_nodes_have_answered_the_last_reference(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A lockstep run is streamed at once: slow model nodes are still answering when the arm is done."""
+    traj = plan_paper_move()
+    cfg = replace(_cfg(tmp_path), models=("fem", "dbm"))
+    bridge = LockstepBridge(traj.q[0], models=cfg.models, slow_models=2)
+    run = MoveRun(cfg, ARM, traj, bridge, publish=bridge.publish, publish_plan=bridge.publish_plan,
+                  graph=bridge.graph, depth=DEPTH, clock=bridge.clock)
+    bridge.run = run
+    assert run.run() == 0
+    assert run.last_ref_stamp is not None and run.behind() == []
+    assert all(run.model_last[m] == run.last_ref_stamp for m in cfg.models)
+    assert bridge.model_queue == []  # every reference answered before move left
+    assert "model nodes answered the last reference" in capsys.readouterr().out
+
+
+def test_model_nodes_that_stop_answering_are_said_after_the_timeout(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    traj = plan_paper_move()
+    cfg = replace(_cfg(tmp_path), models=("fem",), model_timeout=2.0)
+    bridge = LockstepBridge(traj.q[0], models=cfg.models, mute_models_at=100)
+    run = MoveRun(cfg, ARM, traj, bridge, publish=bridge.publish, publish_plan=bridge.publish_plan,
+                  graph=bridge.graph, depth=DEPTH, clock=bridge.clock)
+    bridge.run = run
+    t_done: list[float] = []
+    conclude = run.conclude
+    run.conclude = lambda: (t_done.append(bridge.now), conclude())[1]  # type: ignore[method-assign]
+    assert run.run() == 0  # the arm reached its goal: the exit status is the arm's
+    assert run.behind() == ["fem"]
+    assert bridge.now - t_done[0] >= cfg.model_timeout  # it waited the whole timeout, then left
+    err = capsys.readouterr().err
+    assert "/arm/fem/feedforward had not answered the last reference after 2 s" in err
