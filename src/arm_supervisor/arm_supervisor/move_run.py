@@ -402,7 +402,7 @@ class MoveRun:
         return self.code
 
     def behind(self) -> list[str]:
-        """The model nodes that have not yet answered the run's last reference."""
+        """Name the model nodes that have not yet answered the run's last reference."""
         last = self.last_ref_stamp if self.last_ref_stamp is not None else -1
         return [m for m in self.cfg.models if self.model_last.get(m, -1) < last]
 

@@ -195,8 +195,8 @@ def test_the_model_outputs_of_the_models_the_summary_names_are_checked(tmp_path:
     good = run_bag(tmp_path / "good", whole, whole, {"fem": whole, "dbm": whole})
     summary = {**paper_summary(), "models": ["fem", "dbm"]}
     res = check_run(good, summary)
-    assert res.complete and [(t, n) for t, n, _ in res.models] == [("arm/fem/feedforward", 141),
-                                                                  ("arm/dbm/feedforward", 141)]
+    answered = [(t, n) for t, n, _ in res.models]
+    assert res.complete and answered == [("arm/fem/feedforward", 141), ("arm/dbm/feedforward", 141)]
     short = run_bag(tmp_path / "short", whole, whole, {"fem": range(110), "dbm": []})
     res = check_run(short, summary)
     assert not res.complete and res.present == 141  # the samples themselves are all there
