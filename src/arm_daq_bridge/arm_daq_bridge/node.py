@@ -190,7 +190,12 @@ class DaqBridgeNode(Node):
         if others:
             return False, f"another bridge is on the graph ({'; '.join(others)}): not activating"
         with self.lock:
-            return self.bridge.activate()
+            ok, msg = self.bridge.activate()
+            if ok and self.lockstep and msg == "active":
+                # The loop may be inside sample k (self.k) or just past it: k + 1 is the first sample
+                # that can still wait for a stream's values (docs/DESIGN.md section 7).
+                msg += ifc.ACTIVATED_FROM.format(stamp=self._stamp(self.k + 1, 0))
+            return ok, msg
 
     # ------------------------------------------------------------------ callbacks
     def _service(self, fn: Any, locked: bool = True) -> Any:

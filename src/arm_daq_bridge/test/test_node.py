@@ -253,6 +253,46 @@ def test_lockstep_timeout_is_watchdog_and_fresh_command_resumes(
         servo.node.destroy_node()
 
 
+def test_lockstep_activation_names_the_first_stream_sample_and_waits_for_it(
+        ros2_exe: Any, ros_process: Any, rclpy_context: Any) -> None:
+    """The answer names S: every sample before S was stepped at once, S waits for its values (0.6 s here)."""
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+
+    from arm_description.interfaces import activated_from
+    from arm_description.ros_common import ns_to_time
+
+    servo = Servo(rclpy_context, target_deg=None)  # silent until told
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(servo.node)
+    ros_process([ros2_exe("arm_daq_bridge", "daq_bridge"), "--ros-args", "-p", "timing:=lockstep",
+                 "-p", "status_every:=1", "-p", "start_timeout:=5.0"])
+    try:
+        assert _spin_until(ex, lambda: len(servo.states) > 5, 20.0)  # inactive: stepped at wall pace
+        resp = servo.call(ex, "/arm/activate")
+        seen = max(_stamp(m) for m in servo.states)
+        first = activated_from(resp.message)
+        assert resp.success and resp.message.startswith("active") and first is not None, resp.message
+        assert seen < first <= seen + 3 * 40_000_000, (seen, first)  # the next sample, never a stepped one
+        _spin_until(ex, lambda: False, 0.6)  # nothing streamed: the bridge waits at S
+        assert max(_stamp(m) for m in servo.states) == first - 40_000_000
+        cmd = JointState()
+        cmd.header.stamp = ns_to_time(first)
+        cmd.name = list(NAMES)
+        cmd.effort = [0.0] * 4
+        servo.target = [0.0, -5.79, -62.46, -19.25]  # from S on, answer every sample
+        servo.pub.publish(cmd)
+        assert _spin_until(ex, lambda: max(_stamp(m) for m in servo.states) >= first + 20 * 40_000_000, 10.0)
+        assert _status_values(servo.status[-1])["state"] == "active"  # no sample lacked its values
+        stamps = sorted({_stamp(m) for m in servo.states})
+        assert all(b - a == 40_000_000 for a, b in itertools.pairwise(stamps))  # no sample skipped
+        assert servo.call(ex, "/arm/deactivate").success
+        assert activated_from(servo.call(ex, "/arm/deactivate").message) is None
+    finally:
+        ex.remove_node(servo.node)
+        servo.node.destroy_node()
+
+
 def _stamp(msg: Any) -> int:
     return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 

@@ -48,6 +48,20 @@ SRV_DEACTIVATE = "arm/deactivate"
 SRV_ESTOP = "arm/estop"
 SRV_RESET = "arm/reset"
 
+#: A lockstep bridge's answer to SRV_ACTIVATE ends with this: the stamp of the first sample a
+#: stream may begin with (every later sample waits for its values; earlier ones are stepped
+#: neutral, without waiting). A client whose newest /joint_states is stale (a backlog on a loaded
+#: machine) starts from it instead of from a sample the bridge has already stepped.
+ACTIVATED_FROM = "; streams from stamp {stamp} ns"
+_ACTIVATED_FROM_RE = re.compile(r"; streams from stamp (\d+) ns$")
+
+
+def activated_from(message: str) -> int | None:
+    """Return the stamp an activation answer names (:data:`ACTIVATED_FROM`), None if it names none."""
+    m = _ACTIVATED_FROM_RE.search(message)
+    return int(m.group(1)) if m else None
+
+
 #: topic -> (message type as "pkg/msg/Name", QoS kind: "control" or "latched" or "clock")
 TOPIC_TYPES: dict[str, tuple[str, str]] = {
     JOINT_STATES: ("sensor_msgs/msg/JointState", "control"),

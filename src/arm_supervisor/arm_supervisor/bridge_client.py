@@ -14,7 +14,7 @@ import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from arm_description.interfaces import JOINT_STATES, SRV_ACTIVATE, SRV_DEACTIVATE, STATUS
+from arm_description.interfaces import JOINT_STATES, SRV_ACTIVATE, SRV_DEACTIVATE, STATUS, activated_from
 
 __all__ = ["BAD_BRIDGE_STATES", "EXIT_FAILED", "EXIT_GOAL", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_USAGE",
            "SRV_ACTIVATE", "SRV_DEACTIVATE", "BridgeClient", "Interrupted", "RunFailure", "UsageError",
@@ -23,6 +23,18 @@ __all__ = ["BAD_BRIDGE_STATES", "EXIT_FAILED", "EXIT_GOAL", "EXIT_INTERRUPTED", 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_GOAL, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 #: bridge states that fail a run in progress
 BAD_BRIDGE_STATES = ("estop", "watchdog")
+
+
+def after_activation(newest_ns: int, message: str, period_ns: int) -> int:
+    """Return the sample a stream starts after: the newest seen, or the one before the bridge's first.
+
+    A lockstep bridge's activation answer names the first sample a stream may begin with
+    (:func:`arm_description.interfaces.activated_from`); a client whose newest ``/joint_states`` is
+    older (its backlog not yet taken) would otherwise stamp its first values for samples the bridge
+    has stepped already.
+    """
+    first = activated_from(message)
+    return newest_ns if first is None else max(newest_ns, first - period_ns)
 
 
 class UsageError(ValueError):

@@ -25,7 +25,7 @@ import numpy as np
 from arm_description.interfaces import COMMAND, JOINT_NAMES, JOINT_STATES, SRV_ACTIVATE, STATUS, resolve
 from arm_description.params import ArmParams
 
-from .bridge_client import RunFailure
+from .bridge_client import RunFailure, after_activation
 from .experiment import ExperimentError, PrbsExperiment
 from .identify_config import IdentifyConfig
 
@@ -244,15 +244,17 @@ class IdentifyRun:
             f"multi-level PRBS on all joints, each command {self.cfg.command_lead} samples ahead")
         self.client.catch_up(lambda: self.last_stamp, self.period_ns / 1e9)
         self.next_stamp = None  # the stream starts after the newest sample (the activation emptied
-        if self.last_stamp is not None:  # the bridge's buffer)
-            # The experiment begins `command_lead` samples after the newest sample seen (u = 0 until
-            # then): its first input is in the bridge's buffer before its sample even if that newest
-            # sample was not the bridge's last (one in flight); each input is computed from the
-            # angles `command_lead` samples before its own sample.
-            self.run_from = self.last_stamp + self.cfg.command_lead * self.period_ns
+        base = self.last_stamp  # the bridge's buffer), or before the first a lockstep bridge names
+        if base is not None:
+            base = after_activation(base, message, self.period_ns)
+            # The experiment begins `command_lead` samples after that sample (u = 0 until then): its
+            # first input is in the bridge's buffer before its sample even if that newest sample was
+            # not the bridge's last (one in flight); each input is computed from the angles
+            # `command_lead` samples before its own sample.
+            self.run_from = base + self.cfg.command_lead * self.period_ns
         self.phase = "run"
-        if self.last_stamp is not None:
-            self.stream(self.last_stamp)
+        if base is not None:
+            self.stream(base)
         self.last_js_wall = self.clock()
         while not self.exp.done and not self.failure:
             self.client.spin_once()

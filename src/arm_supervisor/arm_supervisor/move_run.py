@@ -36,7 +36,15 @@ from arm_description.interfaces import (
 from arm_description.params import ArmParams
 from arm_description.trajectory import PlanError, Trajectory, plan_joint
 
-from .bridge_client import EXIT_FAILED, EXIT_GOAL, EXIT_OK, EXIT_USAGE, SRV_ACTIVATE, RunFailure
+from .bridge_client import (
+    EXIT_FAILED,
+    EXIT_GOAL,
+    EXIT_OK,
+    EXIT_USAGE,
+    SRV_ACTIVATE,
+    RunFailure,
+    after_activation,
+)
 from .move_config import MODEL_TOPICS, MoveConfig
 from .move_ready import GraphView, missing
 from .supervisor import (
@@ -357,7 +365,8 @@ class MoveRun:
         # The run begins `lead` (0.05 s, >= 2 samples) after the newest sample seen: its first
         # references are in the bridge's buffer before their sample (in lockstep it waits for them).
         self.client.catch_up(lambda: self.last_js[0] if self.last_js is not None else None, dt)
-        newest = self.last_js[0] if self.last_js is not None else stamp0
+        newest = after_activation(self.last_js[0] if self.last_js is not None else stamp0, message,
+                                  self.seq.period_ns)
         self.seq.origin_ns = origin_after(newest, cfg.lead, self.seq)
         self.phase = "run"
         self.stream(newest)

@@ -6,7 +6,14 @@ from typing import Any
 
 import pytest
 
-from arm_supervisor.bridge_client import BridgeClient, RunFailure, matched_counts, status_values
+from arm_description.interfaces import ACTIVATED_FROM, activated_from
+from arm_supervisor.bridge_client import (
+    BridgeClient,
+    RunFailure,
+    after_activation,
+    matched_counts,
+    status_values,
+)
 
 pytestmark = pytest.mark.ros
 
@@ -23,6 +30,19 @@ def _status(state: str, control: str = "servo") -> Any:
 def test_status_values_and_the_failure_rule() -> None:
     assert status_values(_status("Active")) == {"state": "active", "control": "servo"}
     assert status_values(object()) == {}
+
+
+@pytest.mark.parametrize("message,first", [
+    ("active" + ACTIVATED_FROM.format(stamp=2_280_000_000), 2_280_000_000),
+    ("active", None), ("already active", None), ("", None), ("active; streams from stamp -4 ns", None),
+    ("active; streams from stamp 12 ns and more", None)])
+def test_the_activation_answer_names_the_first_stream_sample(message: str, first: int | None) -> None:
+    assert activated_from(message) == first
+    newest, period = 2_000_000_000, 40_000_000
+    start = after_activation(newest, message, period)
+    # a stream starts after the newest sample seen, or just before the bridge's first if that is later
+    assert start == (newest if first is None else max(newest, first - period))
+    assert after_activation(3_000_000_000, message, period) == 3_000_000_000  # never earlier than seen
 
 
 def test_matched_counts_reads_the_recorders_report() -> None:

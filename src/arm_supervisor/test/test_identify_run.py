@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from arm_daq_bridge.sim_table2 import Table2Sim
-from arm_description.interfaces import JOINT_NAMES
+from arm_description.interfaces import ACTIVATED_FROM, JOINT_NAMES
 from arm_description.params import load_arm
 from arm_supervisor.bridge_client import RunFailure
 from arm_supervisor.experiment import PrbsExperiment
@@ -41,7 +41,7 @@ READY = CommandGraph(joint_state_publishers=1, command_subscribers=1, command_ma
 class DirectBridge:
     """BridgeClient's interface over a Table2Sim in lockstep, direct input (see the module docstring)."""
 
-    def __init__(self, stop_after: int | None = None, control: str = "direct") -> None:
+    def __init__(self, stop_after: int | None = None, control: str = "direct", unseen: int = 0) -> None:
         self.sim = Table2Sim(ARM, np.radians([0.0, -5.79, -62.46, -19.25]), seed=3)
         self.sim.open()
         cal = self.sim.pot.calibration()
@@ -59,6 +59,9 @@ class DirectBridge:
         self.active = False
         self.stop_after = stop_after
         self.calls: list[str] = []
+        #: samples the bridge steps before the activation's answer reaches the run, unseen by it
+        #: (its /joint_states backlog on a loaded machine); the answer names the first stream sample
+        self.unseen = unseen
 
     def publish(self, stamp: int, u: np.ndarray) -> None:
         assert stamp not in self.cmds, f"command {stamp} sent twice"
@@ -100,7 +103,13 @@ class DirectBridge:
     def activate(self) -> tuple[bool, str]:
         self.calls.append("activate")
         self.active = True
-        return True, ""
+        if not self.unseen:
+            return True, ""
+        for _ in range(self.unseen):  # stepped neutral; their /joint_states still queued for the run
+            self.stamp += PERIOD
+            self.sim.write(np.zeros(4))
+        self.named = self.stamp + PERIOD
+        return True, "active" + ACTIVATED_FROM.format(stamp=self.named)
 
     def deactivate(self, timeout: float | None = None) -> tuple[bool, str]:
         self.calls.append("deactivate")
@@ -142,6 +151,24 @@ def test_every_sample_gets_the_experiments_command_stamped_with_it(tmp_path: Pat
     lines = progress.getvalue().splitlines()
     assert lines[-1].startswith("identify: [" + "#" * 30 + "] 150/150 100 %")
     assert len(lines) == 11  # one line per 10 % step (not a terminal): 0 %, 10 %, ..., 100 %
+
+
+def test_a_stale_newest_sample_starts_the_stream_at_the_sample_the_bridge_names(tmp_path: Path) -> None:
+    """The run saw its newest /joint_states 12 samples before the bridge's next: it starts from the latter.
+
+    Without the stamp in the activation's answer the first commands were stamped for samples already
+    stepped (never applied; seen once in a loaded CI run: 11 experiment inputs lost).
+    """
+    cfg = _cfg(tmp_path)
+    bridge = DirectBridge(unseen=12)
+    run, _ = _run(cfg, bridge)
+    run.run()  # the bridge asserts that it is never starved of its sample's command
+    named = bridge.named
+    assert min(bridge.cmds) == named  # nothing stamped for a sample the bridge had stepped
+    assert run.first_stamp == named - PERIOD + cfg.command_lead * PERIOD
+    window = [run.first_stamp + k * PERIOD for k in range(150)]
+    assert run.final_stamp == window[-1] and all(s in bridge.cmds for s in window)
+    assert all(bridge.cmds[s].any() for s in window[::10])  # the experiment's inputs, not zeros
 
 
 def test_progress_on_a_terminal_redraws_one_line() -> None:

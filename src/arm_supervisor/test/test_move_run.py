@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from arm_description.interfaces import ACTIVATED_FROM
 from arm_description.params import load_arm
 from arm_description.trajectory import Trajectory, plan_paper_move
 from arm_supervisor.bridge_client import RunFailure
@@ -34,7 +35,7 @@ from arm_supervisor.move_run import (
     reference_content,
     stream_limit,
 )
-from arm_supervisor.supervisor import MoveSequencer, ReferencePoint
+from arm_supervisor.supervisor import MoveSequencer, ReferencePoint, summarise
 
 ARM = load_arm()
 PERIOD = 40_000_000
@@ -46,13 +47,17 @@ class LockstepBridge:
 
     def __init__(self, theta0: np.ndarray, timing: str = "lockstep", offset_deg: float = 0.0,
                  models: tuple[str, ...] = (), stop_after: int | None = None, activate_ok: bool = True,
-                 control: str = "servo", slow_models: int = 0, mute_models_at: int | None = None) -> None:
+                 control: str = "servo", slow_models: int = 0, mute_models_at: int | None = None,
+                 unseen: int = 0) -> None:
         self.run: MoveRun | None = None
         #: slow model nodes answer one queued reference per ``slow_models`` spin_once (a loaded node);
         #: mute ones stop answering the references from this many run samples on
         self.slow_models = slow_models
         self.mute_models_at = mute_models_at
         self.model_queue: list[int] = []
+        #: samples stepped before the activation's answer reaches the run, unseen by it (a backlog)
+        self.unseen = unseen
+        self.named: int | None = None
         self.values = {"timing": timing}
         self.control: str | None = control
         self.failure = ""
@@ -146,7 +151,13 @@ class LockstepBridge:
     def activate(self) -> tuple[bool, str]:
         self.calls.append("activate")
         self.active = self.activate_ok
-        return (True, "active") if self.activate_ok else (False, "an e-stop is latched")
+        if not self.activate_ok:
+            return False, "an e-stop is latched"
+        if not self.unseen:
+            return True, "active"
+        self.stamp += self.unseen * PERIOD  # stepped neutral: the run has not seen them
+        self.named = self.stamp + PERIOD
+        return True, "active" + ACTIVATED_FROM.format(stamp=self.named)
 
     def deactivate(self, timeout: float | None = None) -> tuple[bool, str]:
         self.calls.append("deactivate")
@@ -397,3 +408,13 @@ def test_model_nodes_that_stop_answering_are_said_after_the_timeout(
     assert bridge.now - t_done[0] >= cfg.model_timeout  # it waited the whole timeout, then left
     err = capsys.readouterr().err
     assert "/arm/fem/feedforward had not answered the last reference after 2 s" in err
+
+
+def test_a_stale_newest_sample_starts_the_run_after_the_sample_the_bridge_names(tmp_path: Path) -> None:
+    """The run's newest /joint_states is 12 samples old at activation: nothing is stamped in the past."""
+    code, run, bridge = _run(tmp_path, bridge_kw={"unseen": 12})
+    assert code == 0 and bridge.named is not None and run.seq is not None
+    assert run.seq.origin_ns == origin_after(bridge.named - PERIOD, run.cfg.lead, run.seq)
+    run_stamps = [st for st, _ in bridge.published]
+    assert min(run_stamps) >= bridge.named and run.seq.done
+    assert summarise(run.seq, ARM, True, "").as_dict()["samples_skipped"] == 0
