@@ -3,6 +3,9 @@
 1. Optionally starts a simulated bridge (``--plant physics|table2``: ``daq_bridge`` with backend sim,
    lockstep timing) and, unless ``--no-record``, the ``recorder`` (into ``OUT/bag``), each its own
    process (logs in ``OUT/logs``). Without ``--plant`` a running bridge is used (the real arm).
+   Under a namespace (``--ros-args -r __ns:=/arm1``) the children run in it too, ``/clock``
+   remapped to ``/arm1/clock`` as ``graph --namespace`` does (:mod:`arm_supervisor.namespaces`):
+   the bag holds ``/arm1/joint_states``, ``/arm1/arm/command``, ``/arm1/clock``, ...
 2. Waits until the bridge publishes ``/joint_states``, subscribes ``/arm/command`` and offers
    ``/arm/activate`` / ``/arm/deactivate``, and the recorder is matched. Refuses to run when another
    node (a servo) publishes ``/arm/command``.
@@ -167,9 +170,14 @@ def main(args: list[str] | None = None) -> int:
     nodes: list[IdentifyNode] = []
 
     def make(stop: Any) -> IdentifyNode:
-        session.start_children()
-        nodes.append(IdentifyNode(cfg, arm, cfg.record, stop))
-        return nodes[0]
+        node = IdentifyNode(cfg, arm, cfg.record, stop)  # first: its namespace is the children's
+        try:
+            session.start_children(node.get_namespace())
+        except BaseException:
+            node.destroy_node()
+            raise
+        nodes.append(node)
+        return node
 
     def finish(node: IdentifyNode, _executor: Any, _stop: Any, status: int) -> int:
         code = status

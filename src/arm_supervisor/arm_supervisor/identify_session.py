@@ -16,6 +16,7 @@ import time
 from dataclasses import asdict
 from typing import Any
 
+from arm_description.interfaces import clock_topic
 from arm_description.params import ArmParams
 
 from .bridge_client import EXIT_FAILED, EXIT_OK, RunFailure
@@ -24,6 +25,7 @@ from .graph import GraphError, find_executable
 from .identify_config import IdentifyConfig
 from .identify_fit import FitSettings, fit_experiment
 from .identify_run import IdentifyRun, say
+from .namespaces import child_ros_args
 from .procman import ProcessManager, ProcessSpec
 
 
@@ -35,19 +37,25 @@ def executable(pkg: str, exe: str, env: dict[str, str] | None = None) -> str:
         raise RunFailure(str(exc)) from None
 
 
-def process_specs(cfg: IdentifyConfig, env: dict[str, str] | None = None) -> list[ProcessSpec]:
+def process_specs(cfg: IdentifyConfig, env: dict[str, str] | None = None,
+                  namespace: str = "/") -> list[ProcessSpec]:
     """Return the children of one run in start order: the recorder (unless ``--no-record``), the bridge.
 
-    The bridge only with ``--plant`` (sim backend, lockstep, direct input, the rig if given).
+    The bridge only with ``--plant`` (sim backend, lockstep, direct input, the rig if given). Both run
+    in ``namespace``, identify's own (``--ros-args -r __ns:=/arm1``), with ``/clock`` remapped to
+    ``/arm1/clock`` exactly as ``graph --namespace`` does it
+    (:func:`arm_supervisor.namespaces.child_ros_args`): the bag then holds ``/arm1/...`` names.
     """
+    ns = child_ros_args(namespace)
     specs = []
     if cfg.record:
         specs.append(ProcessSpec("recorder", (executable("arm_supervisor", "recorder", env), "--ros-args",
-                                              "-r", "__node:=recorder", "-p", f"output:={cfg.out / 'bag'}")))
+                                              "-r", "__node:=recorder", *ns,
+                                              "-p", f"output:={cfg.out / 'bag'}")))
     if cfg.plant is not None:
         rig = ["-p", f"rig:={cfg.rig}", "-p", f"rig_seed:={cfg.rig_seed}"] if cfg.rig else []
         specs.append(ProcessSpec("daq_bridge", (
-            executable("arm_daq_bridge", "daq_bridge", env), "--ros-args", "-r", "__node:=daq_bridge",
+            executable("arm_daq_bridge", "daq_bridge", env), "--ros-args", "-r", "__node:=daq_bridge", *ns,
             "-p", "backend:=sim", "-p", f"plant:={cfg.plant}", "-p", "timing:=lockstep",
             "-p", f"seed:={cfg.bridge_seed}", "-p", "control:=direct", *rig)))
     return specs
@@ -73,14 +81,20 @@ class IdentifySession:
         self.ran = False  # the run ended by itself (done or failed), not by an interrupt
         self.t_start = time.monotonic()
 
-    def start_children(self) -> None:
-        """Create OUT, start the recorder and the bridge one by one; RunFailure if one cannot start."""
+    def start_children(self, namespace: str = "/") -> None:
+        """Create OUT, start the recorder and the bridge one by one; RunFailure if one cannot start.
+
+        ``namespace`` is identify's own (its node's): the children run in it (:func:`process_specs`).
+        """
         cfg = self.cfg
         cfg.out.mkdir(parents=True, exist_ok=True)
         self.started = True
         self.t_start = time.monotonic()
+        self.info["namespace"] = namespace
+        if namespace != "/":
+            say(f"namespace {namespace}: the recorder and the bridge run in it (clock {clock_topic(namespace)})")
         try:
-            specs = process_specs(cfg)
+            specs = process_specs(cfg, namespace=namespace)
             self.pm = ProcessManager(specs, log_dir=cfg.out / "logs", console=False, fresh_logs=True,
                                      sigint_timeout=10.0, sigterm_timeout=3.0, check_network=True)
             for spec in specs:

@@ -77,6 +77,48 @@ def test_short_identification_run_streams_every_sample(
     np.testing.assert_allclose(u, replay, rtol=0, atol=1e-9)
 
 
+#: what an identify run's bag holds, relative to the arm's namespace (no /robot_description: no
+#: node publishes it in identify's graph)
+IDENTIFY_TOPICS = ("joint_states", "clock", "arm/command", "arm/status", "tf", "tf_static")
+
+
+def test_identify_under_a_namespace_runs_its_children_there(
+        ros_process: Callable[..., subprocess.Popen[Any]], ros2_exe: Callable[[str, str], str],
+        tmp_path: Path) -> None:
+    """identify under /arm1 (physics plant, the smallest run): its bridge and recorder run under /arm1.
+
+    The bag, read with rosbags, holds only /arm1/... names (the clock /arm1/clock, as with
+    graph --namespace: no global /clock); the bridge's status names its arm; every experiment
+    sample's command is recorded on /arm1/arm/command stamped with it and read back by the fit's loader.
+    """
+    from systest import read_bag, stamp
+
+    from arm_description.interfaces import bag_namespace
+
+    out = tmp_path / "ident"
+    n = 10  # the fewest samples the CLI accepts
+    code, text = _run(ros_process, ros2_exe("arm_supervisor", "identify"),
+                      ["--plant", "physics", "--samples", str(n), "--out", str(out), "--no-fit",
+                       "--ros-args", "-r", "__ns:=/arm1"], timeout=90)
+    assert code == 0, text
+    assert "identify: namespace /arm1: the recorder and the bridge run in it (clock /arm1/clock)" in text
+    assert f"{n}/{n} 100 %" in text
+    info = json.loads((out / "identify.json").read_text())
+    assert info["namespace"] == "/arm1" and info["samples_done"] == n
+    msgs = read_bag(out / "bag")
+    assert set(msgs) == {f"/arm1/{t}" for t in IDENTIFY_TOPICS}, sorted(msgs)
+    assert bag_namespace(msgs) == "/arm1"
+    clock = [int(m.clock.sec) * 10**9 + int(m.clock.nanosec) for _, m in msgs["/arm1/clock"]]
+    assert {b - a for a, b in zip(clock, clock[1:])} == {40_000_000}  # the bridge's own lockstep clock
+    assert all(st.name == "arm1/arm_daq_bridge" for _, m in msgs["/arm1/arm/status"] for st in m.status)
+    window = [stamp(m) for _, m in msgs["/arm1/joint_states"]
+              if info["first_stamp_ns"] <= stamp(m) <= info["last_stamp_ns"]]
+    assert len(window) == n and set(window) <= set(clock)
+    assert set(window) <= {stamp(m) for _, m in msgs["/arm1/arm/command"]}
+    u, y = load_identification(out / "bag", info["first_stamp_ns"], info["last_stamp_ns"])
+    assert u.shape == y.shape == (n, 4)
+
+
 def test_identify_without_a_bridge_fails_clearly(
         ros_process: Callable[..., subprocess.Popen[Any]], ros2_exe: Callable[[str, str], str],
         tmp_path: Path) -> None:

@@ -286,6 +286,58 @@ def test_process_specs_start_the_recorder_then_a_lockstep_direct_bridge(tmp_path
         process_specs(cfg, {"AMENT_PREFIX_PATH": str(tmp_path / "nothing")})
 
 
+def _rcl_view(argv: tuple[str, ...]) -> tuple[str, dict[str, str], dict[str, Any]]:
+    """What rcl makes of a child's ROS arguments: its node's full name, resolved names, parameters."""
+    import rclpy
+    from rclpy.context import Context
+
+    ros_args = list(argv[argv.index("--ros-args"):])
+    ctx = Context()
+    rclpy.init(args=["child", *ros_args], context=ctx)
+    try:
+        node = rclpy.create_node("unnamed", context=ctx, start_parameter_services=False,
+                                 automatically_declare_parameters_from_overrides=True)
+        names = {t: node.resolve_topic_name(t) for t in ("/clock", "joint_states", "arm/command")}
+        params = {k: p.value for k, p in node.get_parameters_by_prefix("").items()}
+        full = node.get_fully_qualified_name()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+    return full, names, params
+
+
+@pytest.mark.parametrize("namespace", ["/arm1", "/lab/arm_2"])
+def test_process_specs_put_the_children_in_identifys_namespace(
+        tmp_path: Path, ros_env: dict[str, str], namespace: str) -> None:
+    """Under a namespace rcl puts both children in it, /clock remapped to NS/clock; none without."""
+    prefix, _ = _prefix(tmp_path)
+    env = {"AMENT_PREFIX_PATH": str(prefix)}
+    cfg = _cfg(tmp_path, "--bridge-seed", "7")
+    plain = {s.name: s.argv for s in process_specs(cfg, env)}
+    spaced = {s.name: s.argv for s in process_specs(cfg, env, namespace=namespace)}
+    assert list(spaced) == list(plain) == ["recorder", "daq_bridge"]
+    for name in spaced:
+        # the same children with the same parameters; only the namespace and the clock's remap added
+        assert [a for a in spaced[name] if a not in plain[name]] == [
+            f"__ns:={namespace}", f"/clock:={namespace}/clock"], spaced[name]
+        full, names, params = _rcl_view(spaced[name])
+        assert full == f"{namespace}/{name}"
+        assert names == {"/clock": f"{namespace}/clock", "joint_states": f"{namespace}/joint_states",
+                         "arm/command": f"{namespace}/arm/command"}
+        full0, names0, params0 = _rcl_view(plain[name])
+        assert full0 == f"/{name}" and names0 == {"/clock": "/clock", "joint_states": "/joint_states",
+                                                  "arm/command": "/arm/command"}
+        assert params == params0 and params, name
+    assert spaced["recorder"][-1] == f"output:={cfg.out / 'bag'}"
+    # exactly graph --namespace's arguments for its children (one implementation: namespaces.py)
+    from arm_supervisor.namespaces import child_ros_args
+
+    ns_args = child_ros_args(namespace)
+    for argv in spaced.values():
+        i = argv.index("-r", argv.index("--ros-args") + 3)  # after "-r __node:=NAME"
+        assert list(argv[i:i + len(ns_args)]) == ns_args
+
+
 def test_session_stops_the_recorder_first_and_records_the_run(
         tmp_path: Path, child_env: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
     prefix, order = _prefix(tmp_path)
