@@ -12,13 +12,18 @@ Subcommands::
 ``play`` publishes every recorded payload as raw bytes (byte-identical to what was recorded) at
 the recorded receive timing divided by ``--rate``, with QoS adapted from the recorded offers;
 ``--clock`` also publishes ``/clock`` (the bag time) at HZ (default 40, as rosbag2) and then
-skips a recorded ``/clock``. As rosbag2 (jazzy): ``--start-offset S`` starts S seconds after the
-bag's start, ``--playback-duration S`` stops after S seconds of bag time from there (negative:
-no limit, 0: nothing), ``--exclude-topics`` drops topics, ``--remap old:=new`` renames topics
-(ROS remapping rules given to the player node). ``info -t`` prints only the topic names,
-``info -v`` adds rosbag2's service section (request/response counts of recorded
-``*/_service_event`` topics). ``--wait-for-subscribers N`` (an armlab extension) holds playback
-until every played topic has N matched subscriptions (at most ``--wait-timeout`` s).
+skips every recorded clock, i.e. every topic of type rosgraph_msgs/msg/Clock (``/clock``, or the
+``/arm1/clock`` of a ``graph --namespace arm1`` bag), saying so on stderr (rosbag2 would replay
+it beside its own). The published name is rosbag2's absolute ``/clock`` (jazzy's player creates
+its clock publisher on "/clock"): a namespaced player (``--remap __ns:=/arm1``) still publishes
+``/clock``; ``--remap /clock:=/arm1/clock`` moves it, as it does rosbag2's. As rosbag2 (jazzy):
+``--start-offset S`` starts S seconds after the bag's start, ``--playback-duration S`` stops
+after S seconds of bag time from there (negative: no limit, 0: nothing), ``--exclude-topics``
+drops topics, ``--remap old:=new`` renames topics (ROS remapping rules given to the player node).
+``info -t`` prints only the topic names, ``info -v`` adds rosbag2's service section
+(request/response counts of recorded ``*/_service_event`` topics). ``--wait-for-subscribers N``
+(an armlab extension) holds playback until every played topic has N matched subscriptions (at
+most ``--wait-timeout`` s).
 At the end ``play`` waits until reliable subscribers acknowledged everything (≤ 2 s).
 
 Numbers are checked: ``--rate`` in [0.001, 1000], ``--clock`` in (0, 1000] Hz, ``--delay`` and
@@ -40,7 +45,7 @@ import math
 import signal
 import sys
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from .bag.errors import BagError
@@ -305,6 +310,15 @@ def _bag_time_msg(ns: int) -> Any:
     return m
 
 
+#: the type of a clock topic (``/clock``, or ``/NS/clock`` of a ``graph --namespace`` bag)
+CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+
+
+def recorded_clocks(topics: Mapping[str, Any], chosen: Sequence[str]) -> list[str]:
+    """The chosen topics that are clocks: those of type :data:`CLOCK_TYPE`, whatever their name."""
+    return [t for t in chosen if topics[t].msgtype == CLOCK_TYPE]
+
+
 def cmd_play(args: argparse.Namespace) -> int:
     """``bag play``."""
     from .recorder_node import message_class, qos_from_profiles
@@ -321,9 +335,13 @@ def cmd_play(args: argparse.Namespace) -> int:
     else:
         chosen = list(topics)
     chosen = [t for t in chosen if t not in set(args.exclude_topics)]
-    if args.clock is not None and "/clock" in chosen:
-        print("bag play: --clock publishes /clock; the recorded /clock is not replayed", file=sys.stderr)
-        chosen.remove("/clock")
+    if args.clock is not None:
+        for t in recorded_clocks(topics, chosen):
+            print(f"bag play: --clock publishes /clock; the recorded {t} is not replayed "
+                  f"({CLOCK_TYPE}: two clocks would disagree)"
+                  + ("" if t == "/clock" else f"; to publish the bag time on {t}: --remap /clock:={t}"),
+                  file=sys.stderr)
+            chosen.remove(t)
     classes = {}
     for t in chosen:
         try:

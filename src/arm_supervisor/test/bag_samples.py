@@ -92,3 +92,28 @@ def write_bag(path: Any, topics: dict[str, int], **kw: Any) -> dict[str, list[tu
                     w.write(t, stamp, data)
                     written[t].append((stamp, data))
     return written
+
+
+#: simulated time of a lockstep run's first sample (ns): far from the log times (T0), so a recorded
+#: sim-time clock and a clock published from the bag time cannot be mistaken for each other
+SIM0 = 5_000_000_000
+
+
+def write_namespaced_bag(path: Any, namespace: str, n: int) -> dict[str, list[tuple[int, bytes]]]:
+    """A bag like ``graph --namespace``'s: /NS/joint_states, /NS/arm/reference and the remapped clock
+    /NS/clock (lockstep: simulated time SIM0 + k DT, logged at the receive time T0 + k DT + ...)."""
+    ns = namespace.rstrip("/")
+    written: dict[str, list[tuple[int, bytes]]] = {}
+    with BagWriter(path) as w:
+        for t in ("/joint_states", "/arm/reference", "/clock"):
+            w.add_topic(ns + t, SAMPLES[t][0], offered_qos_profiles=[SAMPLES[t][2]])
+            written[ns + t] = []
+        for k in range(n):
+            for j, t in enumerate(("/joint_states", "/arm/reference", "/clock")):
+                stamp = T0 + k * DT + j * 1000
+                msg = (STORE.types["rosgraph_msgs/msg/Clock"](clock=_t(SIM0 + k * DT)) if t == "/clock"
+                       else SAMPLES[t][1](k))
+                data = bytes(STORE.serialize_cdr(msg, SAMPLES[t][0]))
+                w.write(ns + t, stamp, data)
+                written[ns + t].append((stamp, data))
+    return written

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Any
 
@@ -88,3 +89,71 @@ def test_play_refuses_bad_window_options(tmp_path: Path, capsys: pytest.CaptureF
         except SystemExit as exc:
             code = int(exc.code or 0)
         assert code == 2 and text in capsys.readouterr().err, opts
+
+
+@pytest.mark.ros
+def test_play_clock_drops_a_namespaced_bags_clock_and_publishes_rosbag2s_clock(
+    tmp_path: Path, ros_process: Any, ros2_exe: Any, rclpy_context: Any
+) -> None:
+    """A ``graph --namespace arm1`` bag (its clock /arm1/clock, simulated time) with ``--clock``.
+
+    The recorded clock is recognised by its type and not replayed (said on stderr); the bag time is
+    published on rosbag2's absolute /clock, also by a player put under /arm1 (``--remap
+    __ns:=/arm1``: the clock publisher is its node's, the name absolute); ``--remap
+    /clock:=/arm1/clock`` moves it there. The other topics play byte-identical.
+    """
+    import rclpy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
+
+    from arm_description.ros_common import clock_qos, qos_for
+
+    n = 26
+    bag = tmp_path / "run"
+    written = S.write_namespaced_bag(bag, "/arm1", n)
+    log = [s for msgs in written.values() for s, _ in msgs]
+    recorded_clock = {S.SIM0 + k * S.DT for k in range(n)}
+    node = rclpy.create_node("ns_clock_test", context=rclpy_context)
+    clocks: dict[str, list[int]] = {"/clock": [], "/arm1/clock": []}
+    for topic, got in clocks.items():
+        node.create_subscription(Clock, topic, lambda m, g=got: g.append(m.clock.sec * 10**9 + m.clock.nanosec),
+                                 clock_qos())
+    js: list[bytes] = []
+    node.create_subscription(JointState, "/arm1/joint_states", js.append, qos_for("joint_states"), raw=True)
+    node.create_subscription(JointTrajectory, "/arm1/arm/reference", lambda _m: None, qos_for("arm/reference"))
+    spin = Spinner(node, rclpy_context)
+    try:
+        play = ros_process([ros2_exe("arm_supervisor", "bag"), "play", str(bag), "--clock", "100",
+                            "--wait-for-subscribers", "1", "--remap", "__ns:=/arm1"])
+        out = Lines(play)
+        assert wait_until(lambda: len(js) >= 1, 30), out.text()
+        # the player is /arm1/bag_player, and /clock's publisher is that node
+        owners = {(i.node_namespace, i.node_name) for i in node.get_publishers_info_by_topic("/clock")}
+        assert play.wait(timeout=60) == 0, out.text()
+        assert wait_until(lambda: len(js) == n, 5), len(js)
+        assert js == [d for _s, d in written["/arm1/joint_states"]]  # exactly the recorded payloads
+        first = {k: list(v) for k, v in clocks.items()}
+        for v in clocks.values():
+            v.clear()
+        play = ros_process([ros2_exe("arm_supervisor", "bag"), "play", str(bag), "--clock", "100",
+                            "--wait-for-subscribers", "1", "--remap", "/clock:=/arm1/clock"])
+        out2 = Lines(play)
+        assert play.wait(timeout=60) == 0, out2.text()
+        time.sleep(0.2)
+    finally:
+        spin.stop()
+    assert owners == {("/arm1", "bag_player")}, owners
+    for text, moved in ((out.text(), False), (out2.text(), True)):
+        assert ("bag play: --clock publishes /clock; the recorded /arm1/clock is not replayed "
+                "(rosgraph_msgs/msg/Clock: two clocks would disagree); to publish the bag time on "
+                "/arm1/clock: --remap /clock:=/arm1/clock") in text, text
+        assert f"published {2 * n} messages" in text, text  # joint_states + reference, not the clock
+    # first play: the bag time on the global /clock only; nothing on /arm1/clock (recorded one dropped)
+    assert len(first["/clock"]) >= 20 and first["/arm1/clock"] == []
+    assert first["/clock"] == sorted(first["/clock"]) and min(log) <= first["/clock"][0]
+    assert first["/clock"][-1] <= max(log)
+    # second play: the bag time moved to /arm1/clock by the remap; none of the recorded values
+    assert clocks["/clock"] == [] and len(clocks["/arm1/clock"]) >= 20
+    assert all(min(log) <= c <= max(log) for c in clocks["/arm1/clock"])
+    assert not set(clocks["/arm1/clock"]) & recorded_clock
