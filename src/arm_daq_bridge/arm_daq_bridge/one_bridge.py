@@ -8,6 +8,11 @@ Before it opens the backend or publishes anything, the ``daq_bridge`` node liste
   graph (a bridge killed a moment ago stays in DDS discovery until its lease ends), then
   :class:`OtherBridge` too.
 
+The refusal names the other bridge's node (``/arm2/daq_bridge``). DDS discovery may list an
+endpoint before its node's name (rmw_dds_common's graph cache then reports a placeholder,
+:data:`UNNAMED_MARKERS`); the refusal waits up to :data:`NAME_WAIT` s more for the name, and if it is
+still missing says so (:data:`UNNAMED`) instead of printing the placeholder as a node.
+
 Activation is refused while another publisher of those topics exists, whenever it is found. The
 node supplies the ROS parts (an executor step, the graph query, the subscriptions' arrivals) to
 :func:`wait_alone`; this module never imports rclpy.
@@ -34,6 +39,20 @@ SILENT_PEER_WAIT = 25.0
 DISCOVERY_WAIT = 1.5
 
 
+#: the node names and namespaces rmw_dds_common (jazzy, graph_cache.cpp) reports for an endpoint whose
+#: node it does not know (yet): a ROS participant whose node list has not arrived
+#: (``_NODE_NAME_UNKNOWN_``, ``_NODE_NAMESPACE_UNKNOWN_``) or a participant not (yet) known as a
+#: ROS one (``_CREATED_BY_BARE_DDS_APP_`` for both)
+UNNAMED_MARKERS = frozenset({"_NODE_NAME_UNKNOWN_", "_NODE_NAMESPACE_UNKNOWN_", "_CREATED_BY_BARE_DDS_APP_"})
+#: what a refusal says for such an endpoint
+UNNAMED = "a bridge whose node name is not yet known"
+#: how long a refusal waits for the name of an unnamed other bridge (s). Measured: a publisher's node
+#: name arrived 0.01 to 0.42 s after its endpoint was first listed (12 trials, armlab's discovery
+#: profile, a node in a fresh process seen by an observer process polling every 2 ms; the endpoint
+#: was listed unnamed first in every trial)
+NAME_WAIT = 2.0
+
+
 class OtherBridge(RuntimeError):
     """Another bridge (a publisher of /joint_states or /arm/status) is on the graph."""
 
@@ -43,9 +62,9 @@ class StartInterrupted(RuntimeError):
 
 
 def node_name(info: Any) -> str:
-    """``/namespace/name`` of an endpoint's node ("a node not yet named" before discovery has it)."""
-    if "_UNKNOWN_" in info.node_name:
-        return "a node not yet named"
+    """``/namespace/name`` of an endpoint's node (:data:`UNNAMED` while discovery does not know it)."""
+    if info.node_name in UNNAMED_MARKERS or info.node_namespace in UNNAMED_MARKERS or not info.node_name:
+        return UNNAMED
     return f"{info.node_namespace.rstrip('/')}/{info.node_name}"
 
 
@@ -68,6 +87,8 @@ def wait_alone(spin_once: Callable[[], None], others: Callable[[], list[str]], h
     each arrival to ``heard``); ``others`` lists the other publishers of :data:`BRIDGE_TOPICS`
     (:func:`describe_publishers`); ``stop`` (anything with ``is_set()``, set by a signal) ends the
     wait with :class:`StartInterrupted`; ``warn`` is told once when a silent publisher is waited for.
+    A publisher listed without its node's name is given :data:`NAME_WAIT` s more to be named
+    before the refusal or the warning names it.
     """
     start = clock()
     said = False
@@ -78,12 +99,15 @@ def wait_alone(spin_once: Callable[[], None], others: Callable[[], list[str]], h
         seen = others()
         waited = clock() - start
         arrivals = list(heard)
-        if arrivals and waited >= discovery_wait:  # (by then the graph knows its node's name)
-            raise OtherBridge(
-                f"another bridge is running: a message arrived on {arrivals[0]} ({'; '.join(seen)}); "
-                "refusing to start (two bridges would both apply commands): stop it first")
         if waited < discovery_wait:
             continue
+        if any(UNNAMED in line for line in seen) and waited < discovery_wait + NAME_WAIT:
+            continue  # discovery has the endpoint, not yet its node: the refusal would not say who
+        if arrivals:
+            who = "; ".join(seen) or "its publisher has left the graph since"
+            raise OtherBridge(
+                f"another bridge is running: a message arrived on {arrivals[0]} ({who}); "
+                "refusing to start (two bridges would both apply commands): stop it first")
         if not seen:
             return
         if waited > discovery_wait + SILENT_PEER_WAIT:

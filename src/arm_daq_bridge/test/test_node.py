@@ -320,7 +320,8 @@ def test_with_a_second_publisher_of_the_bridge_topics_nothing_activates_and_move
         for _ in range(3):
             resp = servo.call(ex, "/arm/activate")
             assert not resp.success and "another bridge is on the graph" in resp.message, resp.message
-        assert "/rig2/daq_bridge" in resp.message or "not yet named" in resp.message, resp.message
+        assert ("/rig2/daq_bridge" in resp.message
+                or "a bridge whose node name is not yet known" in resp.message), resp.message
         move = ros_process([ros2_exe("arm_supervisor", "move"), "--ros-args", "-p", "models:=['']",
                             "-p", "wait_timeout:=30.0"])
         assert _spin_until(ex, lambda: move.poll() is not None, 60.0), "move kept running"

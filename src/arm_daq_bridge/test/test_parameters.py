@@ -17,7 +17,9 @@ from arm_daq_bridge.backend import BackendConfigError
 from arm_daq_bridge.bridge import Counters
 from arm_daq_bridge.factory import Settings, make_bridge
 from arm_daq_bridge.one_bridge import (
+    NAME_WAIT,
     SILENT_PEER_WAIT,
+    UNNAMED,
     OtherBridge,
     StartInterrupted,
     describe_publishers,
@@ -112,14 +114,65 @@ def test_a_message_from_another_bridge_refuses_at_the_end_of_the_wait() -> None:
 
 def test_a_silent_publisher_is_waited_for_then_refused_and_warned_about_once() -> None:
     clock, warnings = Clock(), []
-    others = describe_publishers({"/arm/status": [_info("_UNKNOWN_1"), _info("b", "/x/")]}, own=1)
-    assert others == ["/arm/status has 2 publisher(s) (/x/b, a node not yet named)"]
+    others = describe_publishers({"/arm/status": [_info(*PENDING), _info("b", "/x/")]}, own=1)
+    assert others == [f"/arm/status has 2 publisher(s) (/x/b, {UNNAMED})"]
     with pytest.raises(OtherBridge, match=r"silent for \d+ s"):
         wait_alone(lambda: None, lambda: others, [], 1.0, warn=warnings.append, clock=clock)
     assert clock.t >= 1.0 + SILENT_PEER_WAIT and len(warnings) == 1 and "waiting up to" in warnings[0]
     # one that leaves the graph in time: started
     left = iter([others] * 30)
     wait_alone(lambda: None, lambda: next(left, []), [], 1.0, clock=Clock())
+
+
+#: what rmw_dds_common (jazzy, graph_cache.cpp) reports as the node of an endpoint whose node it does not
+#: know: a ROS participant whose node list has not arrived; a participant it does not know as a ROS one
+PENDING = ("_NODE_NAME_UNKNOWN_", "_NODE_NAMESPACE_UNKNOWN_")
+BARE = ("_CREATED_BY_BARE_DDS_APP_", "_CREATED_BY_BARE_DDS_APP_")
+
+
+def test_an_endpoint_without_its_nodes_name_is_not_named_after_the_placeholder() -> None:
+    for name, ns in (PENDING, BARE, ("", "/")):
+        lines = describe_publishers({"joint_states": [_info(name, ns)]})
+        assert lines == [f"joint_states has 1 publisher(s) ({UNNAMED})"], (name, ns)
+    # a real node's name that merely contains the words is still its name
+    assert describe_publishers({"joint_states": [_info("x_UNKNOWN_y", "/arm2")]}) == [
+        "joint_states has 1 publisher(s) (/arm2/x_UNKNOWN_y)"]
+
+
+def _graph_naming_at(t_named: float, clock: Clock) -> Any:
+    """The other publishers as the graph lists them: unnamed until ``t_named`` (s), then /arm2/daq_bridge."""
+    def others() -> list[str]:
+        info = _info(*PENDING) if clock.t < t_named else _info("daq_bridge", "/arm2")
+        return describe_publishers({"joint_states": [info], "arm/status": []})
+    return others
+
+
+def test_the_refusal_waits_for_the_other_bridges_name() -> None:
+    """A bridge listed unnamed at the end of the discovery wait: the refusal names it once known."""
+    for heard in (["joint_states"], []):  # a message arrived / a silent publisher (the warning)
+        clock, warnings = Clock(), []
+        with pytest.raises(OtherBridge) as exc:
+            wait_alone(lambda: None, _graph_naming_at(1.6, clock), list(heard), 1.0,
+                       warn=warnings.append, clock=clock)
+        text = str(exc.value) + " ".join(warnings)
+        assert "/arm2/daq_bridge" in text and UNNAMED not in text and "_UNKNOWN_" not in text, text
+        if heard:
+            assert 1.6 <= clock.t <= 1.8, clock.t  # not a moment longer than the name took
+            assert "a message arrived on joint_states (joint_states has 1 publisher(s) (/arm2/daq_bridge))" in text
+        else:
+            assert len(warnings) == 1 and warnings[0].startswith("joint_states has 1 publisher(s) (/arm2/")
+
+
+def test_a_bridge_never_named_is_refused_as_such_after_the_name_wait() -> None:
+    clock = Clock()
+    with pytest.raises(OtherBridge) as exc:
+        wait_alone(lambda: None, _graph_naming_at(1e9, clock), ["joint_states"], 1.0, clock=clock)
+    assert 1.0 + NAME_WAIT <= clock.t <= 1.0 + NAME_WAIT + 0.3, clock.t
+    assert f"(joint_states has 1 publisher(s) ({UNNAMED}))" in str(exc.value)
+    assert "_UNKNOWN_" not in str(exc.value)
+    # its message arrived but the publisher has left by the end of the wait: said so, not "()"
+    with pytest.raises(OtherBridge, match=r"a message arrived on joint_states \(its publisher has left"):
+        wait_alone(lambda: None, lambda: [], ["joint_states"], 1.0, clock=Clock())
 
 
 def test_a_stop_request_interrupts_the_wait() -> None:
