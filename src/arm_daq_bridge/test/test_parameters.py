@@ -140,7 +140,7 @@ def test_an_endpoint_without_its_nodes_name_is_not_named_after_the_placeholder()
 
 
 def _graph_naming_at(t_named: float, clock: Clock) -> Any:
-    """The other publishers as the graph lists them: unnamed until ``t_named`` (s), then /arm2/daq_bridge."""
+    """Return the other publishers as the graph lists them: unnamed until ``t_named`` s, then named."""
     def others() -> list[str]:
         info = _info(*PENDING) if clock.t < t_named else _info("daq_bridge", "/arm2")
         return describe_publishers({"joint_states": [info], "arm/status": []})
@@ -158,7 +158,8 @@ def test_the_refusal_waits_for_the_other_bridges_name() -> None:
         assert "/arm2/daq_bridge" in text and UNNAMED not in text and "_UNKNOWN_" not in text, text
         if heard:
             assert 1.6 <= clock.t <= 1.8, clock.t  # not a moment longer than the name took
-            assert "a message arrived on joint_states (joint_states has 1 publisher(s) (/arm2/daq_bridge))" in text
+            assert ("a message arrived on joint_states "
+                    "(joint_states has 1 publisher(s) (/arm2/daq_bridge))") in text
         else:
             assert len(warnings) == 1 and warnings[0].startswith("joint_states has 1 publisher(s) (/arm2/")
 

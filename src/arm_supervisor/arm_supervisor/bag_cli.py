@@ -315,7 +315,7 @@ CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 
 
 def recorded_clocks(topics: Mapping[str, Any], chosen: Sequence[str]) -> list[str]:
-    """The chosen topics that are clocks: those of type :data:`CLOCK_TYPE`, whatever their name."""
+    """Return the chosen topics that are clocks: those of type :data:`CLOCK_TYPE`, whatever their name."""
     return [t for t in chosen if topics[t].msgtype == CLOCK_TYPE]
 
 

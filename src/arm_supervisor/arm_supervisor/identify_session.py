@@ -92,7 +92,8 @@ class IdentifySession:
         self.t_start = time.monotonic()
         self.info["namespace"] = namespace
         if namespace != "/":
-            say(f"namespace {namespace}: the recorder and the bridge run in it (clock {clock_topic(namespace)})")
+            say(f"namespace {namespace}: the recorder and the bridge run in it "
+                f"(clock {clock_topic(namespace)})")
         try:
             specs = process_specs(cfg, namespace=namespace)
             self.pm = ProcessManager(specs, log_dir=cfg.out / "logs", console=False, fresh_logs=True,

@@ -100,8 +100,11 @@ SIM0 = 5_000_000_000
 
 
 def write_namespaced_bag(path: Any, namespace: str, n: int) -> dict[str, list[tuple[int, bytes]]]:
-    """A bag like ``graph --namespace``'s: /NS/joint_states, /NS/arm/reference and the remapped clock
-    /NS/clock (lockstep: simulated time SIM0 + k DT, logged at the receive time T0 + k DT + ...)."""
+    """Write a bag like ``graph --namespace``'s; returns what was written.
+
+    Topics /NS/joint_states, /NS/arm/reference and the remapped clock /NS/clock (lockstep: simulated
+    time SIM0 + k DT, logged at the receive time T0 + k DT + ...), ``n`` messages each.
+    """
     ns = namespace.rstrip("/")
     written: dict[str, list[tuple[int, bytes]]] = {}
     with BagWriter(path) as w:

@@ -117,11 +117,12 @@ def test_play_clock_drops_a_namespaced_bags_clock_and_publishes_rosbag2s_clock(
     node = rclpy.create_node("ns_clock_test", context=rclpy_context)
     clocks: dict[str, list[int]] = {"/clock": [], "/arm1/clock": []}
     for topic, got in clocks.items():
-        node.create_subscription(Clock, topic, lambda m, g=got: g.append(m.clock.sec * 10**9 + m.clock.nanosec),
-                                 clock_qos())
+        node.create_subscription(
+            Clock, topic, lambda m, g=got: g.append(m.clock.sec * 10**9 + m.clock.nanosec), clock_qos())
     js: list[bytes] = []
     node.create_subscription(JointState, "/arm1/joint_states", js.append, qos_for("joint_states"), raw=True)
-    node.create_subscription(JointTrajectory, "/arm1/arm/reference", lambda _m: None, qos_for("arm/reference"))
+    node.create_subscription(JointTrajectory, "/arm1/arm/reference", lambda _m: None,
+                             qos_for("arm/reference"))
     spin = Spinner(node, rclpy_context)
     try:
         play = ros_process([ros2_exe("arm_supervisor", "bag"), "play", str(bag), "--clock", "100",
@@ -144,7 +145,7 @@ def test_play_clock_drops_a_namespaced_bags_clock_and_publishes_rosbag2s_clock(
     finally:
         spin.stop()
     assert owners == {("/arm1", "bag_player")}, owners
-    for text, moved in ((out.text(), False), (out2.text(), True)):
+    for text in (out.text(), out2.text()):
         assert ("bag play: --clock publishes /clock; the recorded /arm1/clock is not replayed "
                 "(rosgraph_msgs/msg/Clock: two clocks would disagree); to publish the bag time on "
                 "/arm1/clock: --remap /clock:=/arm1/clock") in text, text

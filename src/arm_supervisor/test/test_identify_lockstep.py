@@ -7,6 +7,7 @@ sample was answered, with the right stamp and exactly the input the experiment l
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 from collections.abc import Callable
@@ -85,7 +86,7 @@ IDENTIFY_TOPICS = ("joint_states", "clock", "arm/command", "arm/status", "tf", "
 def test_identify_under_a_namespace_runs_its_children_there(
         ros_process: Callable[..., subprocess.Popen[Any]], ros2_exe: Callable[[str, str], str],
         tmp_path: Path) -> None:
-    """identify under /arm1 (physics plant, the smallest run): its bridge and recorder run under /arm1.
+    """Run identify under /arm1 (physics plant, the smallest run): its bridge and recorder run there.
 
     The bag, read with rosbags, holds only /arm1/... names (the clock /arm1/clock, as with
     graph --namespace: no global /clock); the bridge's status names its arm; every experiment
@@ -109,7 +110,7 @@ def test_identify_under_a_namespace_runs_its_children_there(
     assert set(msgs) == {f"/arm1/{t}" for t in IDENTIFY_TOPICS}, sorted(msgs)
     assert bag_namespace(msgs) == "/arm1"
     clock = [int(m.clock.sec) * 10**9 + int(m.clock.nanosec) for _, m in msgs["/arm1/clock"]]
-    assert {b - a for a, b in zip(clock, clock[1:])} == {40_000_000}  # the bridge's own lockstep clock
+    assert {b - a for a, b in itertools.pairwise(clock)} == {40_000_000}  # the bridge's own lockstep clock
     assert all(st.name == "arm1/arm_daq_bridge" for _, m in msgs["/arm1/arm/status"] for st in m.status)
     window = [stamp(m) for _, m in msgs["/arm1/joint_states"]
               if info["first_stamp_ns"] <= stamp(m) <= info["last_stamp_ns"]]

@@ -287,7 +287,7 @@ def test_process_specs_start_the_recorder_then_a_lockstep_direct_bridge(tmp_path
 
 
 def _rcl_view(argv: tuple[str, ...]) -> tuple[str, dict[str, str], dict[str, Any]]:
-    """What rcl makes of a child's ROS arguments: its node's full name, resolved names, parameters."""
+    """Return what rcl makes of a child's ROS arguments: its node's full name, resolved names, parameters."""
     import rclpy
     from rclpy.context import Context
 
