@@ -64,11 +64,12 @@ from typing import Any
 
 import numpy as np
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
 
 from arm_description.cli_help import print_help, wants_help
-from arm_description.interfaces import COMMAND, JOINT_NAMES, JOINT_STATES, RECORDER_STATUS
+from arm_description.interfaces import CLOCK, COMMAND, JOINT_NAMES, JOINT_STATES, RECORDER_STATUS, clock_topic
 from arm_description.messages import MessageError, joint_vector
 from arm_description.params import ArmParams, ParameterError
 from arm_description.ros_common import (
@@ -94,7 +95,7 @@ from .bridge_client import (
 )
 from .experiment import ExperimentError
 from .identify_config import IdentifyConfig, argument_parser, build_config
-from .identify_run import CommandGraph, IdentifyRun
+from .identify_run import CommandGraph, IdentifyRun, say
 from .identify_session import IdentifySession
 
 
@@ -104,6 +105,8 @@ class IdentifyNode(Node):
     def __init__(self, cfg: IdentifyConfig, arm: ArmParams, expect_recorder: bool, stop: Any) -> None:
         """Create the publisher, subscription, bridge client and the run (nothing is sent yet)."""
         super().__init__("identify")
+        if cfg.plant is not None:
+            self.follow_the_bridges_clock()
         self.client = BridgeClient(self, cfg.service_timeout, stop=stop)
         qos = control_qos()
         self.cmd_pub = self.create_publisher(JointState, COMMAND, qos)
@@ -118,6 +121,21 @@ class IdentifyNode(Node):
                                      latched_qos())
         self.runner = IdentifyRun(cfg, arm, expect_recorder, self.client, publish=self._command,
                                   graph=self.graph, namespace=self.get_namespace())
+
+    def follow_the_bridges_clock(self) -> None:
+        """Run on the lockstep bridge's clock (``use_sim_time``), as its children do, where it can hear it.
+
+        Under a namespace the bridge identify starts publishes ``/NS/clock``; identify's own clock
+        subscription is the global ``/clock`` unless the command line remapped it
+        (``-r /clock:=/arm1/clock``): without that identify keeps the wall clock and says so.
+        """
+        want = clock_topic(self.get_namespace())
+        heard = self.resolve_topic_name(CLOCK)
+        if heard != want:
+            say(f"identify's own clock stays wall time: it would listen on {heard}, the bridge publishes "
+                f"{want} (add `-r {CLOCK}:={want}` to identify's --ros-args)")
+            return
+        self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
 
     def _on_recorder_status(self, msg: Any) -> None:
         self.recorder_matched = matched_counts(msg)

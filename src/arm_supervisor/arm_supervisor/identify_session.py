@@ -41,23 +41,26 @@ def process_specs(cfg: IdentifyConfig, env: dict[str, str] | None = None,
                   namespace: str = "/") -> list[ProcessSpec]:
     """Return the children of one run in start order: the recorder (unless ``--no-record``), the bridge.
 
-    The bridge only with ``--plant`` (sim backend, lockstep, direct input, the rig if given). Both run
+    The bridge only with ``--plant`` (sim backend, lockstep, direct input, the rig if given; then both
+    children run on its ``/clock``, ``use_sim_time``, like identify itself). Both run
     in ``namespace``, identify's own (``--ros-args -r __ns:=/arm1``), with ``/clock`` remapped to
     ``/arm1/clock`` exactly as ``graph --namespace`` does it
     (:func:`arm_supervisor.namespaces.child_ros_args`): the bag then holds ``/arm1/...`` names.
     """
     ns = child_ros_args(namespace)
+    # the started bridge runs in lockstep: both children on its /clock, as in graph (docs/RECORDING.md)
+    sim_time = ["-p", "use_sim_time:=true"] if cfg.plant is not None else []
     specs = []
     if cfg.record:
         specs.append(ProcessSpec("recorder", (executable("arm_supervisor", "recorder", env), "--ros-args",
-                                              "-r", "__node:=recorder", *ns,
+                                              "-r", "__node:=recorder", *ns, *sim_time,
                                               "-p", f"output:={cfg.out / 'bag'}")))
     if cfg.plant is not None:
         rig = ["-p", f"rig:={cfg.rig}", "-p", f"rig_seed:={cfg.rig_seed}"] if cfg.rig else []
         specs.append(ProcessSpec("daq_bridge", (
             executable("arm_daq_bridge", "daq_bridge", env), "--ros-args", "-r", "__node:=daq_bridge", *ns,
             "-p", "backend:=sim", "-p", f"plant:={cfg.plant}", "-p", "timing:=lockstep",
-            "-p", f"seed:={cfg.bridge_seed}", "-p", "control:=direct", *rig)))
+            "-p", f"seed:={cfg.bridge_seed}", "-p", "control:=direct", *sim_time, *rig)))
     return specs
 
 

@@ -76,6 +76,11 @@ def test_short_identification_run_streams_every_sample(
     np.testing.assert_allclose(recorded, replay, rtol=0, atol=1e-9)
     # The bridge applied them unchanged (no limit clamp inside the band).
     np.testing.assert_allclose(u, replay, rtol=0, atol=1e-9)
+    # lockstep: identify, its bridge and its recorder ran on the bridge's /clock; the log times are
+    # the simulated time (1 s + k T), not the wall clock (~1.8e18 ns)
+    assert "identify's own clock stays wall time" not in text
+    log = [t for t, _ in js["/joint_states"]]
+    assert max(log) < max(stamps) + 10**9 and log[-1] >= stamps[0]
 
 
 #: what an identify run's bag holds, relative to the arm's namespace (no /robot_description: no
@@ -103,6 +108,9 @@ def test_identify_under_a_namespace_runs_its_children_there(
                        "--ros-args", "-r", "__ns:=/arm1"], timeout=90)
     assert code == 0, text
     assert "identify: namespace /arm1: the recorder and the bridge run in it (clock /arm1/clock)" in text
+    # identify's own clock listens on /clock unless remapped: said, not silently left at 0
+    assert "identify's own clock stays wall time: it would listen on /clock, the bridge publishes " \
+        "/arm1/clock" in text
     assert f"{n}/{n} 100 %" in text
     info = json.loads((out / "identify.json").read_text())
     assert info["namespace"] == "/arm1" and info["samples_done"] == n

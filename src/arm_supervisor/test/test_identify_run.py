@@ -306,9 +306,14 @@ def test_process_specs_start_the_recorder_then_a_lockstep_direct_bridge(tmp_path
     assert [s.name for s in specs] == ["recorder", "daq_bridge"]
     assert specs[0].argv[-1] == f"output:={cfg.out / 'bag'}"
     bridge = " ".join(specs[1].argv)
-    for p in ("backend:=sim", "plant:=table2", "timing:=lockstep", "seed:=7", "control:=direct"):
+    for p in ("backend:=sim", "plant:=table2", "timing:=lockstep", "seed:=7", "control:=direct",
+              "use_sim_time:=true"):
         assert f"-p {p}" in bridge
+    assert "-p use_sim_time:=true" in " ".join(specs[0].argv)  # the recorder on the bridge's /clock
     assert process_specs(replace(cfg, record=False, plant=None), env) == []
+    # an external bridge (maybe a real arm, real time): the recorder keeps the wall clock
+    alone = process_specs(replace(cfg, plant=None), env)
+    assert [s.name for s in alone] == ["recorder"] and "use_sim_time:=true" not in " ".join(alone[0].argv)
     with pytest.raises(RunFailure, match="executable 'recorder' of package 'arm_supervisor' not found"):
         process_specs(cfg, {"AMENT_PREFIX_PATH": str(tmp_path / "nothing")})
 
