@@ -16,20 +16,23 @@ fi
 status=0
 tools/lint.sh || status=1
 # Coverage of the maths/logic modules (tools/maths_modules.py), floor enforced below.
-# ARMLAB_TEST_WORKERS=N (N > 1) runs the suite in N pytest-xdist workers (each its own ROS domain,
-# conftest.py; a test file per worker at a time; real-time tests take the machine to themselves):
-# 2 workers took ~10 min against ~15 serial here (2026-12-17), but in 2 of 4 such full runs a
-# real-time fault test's bridge e-stopped on "3 consecutive overruns" (a module fixture of the other
-# worker, e.g. a whole graph, is not covered by the lock). Serial, the default, has not shown it.
+# Two phases. 1: every test but the real-time ones in ARMLAB_TEST_WORKERS pytest-xdist workers
+# (default 2; each its own ROS domain, conftest.py; a test file per worker at a time). 2: the tests
+# marked `quiet_machine` (a real-time bridge that must keep its 25 Hz deadlines: with another worker
+# beside it, e.g. a whole graph run, its bridge e-stopped on "3 consecutive overruns" in 2 of 4 full
+# runs, 2026-12-17) serially, with the machine to themselves. ARMLAB_TEST_WORKERS=1: all serial.
 omit=$("$py" tools/maths_modules.py --coverage-omit)
 rc=$(mktemp)
 trap 'rm -f "$rc"' EXIT
 printf '[run]\nbranch = True\nsource = src\nomit = */test/*,*/setup.py,%s\n' "$omit" > "$rc"
 rm -f .coverage .coverage.*
-workers=${ARMLAB_TEST_WORKERS:-1}
+workers=${ARMLAB_TEST_WORKERS:-2}
 parallel=()
 if [ "$workers" -gt 1 ]; then parallel=(-n "$workers" --dist loadfile); fi
-"$py" -m pytest -m "not slow" "${parallel[@]}" --cov --cov-config="$rc" --cov-report= || status=1
+"$py" -m pytest -m "not slow and not quiet_machine" "${parallel[@]}" --cov --cov-config="$rc" \
+  --cov-report= || status=1
+"$py" -m pytest -m "not slow and quiet_machine" --cov --cov-config="$rc" --cov-append --cov-report= \
+  || status=1
 floor=$(sed -n 's/^fail_under *= *//p' pyproject.toml | head -n 1)
 echo "coverage of the maths modules (floor ${floor}%):"
 "$py" -m coverage report --rcfile="$rc" --skip-covered --fail-under="$floor" | tail -n 25 || status=1
