@@ -512,9 +512,9 @@ def test_samples_replayed_from_an_old_bag_are_never_applied(rig: StreamClient, s
         statuses = rig.status[first_status:]
     assert len(during) >= 20, f"only {len(during)} samples while the bag played"
     assert all(e == [0.0] * 4 for _, _, e in during), [e for _, _, e in during if any(e)][:5]
-    # never re-armed by a replayed sample (on a loaded machine an overrun e-stop may also latch)
-    assert statuses and all(st.get("state") in ("watchdog", "estop") for st in statuses), statuses[-1]
-    assert all(st.get("state") == "watchdog" or "overruns" in st.get("reason", "") for st in statuses)
+    # never re-armed by a replayed sample; and never e-stopped: late samples in watchdog (outputs
+    # neutral) do not latch (a 310 ms stall of this bridge at the replay's start once did)
+    assert statuses and all(st.get("state") == "watchdog" for st in statuses), statuses[-1]
     st = statuses[-1]
     stale = int(st.get("stale_commands", "0")) - int(before.get("stale_commands", "0"))
     assert stale == len(recorded), st

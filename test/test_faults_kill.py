@@ -281,9 +281,19 @@ def test_supervisor_killed_the_bridge_goes_neutral_by_itself(lookahead: float, r
     assert "lockstep timeout: no reference for the sample" in why, why
     # the first sample without a reference trips it; every sample before had its own. The SIGKILL
     # can land between the deliveries of the last reference: the observer has it, the bridge not
-    # (then it trips at that sample; never later)
-    assert last_ref <= t_w <= last_ref + PERIOD, (t_w, last_ref)
+    # (then it trips at that sample; never later). The observer is a subscriber like the bridge:
+    # when the writer dies it may also lose a tail the bridge got (seen once under load: the observer
+    # heard references to 8.36 s, the bridge had them all to 12.72 s and tripped at 12.76 s). What the
+    # bridge got shows in what it applied: it drives every sample it has a reference for, so a later
+    # trip must follow driven samples only, and never comes after the run's last reference.
     effort = {s: e for s, e, _ in js}
+    run_end = origin + (total - 1) * PERIOD
+    assert last_ref <= t_w <= run_end + PERIOD, (t_w, last_ref, run_end)
+    if t_w > last_ref + PERIOD:
+        tail = [effort[s] for s in range(last_ref + 2 * PERIOD, t_w + PERIOD, PERIOD) if s in effort]
+        assert len(tail) >= 0.9 * (t_w - last_ref - PERIOD) // PERIOD, "the observer missed joint states too"
+        assert sum(any(e) for e in tail) >= 0.9 * len(tail), (t_w, last_ref, "tripped late, not driving")
+        assert lookahead > 1.0 or t_w - last_ref <= round(lookahead * 1e9) + 2 * PERIOD
     driven = [effort[s + PERIOD] for s in refs if s + PERIOD in effort]
     assert sum(any(e) for e in driven) >= 0.9 * len(driven), "the servo did not drive the arm"
     # js(t) carries the output of the interval before t: neutral from js(t_w + T) on, held by the bridge
@@ -298,7 +308,7 @@ def test_supervisor_killed_the_bridge_goes_neutral_by_itself(lookahead: float, r
     if lookahead < 1.0:  # the stream ended mid-move: at most the lookahead beyond the kill
         assert len(refs) < total - 50, f"{len(refs)} of {total} references streamed"
     else:  # the whole run had been streamed at activation: the bridge finished it, then neutral
-        assert len(refs) == total, f"{len(refs)} of {total} references streamed"
+        assert len(refs) == total or t_w == run_end + PERIOD, f"{len(refs)} of {total} references streamed"
 
 
 def test_the_graphs_domain_check_does_not_count_its_own_bridge(tmp_path: Path, ros_process: Any) -> None:

@@ -219,8 +219,14 @@ class Safety:
         return False
 
     def overrun(self, happened: bool) -> None:
-        """Count consecutive overruns; latch when active and the limit is reached."""
-        self.overruns = self.overruns + 1 if happened else 0
-        if (self.overruns >= self.cfg.overrun_limit
-                and self.state in (State.ACTIVE, State.WATCHDOG)):
+        """Count consecutive overruns; latch when active (driving the arm) and the limit is reached.
+
+        In ``watchdog`` the outputs are already neutral: late samples hold nothing but neutral, so
+        they do not count towards the latch (the bridge's own total still reports them: a single
+        310 ms stall of a real-time bridge in watchdog, the loop catching up on the samples it
+        missed, e-stopped it: 1 run in ~8 of a replay test). A fresh command re-arms it, and
+        ``overrun_limit`` consecutive late samples while driving latch as before.
+        """
+        self.overruns = self.overruns + 1 if happened and self.state == State.ACTIVE else 0
+        if self.overruns >= self.cfg.overrun_limit:
             self.estop(f"{self.overruns} consecutive overruns")

@@ -195,6 +195,29 @@ def test_repeated_overruns_latch_only_when_active() -> None:
     assert b.state == State.ESTOP and "overruns" in b.safety.reason
 
 
+def test_overruns_in_watchdog_are_counted_not_latched_and_latch_once_driving() -> None:
+    """Watchdog: the outputs are neutral, late samples hold nothing else; active again: they latch."""
+    b = make(overrun_limit=3)
+    b.activate()
+    k = 0
+    while b.state != State.WATCHDOG:  # no command: the start timeout trips the watchdog
+        b.sense(k * T)
+        b.actuate()
+        k += 1
+    for _ in range(6):  # a stall, then the loop catching up: six late samples in a row
+        b.sense(k * T)
+        u = b.actuate(overrun=True)
+        assert b.state == State.WATCHDOG and not u.any()
+        k += 1
+    assert b.safety.overruns == 0  # none counts towards the latch
+    for _ in range(4):  # a fresh command re-arms it (the first sample); 3 late ones while driving latch
+        b.sense(k * T)
+        b.submit(NAMES, [10, 0, 0, 0], k * T)
+        b.actuate(overrun=True)
+        k += 1
+    assert b.state == State.ESTOP and "3 consecutive overruns" in b.safety.reason
+
+
 def test_stale_commands_are_ignored_and_future_ones_wait_for_their_sample() -> None:
     b = make()
     b.activate()
