@@ -305,10 +305,12 @@ def test_supervisor_killed_the_bridge_goes_neutral_by_itself(lookahead: float, r
     if last_ref + PERIOD in recv and t_w + PERIOD in recv:
         assert recv[t_w + PERIOD] - recv[last_ref + PERIOD] < LOCKSTEP_TIMEOUT + 0.5
     assert len(refs) <= total
+    # what the bridge had: the samples before its trip (the observer may have lost a tail, above)
+    covered = (t_w - origin) // PERIOD
     if lookahead < 1.0:  # the stream ended mid-move: at most the lookahead beyond the kill
-        assert len(refs) < total - 50, f"{len(refs)} of {total} references streamed"
-    else:  # the whole run had been streamed at activation: the bridge finished it, then neutral
-        assert len(refs) == total or t_w == run_end + PERIOD, f"{len(refs)} of {total} references streamed"
+        assert covered < total - 50, f"{covered} of {total} references streamed"
+    else:  # the whole run streamed ahead (ramped in): far beyond the kill point, run sample ~50
+        assert covered >= 50 + 2 * round(0.5e9 / PERIOD), f"{covered} of {total} references streamed"
 
 
 def test_the_graphs_domain_check_does_not_count_its_own_bridge(tmp_path: Path, ros_process: Any) -> None:

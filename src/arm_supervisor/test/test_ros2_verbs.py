@@ -430,6 +430,7 @@ def _graph_tries(probe: Any, topic_tries: int, node_tries: int) -> list[str]:
     return misses
 
 
+@pytest.mark.quiet_machine  # discovery timing: the claim holds for this machine, not shared with a worker
 def test_topic_list_sees_the_whole_running_graph_20_of_20(probe: Any) -> None:
     """Each of 20 ``ros2 topic list`` (and 5 ``ros2 node list``) sees every topic and node."""
     misses = _graph_tries(probe, 20, 5)

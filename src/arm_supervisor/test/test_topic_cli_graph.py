@@ -25,7 +25,9 @@ from test_ros2_verbs import ros2
 from arm_supervisor import graph
 from arm_supervisor.namespaces import check_namespace
 
-pytestmark = pytest.mark.ros
+#: discovery timing: the listings' claims (20/20) are for this machine, not one shared with a test
+#: worker running a whole graph beside them (there a node's name lagged > 1 s behind once)
+pytestmark = [pytest.mark.ros, pytest.mark.quiet_machine]
 
 ROOT = Path(__file__).resolve().parents[3]
 
