@@ -8,6 +8,7 @@ cleared so that the front-end itself must give the tools the graph's discovery p
 
 from __future__ import annotations
 
+import ast
 import contextlib
 import os
 import re
@@ -367,7 +368,11 @@ def test_echo_csv_filter_flow_raw_and_qos(probe: Any) -> None:
     assert len(docs) == 2 and all(d[0] >= 3 for d in docs) and docs[1][0] == docs[0][0] + 1
     flow = txt["flow"].splitlines()
     assert flow[1] == "---" and flow[0].startswith("{header: {stamp: {sec: ") and "name: [slew]" in flow[0]
-    assert txt["raw"].startswith("b'\\x00\\x01\\x00\\x00") and txt["raw"].endswith("\n---")
+    # the CDR bytes as Python prints them (ros2cli's --raw: str(bytes)); quoted with " when they hold
+    # a ' (0x27: the message whose stamp is 39 s)
+    raw = txt["raw"]
+    assert raw.endswith("\n---") and raw.startswith(("b'", 'b"'))
+    assert ast.literal_eval(raw[: -len("\n---")]).startswith(b"\x00\x01\x00\x00")
     q = yaml.safe_load(txt["qos"].split("---")[0])
     assert q["position"] == "<sequence type: double, length: 1>"
     assert q["name"] == "<sequence type: string, length: 1>"
