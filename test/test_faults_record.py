@@ -68,28 +68,40 @@ def stall_recorder_mid_move(ros_process: Any, ros2_exe: Any, out: Path, seconds:
 @pytest.mark.slow  # the streamed runtime: the recorder usually catches up (not reliably provoked)
 def test_a_recorder_stalled_mid_move_fails_the_graph_with_what_was_lost(
         tmp_path: Path, ros_process: Any, ros2_exe: Any) -> None:
-    """SIGSTOP the recorder for 2 s mid-move (lockstep): graph exit 1, 'bag incomplete: N of M samples'.
+    """SIGSTOP the recorder for 3 s mid-move (lockstep): graph exit 1, 'bag incomplete: ...'.
 
-    N and M are checked against the bag (read with rosbags) and summary.json.
+    Samples ('N of M samples') or a model topic's outputs ('/arm/dbm/feedforward answers N of M
+    samples'): each N and M checked against the bag (read with rosbags) and summary.json.
     """
     out = tmp_path / "run"
     # a run longer than the publishers keep samples (1000): lockstep streams it at 30x+, so the stall
     # must outlast the recorder's share of it
     proc, text = stall_recorder_mid_move(ros_process, ros2_exe, out, 3.0, "--", "--duration", "60")
     assert proc.returncode == 1, text[-4000:]
-    m = re.search(r"\[graph\] bag incomplete: (\d+) of (\d+) samples", text)
-    assert m is not None, text[-4000:]
-    n, total = int(m.group(1)), int(m.group(2))
-    assert f"[graph] FAILED (bag incomplete: {n} of {total} samples), exit 1" in text
     assert "[graph] recorder: exit 0" in text  # the recorder itself stored everything it got
     summary = strict_json(out / "summary.json")
-    assert summary["completed"] and total == summary["samples_seen"]
     msgs = read_bag(out / "bag")
     origin, dt = summary["origin_stamp_ns"], summary["sample_time_s"] * 1e9
-    refs = {round((stamp(m) - origin) / dt) for _, m in msgs["/arm/reference"]}
-    js = {round((stamp(m) - origin) / dt) for _, m in msgs["/joint_states"]}
     whole = set(range(summary["samples_total"]))
-    assert len(refs & js & whole) == n < total
+
+    def held(topic: str) -> set[int]:
+        return {round((stamp(m) - origin) / dt) for _, m in msgs[topic]} & whole
+
+    # what the stall cost: run samples (their /arm/reference or /joint_states), or a model topic's
+    # outputs (the model nodes stream as far ahead as move: their history wraps first), or both
+    m = re.search(r"\[graph\] bag incomplete: (\d+) of (\d+) samples", text)
+    lost_models = re.findall(r"bag incomplete: (/arm/\w+/feedforward) answers (\d+) of (\d+) samples", text)
+    assert m is not None or lost_models, text[-4000:]
+    assert re.search(r"\[graph\] FAILED \(bag incomplete: [^)]*\), exit 1", text), text[-2000:]
+    assert summary["completed"]
+    if m is not None:
+        n, total = int(m.group(1)), int(m.group(2))
+        assert total == summary["samples_seen"]
+        assert len(held("/arm/reference") & held("/joint_states")) == n < total
+    for topic, got, total in lost_models:
+        assert int(total) == summary["samples_seen"] and len(held(topic)) == int(got) < int(total), topic
+    n = len(held("/arm/reference") & held("/joint_states"))
+    total = summary["samples_seen"]
     print(f"stall of 2 s: the bag holds {n} of {total} samples")
 
 
