@@ -209,9 +209,10 @@ class MoveNode(Node):
                          reference_subscribers=self.ref_pub.get_subscription_count(),
                          model_publishers={m: self.count_publishers(MODEL_TOPICS[m]) for m in cfg.models},
                          namespace=self.get_namespace())
+        # who subscribes to /joint_states and the model topics: the recorder, and in open_loop the bridge
+        view.subscribers = {t: {i.node_name for i in self.get_subscriptions_info_by_topic(t)}
+                            for t in recorder_topics(cfg)}
         if cfg.wait_for_recorder:
-            view.subscribers = {t: {i.node_name for i in self.get_subscriptions_info_by_topic(t)}
-                                for t in recorder_topics(cfg)}
             view.publishers = {t: self.count_publishers(t) for t in recorder_topics(cfg)}
             view.recorder_matched = self.recorder_matched
         if cfg.wait_for_nodes:

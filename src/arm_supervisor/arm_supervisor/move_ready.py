@@ -51,11 +51,19 @@ def missing(cfg: MoveConfig, view: GraphView, have_sample: bool, control: str | 
     for m in cfg.models:
         if view.model_publishers.get(m, 0) < 1:
             out.append(f"a publisher of {r(MODEL_TOPICS[m])} ({m}_feedforward)")
-    want = 1 + len(cfg.models) + (1 if cfg.wait_for_recorder else 0)
+    # open_loop: the bridge applies a model's input alone and does not subscribe to the references;
+    # it must have subscribed to a model's output instead (its own subscriptions follow its control)
+    bridge = 0 if control == "open_loop" else 1
+    want = bridge + len(cfg.models) + (1 if cfg.wait_for_recorder else 0)
     have = view.reference_subscribers
     if have < want:
-        out.append(f"{want} matched subscribers of {r(REFERENCE)} (daq_bridge, {len(cfg.models)} model "
-                   f"node(s){', recorder' if cfg.wait_for_recorder else ''}), have {have}")
+        out.append(f"{want} matched subscribers of {r(REFERENCE)} ({'daq_bridge, ' if bridge else ''}"
+                   f"{len(cfg.models)} model node(s){', recorder' if cfg.wait_for_recorder else ''}), "
+                   f"have {have}")
+    if control == "open_loop" and cfg.models and not any(
+            view.subscribers.get(MODEL_TOPICS[m], set()) - {"recorder"} for m in cfg.models):
+        out.append(f"the bridge's subscription of {' or '.join(r(MODEL_TOPICS[m]) for m in cfg.models)} "
+                   "(control open_loop applies a model's input)")
     if cfg.wait_for_recorder:
         # the recorder's subscriptions to every control topic must be in the graph, so that it
         # has had the same chance as we did to match the model nodes' publishers

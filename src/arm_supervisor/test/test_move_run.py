@@ -234,6 +234,15 @@ def test_missing_names_every_absent_piece(tmp_path: Path) -> None:
         "the recorder matched to the publishers of /arm/dbm/feedforward (0 of 1)"]
     view.recorder_matched["/arm/dbm/feedforward"] = 1
     assert missing(cfg, view, True, "servo", []) == []
+    # open_loop: the bridge takes a model's output, not the references (it does not subscribe to them)
+    view.reference_subscribers = 3
+    assert missing(cfg, view, True, "servo", []) == [
+        "4 matched subscribers of /arm/reference (daq_bridge, 2 model node(s), recorder), have 3"]
+    assert missing(cfg, view, True, "open_loop", []) == [
+        "the bridge's subscription of /arm/fem/feedforward or /arm/dbm/feedforward (control open_loop "
+        "applies a model's input)"]
+    view.subscribers["arm/fem/feedforward"] = {"recorder", "daq_bridge"}
+    assert missing(cfg, view, True, "open_loop", []) == []
 
 
 @pytest.mark.parametrize("timing", ["lockstep", "realtime"])
