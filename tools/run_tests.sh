@@ -26,7 +26,7 @@ rc=$(mktemp)
 trap 'rm -f "$rc"' EXIT
 printf '[run]\nbranch = True\nsource = src\nomit = */test/*,*/setup.py,%s\n' "$omit" > "$rc"
 rm -f .coverage .coverage.*
-workers=${ARMLAB_TEST_WORKERS:-3}
+workers=${ARMLAB_TEST_WORKERS:-2}
 parallel=()
 if [ "$workers" -gt 1 ]; then parallel=(-n "$workers" --dist loadfile); fi
 "$py" -m pytest -m "not slow and not quiet_machine" "${parallel[@]}" --cov --cov-config="$rc" \
