@@ -28,6 +28,8 @@ REFERENCE = "arm/reference"
 FEM_TORQUE = "arm/fem/joint_torque"
 FEM_FEEDFORWARD = "arm/fem/feedforward"
 DBM_FEEDFORWARD = "arm/dbm/feedforward"
+#: the model nodes by their short name (``move``'s ``models``, a summary's ``models``) -> their output
+MODEL_TOPICS: dict[str, str] = {"fem": FEM_FEEDFORWARD, "dbm": DBM_FEEDFORWARD}
 COMMAND = "arm/command"
 STATUS = "arm/status"
 #: the bridge's status also where ROS tools look for it (rqt_robot_monitor, diagnostic_aggregator);

@@ -29,17 +29,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from arm_description.interfaces import (
-    DBM_FEEDFORWARD,
-    FEM_FEEDFORWARD,
-    JOINT_STATES,
-    REFERENCE,
-    resolve,
-    stamp_to_ns,
-)
-
-#: the model nodes a summary's ``models`` may name, and the topic each answers on
-MODEL_TOPICS = {"fem": FEM_FEEDFORWARD, "dbm": DBM_FEEDFORWARD}
+from arm_description.interfaces import JOINT_STATES, MODEL_TOPICS, REFERENCE, resolve, stamp_to_ns
 
 
 class BagCheckError(ValueError):

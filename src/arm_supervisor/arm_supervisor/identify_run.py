@@ -243,8 +243,10 @@ class IdentifyRun:
         say(f"bridge activated{': ' + message if message else ''}; {self.exp.n_samples} samples of "
             f"multi-level PRBS on all joints, each command {self.cfg.command_lead} samples ahead")
         self.client.catch_up(lambda: self.last_stamp, self.period_ns / 1e9)
-        self.next_stamp = None  # the stream starts after the newest sample (the activation emptied
-        base = self.last_stamp  # the bridge's buffer), or before the first a lockstep bridge names
+        # the stream starts after the newest sample (the activation emptied the bridge's buffer), or
+        # just before the first sample a lockstep bridge names
+        self.next_stamp = None
+        base = self.last_stamp
         if base is not None:
             base = after_activation(base, message, self.period_ns)
             # The experiment begins `command_lead` samples after that sample (u = 0 until then): its

@@ -14,12 +14,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from arm_description.bounds import Bound
-from arm_description.interfaces import DBM_FEEDFORWARD, FEM_FEEDFORWARD
+from arm_description.interfaces import MODEL_TOPICS
 
 from .bridge_client import UsageError
 from .supervisor import MoveRequest
-
-MODEL_TOPICS = {"fem": FEM_FEEDFORWARD, "dbm": DBM_FEEDFORWARD}
 
 
 @dataclass(frozen=True)

@@ -59,6 +59,7 @@ from arm_description.cli_help import print_help
 from arm_description.interfaces import (
     JOINT_NAMES,
     JOINT_STATES,
+    MODEL_TOPICS,
     PLANNED_TRAJECTORY,
     RECORDER_STATUS,
     REFERENCE,
@@ -85,7 +86,7 @@ from .bridge_client import (
     UsageError,
     matched_counts,
 )
-from .move_config import BOUNDS, MODEL_TOPICS, PARAMETERS, argument_parser, build_config
+from .move_config import BOUNDS, PARAMETERS, argument_parser, build_config
 from .move_ready import GraphView, recorder_topics
 from .move_run import MoveRun, PointContent, planned_content, reference_content
 from .supervisor import ReferencePoint, plan_move

@@ -12,9 +12,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from arm_description.interfaces import JOINT_STATES, REFERENCE, STATUS, resolve
+from arm_description.interfaces import JOINT_STATES, MODEL_TOPICS, REFERENCE, STATUS, resolve
 
-from .move_config import MODEL_TOPICS, MoveConfig
+from .move_config import MoveConfig
 
 
 @dataclass

@@ -29,6 +29,7 @@ from arm_description import kinematics as kin
 from arm_description.interfaces import (
     JOINT_NAMES,
     JOINT_STATES,
+    MODEL_TOPICS,
     PLANNED_TRAJECTORY,
     REFERENCE,
     resolve,
@@ -45,7 +46,7 @@ from .bridge_client import (
     RunFailure,
     after_activation,
 )
-from .move_config import MODEL_TOPICS, MoveConfig
+from .move_config import MoveConfig
 from .move_ready import GraphView, missing
 from .supervisor import (
     MoveSequencer,

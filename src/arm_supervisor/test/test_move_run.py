@@ -55,6 +55,7 @@ class LockstepBridge:
         self.slow_models = slow_models
         self.mute_models_at = mute_models_at
         self.model_queue: list[int] = []
+        self.spins = 0
         #: samples stepped before the activation's answer reaches the run, unseen by it (a backlog)
         self.unseen = unseen
         self.named: int | None = None
@@ -128,7 +129,7 @@ class LockstepBridge:
 
     def spin_once(self, timeout: float = 0.02) -> None:
         self.now += 0.04
-        self.spins = getattr(self, "spins", 0) + 1
+        self.spins += 1
         if self.model_queue and self.spins % self.slow_models == 0:
             self._answer(self.model_queue.pop(0))
         if self.stop_after is not None and self.samples >= self.stop_after:
