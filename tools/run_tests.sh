@@ -29,10 +29,11 @@ rm -f .coverage .coverage.*
 workers=${ARMLAB_TEST_WORKERS:-2}
 parallel=()
 if [ "$workers" -gt 1 ]; then parallel=(-n "$workers" --dist loadfile); fi
+# --durations: the slowest tests of each phase in the log (the suite's time budget is ~10 min).
 "$py" -m pytest -m "not slow and not quiet_machine" "${parallel[@]}" --cov --cov-config="$rc" \
-  --cov-report= || status=1
+  --cov-report= --durations=20 || status=1
 "$py" -m pytest -m "not slow and quiet_machine" --cov --cov-config="$rc" --cov-append --cov-report= \
-  || status=1
+  --durations=10 || status=1
 floor=$(sed -n 's/^fail_under *= *//p' pyproject.toml | head -n 1)
 echo "coverage of the maths modules (floor ${floor}%):"
 "$py" -m coverage report --rcfile="$rc" --skip-covered --fail-under="$floor" | tail -n 25 || status=1

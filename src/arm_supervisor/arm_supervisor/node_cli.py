@@ -5,10 +5,11 @@
     node list [-a] [-c] [--spin-time S]
     node info NODE [--include-hidden] [--spin-time S]
 
-``list`` waits for a settled graph (unchanged for 0.5 s, at most ``--spin-time``) and prints the
-full names sorted; ``info`` prints ros2cli's sections (``  Subscribers:``, ``  Publishers:``,
-``  Service Servers:``, ``  Service Clients:``, ``  Action Servers:``, ``  Action Clients:``) with
-``    name: type`` lines. An unknown node: ``error: Unable to find node '/x'``, exit 2.
+``list`` waits for a settled graph (the rule of :mod:`arm_supervisor.rosgraph_cli`: 2.5 s after
+start and unchanged for 1 s, at most ``--spin-time``) and prints the full names sorted; ``info``
+prints ros2cli's sections (``  Subscribers:``, ``  Publishers:``, ``  Service Servers:``,
+``  Service Clients:``, ``  Action Servers:``, ``  Action Clients:``) with ``    name: type``
+lines. An unknown node: ``error: Unable to find node '/x'``, exit 2.
 """
 
 from __future__ import annotations
@@ -121,7 +122,7 @@ def cmd_info(args: argparse.Namespace) -> int:
                 tuple(sorted(map(str, node.get_subscriber_names_and_types_by_node(base, ns)))),
                 tuple(sorted(map(str, node.get_service_names_and_types_by_node(base, ns)))),
             ),
-            min(args.spin_time, 2.0),
+            args.spin_time,
             need_others=False,
         )
         count = _names(node, True).count(name)

@@ -1,12 +1,20 @@
 """Shared plumbing of the front-end's verbs: a CLI node, a settled graph view, usage errors.
 
 ``ros2 topic list`` and friends in ros2cli ask a daemon that has been watching the graph; a fresh
-process sees participants arrive over the first few hundred milliseconds instead. So the listing
-verbs here spin until the graph they print has not changed for ``SETTLE`` seconds and every node
-seen has its endpoints discovered (``complete``, when ``need_others``), bounded by ``--spin-time``.
-Measured: with a 0.5 s settle and no endpoint check, 20 rounds of ``topic list`` + ``node list``
-(four at a time, test_ros2_verbs.py::test_topic_and_node_list_20_of_20_each) missed a
-node or topic in 4 of 20 rounds; participants of a loaded 2-core machine arrive up to ~0.5 s apart.
+process sees participants arrive over its first seconds instead. So the listing verbs here spin
+until the process is ``MIN_AGE`` seconds old, the graph they print has not changed for ``SETTLE``
+seconds, and every node seen has its endpoints discovered (``complete``, when ``need_others``),
+bounded by ``--spin-time``.
+
+Why those numbers (docs/DESIGN.md section 3, "Listing a graph from a fresh process";
+``bench/bench_discovery.py`` measures them): a fresh participant usually learns a running node's
+endpoints within ~0.8 s, but in about 1 of 5 starts one node's endpoints arrive only ~1.0 s after
+the process started, and in about 1 of 200 ~2.0 s: late arrivals come in one-second steps from
+the start, which fits endpoint data sent before the newcomer knew its sender and re-sent on the
+sender's one-second heartbeat (an explanation, not traced in Fast DDS). A quiet second alone
+printed too early in 4 of 100 recorded starts, and ``topic list`` with it saw 99 of 100 (it once
+lost ``/diagnostics``); a quiet second after at least 2.5 s from start printed too early in none
+of the starts, and ``topic list`` saw 100 of 100.
 """
 
 from __future__ import annotations
@@ -21,7 +29,8 @@ from collections.abc import Callable
 from typing import Any
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
-SETTLE = 1.0  # s the graph must stay unchanged before a listing is printed (0.5 s missed 4 of 40, see below)
+SETTLE = 1.0  # s the graph must stay unchanged before a listing is printed (0.5 s missed 4 of 40)
+MIN_AGE = 2.5  # s since this process joined the graph before a listing is printed (see above)
 MAX_SECONDS = 86400.0
 
 
@@ -80,11 +89,16 @@ def int_in(lo: int, hi: int | None) -> Callable[[str], int]:
     return parse
 
 
+_joined: float | None = None  # time.monotonic() when this process's participant was created
+
+
 def init_node(prefix: str, name: str | None = None) -> tuple[Any, Any]:
     """Initialise rclpy without its signal handlers (SIGINT/SIGTERM -> KeyboardInterrupt); a node."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
+    global _joined
+    _joined = time.monotonic()
     rclpy.init(args=["--ros-args"], signal_handler_options=SignalHandlerOptions.NO)
 
     def on_term(signum: int, frame: Any) -> None:
@@ -118,13 +132,20 @@ def full_name(name: str, ns: str) -> str:
 
 
 def settled(
-    node: Any, snapshot: Callable[[], Any], timeout: float, need_others: bool = True, settle: float = SETTLE
+    node: Any,
+    snapshot: Callable[[], Any],
+    timeout: float,
+    need_others: bool = True,
+    settle: float = SETTLE,
+    min_age: float = MIN_AGE,
 ) -> Any:
     """Poll ``snapshot()`` until it is unchanged for ``settle`` s (and another node is seen).
 
+    Not before the process has been in the graph for ``min_age`` s (from :func:`init_node`).
     Gives up after ``timeout`` s and returns the last snapshot either way.
     """
     start = time.monotonic()
+    joined = start if _joined is None else _joined
     last = snapshot()
     since = start
     while True:
@@ -134,7 +155,8 @@ def settled(
         if cur != last:
             last, since = cur, now
         others = not need_others or complete(node)
-        if (others and now - since >= settle) or now - start >= timeout:
+        old_enough = now - joined >= min_age
+        if (others and old_enough and now - since >= settle) or now - start >= timeout:
             return last
 
 

@@ -24,8 +24,10 @@ given. ``--filter`` is a Python expression of ``m`` checked against a whitelist
 (``arm_supervisor.msgtext.filter.compile_filter``), never a plain ``eval``. ``pub`` parses VALUES with
 ``yaml.safe_load`` and refuses unknown fields, wrong types and NaN/infinity, naming the field.
 
-``list`` waits until the graph has not changed for 0.5 s and another node is seen (at most
-``--spin-time``, default 5 s): the whole running graph, not what one second of discovery caught.
+``list`` waits until this process is 2.5 s old, the graph has not changed for 1 s and every node
+seen has its endpoints (at most ``--spin-time``, default 5 s; :mod:`arm_supervisor.rosgraph_cli`
+says why): the whole running graph, not what one second of discovery caught. ``info`` waits the
+same way for the topic's endpoint list.
 
 The parser and the QoS the options ask for are in :mod:`arm_supervisor.topic_options_cli`.
 
@@ -336,7 +338,7 @@ def cmd_info(args: argparse.Namespace) -> int:
                 tuple(sorted(str(i.endpoint_gid) for i in node.get_publishers_info_by_topic(topic))),
                 tuple(sorted(str(i.endpoint_gid) for i in node.get_subscriptions_info_by_topic(topic))),
             ),
-            min(args.spin_time, 2.0),
+            args.spin_time,
             need_others=False,
         )
         end = "\n\n" if args.verbose else "\n"

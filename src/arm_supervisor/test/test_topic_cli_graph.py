@@ -4,8 +4,8 @@ The graph's daemons (recorder, description publisher, daq_bridge, FEM and DBM no
 exact command lines ``graph --namespace arm1`` gives them (:func:`arm_supervisor.graph.build_specs`)
 and the graph's discovery profile; the front-end (``tools/ros2``) runs with
 ``FASTRTPS_DEFAULT_PROFILES_FILE`` cleared, so it must give the tools the profile itself. Each of
-20 consecutive ``ros2 topic list`` runs must print every topic of the graph, in ros2cli's format
-(one name per line, sorted); the other listing verbs see the namespaced graph too.
+20 fresh ``ros2 topic list`` runs (two at a time) must print every topic of the graph, in
+ros2cli's format (one name per line, sorted); the other listing verbs see the namespaced graph too.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import signal
 import subprocess
 import time
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -84,19 +85,21 @@ def up(daemons: list[subprocess.Popen[str]]) -> list[subprocess.Popen[str]]:
     pytest.fail(f"the graph did not come up: missing {sorted(TOPICS - seen)}")
 
 
-# Known: 19 of 20 once (2026-12-17, the serial phase of a clean-clone run: one fresh `topic list`
-# missed /diagnostics, an endpoint discovered > 1 s after the graph's last change). Rerun once so
-# that a consistent failure still fails; the claim "every time" is not met (issue 15's note).
-@pytest.mark.flaky(reruns=1)
 def test_topic_list_sees_the_whole_namespaced_graph_20_of_20(up: Any) -> None:
-    misses = []
-    for k in range(20):  # consecutive, each a fresh process with its own discovery
-        out = ros2("topic", "list")
+    """20 fresh ``ros2 topic list`` runs, two at a time, each print every topic of the graph."""
+    misses: list[str] = []
+
+    def one(k: int) -> None:
+        out = ros2("topic", "list")  # a fresh process with its own discovery
         lines = out.stdout.splitlines()
         lost = TOPICS - set(lines)
         if out.returncode or lost:
             misses.append(f"try {k}: missing {sorted(lost)} (exit {out.returncode})")
-        assert lines == sorted(lines) and all(x.startswith("/") and " " not in x for x in lines), lines
+        if lines != sorted(lines) or not all(x.startswith("/") and " " not in x for x in lines):
+            misses.append(f"try {k}: not ros2cli's format: {lines}")
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        list(pool.map(one, range(20)))
     assert not misses, misses
 
 
