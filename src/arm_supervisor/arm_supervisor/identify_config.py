@@ -21,6 +21,7 @@ from arm_description.params import ArmParams, load_arm
 
 from .bridge_client import UsageError
 from .experiment import ExperimentConfig, gravity_offsets
+from .namespaces import out_dir_name
 
 #: Joints whose gravity-holding input at the band centre exceeds this (u) get the u_g(q) model.
 GRAVITY_MIN_U = 0.5
@@ -62,7 +63,8 @@ def argument_parser() -> argparse.ArgumentParser:
                                  "excite all joints, record, identify the DBM models.")
     ap.add_argument("--samples", type=int, default=2000, help="experiment samples (default 2000)")
     ap.add_argument("--seed", type=int, default=1, help="PRBS seed (default 1)")
-    ap.add_argument("--out", help="output folder (default runs/identify_<UTC timestamp>)")
+    ap.add_argument("--out", help="output folder (default runs/identify_<UTC timestamp>, "
+                    "runs/identify_<UTC timestamp>_NS under a namespace)")
     ap.add_argument("--models-out", metavar="FILE", help="models file to write (default OUT/models.yaml)")
     ap.add_argument("--plant", choices=PLANTS, help="start a simulated bridge with this plant (lockstep)")
     ap.add_argument("--rig", metavar="default|nominal|PATH", default=None,
@@ -99,8 +101,14 @@ def argument_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def build_config(argv: Sequence[str], now: _dt.datetime | None = None) -> tuple[IdentifyConfig, ArmParams]:
-    """Parse and validate the arguments (raises UsageError / ParameterError / ExperimentError)."""
+def build_config(
+    argv: Sequence[str], now: _dt.datetime | None = None, namespace: str = "/"
+) -> tuple[IdentifyConfig, ArmParams]:
+    """Parse and validate the arguments (raises UsageError / ParameterError / ExperimentError).
+
+    ``namespace``: the node's; the default output folder carries it (``runs/identify_<UTC>_arm1``)
+    so that identifications of two arms started in the same second do not share a folder.
+    """
     ap = argument_parser()
     try:
         ns = ap.parse_args(list(argv))
@@ -139,7 +147,8 @@ def build_config(argv: Sequence[str], now: _dt.datetime | None = None) -> tuple[
         if not (math.isfinite(v) and v > 0):
             raise UsageError(f"--{name.replace('_', '-')}: must be > 0, got {v}")
     now = now or _dt.datetime.now(_dt.UTC)
-    out = Path(ns.out) if ns.out else Path("runs") / f"identify_{now.strftime('%Y%m%dT%H%M%SZ')}"
+    stamp = f"identify_{now.strftime('%Y%m%dT%H%M%SZ')}"
+    out = Path(ns.out) if ns.out else Path("runs") / out_dir_name(stamp, namespace)
     if (out / "bag").exists() and not ns.no_record:
         raise UsageError(f"{out / 'bag'} already exists; choose another --out")
     models_out = Path(ns.models_out) if ns.models_out else out / "models.yaml"

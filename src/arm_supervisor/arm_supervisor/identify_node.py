@@ -42,7 +42,7 @@ reports e-stop or watchdog. Exit status: 0 done; 1 runtime failure (graph not re
 refused, bridge stopped, recorder or fit failed); 2 bad arguments; 130 interrupted (the bridge is
 deactivated and the recording finalised first).
 
-Arguments: ``--samples N``, ``--seed S``, ``--out DIR`` (default ``runs/identify_<UTC>``),
+Arguments: ``--samples N``, ``--seed S``, ``--out DIR`` (default ``runs/identify_<UTC>``, ``..._NS``),
 ``--models-out FILE``, ``--plant physics|table2``, ``--rig default|nominal|PATH``, ``--rig-seed N``,
 ``--bridge-seed S``, ``--center DEG x4``,
 ``--lookahead S``, ``--margin DEG``, ``--gravity-offset auto|on|off``, ``--gravity-model auto|on|off``,
@@ -97,6 +97,7 @@ from .experiment import ExperimentError
 from .identify_config import IdentifyConfig, argument_parser, build_config
 from .identify_run import CommandGraph, IdentifyRun, say
 from .identify_session import IdentifySession
+from .namespaces import namespace_in_ros_args
 
 
 class IdentifyNode(Node):
@@ -176,7 +177,7 @@ def main(args: list[str] | None = None) -> int:
             return exc.report()
         raise
     try:
-        cfg, arm = build_config(own)
+        cfg, arm = build_config(own, namespace=namespace_in_ros_args(raw, "identify"))
     except (UsageError, ParameterError, ExperimentError) as exc:
         print(f"error: identify: {exc}", file=sys.stderr, flush=True)
         return EXIT_USAGE

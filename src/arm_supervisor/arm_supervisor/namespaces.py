@@ -16,7 +16,7 @@ no extra arguments, the same files, the same names as always.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -84,6 +84,35 @@ def out_dir_name(stamp: str, namespace: str) -> str:
     """Return the default output folder's name: the UTC stamp, with the namespace (``_arm1``) if any."""
     ns = normalize_namespace(namespace)
     return stamp if ns == DEFAULT else f"{stamp}_{ns[1:].replace('/', '_')}"
+
+
+def namespace_in_ros_args(argv: Sequence[str], node: str) -> str:
+    """Return the namespace a ``__ns`` remap in ``argv`` gives ``node``, as rcl does (``/`` without).
+
+    The remaps rcl reads: ``-r``/``--remap __ns:=/NS`` (or ``NODE:__ns:=``) inside ``--ros-args``
+    sections, and the deprecated bare ``__ns:=/NS`` outside them; the first that applies wins.
+    Used before the node exists (a default output folder named after the namespace); the node
+    itself takes rcl's answer (test_namespaces.py compares the two).
+    """
+    rules: list[str] = []
+    in_ros, it = False, iter(argv)
+    for arg in it:
+        if arg == "--ros-args":
+            in_ros = True
+        elif arg == "--":
+            in_ros = False
+        elif in_ros and arg in ("-r", "--remap"):
+            rules.append(next(it, ""))
+        elif not in_ros and ":=" in arg:
+            rules.append(arg)
+    for rule in rules:
+        lhs, _, rhs = rule.partition(":=")
+        if lhs in ("__ns", f"{node}:__ns"):
+            try:
+                return normalize_namespace(rhs)
+            except InterfaceNameError:
+                return DEFAULT  # rcl refuses the remap itself, with its own message
+    return DEFAULT
 
 
 def other_arms(nodes: Iterable[tuple[str, str]], namespace: str, bridge: str = "daq_bridge") -> list[str]:

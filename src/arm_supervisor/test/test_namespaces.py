@@ -198,3 +198,49 @@ def test_default_out_dir_names_the_namespace() -> None:
     assert graph.default_out_dir(now) == Path("runs/20261217T010203Z")
     assert graph.default_out_dir(now, "/arm1") == Path("runs/20261217T010203Z_arm1")
     assert isinstance(graph.argument_parser().parse_args([]), argparse.Namespace)
+
+
+REMAPS = [
+    [],
+    ["--ros-args", "-r", "__ns:=/arm1"],
+    ["--ros-args", "--remap", "__ns:=/lab/arm_2"],
+    ["--ros-args", "-r", "identify:__ns:=/arm3"],
+    ["--ros-args", "-r", "other:__ns:=/arm4"],  # another node's remap: not identify's
+    ["--ros-args", "-r", "__ns:=/a", "-r", "__ns:=/b"],  # the first wins
+    ["--samples", "5", "--ros-args", "-r", "__ns:=/arm1", "--", "--out", "x"],
+    ["--ros-args", "-p", "x:=1", "--", "--out", "x"],
+    ["__ns:=/old_style"],  # rcl still reads the deprecated bare form (with a warning)
+    ["--ros-args", "-r", "identify:__ns:=/x", "--", "__ns:=/y"],
+]
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("argv", REMAPS, ids=[" ".join(a) or "none" for a in REMAPS])
+def test_namespace_in_ros_args_is_the_one_rcl_gives_the_node(argv: list[str]) -> None:
+    import rclpy
+    from rclpy.context import Context
+
+    from arm_supervisor.namespaces import namespace_in_ros_args
+
+    ctx = Context()
+    rclpy.init(args=["identify", *argv], context=ctx)
+    try:
+        node = rclpy.create_node("identify", context=ctx)
+        try:
+            assert namespace_in_ros_args(argv, "identify") == node.get_namespace()
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+
+
+def test_identify_default_out_names_the_namespace() -> None:
+    import datetime as dt
+
+    from arm_supervisor.identify_config import build_config
+
+    now = dt.datetime(2026, 12, 17, 1, 2, 3, tzinfo=dt.UTC)
+    cfg, _ = build_config(["--plant", "table2"], now=now)
+    assert cfg.out == Path("runs/identify_20261217T010203Z")
+    cfg, _ = build_config(["--plant", "table2"], now=now, namespace="/lab/arm1")
+    assert cfg.out == Path("runs/identify_20261217T010203Z_lab_arm1")
