@@ -159,16 +159,17 @@ class DaqBridgeNode(Node):
     # ------------------------------------------------------------------ one bridge per graph
     def _bridge_publishers(self, own: int = 0) -> list[str]:
         """Return the nodes publishing the bridge's topics (one line each), ``own`` of ours left out."""
-        return describe_publishers({t: self.get_publishers_info_by_topic(t) for t in BRIDGE_TOPICS}, own)
+        # keyed by the resolved name (``/arm1/joint_states``) so that the messages name the topic
+        return describe_publishers(
+            {self.resolve_topic_name(t): self.get_publishers_info_by_topic(t) for t in BRIDGE_TOPICS}, own)
 
     def _check_alone(self, stop: Any) -> None:
         """Refuse to start while another bridge is on the graph (:func:`one_bridge.wait_alone`)."""
         heard: list[str] = []
         qos = control_qos()
-        subs = [self.create_subscription(JointState, ifc.JOINT_STATES,
-                                         lambda _m: heard.append(ifc.JOINT_STATES), qos),
-                self.create_subscription(DiagnosticArray, ifc.STATUS,
-                                         lambda _m: heard.append(ifc.STATUS), qos)]
+        states, status = self.resolve_topic_name(ifc.JOINT_STATES), self.resolve_topic_name(ifc.STATUS)
+        subs = [self.create_subscription(JointState, ifc.JOINT_STATES, lambda _m: heard.append(states), qos),
+                self.create_subscription(DiagnosticArray, ifc.STATUS, lambda _m: heard.append(status), qos)]
         executor = SingleThreadedExecutor(context=self.context)
         executor.add_node(self)
         try:

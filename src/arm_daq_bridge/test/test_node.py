@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
 import signal
 import subprocess
 import time
@@ -314,6 +315,9 @@ def test_a_second_bridge_refuses_to_start_and_the_first_runs_on(
         out, _ = second.communicate(timeout=10)
         assert second.returncode == 3, out
         assert "error: daq_bridge: another bridge is running" in out and "(/daq_bridge)" in out, out
+        # the topics by their resolved names (they are relative: under a namespace /NS/joint_states)
+        topic = r"/(joint_states|arm/status)"
+        assert re.search(rf"a message arrived on {topic} \({topic} has", out), out
         assert "Traceback" not in out and "sim/table2" not in out, out  # never got as far as its backend
         n = len(servo.states)
         assert _spin_until(ex, lambda: len(servo.states) > n + 10, 5.0)
