@@ -25,6 +25,17 @@ step ament_copyright; echo "skipped (not published on PyPI)"
 # strict) on the node shells and the other packages.
 mapfile -t STRICT < <(.venv/bin/python tools/maths_modules.py --strict-files)
 mapfile -t LOOSE < <(.venv/bin/python tools/maths_modules.py --loose-files)
-run mypy-strict "$bin/mypy" --strict --no-error-summary "${STRICT[@]}"
-run mypy "$bin/mypy" --no-error-summary --check-untyped-defs "${LOOSE[@]}"
+# The two mypy runs side by side (one core each; ~40 s each cold, in a fresh clone).
+strict_out=$(mktemp); loose_out=$(mktemp)
+trap 'rm -f "$strict_out" "$loose_out"' EXIT
+"$bin/mypy" --strict --cache-dir .mypy_cache/strict --no-error-summary "${STRICT[@]}" > "$strict_out" 2>&1 &
+strict_pid=$!
+"$bin/mypy" --cache-dir .mypy_cache/loose --no-error-summary --check-untyped-defs "${LOOSE[@]}" > "$loose_out" 2>&1 &
+loose_pid=$!
+report() {  # name, pid, output file
+  step "$1"
+  if wait "$2"; then echo "ok"; else echo "FAILED"; tail -n 40 "$3"; fail=1; fi
+}
+report mypy-strict "$strict_pid" "$strict_out"
+report mypy "$loose_pid" "$loose_out"
 exit $fail
