@@ -13,8 +13,6 @@ both directions (``test/test_dds_interfaces.py`` shows it). The profile therefor
   processes of one machine keeps working: in LOCALHOST mode rmw_fastrtps appends its own SHM
   transport (and an unrestricted UDPv4 one, whose receive ports this transport already holds, so
   it keeps only send sockets on ephemeral ports: see docs/RELIABILITY.md);
-* makes reliable writers send a heartbeat every 0.1 s (Fast DDS: 3 s), so that a reader learns
-  of a lost sample and gets it re-sent within ~0.1 s (:data:`HEARTBEAT_PERIOD_NS`);
 * keeps the discovery timing the graph needs (announcements every 0.5 s instead of 3 s: with
   the defaults a participant that missed another's first announcements on a loaded machine
   matched it only seconds later, and the recorder lost the first seconds of /joint_states;
@@ -40,11 +38,6 @@ LOOPBACK = "127.0.0.1"
 #: for its own LOCALHOST transport).
 MAX_INITIAL_PEERS = 32
 NS = "{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}"
-#: Heartbeat period of every reliable writer (ns). Fast DDS's default is 3 s: a sample lost to a
-#: full receive queue on a loaded machine was re-sent only then, past the lockstep bridge's 1 s
-#: timeout for a reference (a lockstep move ended in "watchdog: lockstep timeout" with every
-#: reference published seconds earlier); at 0.1 s the repair comes within about a tenth of that.
-HEARTBEAT_PERIOD_NS = 100_000_000
 
 _HEAD = """<?xml version="1.0" encoding="UTF-8"?>
 <!--
@@ -55,8 +48,6 @@ _HEAD = """<?xml version="1.0" encoding="UTF-8"?>
   Discovery timing: 20 announcements 0.1 s apart, then one every 0.5 s, so that every node matches
   every other before the move starts (with Fast DDS's defaults the recorder missed the start of
   a topic in 3 of 5 runs). Shared memory: in LOCALHOST mode rmw_fastrtps adds its own transport.
-  Reliable writers send a heartbeat every 0.1 s instead of Fast DDS's 3 s, so a sample lost on
-  a loaded machine is re-sent within ~0.1 s (the bridge's lockstep timeout is 1 s).
 -->
 """
 
@@ -89,11 +80,6 @@ _BODY = """<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles
       </builtin>
     </rtps>
   </participant>
-  <data_writer profile_name="armlab_writer" is_default_profile="true">
-    <times>
-      <heartbeatPeriod><sec>0</sec><nanosec>{heartbeat_ns}</nanosec></heartbeatPeriod>
-    </times>
-  </data_writer>
 </profiles>
 """
 
@@ -125,8 +111,7 @@ def profile_xml(interfaces: Sequence[str] = ()) -> str:
             addrs.append(a)
     what = "loopback only" if len(addrs) == 1 else "loopback and " + ", ".join(addrs[1:])
     lines = "\n".join(f"        <address>{a}</address>" for a in addrs)
-    text = _HEAD.format(what=what) + _BODY.format(
-        peers=MAX_INITIAL_PEERS, addresses=lines, heartbeat_ns=HEARTBEAT_PERIOD_NS)
+    text = _HEAD.format(what=what) + _BODY.format(peers=MAX_INITIAL_PEERS, addresses=lines)
     ET.fromstring(text.split("-->", 1)[1])  # a broken profile is ignored by Fast DDS: never write one
     return text
 

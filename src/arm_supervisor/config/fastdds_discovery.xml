@@ -7,8 +7,6 @@
   Discovery timing: 20 announcements 0.1 s apart, then one every 0.5 s, so that every node matches
   every other before the move starts (with Fast DDS's defaults the recorder missed the start of
   a topic in 3 of 5 runs). Shared memory: in LOCALHOST mode rmw_fastrtps adds its own transport.
-  Reliable writers send a heartbeat every 0.1 s instead of Fast DDS's 3 s, so a sample lost on
-  a loaded machine is re-sent within ~0.1 s (the bridge's lockstep timeout is 1 s).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -39,9 +37,4 @@
       </builtin>
     </rtps>
   </participant>
-  <data_writer profile_name="armlab_writer" is_default_profile="true">
-    <times>
-      <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
-    </times>
-  </data_writer>
 </profiles>
