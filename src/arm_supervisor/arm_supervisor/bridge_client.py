@@ -100,13 +100,25 @@ class BridgeClient:
         self.control: str | None = None
         self.watching = False  # a run is on: an e-stop or watchdog fails it
         self.failure = ""
+        #: stamp of the run's last sample (ns), set once the run is streamed: a watchdog the bridge
+        #: reports at a later sample is its stream running out after the run, not a failure of it
+        self.run_end_ns: int | None = None
+        self.after_run = ""  # what the bridge did after the run's last sample, said once
 
     # ------------------------------------------------------------------ status
     def _on_status(self, msg: Any) -> None:
-        self.update(status_values(msg))
+        stamp = msg.header.stamp
+        self.update(status_values(msg), int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
 
-    def update(self, values: Mapping[str, str]) -> None:
-        """Take one status message's values (the ROS-free part of the status callback)."""
+    def update(self, values: Mapping[str, str], stamp_ns: int | None = None) -> None:
+        """Take one status message's values (the ROS-free part of the status callback).
+
+        ``stamp_ns``: the status's header stamp, the bridge sample it was published at. A
+        ``watchdog`` at a sample after :attr:`run_end_ns` does not fail the run: every sample of
+        the run had its values; the bridge only ran out of stream before ``move`` (behind it,
+        e.g. on a loaded machine in lockstep) deactivated it, and its outputs are neutral either way.
+        An e-stop always fails it.
+        """
         if not values:
             return
         self.values = dict(values)
@@ -119,7 +131,15 @@ class BridgeClient:
             if self.on_state is not None:
                 self.on_state(state)
         if state in BAD_BRIDGE_STATES and self.watching and not self.failure:
-            self.failure = f"the bridge reports {state!r} on {self.node.resolve_topic_name(STATUS)}"
+            end = self.run_end_ns
+            if state != "watchdog" or end is None or stamp_ns is None or stamp_ns <= end:
+                self.failure = f"the bridge reports {state!r} on {self.node.resolve_topic_name(STATUS)}"
+            elif not self.after_run:
+                reason = values.get("reason", "")
+                self.after_run = (
+                    f"the bridge went to 'watchdog' at {stamp_ns / 1e9:.3f} s, after the run's last sample "
+                    f"({end / 1e9:.3f} s){': ' + reason if reason else ''}; its outputs are neutral from "
+                    "then, every run sample had its reference")
 
     # ------------------------------------------------------------------ graph
     def services_missing(self) -> list[str]:

@@ -369,14 +369,20 @@ class MoveRun:
         newest = after_activation(self.last_js[0] if self.last_js is not None else stamp0, message,
                                   self.seq.period_ns)
         self.seq.origin_ns = origin_after(newest, cfg.lead, self.seq)
+        self.client.run_end_ns = self.seq.stamp_of(self.seq.total - 1)
         self.phase = "run"
         self.stream(newest)
         say(f"streaming {self.seq.total} references from stamp {self.seq.origin_ns / 1e9:.3f} s, "
             f"{self.lookahead_ns() / 1e9:g} s ahead of the bridge ({self.bridge_control or '?'})")
         self.last_js_wall = self.clock()
+        said_after = False
         while self.phase == "run" and not self.failure:
             self.client.spin_once()
             self.check_watchdog()
+            if self.client.after_run and not said_after:
+                said_after = True
+                done = self.seq.last_index + 1
+                say(f"{self.client.after_run} (move is at run sample {done}/{self.seq.total}: it reads on)")
         return self.conclude()
 
     def check_watchdog(self) -> None:

@@ -97,9 +97,18 @@ def test_client_follows_status_calls_services_and_counts_bridges(rclpy_context: 
         client.update({"state": "watchdog"})
         assert client.failure == ""  # not watching: no run is on
         client.watching = True
-        client.update({"state": "estop"})
+        client.run_end_ns = 5_000_000_000  # the run's last sample
+        client.update({"state": "watchdog", "reason": "lockstep timeout: no reference for the sample"},
+                      5_040_000_000)  # one sample after it: the stream ran out after the run
+        assert client.failure == "" and client.after_run.startswith(
+            "the bridge went to 'watchdog' at 5.040 s, after the run's last sample (5.000 s): "
+            "lockstep timeout")
+        client.update({"state": "watchdog"}, 5_000_000_000)  # at the run's last sample: a failure
+        assert client.failure == "the bridge reports 'watchdog' on /arm/status"
+        client.failure = ""
+        client.update({"state": "estop"}, 9_000_000_000)  # an e-stop fails a run even after its end
         assert client.failure == "the bridge reports 'estop' on /arm/status"
-        assert states == ["inactive", "watchdog", "estop"]
+        assert states == ["inactive", "watchdog", "estop"]  # state changes, each once
         assert js is not None and client.extra_bridges() == []
         other = rclpy.create_node("second_bridge", context=rclpy_context)
         other.create_publisher(JointState, "/joint_states", control_qos())

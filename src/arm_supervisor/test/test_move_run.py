@@ -48,8 +48,13 @@ class LockstepBridge:
     def __init__(self, theta0: np.ndarray, timing: str = "lockstep", offset_deg: float = 0.0,
                  models: tuple[str, ...] = (), stop_after: int | None = None, activate_ok: bool = True,
                  control: str = "servo", slow_models: int = 0, mute_models_at: int | None = None,
-                 unseen: int = 0) -> None:
+                 unseen: int = 0, after_run_at: int | None = None) -> None:
         self.run: MoveRun | None = None
+        #: the client's note that the bridge went to watchdog after the run's last sample, reported
+        #: while move has read this many run samples (move behind the bridge)
+        self.after_run_at = after_run_at
+        self.after_run = ""
+        self.run_end_ns: int | None = None
         #: slow model nodes answer one queued reference per ``slow_models`` spin_once (a loaded node);
         #: mute ones stop answering the references from this many run samples on
         self.slow_models = slow_models
@@ -143,6 +148,10 @@ class LockstepBridge:
         if self.active and nxt in self.refs:
             self.theta = self.refs[nxt].positions + self.offset
         assert self.run is not None
+        seq = self.run.seq
+        if self.after_run_at is not None and seq is not None and seq.last_index + 1 >= self.after_run_at:
+            assert self.run_end_ns == seq.stamp_of(seq.total - 1)  # move told the client its run's end
+            self.after_run = "the bridge went to 'watchdog' at 99.000 s, after the run's last sample"
         before = len(self.published)
         self.samples += 1
         self.run.on_joint_state(self.stamp, self.theta.copy())
@@ -428,3 +437,14 @@ def test_a_stale_newest_sample_starts_the_run_after_the_sample_the_bridge_names(
     run_stamps = [st for st, _ in bridge.published]
     assert min(run_stamps) >= bridge.named and run.seq.done
     assert summarise(run.seq, ARM, True, "").as_dict()["samples_skipped"] == 0
+
+
+def test_a_watchdog_after_the_runs_last_sample_does_not_fail_a_run_move_is_behind(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The client reports the bridge's watchdog after the run (move behind): move reads on, exit 0."""
+    code, run, bridge = _run(tmp_path, {"after_run_at": 100})
+    out = capsys.readouterr().out
+    assert code == 0 and run.seq is not None and run.seq.done, out
+    assert "after the run's last sample (move is at run sample 101/141: it reads on)" in out, out
+    assert out.count("after the run's last sample") == 1 and bridge.calls == ["activate", "deactivate"]
+    assert json.loads((tmp_path / "summary.json").read_text())["completed"] is True
