@@ -22,10 +22,8 @@ discovery profile) and lets them settle. Then, side by side in one run:
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
-import signal
 import statistics
 import subprocess
 import sys
@@ -39,6 +37,7 @@ sys.path[:0] = [str(ROOT / "src" / "arm_supervisor"), str(ROOT / "src" / "arm_de
 from arm_description.rosenv import require_network_env  # noqa: E402
 from arm_supervisor import graph  # noqa: E402
 from arm_supervisor.namespaces import check_namespace  # noqa: E402
+from arm_supervisor.procman import ProcessManager  # noqa: E402
 
 PROBE = r"""
 import json, sys, time
@@ -113,8 +112,7 @@ def report_starts(rows: list[list[float]]) -> None:
 def installed_rule(env: dict[str, str]) -> str:
     """The listing rule of the installed tools the front-end runs (not this source tree's)."""
     code = (
-        "from arm_supervisor import rosgraph_cli as r; "
-        "print(f'MIN_AGE {r.MIN_AGE} s, SETTLE {r.SETTLE} s')"
+        "from arm_supervisor import rosgraph_cli as r; print(f'MIN_AGE {r.MIN_AGE} s, SETTLE {r.SETTLE} s')"
     )
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd="/")
     return out.stdout.strip() or f"unknown ({out.stderr.strip()[-200:]})"
@@ -134,20 +132,13 @@ def main(argv: list[str] | None = None) -> int:
     ns.namespace = check_namespace(ns.namespace)
     with tempfile.TemporaryDirectory() as tmp:
         specs, _ = graph.build_specs(ns, [], Path(tmp) / "out", env)
-        procs = [
-            subprocess.Popen(
-                list(s.argv),
-                env=env,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-                start_new_session=True,
-            )
-            for s in specs
-            if s.name != "move"
-        ]
+        daemons = [s for s in specs if s.name != "move"]
+        pm = ProcessManager(daemons, env=env, console=False, log_dir=Path(tmp) / "logs")
+        for spec in daemons:
+            pm.start(spec.name)
         try:
             time.sleep(15)  # the daemons start in ~5-10 s on a 2-core machine
-            if any(p.poll() is not None for p in procs):
+            if not all(pm.alive(spec.name) for spec in daemons):
                 print("a daemon exited during start-up", file=sys.stderr)
                 return 1
             rows = []
@@ -187,14 +178,7 @@ def main(argv: list[str] | None = None) -> int:
                 for m in misses:
                     print("  " + m)
         finally:
-            for p in procs:
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(p.pid, signal.SIGINT)
-            for p in procs:
-                try:
-                    p.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    os.killpg(p.pid, signal.SIGKILL)
+            pm.teardown()
     return 0
 
 

@@ -10,10 +10,7 @@ ros2cli's format (one name per line, sorted); the other listing verbs see the na
 
 from __future__ import annotations
 
-import contextlib
 import os
-import signal
-import subprocess
 import time
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -25,6 +22,7 @@ from test_ros2_verbs import ros2
 
 from arm_supervisor import graph
 from arm_supervisor.namespaces import check_namespace
+from arm_supervisor.procman import ProcessManager
 
 #: discovery timing: the listings' claims (20/20) are for this machine, not one shared with a test
 #: worker running a whole graph beside them (there a node's name lagged > 1 s behind once)
@@ -42,7 +40,7 @@ NODES = {"/arm1/recorder", "/arm1/description_publisher", "/arm1/daq_bridge", "/
 
 
 @pytest.fixture(scope="module")
-def daemons(tmp_path_factory: pytest.TempPathFactory) -> Iterator[list[subprocess.Popen[str]]]:
+def daemons(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ProcessManager]:
     """Run the graph's daemons under /arm1 (move left out: the graph just stands there)."""
     from arm_description.rosenv import network_env_problem
 
@@ -55,29 +53,25 @@ def daemons(tmp_path_factory: pytest.TempPathFactory) -> Iterator[list[subproces
     env["PYTHONUNBUFFERED"] = "1"
     ns = graph.argument_parser().parse_args(["--namespace", "arm1"])
     ns.namespace = check_namespace(ns.namespace)
-    specs, _ = graph.build_specs(ns, [], tmp_path_factory.mktemp("graph") / "out", env)
-    procs = [subprocess.Popen(list(s.argv), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              text=True, start_new_session=True) for s in specs if s.name != "move"]
+    tmp = tmp_path_factory.mktemp("graph")
+    specs, _ = graph.build_specs(ns, [], tmp / "out", env)
+    pm = ProcessManager([s for s in specs if s.name != "move"], env=env, console=False, log_dir=tmp / "logs")
     try:
-        yield procs
+        for spec in pm.specs:
+            pm.start(spec.name)
+        yield pm
     finally:
-        for p in procs:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(p.pid, signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
+        pm.teardown()
 
 
 @pytest.fixture(scope="module")
-def up(daemons: list[subprocess.Popen[str]]) -> list[subprocess.Popen[str]]:
+def up(daemons: ProcessManager) -> ProcessManager:
     """Wait until one listing shows the whole graph (the daemons start in ~5-10 s on this machine)."""
     deadline = time.monotonic() + 90
     seen: set[str] = set()
     while time.monotonic() < deadline:
-        assert all(p.poll() is None for p in daemons), [p.args[0] for p in daemons if p.poll() is not None]
+        dead = [s.name for s in daemons.specs if not daemons.alive(s.name)]
+        assert not dead, f"daemons exited: {dead}"
         seen = set(ros2("topic", "list").stdout.split())
         if seen >= TOPICS:
             return daemons
