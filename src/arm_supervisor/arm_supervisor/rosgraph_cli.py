@@ -8,8 +8,8 @@ bounded by ``--spin-time``.
 
 Why those numbers (docs/DESIGN.md section 3, "Listing a graph from a fresh process";
 ``bench/bench_discovery.py`` measures them): a fresh participant usually learns a running node's
-endpoints within ~0.8 s, but in about 1 of 5 starts one node's endpoints arrive only ~1.0 s after
-the process started, and in about 1 of 200 ~2.0 s: late arrivals come in one-second steps from
+endpoints within ~0.8 s, but in about 1 of 8 starts one node's endpoints arrive only ~1.0 s after
+the process started, and in about 1 of 150 ~2.0 s: late arrivals come in one-second steps from
 the start, which fits endpoint data sent before the newcomer knew its sender and re-sent on the
 sender's one-second heartbeat (an explanation, not traced in Fast DDS). A quiet second alone
 printed too early in 4 of 100 recorded starts, and ``topic list`` with it saw 99 of 100 (it once
