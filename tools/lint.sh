@@ -25,7 +25,7 @@ step ament_copyright; echo "skipped (not published on PyPI)"
 # strict) on the node shells and the other packages.
 mapfile -t STRICT < <(.venv/bin/python tools/maths_modules.py --strict-files)
 mapfile -t LOOSE < <(.venv/bin/python tools/maths_modules.py --loose-files)
-# The two mypy runs side by side (one core each; ~40 s each cold, in a fresh clone).
+# The two mypy runs side by side (one core each), each with its own cache.
 strict_out=$(mktemp); loose_out=$(mktemp)
 trap 'rm -f "$strict_out" "$loose_out"' EXIT
 "$bin/mypy" --strict --cache-dir .mypy_cache/strict --no-error-summary "${STRICT[@]}" > "$strict_out" 2>&1 &

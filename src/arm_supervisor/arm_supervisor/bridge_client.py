@@ -14,7 +14,14 @@ import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from arm_description.interfaces import JOINT_STATES, SRV_ACTIVATE, SRV_DEACTIVATE, STATUS, activated_from
+from arm_description.interfaces import (
+    JOINT_STATES,
+    SRV_ACTIVATE,
+    SRV_DEACTIVATE,
+    STATUS,
+    activated_from,
+    stamp_to_ns,
+)
 
 __all__ = ["BAD_BRIDGE_STATES", "EXIT_FAILED", "EXIT_GOAL", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_USAGE",
            "SRV_ACTIVATE", "SRV_DEACTIVATE", "BridgeClient", "Interrupted", "RunFailure", "UsageError",
@@ -107,8 +114,7 @@ class BridgeClient:
 
     # ------------------------------------------------------------------ status
     def _on_status(self, msg: Any) -> None:
-        stamp = msg.header.stamp
-        self.update(status_values(msg), int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
+        self.update(status_values(msg), stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec))
 
     def update(self, values: Mapping[str, str], stamp_ns: int | None = None) -> None:
         """Take one status message's values (the ROS-free part of the status callback).

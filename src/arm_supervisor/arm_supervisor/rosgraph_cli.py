@@ -29,7 +29,7 @@ from collections.abc import Callable
 from typing import Any
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
-SETTLE = 1.0  # s the graph must stay unchanged before a listing is printed (0.5 s missed 4 of 40)
+SETTLE = 1.0  # s the graph must stay unchanged before a listing is printed (see above)
 MIN_AGE = 2.5  # s since this process joined the graph before a listing is printed (see above)
 MAX_SECONDS = 86400.0
 
