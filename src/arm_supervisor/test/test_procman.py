@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from pathlib import Path
 
@@ -19,7 +20,10 @@ from arm_supervisor.procman import EXIT_INTERRUPTED, ProcessManager, ProcessSpec
 PY = sys.executable
 GOOD_ENV = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": "42", "PATH": os.environ["PATH"]}
 
-# A daemon: prints, handles SIGINT by writing a marker file and exiting 0.
+# A daemon: prints, handles SIGINT by writing a marker file and exiting 0. Once its handler is in
+# place it writes "<marker>.up": a task that must not end before the daemon can be stopped cleanly
+# waits for that file (after_up), since on a loaded machine Python's start can take longer than any
+# fixed sleep (a task that exited at once once stopped the daemon before its handler existed).
 DAEMON = textwrap.dedent("""
     import signal, sys, time, pathlib
     mark = pathlib.Path(sys.argv[1])
@@ -28,15 +32,18 @@ DAEMON = textwrap.dedent("""
         print("clean stop", flush=True)
         sys.exit(0)
     signal.signal(signal.SIGINT, stop)
+    pathlib.Path(sys.argv[1] + ".up").write_text("up")
     print("daemon up", flush=True)
     while True:
         time.sleep(0.05)
 """)
-# A daemon that ignores SIGINT and SIGTERM (must be SIGKILLed).
+# A daemon that ignores SIGINT and SIGTERM (must be SIGKILLed); "<argv[1]>.up" as DAEMON's, if given.
 STUBBORN = textwrap.dedent("""
-    import signal, time
+    import pathlib, signal, sys, time
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    if len(sys.argv) > 1:
+        pathlib.Path(sys.argv[1] + ".up").write_text("up")
     print("stubborn up", flush=True)
     while True:
         time.sleep(0.05)
@@ -45,6 +52,17 @@ STUBBORN = textwrap.dedent("""
 
 def py(code: str, *args: str) -> tuple[str, ...]:
     return (PY, "-c", code, *args)
+
+
+def after_up(marks: list[Path], then: str) -> str:
+    """A task's code: wait (at most 60 s) until every daemon wrote "<mark>.up", then run ``then``."""
+    ups = [str(m) + ".up" for m in marks]
+    return textwrap.dedent(f"""
+        import os, time
+        deadline = time.monotonic() + 60
+        while not all(os.path.exists(u) for u in {ups!r}) and time.monotonic() < deadline:
+            time.sleep(0.01)
+    """) + then
 
 
 def manager(specs: list[ProcessSpec], **kw: object) -> tuple[ProcessManager, io.StringIO]:
@@ -59,7 +77,7 @@ def test_task_success_tears_down_daemons_cleanly(tmp_path: Path) -> None:
     mark = tmp_path / "daemon.stopped"
     pm, out = manager([
         ProcessSpec("d", py(DAEMON, str(mark))),
-        ProcessSpec("t", py("import time; time.sleep(0.5); print('task done')"), kind="task"),
+        ProcessSpec("t", py(after_up([mark], "time.sleep(0.2); print('task done')")), kind="task"),
     ], log_dir=tmp_path / "logs")
     result = pm.run(install_signal_handlers=False)
     text = out.getvalue()
@@ -74,7 +92,7 @@ def test_a_failing_daemon_tears_down_the_rest_and_fails(tmp_path: Path) -> None:
     mark = tmp_path / "other.stopped"
     pm, out = manager([
         ProcessSpec("other", py(DAEMON, str(mark))),
-        ProcessSpec("crash", py("import time, sys; time.sleep(0.7); print('boom'); sys.exit(3)")),
+        ProcessSpec("crash", py(after_up([mark], "import sys; print('boom'); sys.exit(3)"))),
         ProcessSpec("task", py("import time; time.sleep(30)"), kind="task"),
     ])
     t0 = time.monotonic()
@@ -92,7 +110,7 @@ def test_a_failing_task_fails_the_run(tmp_path: Path) -> None:
     mark = tmp_path / "d.stopped"
     pm, _ = manager([
         ProcessSpec("d", py(DAEMON, str(mark))),
-        ProcessSpec("t", py("import sys; sys.exit(2)"), kind="task"),
+        ProcessSpec("t", py(after_up([mark], "import sys; sys.exit(2)")), kind="task"),
     ])
     result = pm.run(install_signal_handlers=False)
     assert result.returncode == 1 and "t failed with exit status 2" in result.reason
@@ -113,10 +131,11 @@ def test_task_gets_a_grace_period_to_notice_a_daemon_failure() -> None:
     assert "[move] noticed" in out.getvalue()
 
 
-def test_stubborn_child_gets_sigterm_then_sigkill() -> None:
+def test_stubborn_child_gets_sigterm_then_sigkill(tmp_path: Path) -> None:
+    up = tmp_path / "stubborn"
     pm, out = manager([
-        ProcessSpec("stubborn", py(STUBBORN)),
-        ProcessSpec("t", py("import time; time.sleep(0.8)"), kind="task"),
+        ProcessSpec("stubborn", py(STUBBORN, str(up))),
+        ProcessSpec("t", py(after_up([up], "pass")), kind="task"),
     ])
     pm.sigint_timeout, pm.sigterm_timeout = 0.5, 0.5
     result = pm.run(install_signal_handlers=False)
@@ -134,12 +153,14 @@ def test_teardown_is_in_reverse_start_order(tmp_path: Path) -> None:
                 fh.write(sys.argv[1] + '\\n')
             sys.exit(0)
         signal.signal(signal.SIGINT, stop)
+        open({str(tmp_path)!r} + '/' + sys.argv[1] + '.up', 'w').write('up')
         print('up', flush=True)
         while True:
             time.sleep(0.02)
     """)
     pm, _ = manager([ProcessSpec("first", py(code, "first")), ProcessSpec("second", py(code, "second")),
-                     ProcessSpec("t", py("import time; time.sleep(0.8)"), kind="task")])
+                     ProcessSpec("t", py(after_up([tmp_path / "first", tmp_path / "second"], "pass")),
+                                 kind="task")])
     assert pm.run(install_signal_handlers=False).returncode == 0
     assert stops.read_text().split() == ["second", "first"]
 
@@ -177,9 +198,13 @@ def test_spec_validation() -> None:
 
 def test_missing_executable_fails_cleanly(tmp_path: Path) -> None:
     mark = tmp_path / "d.stopped"
+    gate = threading.Event()
+    waiter = threading.Thread(target=lambda: (_wait_for(Path(str(mark) + ".up"), "up", 60), gate.set()))
+    waiter.start()
     pm, _ = manager([ProcessSpec("d", py(DAEMON, str(mark))),
-                     ProcessSpec("nope", (str(tmp_path / "no-such-exe"),), kind="task", start_delay=1.0)])
+                     ProcessSpec("nope", (str(tmp_path / "no-such-exe"),), kind="task", gate=gate)])
     result = pm.run(install_signal_handlers=False)
+    waiter.join()
     assert result.returncode == 1 and "cannot start nope" in result.reason
     assert mark.exists()
 
@@ -207,7 +232,8 @@ def test_ctrl_c_tears_everything_down_cleanly(tmp_path: Path) -> None:
         seen.append(line)
         if "started move" in line:
             break
-    time.sleep(0.5)
+    for m in marks:
+        _wait_for(Path(str(m) + ".up"), "up", 60)
     os.killpg(proc.pid, signal.SIGINT)  # the whole foreground group, like a terminal
     rest, _ = proc.communicate(timeout=30)
     text = "".join(seen) + rest
@@ -228,9 +254,8 @@ def test_a_full_disk_under_the_logs_does_not_stop_the_forwarding(tmp_path: Path)
     lines = 5000  # ~400 kB: a child blocks on a full pipe (64 kB) once nobody reads it
     talker = f"import sys\nfor i in range({lines}):\n    print(f'line {{i}} ' + 'x' * 64)\n"
     pm, out = manager([ProcessSpec("daemon", py(DAEMON, str(tmp_path / "d"))),
-                       ProcessSpec("talker", py(talker), kind="task")], log_dir=logs)
-    import threading
-
+                       ProcessSpec("talker", py(after_up([tmp_path / "d"], talker)), kind="task")],
+                      log_dir=logs)
     results = []
     runner = threading.Thread(target=lambda: results.append(pm.run(install_signal_handlers=False)))
     runner.start()
