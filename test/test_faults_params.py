@@ -22,6 +22,7 @@ gets removed then.
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import time
 from typing import Any
@@ -218,6 +219,7 @@ RANGE_TEXT.update({"move-duration-argument-1e9": "(0, 600] s", "move-hold-goal-a
 # Fixed (arm_description.ros_common.init_ros / parameter_errors in every main): RCL_INIT_BUG, TYPE_BUG.
 XFAIL: dict[str, str] = {}
 PARALLEL = 8  # processes at a time (the machine is shared)
+HANG = 60.0  # s: a case still running this long kept running (it should exit within a few seconds)
 
 
 @pytest.fixture(scope="module")
@@ -230,6 +232,7 @@ def outcomes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[int | 
     if problem is not None:
         pytest.fail(f"refusing to start a ROS process: {problem}", pytrace=False)
     env["PYTHONUNBUFFERED"] = "1"
+    env["PYTHONFAULTHANDLER"] = "1"  # a case that hangs is ended with SIGABRT: its stacks show where
     tmp = tmp_path_factory.mktemp("params")
     (tmp / "broken_arm.yaml").write_text("links: [1, 2\n")
     (tmp / "garbage_models.yaml").write_text("joints: [1, 2\n")
@@ -252,13 +255,16 @@ def outcomes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[int | 
         return proc, time.monotonic()
 
     def finish(cid: str, p: subprocess.Popen[str], t0: float) -> None:
-        try:
-            out, _ = p.communicate(timeout=60)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            out, _ = p.communicate()
+        if p.poll() is None:  # still running after HANG s: its Python stacks, then the end
+            p.send_signal(signal.SIGABRT)
+            try:
+                out, _ = p.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                out, _ = p.communicate()
             results[cid] = (None, out, time.monotonic() - t0)
             return
+        out, _ = p.communicate()
         results[cid] = (p.returncode, out, time.monotonic() - t0)
 
     results: dict[str, tuple[int | None, str, float]] = {}
@@ -271,7 +277,7 @@ def outcomes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[int | 
         done = [cid for cid, (p, _t0) in running.items() if p.poll() is not None]
         if not done:
             oldest = min(running, key=lambda c: running[c][1])
-            if time.monotonic() - running[oldest][1] > 60:
+            if time.monotonic() - running[oldest][1] > HANG:
                 done = [oldest]
             else:
                 time.sleep(0.05)

@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from arm_description.yamlload import safe_yaml
+
 #: Four values in joint order: a sequence or a numpy array.
 Vector = Sequence[float] | np.ndarray
 
@@ -100,7 +102,7 @@ def read_yaml(path: str | os.PathLike[str], what: str) -> Any:
 
     p = Path(path)
     try:
-        return yaml.safe_load(p.read_text(encoding="utf-8"))
+        return safe_yaml(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise BackendConfigError(f"{what} not found: {p}") from None
     except (OSError, yaml.YAMLError) as exc:

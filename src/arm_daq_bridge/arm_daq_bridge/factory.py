@@ -20,7 +20,6 @@ from .rig import DEFAULT_RIG_SEED, Rig, RigError, load_rig
 from .safety import SafetyConfig
 from .servo import BOUNDS as SERVO_BOUNDS
 from .servo import DEFAULT_KI, DEFAULT_KP, ServoError, gains_from_parameters
-from .sim_physics import PhysicsSim
 from .sim_physics_mjcf import PhysicsConfig
 from .simcommon import PotModel
 
@@ -172,6 +171,8 @@ def make_backend(s: Settings, arm: ArmParams) -> tuple[Backend, PotModel | None]
     if s.backend == "sim":
         pot = PotModel(noise_volts=s.pot_noise_volts)
         if s.plant == "physics":
+            from .sim_physics import PhysicsSim  # MuJoCo: loaded only for the plant that needs it
+
             rig = make_rig_for(s, arm)
             if rig.name != "nominal":
                 return PhysicsSim(rig.arm, theta0, seed=s.seed,

@@ -37,6 +37,7 @@ import numpy as np
 import yaml
 
 from arm_description.params import ArmParams, Inertia, Link
+from arm_description.yamlload import safe_yaml
 
 JOINTS: tuple[str, ...] = ("slew", "shoulder", "elbow", "wrist")
 SPEC_FORMAT = "armlab-rig/1"
@@ -325,7 +326,7 @@ def load_spec(path: str | Path, name: str | None = None) -> RigSpec:
     except (OSError, UnicodeDecodeError) as exc:
         raise RigError(f"rig: rig spec file {p} cannot be read: {exc}") from None
     try:
-        data = yaml.safe_load(text)
+        data = safe_yaml(text)
     except yaml.YAMLError as exc:
         raise RigError(f"rig spec {p}: not valid YAML: {exc}") from None
     return parse_spec(data, str(p), name)
@@ -445,7 +446,7 @@ def load_run_rig(run_dir: str | Path) -> dict[str, Any] | None:
     for cand in (p / RUN_RIG_FILE, p.parent / RUN_RIG_FILE):
         if cand.is_file():
             try:
-                data = yaml.safe_load(cand.read_text(encoding="utf-8"))
+                data = safe_yaml(cand.read_text(encoding="utf-8"))
             except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
                 raise RigError(f"{cand}: cannot be read as a rig: {exc}") from None
             if not isinstance(data, Mapping) or data.get("format") != CONCRETE_FORMAT:

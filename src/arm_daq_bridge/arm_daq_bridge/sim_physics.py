@@ -24,7 +24,11 @@ whole 1 ms steps load numba.
 from __future__ import annotations
 
 import math
+import os
 
+# No OpenGL backend: the plant never renders, and loading one (GLFW) is a large part of MuJoCo's
+# import at every bridge start. A MUJOCO_GL the user set is kept.
+os.environ.setdefault("MUJOCO_GL", "disable")
 import mujoco
 import numpy as np
 

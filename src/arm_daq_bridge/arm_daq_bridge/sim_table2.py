@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from arm_description.params import ArmParams
+from arm_description.yamlload import safe_yaml
 
 from .backend import BackendConfigError, Vector
 from .sim_physics_mjcf import END_STOP_EXTRA_DEG
@@ -105,7 +106,7 @@ def load_linear_file(path: str) -> dict[str, LinearTF]:
 
     try:
         with open(path, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh)
+            data = safe_yaml(fh.read())
     except (OSError, yaml.YAMLError) as exc:
         raise BackendConfigError(f"table2 model file {path}: {exc}") from None
     out: dict[str, LinearTF] = {}

@@ -60,6 +60,7 @@ import yaml
 
 from arm_description.interfaces import JOINT_NAMES
 from arm_description.kinematics import motor_angles
+from arm_description.yamlload import safe_yaml
 
 from .opinput import GravityTerm, OperatingInput, operating_input
 from .sdp import SDPModel, SDPParam, State
@@ -401,7 +402,7 @@ def load_models(path: str | Path | None = None, require_joints: Sequence[str] | 
     except OSError as exc:
         raise ModelFileError(f"{p}: cannot read model file ({exc.strerror or exc})") from None
     try:
-        data = yaml.safe_load(text)
+        data = safe_yaml(text)
     except yaml.YAMLError as exc:
         raise ModelFileError(f"{p}: not valid YAML ({exc})") from None
     return models_from_dict(data, str(p), require_joints)
@@ -482,5 +483,5 @@ _Dumper.add_representer(list, _repr_list)
 def save_models(ms: ModelSet, path: str | Path) -> None:
     """Write a model file (round-trips through :func:`load_models`)."""
     text = yaml.dump(models_to_dict(ms), Dumper=_Dumper, sort_keys=False, width=110)
-    models_from_dict(yaml.safe_load(text), str(path))  # never write what we cannot read back
+    models_from_dict(safe_yaml(text), str(path))  # never write what we cannot read back
     Path(path).write_text(text)

@@ -22,6 +22,8 @@ from typing import Any
 
 import yaml
 
+from .yamlload import safe_yaml
+
 JOINT_NAMES: tuple[str, ...] = ("slew", "shoulder", "elbow", "wrist")
 FORMAT = "armlab-arm/1"
 TORQUE_CONSTANT_CHOICES = ("printed", "corrected")
@@ -351,7 +353,7 @@ def load_arm(path: str | Path | None = None) -> ArmParams:
     except (OSError, UnicodeDecodeError) as exc:
         raise ParameterError(f"arm file {p} cannot be read: {exc}") from None
     try:
-        data = yaml.safe_load(text)
+        data = safe_yaml(text)
     except yaml.YAMLError as exc:
         raise ParameterError(f"arm file {p} is not valid YAML: {exc}") from None
     try:

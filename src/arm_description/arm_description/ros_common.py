@@ -19,6 +19,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from .bounds import Bound, BoundError, check_value
 from .interfaces import ns_to_stamp, stamp_to_ns, topic_kind
+from .yamlload import safe_yaml
 
 #: History depth of the control topics, in samples. A reliable keep-last writer keeps this many
 #: samples for a reader that has not acknowledged them (a stalled recorder, a model node that fell
@@ -171,7 +172,7 @@ def check_params_file(path: str) -> str | None:
     except UnicodeDecodeError as exc:
         return f"not a text (UTF-8) file: {exc.reason} at byte {exc.start}"
     try:
-        data = yaml.safe_load(text)
+        data = safe_yaml(text)
     except yaml.YAMLError as exc:
         return f"not valid YAML: {_yaml_problem(exc)}"
     if data is None:

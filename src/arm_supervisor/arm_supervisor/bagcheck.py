@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from arm_description.interfaces import JOINT_STATES, MODEL_TOPICS, REFERENCE, resolve, stamp_to_ns
+from arm_description.yamlload import safe_yaml
 
 
 class BagCheckError(ValueError):
@@ -69,7 +70,7 @@ def metadata_counts(bag: str | Path) -> dict[str, int]:
 
     path = Path(bag) / "metadata.yaml"
     try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+        doc = safe_yaml(path.read_text(encoding="utf-8"))
         info = doc["rosbag2_bagfile_information"]
         return {str(t["topic_metadata"]["name"]): int(t["message_count"])
                 for t in info.get("topics_with_message_count") or []}

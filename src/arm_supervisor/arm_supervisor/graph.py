@@ -18,6 +18,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from arm_description.yamlload import safe_yaml
+
 from .namespaces import NamespaceError, child_ros_args, namespaced_params_yaml, out_dir_name, rekeyed_params
 from .procman import ProcessSpec
 
@@ -314,7 +316,7 @@ def check_move(move_args: Sequence[str], graph_params: dict[str, Any], env: dict
     cfg_file = config_file("move", env)
     if cfg_file is not None:
         try:
-            doc = yaml.safe_load(cfg_file.read_text(encoding="utf-8")) or {}
+            doc = safe_yaml(cfg_file.read_text(encoding="utf-8")) or {}
             params.update(doc.get("move", {}).get("ros__parameters", {}) or {})
         except (OSError, yaml.YAMLError, AttributeError) as exc:
             raise GraphError(f"{cfg_file}: cannot read the move's parameters: {exc}") from None
@@ -340,7 +342,7 @@ def dbm_model_kind(ns: argparse.Namespace, env: dict[str, str] | None = None) ->
         import yaml
 
         try:
-            doc = yaml.safe_load(cfg.read_text(encoding="utf-8")) or {}
+            doc = safe_yaml(cfg.read_text(encoding="utf-8")) or {}
             kind = doc.get("dbm_feedforward", {}).get("ros__parameters", {}).get("model")
         except (OSError, yaml.YAMLError, AttributeError):
             kind = None

@@ -23,6 +23,7 @@ from typing import Any
 import yaml
 
 from arm_description.interfaces import InterfaceNameError, clock_topic, normalize_namespace
+from arm_description.yamlload import safe_yaml
 
 from .paramfile import params_yaml
 
@@ -70,7 +71,7 @@ def rekeyed_params(path: Path, node: str, namespace: str) -> str:
     :class:`NamespaceError` naming the file when it cannot be read or has no section for ``node``.
     """
     try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+        doc = safe_yaml(path.read_text(encoding="utf-8")) or {}
     except (OSError, yaml.YAMLError) as exc:
         raise NamespaceError(f"{path}: cannot read the parameters of {node}: {exc}") from None
     section = doc.get(node) if isinstance(doc, dict) else None

@@ -12,10 +12,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from arm_description.yamlload import safe_yaml
+
 from .errors import BagFormatError, BagNotFoundError, short_repr
 from .files import bag_member, read_plain_file, resolve_bag
 from .qos import QosProfile, parse_qos_profiles
-from .yamlfmt import safe_yaml, yaml_lines
+from .yamlfmt import yaml_lines
 
 ROSBAG2_VERSION = 9
 STORAGE_ID = "mcap"

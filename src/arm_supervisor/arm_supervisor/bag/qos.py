@@ -11,8 +11,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from arm_description.yamlload import safe_yaml
+
 from .errors import BagFormatError
-from .yamlfmt import safe_yaml, yaml_lines
+from .yamlfmt import yaml_lines
 
 INFINITE_SEC, INFINITE_NSEC = 9223372036, 854775807  # RMW_DURATION_INFINITE as rosbag2 writes it
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from arm_description.safefile import create_exclusive
+from arm_description.yamlload import safe_yaml
 
 from .errors import BagCorruptError, BagError, BagFormatError, BagNotFoundError, BagUnsafePathError
 from .files import read_plain_file, resolve_bag, write_bag_file
@@ -19,7 +20,6 @@ from .qos import parse_qos_profiles
 from .records import ScanResult
 from .scan import scan_mcap
 from .writer import BagWriter
-from .yamlfmt import safe_yaml
 
 
 @dataclass(frozen=True)

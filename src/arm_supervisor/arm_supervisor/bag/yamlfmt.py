@@ -1,4 +1,4 @@
-"""YAML as rosbag2 writes it (yaml-cpp's block layout) and PyYAML's safe loader, C-accelerated."""
+"""YAML as rosbag2 writes it (yaml-cpp's block layout); reading: :mod:`arm_description.yamlload`."""
 
 from __future__ import annotations
 
@@ -48,11 +48,3 @@ def yaml_lines(obj: Any, indent: int) -> list[str]:
     else:
         out.append(pad + _yaml_scalar(obj))
     return out
-
-
-def safe_yaml(text: str) -> Any:
-    """``yaml.safe_load`` with libyaml's C parser where PyYAML has it (same safe constructor, ~10x faster)."""
-    import yaml
-
-    loader = yaml.CSafeLoader if getattr(yaml, "__with_libyaml__", False) else yaml.SafeLoader
-    return yaml.load(text, Loader=loader)
