@@ -132,9 +132,9 @@ def _machine_share(request: pytest.FixtureRequest,
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def netns_lock(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
-    """Hold the run's network-namespace lock: tests that add interfaces to it take turns.
+    """Hold the run's network-namespace lock for a module: modules that add interfaces take turns.
 
     The xdist workers share one private network namespace; a test that adds a veth pair first
     checks that only loopback is there (a guard against touching a real host's network), and a

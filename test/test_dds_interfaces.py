@@ -21,6 +21,9 @@ binds 0.0.0.0 on the DDS ports, C's datagrams are accepted, and C joins A's grap
 two-host profile (``dds_profile --interface 10.200.0.1``) binds loopback and that address only, and
 then C, on that link, does join: the allowlist limits interfaces, not hosts (docs/DEPLOY.md).
 
+The three scenarios run at once, each on a ROS domain of its own (no other test worker's), so that
+their listeners' 16 s overlap (one module fixture, ~18 s instead of 3 x 17 s).
+
 Root only (network namespaces); skipped unless ``ARMLAB_IN_NETNS=1`` and uid 0.
 """
 
@@ -30,12 +33,14 @@ import ipaddress
 import json
 import os
 import shutil
+import signal
 import socket
 import struct
 import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -104,7 +109,7 @@ def _run(cmd: list[str]) -> None:
         raise RuntimeError(f"{' '.join(cmd)}: {res.stderr.strip()}")
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def host_c(netns_lock: None) -> Iterator[int]:
     """A second network namespace joined to this one by a veth pair; yields the pid holding it."""
     reason = _skip_reason()
@@ -233,13 +238,92 @@ def shipped_profile(env: dict[str, str]) -> Path:
     return p
 
 
-def test_shipped_profile_listens_on_loopback_only_and_a_third_host_cannot_join(
-    host_c: int, ros_process: Callable[..., subprocess.Popen[Any]], ros_env: dict[str, str], tmp_path: Path
-) -> None:
-    """Expected: every receive socket on 127.0.0.1; C's datagrams refused; 0 messages either way."""
-    control = tmp_path / "control.xml"
+def spare_domains(n: int) -> list[int]:
+    """This worker's ROS domain and ``n - 1`` more that no other test worker uses (conftest.py gives
+    worker w the domain (base - 1 + w * stride) % 101 + 1, stride = 101 // workers)."""
+    mine = int(os.environ["ROS_DOMAIN_ID"])
+    count = max(1, int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1") or 1))
+    stride = max(1, 101 // count)
+    taken = {(mine - 1 + k * stride) % 101 + 1 for k in range(-count, count + 1)}
+    out, d = [mine], mine
+    while len(out) < n:
+        d = d % 101 + 1
+        assert d != mine, "no spare ROS domain left"
+        if d not in taken:
+            out.append(d)
+    return out
+
+
+@pytest.fixture(scope="module")
+def runs(host_c: int, tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
+    """The three scenarios at once, each on a domain of its own: name -> result (or its exception)."""
+    from arm_description.rosenv import network_env_problem
+    from arm_supervisor.ddsprofile import main
+
+    tmp = tmp_path_factory.mktemp("dds")
+    control = tmp / "control.xml"
     control.write_text(CONTROL_PROFILE)
-    r = scenario(host_c, ros_process, ros_env, shipped_profile(ros_env), control)
+    two_host = tmp / "two_host.xml"
+    assert main(["--interface", ADDR_A, "--out", str(two_host)]) == 0
+    base = dict(os.environ)
+    plans = {"shipped": (shipped_profile(base), control), "control": (control, control),
+             "two_host": (two_host, control)}
+    procs: list[subprocess.Popen[Any]] = []
+
+    def starter(scenario_env: dict[str, str]) -> Callable[..., subprocess.Popen[Any]]:
+        def start(args: list[str], env: dict[str, str] | None = None) -> subprocess.Popen[Any]:
+            full = {**scenario_env, **(env or {})}
+            problem = network_env_problem(full)
+            if problem is not None:
+                pytest.fail(f"refusing to start a ROS process: {problem}", pytrace=False)
+            proc = subprocess.Popen(args, env=full, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                    text=True, start_new_session=True)
+            procs.append(proc)
+            return proc
+
+        return start
+
+    results: dict[str, Any] = {}
+    try:
+        with ThreadPoolExecutor(len(plans)) as pool:
+            futures = {}
+            for (name, (prof_a, prof_c)), domain in zip(plans.items(), spare_domains(len(plans))):
+                env = {**base, "ROS_DOMAIN_ID": str(domain)}
+                futures[name] = pool.submit(scenario, host_c, starter(env), env, prof_a, prof_c)
+            for name, fut in futures.items():
+                try:
+                    results[name] = fut.result()
+                except BaseException as exc:  # each test reports its own scenario's failure
+                    results[name] = exc
+        yield results
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGINT)
+        for proc in procs:
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(timeout=5)
+
+
+def result(runs: dict[str, Any], name: str) -> dict[str, Any]:
+    r = runs[name]
+    if isinstance(r, BaseException):
+        raise r
+    assert isinstance(r, dict)
+    return r
+
+
+def test_the_scenarios_ran_on_domains_of_their_own(runs: dict[str, Any]) -> None:
+    domains = [result(runs, name)["domain"] for name in ("shipped", "control", "two_host")]
+    assert len(set(domains)) == 3 and all(1 <= d <= 101 for d in domains), domains
+
+
+def test_shipped_profile_listens_on_loopback_only_and_a_third_host_cannot_join(runs: dict[str, Any]) -> None:
+    """Expected: every receive socket on 127.0.0.1; C's datagrams refused; 0 messages either way."""
+    r = result(runs, "shipped")
     socks = [s for ss in r["sockets"].values() for s in ss]
     assert socks, "no UDP sockets seen: the processes did not start DDS"
     dds = dds_ports(r["domain"])
@@ -262,12 +346,10 @@ def test_shipped_profile_listens_on_loopback_only_and_a_third_host_cannot_join(
 
 
 def test_without_the_allowlist_dds_listens_on_every_interface_and_the_third_host_joins(
-    host_c: int, ros_process: Callable[..., subprocess.Popen[Any]], ros_env: dict[str, str], tmp_path: Path
+    runs: dict[str, Any],
 ) -> None:
     """Negative control: the same discovery timing without the transport part (what shipped before)."""
-    control = tmp_path / "control.xml"
-    control.write_text(CONTROL_PROFILE)
-    r = scenario(host_c, ros_process, ros_env, control, control)
+    r = result(runs, "control")
     dds = dds_ports(r["domain"])
     wild = [s for ss in r["sockets"].values() for s in ss
             if s["port"] in dds and s["addr"] in ("0.0.0.0", "::")]
@@ -276,18 +358,10 @@ def test_without_the_allowlist_dds_listens_on_every_interface_and_the_third_host
     assert r["counts"]["a_heard_c"] > 10 and r["counts"]["c_heard_a"] > 10, r["counts"]
 
 
-def test_two_host_profile_binds_loopback_and_the_named_address_only(
-    host_c: int, ros_process: Callable[..., subprocess.Popen[Any]], ros_env: dict[str, str], tmp_path: Path
-) -> None:
+def test_two_host_profile_binds_loopback_and_the_named_address_only(runs: dict[str, Any]) -> None:
     """``dds_profile --interface 10.200.0.1``: receive sockets on 127.0.0.1 and 10.200.0.1 only; a host
     on that link (C) then reaches A: the allowlist limits interfaces, not hosts (docs/DEPLOY.md)."""
-    from arm_supervisor.ddsprofile import main
-
-    prof = tmp_path / "two_host.xml"
-    assert main(["--interface", ADDR_A, "--out", str(prof)]) == 0
-    control = tmp_path / "control.xml"
-    control.write_text(CONTROL_PROFILE)
-    r = scenario(host_c, ros_process, ros_env, prof, control)
+    r = result(runs, "two_host")
     dds = dds_ports(r["domain"])
     eph = ephemeral_range()
     recv = [s for ss in r["sockets"].values() for s in ss if s["port"] in dds or s["port"] not in eph]

@@ -50,8 +50,8 @@ def _env() -> dict[str, str]:
 
 
 def _graph(out: Path, *args: str) -> subprocess.Popen[str]:
-    return subprocess.Popen([exe("arm_supervisor", "graph"), "--out", str(out), *args], env=_env(),
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    return subprocess.Popen([exe("arm_supervisor", "graph"), "--out", str(out), "--no-figures", *args],
+                            env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True)
 
 

@@ -38,8 +38,8 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, Any]]:
     out: dict[str, dict[str, Any]] = {}
     for rig in ("nominal", "default"):
         d = tmp_path_factory.mktemp(rig) / "run"
-        proc = subprocess.run([exe("arm_supervisor", "graph"), "--out", str(d), "--rig", rig], env=env,
-                              capture_output=True, text=True, timeout=180, start_new_session=True)
+        proc = subprocess.run([exe("arm_supervisor", "graph"), "--out", str(d), "--rig", rig, "--no-figures"],
+                              env=env, capture_output=True, text=True, timeout=180, start_new_session=True)
         out[rig] = {"dir": d, "proc": proc, "text": proc.stdout + proc.stderr}
     return out
 

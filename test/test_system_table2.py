@@ -41,8 +41,9 @@ def table2_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         pytest.fail(f"refusing to start a ROS process: {problem}", pytrace=False)
     env.update({"PYTHONUNBUFFERED": "1", "MPLBACKEND": "Agg"})
     out = tmp_path_factory.mktemp("table2") / "run"
-    proc = subprocess.run([exe("arm_supervisor", "graph"), "--plant", "table2", "--out", str(out)], env=env,
-                          capture_output=True, text=True, timeout=180, start_new_session=True)
+    proc = subprocess.run([exe("arm_supervisor", "graph"), "--plant", "table2", "--out", str(out),
+                           "--no-figures"], env=env, capture_output=True, text=True, timeout=180,
+                          start_new_session=True)
     return {"out": out, "proc": proc, "text": proc.stdout + proc.stderr}
 
 

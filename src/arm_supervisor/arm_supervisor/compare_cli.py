@@ -3,14 +3,15 @@
 Usage::
 
     compare BAG [--out DIR] [--recompute] [--fem-params ARM.yaml] [--torque-constant printed|corrected]
-                [--supply-voltage V] [--payload KG] [--models MODELS.yaml]
+                [--supply-voltage V] [--payload KG] [--models MODELS.yaml] [--no-figures]
 
 Writes DIR (default ``<BAG>_report`` next to the bag): ``report.md``, ``metrics.json`` and the
-figures (see :mod:`arm_supervisor.report`). Without ``--recompute`` the predictions are the ones the
-FEM and DBM nodes published during the run; with it both are recomputed offline from the bag's
-reference: the FEM with the arm file / K_m choice / V_s / payload given (default: the shipped arm
-file), the DBM by inverting the models file given (default: the model file matching the recorded
-plant, i.e. Table 2 for the ``table2`` plant and ``config/physics_models.yaml`` otherwise).
+figures (see :mod:`arm_supervisor.report`; ``--no-figures``: the first two only, faster). Without
+``--recompute`` the predictions are the ones the FEM and DBM nodes published during the run; with it
+both are recomputed offline from the bag's reference: the FEM with the arm file / K_m choice / V_s /
+payload given (default: the shipped arm file), the DBM by inverting the models file given (default:
+the model file matching the recorded plant, i.e. Table 2 for the ``table2`` plant and
+``config/physics_models.yaml`` otherwise).
 
 Both models' inputs are also computed along the measured path (the paper's method,
 :func:`arm_supervisor.compare_predictions.measured_predictions`), with the DBM models the run
@@ -71,6 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dbm-model", choices=("linear", "sdp"), default=None,
                    help="which part of the models file the DBM inversion uses (default: the run's, "
                    "from graph.json beside the bag, else linear)")
+    p.add_argument("--no-figures", action="store_true",
+                   help="write metrics.json and report.md only, no figures (most of the report's time)")
     return p
 
 
@@ -120,7 +123,7 @@ def run_compare(args: argparse.Namespace) -> tuple[Path, str]:
         measured, problem = None, str(exc)  # the report says why at its top
     metrics = compare(run, arm, pred, measured, measured_problem=problem)
     out = Path(args.out) if args.out else bag.resolve().parent / f"{bag.resolve().name}_report"
-    md = write_report(run, pred, metrics, arm, out, measured)
+    md = write_report(run, pred, metrics, arm, out, measured, figures=not args.no_figures)
     return md, answer(metrics)
 
 

@@ -154,6 +154,8 @@ def argument_parser() -> argparse.ArgumentParser:
                     "arm as drawn (nominal, the FEM's own arm) or a rig spec file (docs/DAQ.md)")
     ap.add_argument("--rig-seed", type=int, default=None, metavar="N", help="seed of the rig (default 1)")
     ap.add_argument("--no-compare", action="store_true", help="do not write the comparison report")
+    ap.add_argument("--no-figures", action="store_true",
+                    help="the comparison report without its figures (metrics.json, report.md; faster)")
     ap.add_argument("--wait-timeout", type=float, default=60.0, metavar="S",
                     help="how long move waits for the graph (s, default 60)")
     ap.add_argument("--foxglove", action="store_true",

@@ -140,7 +140,7 @@ def check_bag(bag: Path, summary_file: Path) -> tuple[str, str]:
             f"move) have their {listed}"), ""
 
 
-def run_compare(bag: Path, report: Path) -> tuple[Path | None, str]:
+def run_compare(bag: Path, report: Path, figures: bool = True) -> tuple[Path | None, str]:
     """Write the comparison report with ``arm_supervisor.compare_cli`` if it exists; (report.md, note)."""
     try:
         cli = importlib.import_module(f"{PACKAGE}.compare_cli")
@@ -149,7 +149,8 @@ def run_compare(bag: Path, report: Path) -> tuple[Path | None, str]:
     if not hasattr(cli, "build_parser") or not hasattr(cli, "run_compare"):
         return None, "comparison not available (arm_supervisor.compare_cli lacks run_compare); skipped"
     try:
-        args = cli.build_parser().parse_args([str(bag), "--out", str(report)])
+        args = cli.build_parser().parse_args([str(bag), "--out", str(report),
+                                              *(() if figures else ("--no-figures",))])
         md, text = cli.run_compare(args)
     except Exception as exc:  # a report failure must not hide where the bag is
         return None, f"comparison failed: {exc}"
@@ -166,7 +167,7 @@ class ChildOutcome:
 
 
 def outcome(returncode: int, reason: str, children: Sequence[ChildOutcome], out: Path, compare: bool,
-            say: Callable[[str], None]) -> int:
+            say: Callable[[str], None], figures: bool = True) -> int:
     """After the run: where the bag is, the bag check, the report; the graph's exit status.
 
     ``returncode``/``reason``: the process manager's. 0 stays 0 only with a complete bag; 1 becomes
@@ -195,7 +196,7 @@ def outcome(returncode: int, reason: str, children: Sequence[ChildOutcome], out:
         code = EXIT_GOAL  # the move completed, outside its goal tolerance: its own status
     recorded_move = returncode == 0 or (out / "summary.json").is_file()
     if recorded_move and compare and (bag / "metadata.yaml").is_file():
-        md, note = run_compare(bag, out / "report")
+        md, note = run_compare(bag, out / "report", figures)
         if md is not None:
             for line in note.strip().splitlines():
                 say(line)

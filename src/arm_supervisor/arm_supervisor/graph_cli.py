@@ -13,7 +13,8 @@ Usage::
 
     graph [--plant physics|table2] [--feedforward none|fem|dbm] [--open-loop] [--timing lockstep|realtime]
           [--rig default|nominal|PATH] [--rig-seed N]
-          [--out DIR] [--models FILE] [--dbm-model linear|sdp] [--no-compare] [--domain-check-only]
+          [--out DIR] [--models FILE] [--dbm-model linear|sdp] [--no-compare] [--no-figures]
+          [--domain-check-only]
           [--foxglove [--foxglove-port 8765]] [--namespace NS] [-- MOVE ARGS...]
 
 ``--foxglove`` also starts ``foxglove_bridge`` (the live view, :mod:`arm_supervisor.foxglove_node`):
@@ -272,7 +273,8 @@ def main(args: Sequence[str] | None = None) -> int:
     if arms_seen:
         pm.say(f"other arms on this ROS domain (not ours): namespace {', '.join(arms_seen)}")
     children = [ChildOutcome(c.name, c.returncode, c.failed) for c in result.children]
-    code = outcome(result.returncode, result.reason, children, out, not ns.no_compare, pm.say)
+    code = outcome(result.returncode, result.reason, children, out, not ns.no_compare, pm.say,
+                   figures=not ns.no_figures)
     return _exit(code, args)
 
 

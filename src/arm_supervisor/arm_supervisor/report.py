@@ -277,14 +277,20 @@ def top_notices(metrics: dict[str, Any]) -> list[str]:
     return out
 
 
-def write_markdown(metrics: dict[str, Any], out: Path) -> Path:
-    """Write report.md from the metrics."""
+def write_markdown(metrics: dict[str, Any], out: Path, figures: bool = True) -> Path:
+    """Write report.md from the metrics; ``figures``: link the figures (False: say they were not drawn)."""
+
+    def img(*pairs: tuple[str, str]) -> list[str]:
+        return [ln for alt, name in pairs for ln in (f"![{alt}]({name})", "")] if figures else []
+
     mv, wr = metrics["move"], metrics["whole_run"]
     along = metrics.get("sources_measured") or {}
     lines = [f"# Comparison report: {metrics['bag']}", ""]
     for notice in top_notices(metrics):
         lines += [f"> {notice}", ""]
     lines += [answer(metrics), ""]
+    if not figures:
+        lines += ["Figures: not drawn (`--no-figures`); `compare BAG --out DIR` draws them.", ""]
     lines += ["## Run", "",
               f"* reference samples: {metrics['run']['reference_samples']}; move window "
               f"{metrics['run']['move_window']} ({mv['samples']} samples); sample time "
@@ -317,8 +323,8 @@ def write_markdown(metrics: dict[str, Any], out: Path) -> Path:
               "them at t_k + dt/2 (the applied u[k] is held over [t_k, t_k+1)), the DBM is inverted on the "
               "smoothed angles. **This is the figure to compare with the paper's Fig. 10.**", ""]
     lines += [*_input_table(mv, "input_prediction_measured", "better_model_measured"), ""]
-    lines += ["![Fig. 10 analogue, the paper's method](fig10_inputs_measured.png)", "",
-              "![errors along the measured path](fig_input_errors_measured.png)", ""]
+    lines += img(("Fig. 10 analogue, the paper's method", "fig10_inputs_measured.png"),
+                 ("errors along the measured path", "fig_input_errors_measured.png"))
     lines += ["## Plan-based feedforward vs applied input, move window (not the paper's method)", "",
               "The inputs the FEM and DBM nodes published for the *planned* trajectory. Their error "
               "against the applied input also holds the servo's tracking error (the applied input is "
@@ -326,7 +332,7 @@ def write_markdown(metrics: dict[str, Any], out: Path) -> Path:
     lines += [*_input_table(mv), ""]
     lines += ["RMSE, max |e| and bias in units of u (−100..100); e = predicted − applied; "
               "R² = 1 − Σe²/Σ(a − ā)²; r = Pearson correlation. Definitions: docs/COMPARE.md.", ""]
-    lines += ["![plan-based feedforward](fig10_inputs.png)", "", "![errors](fig_input_errors.png)", ""]
+    lines += img(("plan-based feedforward", "fig10_inputs.png"), ("errors", "fig_input_errors.png"))
     lines += ["## Tracking (reference vs measured)", "",
               "| joint | RMS (deg) move | max (deg) move | RMS (deg) whole run | max (deg) whole run |",
               "|---|---:|---:|---:|---:|"]
@@ -342,7 +348,7 @@ def write_markdown(metrics: dict[str, Any], out: Path) -> Path:
               f"{_fmt(ee_m.get('final_pitch_error_deg'), 3)}°; at the end of the run "
               f"{_fmt(ee_w.get('final_position_error_mm'), 2)} mm / pitch "
               f"{_fmt(ee_w.get('final_pitch_error_deg'), 3)}°.", "",
-              "![Fig. 8](fig8_joint_angles.png)", "", "![Fig. 9](fig9_end_effector.png)", ""]
+              *img(("Fig. 8", "fig8_joint_angles.png"), ("Fig. 9", "fig9_end_effector.png"))]
     lines += ["## Saturation and input ranges (move window)", "",
               "\"path\": along the measured path (the paper's method); \"plan\": plan-based feedforward.", "",
               "| joint | applied range | FEM path range | DBM path range | FEM plan range | DBM plan range "
@@ -380,10 +386,19 @@ def _jsonable(x: Any) -> Any:
 
 
 def write_report(run: Run, pred: Predictions, metrics: dict[str, Any], arm: ArmParams, out: Path,
-                 measured: MeasuredPredictions | None = None) -> Path:
-    """Write the whole report folder ``out`` (created if needed); returns report.md's path."""
+                 measured: MeasuredPredictions | None = None, figures: bool = True) -> Path:
+    """Write the whole report folder ``out`` (created if needed); returns report.md's path.
+
+    ``figures=False`` (``--no-figures``): metrics.json and report.md only, no figure drawn (the
+    figures are most of the report's time: ~4 of ~5 s for the paper's move); figures an earlier
+    report left in ``out`` are removed, so that none of them can pass for this run's.
+    """
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(_jsonable(metrics), indent=2, allow_nan=False) + "\n",
                                       encoding="utf-8")
-    write_figures(run, pred, metrics, arm, out, measured)
-    return write_markdown(metrics, out)
+    if figures:
+        write_figures(run, pred, metrics, arm, out, measured)
+    else:
+        for name in FIGURES:
+            (out / name).unlink(missing_ok=True)
+    return write_markdown(metrics, out, figures)

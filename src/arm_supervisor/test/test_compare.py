@@ -151,9 +151,27 @@ def test_cli_writes_a_consistent_report(synth: tuple[Path, dict[str, np.ndarray]
     assert "FEM predicts the applied input better on 4 joint(s)" in md
 
 
+def test_no_figures_writes_the_same_numbers_without_figures(synth: tuple[Path, dict[str, np.ndarray]],
+                                                            tmp_path: Path) -> None:
+    """--no-figures: the same metrics.json and report text, no figure (an old one is removed)."""
+    bag, _ = synth
+    full, lean = tmp_path / "full", tmp_path / "lean"
+    assert compare_cli.main([str(bag), "--out", str(full)]) == 0
+    lean.mkdir()
+    (lean / FIGURES[0]).write_bytes(b"an older run's figure")
+    assert compare_cli.main([str(bag), "--out", str(lean), "--no-figures"]) == 0
+    assert not any((lean / name).exists() for name in FIGURES)
+    assert (lean / "metrics.json").read_text() == (full / "metrics.json").read_text()
+    md_full, md_lean = (full / "report.md").read_text(), (lean / "report.md").read_text()
+    assert ".png" not in md_lean and "Figures: not drawn (`--no-figures`)" in md_lean
+    assert sum(ln.startswith("![") for ln in md_full.splitlines()) == len(FIGURES)
+    kept = [ln for ln in md_full.splitlines() if ln and not ln.startswith("![")]
+    assert [ln for ln in md_lean.splitlines() if ln and not ln.startswith("Figures: not drawn")] == kept
+
+
 def test_cli_default_out_is_next_to_the_bag(synth: tuple[Path, dict[str, np.ndarray]]) -> None:
     bag, _ = synth
-    assert compare_cli.main([str(bag)]) == 0
+    assert compare_cli.main(["--no-figures", str(bag)]) == 0
     assert (bag.parent / f"{bag.name}_report" / "metrics.json").is_file()
 
 

@@ -296,7 +296,7 @@ def test_a_bag_shorter_than_its_plan_is_warned_at_the_top(tmp_path: Path) -> Non
     problem = run.move_window_problem()
     assert "81 samples" in problem and f"{n_rec} reference samples" in problem and "estimated" in problem
     out = tmp_path / "report"
-    assert compare_cli.main([str(bag), "--out", str(out)]) == 0  # a warning, not an error
+    assert compare_cli.main(["--no-figures", str(bag), "--out", str(out)]) == 0  # a warning, not an error
     md = (out / "report.md").read_text()
     first = md.split("\n\n")[1]
     assert first.startswith("> **Move window shorter than the plan.**") and "81 samples" in first
@@ -318,7 +318,7 @@ def test_a_missed_goal_is_stated_at_the_top(fem_run: tuple[Path, dict[str, np.nd
     (bag.parent / "summary.json").write_text(json.dumps(summary))
     try:
         out = tmp_path / "report"
-        assert compare_cli.main([str(bag), "--out", str(out)]) == 0
+        assert compare_cli.main(["--no-figures", str(bag), "--out", str(out)]) == 0
         md = (out / "report.md").read_text()
         first = md.split("\n\n")[1]
         assert first.startswith("> **Goal missed.**") and "48.95 mm" in first and "status 3" in first
@@ -341,7 +341,8 @@ def test_without_a_measured_path_the_report_says_so_at_the_top(tmp_path: Path,
               "planned": _planned(T0 + HOLD * DT_NS), "status": {"backend": "sim/table2", "plant": "table2"}}
     bag = write_run(tmp_path / "nan" / "bag", stamps, ref_q, measured_q=np.full((n, 4), np.nan), **common)
     out = tmp_path / "report"
-    assert compare_cli.main([str(bag), "--out", str(out)]) == 0  # the plan-based report still comes out
+    # the plan-based report comes out
+    assert compare_cli.main(["--no-figures", str(bag), "--out", str(out)]) == 0
     md = (out / "report.md").read_text()
     first = md.split("\n\n")[1]
     assert first.startswith("> **No predictions along the measured path**") and "finite samples" in first
@@ -372,7 +373,7 @@ def test_the_report_names_the_runs_rig_and_its_deviations(
     rig = load_rig("default", 3, load_arm())
     (run / "rig.yaml").write_text(rig.to_yaml())
     out = tmp_path / "report"
-    assert compare_cli.main([str(run / "bag"), "--out", str(out)]) == 0
+    assert compare_cli.main(["--no-figures", str(run / "bag"), "--out", str(out)]) == 0
     m = json.loads((out / "metrics.json").read_text())
     truth = rig.to_dict()
     assert m["rig"]["name"] == "default" and m["rig"]["seed"] == 3
@@ -382,12 +383,12 @@ def test_the_report_names_the_runs_rig_and_its_deviations(
     assert "* simulated rig: `default`, seed 3" in md and f"link mass × {mass}" in md
     # without rig.yaml: said so, not invented
     out2 = tmp_path / "report2"
-    assert compare_cli.main([str(bag), "--out", str(out2)]) == 0
+    assert compare_cli.main(["--no-figures", str(bag), "--out", str(out2)]) == 0
     assert json.loads((out2 / "metrics.json").read_text())["rig"] is None
     assert "* simulated rig: none recorded" in (out2 / "report.md").read_text()
     # an unreadable rig.yaml is a warning, the comparison is still written
     (run / "rig.yaml").write_text("format: something-else\n")
     out3 = tmp_path / "report3"
-    assert compare_cli.main([str(run / "bag"), "--out", str(out3)]) == 0
+    assert compare_cli.main(["--no-figures", str(run / "bag"), "--out", str(out3)]) == 0
     m3 = json.loads((out3 / "metrics.json").read_text())
     assert m3["rig"] is None and any("rig.yaml could not be read" in w for w in m3["run"]["warnings"])

@@ -55,7 +55,7 @@ def _metrics(out: Path) -> dict:  # type: ignore[type-arg]
 
 def test_recompute_with_other_constants(old_run: tuple[Path, dict[str, np.ndarray]], tmp_path: Path) -> None:
     bag, d = old_run
-    assert compare_cli.main([str(bag), "--out", str(tmp_path / "rec"), "--recompute"]) == 0
+    assert compare_cli.main(["--no-figures", str(bag), "--out", str(tmp_path / "rec"), "--recompute"]) == 0
     m = _metrics(tmp_path / "rec")
     new = FemFeedforward(load_arm()).batch(d["q"], d["qd"], d["qdd"]).u
     assert not np.allclose(new, d["fem_old"], atol=1.0)  # the constants really differ
@@ -74,10 +74,10 @@ def test_recompute_with_other_constants(old_run: tuple[Path, dict[str, np.ndarra
 def test_recompute_with_the_runs_own_constants_reproduces_the_recording(
         old_run: tuple[Path, dict[str, np.ndarray]], tmp_path: Path) -> None:
     bag, _ = old_run
-    assert compare_cli.main([str(bag), "--out", str(tmp_path / "rec_old"), "--recompute",
+    assert compare_cli.main(["--no-figures", str(bag), "--out", str(tmp_path / "rec_old"), "--recompute",
                              "--torque-constant", "printed", "--supply-voltage", "24",
                              "--models", str(default_models_path())]) == 0
-    assert compare_cli.main([str(bag), "--out", str(tmp_path / "recorded")]) == 0
+    assert compare_cli.main(["--no-figures", str(bag), "--out", str(tmp_path / "recorded")]) == 0
     rec, orig = _metrics(tmp_path / "rec_old"), _metrics(tmp_path / "recorded")
     for name in JOINT_NAMES:
         a = rec["move"]["input_prediction"]["fem"][name]
