@@ -24,12 +24,8 @@ whole 1 ms steps load numba.
 from __future__ import annotations
 
 import math
-import os
 
-# No OpenGL backend: the plant never renders, and loading one (GLFW) is a large part of MuJoCo's
-# import at every bridge start. A MUJOCO_GL the user set is kept.
-os.environ.setdefault("MUJOCO_GL", "disable")
-import mujoco
+import mujoco  # without an OpenGL backend unless MUJOCO_GL is set (the package's __init__)
 import numpy as np
 
 from arm_description.params import ArmParams

@@ -38,7 +38,7 @@ def test_bad_text_raises_safe_loads_error_message(text: str) -> None:
         yaml.safe_load(text)
     with pytest.raises(yaml.YAMLError) as got:
         safe_yaml(text)
-    assert type(got.value) is type(want.value) and str(got.value) == str(want.value)
+    assert got.type is want.type and str(got.value) == str(want.value)
 
 
 def test_the_c_parser_is_used_where_pyyaml_has_it() -> None:

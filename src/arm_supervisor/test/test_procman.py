@@ -55,7 +55,7 @@ def py(code: str, *args: str) -> tuple[str, ...]:
 
 
 def after_up(marks: list[Path], then: str) -> str:
-    """A task's code: wait (at most 60 s) until every daemon wrote "<mark>.up", then run ``then``."""
+    """Return a task's code: wait (at most 60 s) for every daemon's "<mark>.up", then run ``then``."""
     ups = [str(m) + ".up" for m in marks]
     return textwrap.dedent(f"""
         import os, time
