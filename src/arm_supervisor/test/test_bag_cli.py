@@ -70,12 +70,17 @@ def test_replay_echo_round_trip(tmp_path: Path, ros_process: Any, ros2_exe: Any,
     node.create_subscription(JointTrajectory, "/arm/reference", typed.append, qos_for("/arm/reference"))
     spin = Spinner(node, rclpy_context)
     try:
+        # echo started before any publisher takes ros2cli's default, sensor_data (best effort, depth
+        # 5): it lost samples when the loaded machine held it up (CI, once). Reliable and deep
+        # enough for the whole replay; --delay gives its reader the time to match play's writers
+        # (play sees the subscriptions first, the reader may not yet know the writer).
         echo = ros_process([ros2_exe("arm_supervisor", "topic"), "echo", "/joint_states",
-                            "sensor_msgs/msg/JointState", "--count", str(n)])
+                            "sensor_msgs/msg/JointState", "--count", str(n), "--qos-reliability", "reliable",
+                            "--qos-depth", "100"])
         lines = Lines(echo)
         assert wait_until(lambda: node.count_subscribers("/joint_states") >= 2, 20)
         play = ros_process([ros2_exe("arm_supervisor", "bag"), "play", str(tmp_path / "run"),
-                            "--wait-for-subscribers", "2"])
+                            "--wait-for-subscribers", "2", "--delay", "1"])
         pout = Lines(play)
         assert play.wait(timeout=60) == 0, pout.text()
         assert echo.wait(timeout=20) == 0, lines.text()

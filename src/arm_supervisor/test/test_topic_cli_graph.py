@@ -80,7 +80,7 @@ def up(daemons: ProcessManager) -> ProcessManager:
 
 
 def test_topic_list_sees_the_whole_namespaced_graph_20_of_20(up: Any) -> None:
-    """20 fresh ``ros2 topic list`` runs, two at a time, each print every topic of the graph."""
+    """20 fresh ``ros2 topic list`` runs, four at a time, each print every topic of the graph."""
     misses: list[str] = []
 
     def one(k: int) -> None:
@@ -92,19 +92,24 @@ def test_topic_list_sees_the_whole_namespaced_graph_20_of_20(up: Any) -> None:
         if lines != sorted(lines) or not all(x.startswith("/") and " " not in x for x in lines):
             misses.append(f"try {k}: not ros2cli's format: {lines}")
 
-    with ThreadPoolExecutor(max_workers=2) as pool:
+    with ThreadPoolExecutor(max_workers=4) as pool:  # four tools at once on two cores: a loaded machine
         list(pool.map(one, range(20)))
     assert not misses, misses
 
 
 def test_the_other_listings_see_the_namespaced_graph(up: Any) -> None:
-    typed = ros2("topic", "list", "-t").stdout.splitlines()
+    calls = {"typed": ("topic", "list", "-t"), "nodes": ("node", "list"), "services": ("service", "list"),
+             "params": ("param", "list", "/arm1/daq_bridge"),
+             "get": ("param", "get", "/arm1/daq_bridge", "timing")}
+    with ThreadPoolExecutor(max_workers=len(calls)) as pool:  # each a fresh process, all at once
+        res = dict(zip(calls, pool.map(lambda argv: ros2(*argv), calls.values())))
+    typed = res["typed"].stdout.splitlines()
     assert "/arm1/joint_states [sensor_msgs/msg/JointState]" in typed
     assert "/arm1/clock [rosgraph_msgs/msg/Clock]" in typed
-    assert set(ros2("node", "list").stdout.split()) >= NODES
-    services = set(ros2("service", "list").stdout.split())
+    assert set(res["nodes"].stdout.split()) >= NODES
+    services = set(res["services"].stdout.split())
     assert {"/arm1/arm/activate", "/arm1/arm/deactivate", "/arm1/arm/estop", "/arm1/arm/reset"} <= services
-    params = ros2("param", "list", "/arm1/daq_bridge")
+    params = res["params"]
     assert params.returncode == 0 and "  timing" in params.stdout.splitlines(), params.stdout + params.stderr
-    got = ros2("param", "get", "/arm1/daq_bridge", "timing")
+    got = res["get"]
     assert got.stdout.strip() == "String value is: lockstep", got.stdout + got.stderr
