@@ -404,6 +404,10 @@ class MoveRun:
         if self.failure:
             # say it now: the deactivation below may have to time out on a dead bridge
             print(f"move: FAILED: {self.failure}", flush=True)
+            # how far the stream had got: a bridge that lacks references move did publish lost them
+            # on the way (docs/RELIABILITY.md, "Bugs found" 6)
+            say(f"references published: {self.streamed} of {self.seq.total} (run samples read: "
+                f"{self.seq.last_index + 1})")
         self.client.watching = False
         ok, message = self.client.deactivate(
             timeout=cfg.service_timeout if completed else min(1.0, cfg.service_timeout))

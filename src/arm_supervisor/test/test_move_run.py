@@ -300,10 +300,14 @@ def test_arm_off_the_planned_start_is_refused_before_activation(
 
 def test_a_bridge_that_stops_publishing_fails_the_run_and_is_deactivated(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    code, _, bridge = _run(tmp_path, {"stop_after": 60})
+    code, run, bridge = _run(tmp_path, {"stop_after": 60})
     assert code == 1 and bridge.calls == ["activate", "deactivate"]
     captured = capsys.readouterr()
     assert "move: FAILED: the bridge stopped publishing /joint_states for 1.0" in captured.out
+    # how far the stream got: every reference the bridge received (no model nodes here: no probe)
+    assert 0 < run.streamed == len(bridge.published) < run.seq.total
+    assert (f"move: references published: {run.streamed} of {run.seq.total} (run samples read: "
+            f"{run.seq.last_index + 1})") in captured.out
     assert "error: move failed: the bridge stopped publishing" in captured.err
     assert not json.loads((tmp_path / "summary.json").read_text())["completed"]
 
