@@ -1,8 +1,8 @@
 """One YAML reader for every armlab file: ``yaml.safe_load`` with libyaml's C parser when it has it.
 
 The C parser (``yaml.CSafeLoader``) builds the same objects with the same safe constructor and
-resolver as ``yaml.SafeLoader``, about ten times faster: the arm file alone took ~0.1-0.3 s of
-every node's start with the pure-Python one. Text the C parser refuses is parsed again with the
+resolver as ``yaml.SafeLoader``, about nine times faster (idle, 2026-12-17: the arm file 14 ms ->
+1.6 ms, ``physics_models.yaml`` 18 ms -> 2.3 ms per parse; several such files at every node start). Text the C parser refuses is parsed again with the
 pure-Python parser, so that a ``yaml.YAMLError`` carries the messages (and line/column marks) the
 docs and the error tests show, whichever parser PyYAML was built with.
 """
