@@ -2,9 +2,10 @@
 
 The C parser (``yaml.CSafeLoader``) builds the same objects with the same safe constructor and
 resolver as ``yaml.SafeLoader``, about nine times faster (idle, 2026-12-17: the arm file 14 ms ->
-1.6 ms, ``physics_models.yaml`` 18 ms -> 2.3 ms per parse; several such files at every node start). Text the C parser refuses is parsed again with the
-pure-Python parser, so that a ``yaml.YAMLError`` carries the messages (and line/column marks) the
-docs and the error tests show, whichever parser PyYAML was built with.
+1.6 ms, ``physics_models.yaml`` 18 ms -> 2.3 ms per parse; several such files at every node start).
+Text the C parser refuses is parsed again with the pure-Python parser, so that a ``yaml.YAMLError``
+carries the messages (and line/column marks) the docs and the error tests show, whichever parser
+PyYAML was built with.
 """
 
 from __future__ import annotations

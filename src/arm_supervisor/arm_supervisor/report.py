@@ -389,9 +389,9 @@ def write_report(run: Run, pred: Predictions, metrics: dict[str, Any], arm: ArmP
                  measured: MeasuredPredictions | None = None, figures: bool = True) -> Path:
     """Write the whole report folder ``out`` (created if needed); returns report.md's path.
 
-    ``figures=False`` (``--no-figures``): metrics.json and report.md only, no figure drawn (the
-    figures are most of the report's time: 4.3 of 4.6 s for the shipped paper move, docs/COMPARE.md); figures an earlier
-    report left in ``out`` are removed, so that none of them can pass for this run's.
+    ``figures=False`` (``--no-figures``): metrics.json and report.md only, no figure drawn (the figures
+    are most of the report's time: 4.3 of 4.6 s for the shipped paper move, docs/COMPARE.md); figures an
+    earlier report left in ``out`` are removed, so that none of them can pass for this run's.
     """
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(_jsonable(metrics), indent=2, allow_nan=False) + "\n",
